@@ -1,0 +1,1 @@
+"""auralservo: audio-based robot control from ILD and sound energy."""
