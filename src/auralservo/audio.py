@@ -1,0 +1,157 @@
+"""Energies from microphone audio: eq. (8) over a window, and the paper's streaming framing.
+
+An energy here is the mean square of a channel over the window: the integral of eq. (8)
+normalised by the window length, so that it does not depend on how long the window is.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from .geometry import MicPair
+
+__all__ = [
+    "AudioInputError",
+    "EnergyReading",
+    "StreamingEnergyEstimator",
+    "frame_energies",
+]
+
+_DEFAULT_MICS = MicPair()
+
+
+class AudioInputError(ValueError):
+    """Audio that cannot give energies: wrong shape, dtype or rate, or non-finite samples."""
+
+
+def _check_block(block: np.ndarray) -> np.ndarray:
+    b = np.asarray(block)
+    if b.ndim != 2 or b.shape[1] != 2:
+        raise AudioInputError(f"audio block must have shape (n_samples, 2), got {b.shape}")
+    if b.shape[0] == 0:
+        raise AudioInputError("audio block is empty (0 samples)")
+    if b.dtype.kind != "f":
+        raise AudioInputError(
+            f"audio block must be floating point, got dtype {b.dtype}; "
+            "convert integer PCM first, e.g. int16 / 32768.0"
+        )
+    return b
+
+
+def _channel_sums(b: np.ndarray) -> tuple[float, float]:
+    """Sum of squares per channel; raises on NaN, inf or overflow (an O(1) check on the sums)."""
+    c0, c1 = b[:, 0], b[:, 1]
+    sums = (float(c0 @ c0), float(c1 @ c1))
+    bad = [k for k in (0, 1) if not math.isfinite(sums[k])]
+    if bad:
+        raise AudioInputError(
+            f"audio block has non-finite or overflowing samples in channel(s) {bad}"
+        )
+    return sums
+
+
+def frame_energies(block: np.ndarray, mics: MicPair | None = None) -> tuple[float, float]:
+    """Energies (E_left, E_right) of a block of shape (n_samples, 2), eq. (8).
+
+    Channel order comes from ``mics.left_channel`` (channel 0 is left by default). Silence
+    gives (0.0, 0.0), a defined result that the servo turns into a stop. Raises
+    :class:`AudioInputError` for a wrong shape or dtype and for non-finite samples.
+    """
+    b = _check_block(block)
+    sums = _channel_sums(b)
+    left = (mics or _DEFAULT_MICS).left_channel
+    n = b.shape[0]
+    return sums[left] / n, sums[1 - left] / n
+
+
+class EnergyReading(NamedTuple):
+    """One windowed energy estimate: ``sample`` is the index just past the window's end."""
+
+    sample: int
+    e_left: float
+    e_right: float
+
+
+@dataclass
+class StreamingEnergyEstimator:
+    """The paper's framing (Sec. VI-A): 48 kHz, 256-sample frames, energy over 10 frames.
+
+    Feed blocks of any length with :meth:`update`; a reading is emitted every ``hop``
+    complete frames once ``n_frames`` frames have been seen. A rejected block leaves the
+    estimator's state untouched, so nothing already received is lost.
+    """
+
+    fs: int = 48000
+    frame_length: int = 256
+    n_frames: int = 10
+    hop: int = 10
+    mics: MicPair = _DEFAULT_MICS
+
+    def __post_init__(self) -> None:
+        for name in ("fs", "frame_length", "n_frames", "hop"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        self._frames: deque[tuple[float, float]] = deque(maxlen=self.n_frames)
+        self._pending = np.empty((0, 2))
+        self._samples_seen = 0
+        self._frames_since_reading = 0
+        self._latest: EnergyReading | None = None
+
+    @property
+    def window_length(self) -> int:
+        """Samples in one energy window (2560 with the paper's settings)."""
+        return self.frame_length * self.n_frames
+
+    @property
+    def latest(self) -> EnergyReading | None:
+        """The most recent reading, or None before the first window is full."""
+        return self._latest
+
+    def time_of(self, reading: EnergyReading) -> float:
+        """Time in seconds, from the first sample fed, of the end of the reading's window."""
+        return reading.sample / self.fs
+
+    def reset(self) -> None:
+        self._frames.clear()
+        self._pending = np.empty((0, 2))
+        self._samples_seen = 0
+        self._frames_since_reading = 0
+        self._latest = None
+
+    def update(self, block: np.ndarray, fs: int | None = None) -> list[EnergyReading]:
+        """Feed a block of shape (n, 2); returns the readings completed by it (maybe none)."""
+        if fs is not None and fs != self.fs:
+            raise AudioInputError(f"audio block sampled at {fs} Hz, estimator expects {self.fs} Hz")
+        b = _check_block(block)
+        _channel_sums(b)  # validate the whole block before any state changes
+        data = np.concatenate([self._pending, b]) if self._pending.size else b
+        n_complete = data.shape[0] // self.frame_length
+        left = self.mics.left_channel
+        readings: list[EnergyReading] = []
+        if n_complete:
+            frames = data[: n_complete * self.frame_length].reshape(
+                n_complete, self.frame_length, 2
+            )
+            sums = np.einsum("fij,fij->fj", frames, frames, dtype=np.float64)
+            start = self._samples_seen - self._pending.shape[0]
+            for k in range(n_complete):
+                self._frames.append((float(sums[k, left]), float(sums[k, 1 - left])))
+                self._frames_since_reading += 1
+                if len(self._frames) == self.n_frames and self._frames_since_reading >= self.hop:
+                    self._frames_since_reading = 0
+                    norm = 1.0 / self.window_length
+                    e_left = sum(f[0] for f in self._frames) * norm
+                    e_right = sum(f[1] for f in self._frames) * norm
+                    end = start + (k + 1) * self.frame_length
+                    readings.append(EnergyReading(end, e_left, e_right))
+        self._pending = np.array(data[n_complete * self.frame_length :], dtype=np.float64)
+        self._samples_seen += b.shape[0]
+        if readings:
+            self._latest = readings[-1]
+        return readings

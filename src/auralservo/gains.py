@@ -1,0 +1,65 @@
+"""Gains of the control law: constant, and ViSP's three-parameter adaptive gain."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+__all__ = ["Gain", "ConstantGain", "AdaptiveGain", "paper_gain"]
+
+
+class Gain(Protocol):
+    def __call__(self, error_norm: float) -> float: ...
+
+
+def _check(name: str, value: float, allow_zero: bool = False) -> float:
+    value = float(value)
+    ok = math.isfinite(value) and (value >= 0 if allow_zero else value > 0)
+    if not ok:
+        raise ValueError(f"{name} must be finite and {'>=' if allow_zero else '>'} 0, got {value}")
+    return value
+
+
+@dataclass(frozen=True)
+class ConstantGain:
+    """lambda(x) = value."""
+
+    value: float = 0.5
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "value", _check("value", self.value))
+
+    def __call__(self, error_norm: float) -> float:
+        return self.value
+
+
+@dataclass(frozen=True)
+class AdaptiveGain:
+    """ViSP's vpAdaptiveGain: lambda(x) = (l0 - linf) exp(-l0' x / (l0 - linf)) + linf.
+
+    ``at_zero`` is l0 = lambda(0), ``at_infinity`` is linf, ``slope_at_zero`` is l0', the
+    magnitude of lambda's slope at x = 0. The error norm x is the infinity norm of e.
+    """
+
+    at_zero: float = 0.45
+    at_infinity: float = 0.0
+    slope_at_zero: float = 0.675
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "at_zero", _check("at_zero", self.at_zero))
+        object.__setattr__(self, "at_infinity", _check("at_infinity", self.at_infinity, True))
+        object.__setattr__(self, "slope_at_zero", _check("slope_at_zero", self.slope_at_zero))
+        if self.at_infinity >= self.at_zero:
+            raise ValueError(
+                f"at_infinity ({self.at_infinity}) must be below at_zero ({self.at_zero})"
+            )
+
+    def __call__(self, error_norm: float) -> float:
+        span = self.at_zero - self.at_infinity
+        return span * math.exp(-self.slope_at_zero * error_norm / span) + self.at_infinity
+
+
+def paper_gain() -> AdaptiveGain:
+    """The paper's lambda(x) = 0.45 exp(-1.5 x) (Fig. 6): l0 = 0.45, linf = 0, l0' = 0.675."""
+    return AdaptiveGain(at_zero=0.45, at_infinity=0.0, slope_at_zero=0.675)

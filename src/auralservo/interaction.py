@@ -1,0 +1,81 @@
+"""Interaction matrices of the ILD and of the energy, and the robot Jacobian.
+
+All rows are expressed in the paper's microphone frame F_m, acting on the microphone
+velocity v = (v_x, v_y, omega_z) (eq. 2), with x_M towards the right microphone M1.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .geometry import MicPair
+
+__all__ = [
+    "ild_from_geometry",
+    "ild_row",
+    "energy_row",
+    "exact_ild_interaction",
+    "exact_energy_interaction",
+    "robot_jacobian",
+    "apply_robot_jacobian",
+]
+
+Row = tuple[float, float, float]
+
+
+def ild_from_geometry(x_s: float, y_s: float, spacing: float) -> float:
+    """rho = l2^2 / l1^2 of eqs. (10) and (12) for a source at (x_s, y_s) in F_m."""
+    half = 0.5 * spacing
+    l1_sq = (x_s - half) ** 2 + y_s**2
+    l2_sq = (x_s + half) ** 2 + y_s**2
+    return l2_sq / l1_sq
+
+
+def ild_row(rho: float, x: float, y: float, spacing: float) -> Row:
+    """Row of L_rho, eq. (16), or of its approximation L_rho-hat, eq. (17), at point (x, y).
+
+    The common denominator l^2 + d^2/4 - d x equals l1^2, the squared distance from the
+    point to M1; it vanishes only when the point sits on M1. The caller checks it.
+    """
+    d = spacing
+    den = x * x + y * y + 0.25 * d * d - d * x
+    return (
+        (2.0 * x * (rho - 1.0) - d * (rho + 1.0)) / den,
+        2.0 * y * (rho - 1.0) / den,
+        y * d * (rho + 1.0) / den,
+    )
+
+
+def energy_row(energy: float, x: float, y: float) -> Row:
+    """Row of L_E, eq. (35), or of L_E-hat, eq. (36), for the energy value ``energy``.
+
+    Pass the normalised energy E_M / E* to get the row of the normalised feature.
+    """
+    l_sq = x * x + y * y
+    return (2.0 * energy * x / l_sq, 2.0 * energy * y / l_sq, 0.0)
+
+
+def exact_ild_interaction(x_s: float, y_s: float, spacing: float) -> np.ndarray:
+    """Exact 1x3 L_rho of eq. (16) for a known source position (x_s, y_s) in F_m."""
+    rho = ild_from_geometry(x_s, y_s, spacing)
+    return np.array([ild_row(rho, x_s, y_s, spacing)])
+
+
+def exact_energy_interaction(x_s: float, y_s: float, energy: float) -> np.ndarray:
+    """Exact 1x3 L_E of eq. (35) for energy E = K / l^2 at the midpoint M."""
+    return np.array([energy_row(energy, x_s, y_s)])
+
+
+def robot_jacobian(mics: MicPair) -> np.ndarray:
+    """J_r mapping (u, omega) to the microphone velocity (v_x, v_y, omega_z) in F_m.
+
+    With the midpoint M a signed distance D_x ahead of the wheel axis, M moves at
+    u forward and D_x omega to the left, i.e. v_x = -D_x omega along x_M (the right).
+    The paper's eq. (5) has +D_x, which holds for a midpoint lying D_x behind the axis.
+    """
+    return np.array([[0.0, -mics.offset], [1.0, 0.0], [0.0, 1.0]])
+
+
+def apply_robot_jacobian(row: Row, offset: float) -> tuple[float, float]:
+    """One row of J = L J_r (eq. 4) as (dJ/du, dJ/domega), without building matrices."""
+    return row[1], row[2] - offset * row[0]

@@ -1,0 +1,94 @@
+"""The control law q_dot = -lambda J^+ e (eqs. 6 and 40) on small dense systems.
+
+Tasks here have at most two features and two inputs, so the law is written in closed form
+on plain floats: it costs microseconds, and every path returns finite numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+__all__ = ["Command", "VelocityLimits", "Solution", "solve", "saturate"]
+
+#: A square J whose |det| falls below this fraction of ||J||_F^2 is treated as singular.
+SINGULAR_RATIO = 1e-9
+#: Damping mu^2, as a fraction of ||J||_F^2, of the damped least squares used when singular.
+DAMPING_RATIO = 1e-3
+
+
+class Command(NamedTuple):
+    """A velocity command in REP-103: u forward (m/s), omega counter-clockwise (rad/s)."""
+
+    u: float
+    omega: float
+
+
+@dataclass(frozen=True)
+class VelocityLimits:
+    """Bounds on |u| (m/s) and |omega| (rad/s); saturation scales both to keep the direction."""
+
+    linear: float = 0.5
+    angular: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("linear", "angular"):
+            value = float(getattr(self, name))
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} velocity limit must be finite and > 0, got {value}")
+            object.__setattr__(self, name, value)
+
+
+class Solution(NamedTuple):
+    """Result of :func:`solve`: the input, det(J) (or J J^T, J^T J), rank, and damping flag."""
+
+    q: tuple[float, ...]
+    determinant: float
+    rank: int
+    damped: bool
+
+
+def solve(jacobian: tuple[tuple[float, ...], ...], error: tuple[float, ...]) -> Solution:
+    """J^+ e for a k x n Jacobian with k, n in {1, 2}.
+
+    Square systems use the inverse (eq. 40); wide ones the minimum-norm pseudo-inverse;
+    tall ones least squares. A singular or near-singular J gets damped least squares,
+    which stays finite and is reported with ``damped=True``.
+    """
+    k, n = len(jacobian), len(jacobian[0])
+    frob = sum(v * v for row in jacobian for v in row)
+    if not math.isfinite(frob) or frob == 0.0:
+        return Solution((0.0,) * n, 0.0, 0, True)
+    mu2 = DAMPING_RATIO * frob
+    if k == 1 and n == 1:
+        j, e = jacobian[0][0], error[0]
+        return Solution((e / j,), j, 1, False)
+    if k == 2 and n == 2:
+        (a, b), (c, d) = jacobian
+        det = a * d - b * c
+        if abs(det) > SINGULAR_RATIO * frob:
+            e0, e1 = error
+            return Solution(((d * e0 - b * e1) / det, (a * e1 - c * e0) / det), det, 2, False)
+        # Damped least squares: J^T (J J^T + mu^2 I)^-1 e.
+        p, q, r = a * a + b * b + mu2, a * c + b * d, c * c + d * d + mu2
+        inv_det = 1.0 / (p * r - q * q)
+        e0, e1 = error
+        w0 = (r * e0 - q * e1) * inv_det
+        w1 = (p * e1 - q * e0) * inv_det
+        return Solution((a * w0 + c * w1, b * w0 + d * w1), det, 1, True)
+    if k == 1:  # 1 x 2: minimum-norm pseudo-inverse J^T / (J J^T)
+        row, e = jacobian[0], error[0]
+        return Solution(tuple(v * e / frob for v in row), frob, 1, False)
+    # 2 x 1: least squares (J^T J)^-1 J^T e
+    return Solution(
+        (sum(r[0] * e for r, e in zip(jacobian, error, strict=True)) / frob,), frob, 1, False
+    )
+
+
+def saturate(u: float, omega: float, limits: VelocityLimits) -> tuple[Command, bool]:
+    """Scale (u, omega) by one factor so both are within limits; returns (command, saturated)."""
+    scale = max(abs(u) / limits.linear, abs(omega) / limits.angular)
+    if scale > 1.0:
+        return Command(u / scale, omega / scale), True
+    return Command(u, omega), False
