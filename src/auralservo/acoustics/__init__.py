@@ -1,0 +1,1 @@
+"""Acoustic models: source signals, directivity, rooms and propagation."""
