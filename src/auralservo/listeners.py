@@ -1,0 +1,70 @@
+"""What the robot hears: listeners turn poses into the two window energies.
+
+A listener is anything with ``reset(rng)`` and ``hear(t, mics_xyz, source_xyz, facing)``
+returning (E_left, E_right). The free-field listener below implements eqs. (7)-(8); the
+acoustic engines of :mod:`auralservo.acoustics` plug in through the same protocol.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from .acoustics.directivity import Directivity, Omnidirectional, emission_gain
+
+__all__ = ["Listener", "FreeFieldListener"]
+
+
+class Listener(Protocol):
+    def reset(self, rng: np.random.Generator) -> None: ...
+
+    def hear(
+        self, t: float, mics_xyz: np.ndarray, source_xyz: np.ndarray, facing: float
+    ) -> tuple[float, float]: ...
+
+
+@dataclass
+class FreeFieldListener:
+    """Free-field energies E_i = P D(theta)^2 / l_i^2 (eqs. 7-8), with optional fluctuation.
+
+    ``dof`` is the number of degrees of freedom of the window energy (about 2BT for a
+    band B and window T); each energy is multiplied by an independent Gamma(dof/2, 2/dof)
+    draw, of mean 1 and coefficient of variation sqrt(2/dof). ``None`` gives exact energies.
+    ``noise_power`` adds a constant noise floor to both channels.
+    """
+
+    power: float = 1.0
+    directivity: Directivity = Omnidirectional()
+    dof: float | None = None
+    noise_power: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.power) and self.power > 0):
+            raise ValueError(f"power must be finite and > 0, got {self.power}")
+        if self.dof is not None and not (math.isfinite(self.dof) and self.dof > 0):
+            raise ValueError(f"dof must be finite and > 0, got {self.dof}")
+        if not (math.isfinite(self.noise_power) and self.noise_power >= 0):
+            raise ValueError(f"noise_power must be finite and >= 0, got {self.noise_power}")
+        self._rng = np.random.default_rng(0)
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self._rng = rng
+
+    def expected(self, mics_xyz: np.ndarray, source_xyz: np.ndarray, facing: float) -> np.ndarray:
+        """Expected energies (E_left, E_right) without fluctuation."""
+        mics_xyz = np.asarray(mics_xyz, dtype=float)
+        source_xyz = np.asarray(source_xyz, dtype=float)
+        dist_sq = np.sum((mics_xyz - source_xyz) ** 2, axis=1)
+        gain = emission_gain(self.directivity, source_xyz, facing, mics_xyz)
+        return self.power * gain**2 / dist_sq + self.noise_power
+
+    def hear(
+        self, t: float, mics_xyz: np.ndarray, source_xyz: np.ndarray, facing: float
+    ) -> tuple[float, float]:
+        e = self.expected(mics_xyz, source_xyz, facing)
+        if self.dof is not None:
+            e = e * self._rng.gamma(0.5 * self.dof, 2.0 / self.dof, size=2)
+        return float(e[0]), float(e[1])

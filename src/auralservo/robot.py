@@ -1,0 +1,47 @@
+"""A unicycle robot (Sec. II-A): pose integration under (u, omega) commands."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .geometry import MicPair, mic_positions
+from .law import Command
+
+__all__ = ["Unicycle"]
+
+
+@dataclass(frozen=True)
+class Unicycle:
+    """Non-holonomic unicycle carrying a microphone pair.
+
+    ``integrate`` moves the wheel-axis centre exactly along the arc given by a constant
+    (u, omega) over dt, so the simulated kinematics match J_r without discretisation error.
+    """
+
+    mics: MicPair = MicPair()
+
+    def integrate(
+        self, pose: np.ndarray, command: Command | tuple[float, float], dt: float
+    ) -> np.ndarray:
+        x, y, theta = (float(v) for v in pose)
+        u, omega = float(command[0]), float(command[1])
+        if abs(omega) < 1e-9:
+            # Second-order expansion of the arc; exact in the limit omega -> 0.
+            mid = theta + 0.5 * omega * dt
+            x += u * dt * math.cos(mid)
+            y += u * dt * math.sin(mid)
+        else:
+            r = u / omega
+            x += r * (math.sin(theta + omega * dt) - math.sin(theta))
+            y -= r * (math.cos(theta + omega * dt) - math.cos(theta))
+        theta = math.atan2(math.sin(theta + omega * dt), math.cos(theta + omega * dt))
+        return np.array([x, y, theta])
+
+    def microphones_xyz(self, pose: np.ndarray) -> np.ndarray:
+        """World positions of the (left, right) microphones, shape (2, 3), at ``mics.height``."""
+        left, right = mic_positions(pose, self.mics)
+        h = self.mics.height
+        return np.array([[left[0], left[1], h], [right[0], right[1], h]])

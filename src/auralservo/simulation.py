@@ -1,0 +1,125 @@
+"""Closed-loop simulation: a unicycle robot with two microphones servoing on what it hears."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from .geometry import MicPair, Pose
+from .listeners import Listener
+from .results import RunResult
+from .robot import Unicycle
+from .servo import Servo, ServoStep
+from .trajectories import Trajectory
+
+__all__ = ["simulate", "teach_pose", "teach_servo"]
+
+StepCallback = Callable[[float, np.ndarray, np.ndarray, tuple[float, float], ServoStep], None]
+
+
+def _rng(seed: int | np.random.Generator | None) -> np.random.Generator:
+    return seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+
+
+def _source_xyz(source: Trajectory, t: float, height: float) -> tuple[np.ndarray, float]:
+    xy = np.asarray(source.position(t), dtype=float)
+    return np.array([xy[0], xy[1], height]), float(source.heading(t))
+
+
+def teach_pose(source_xy: np.ndarray, facing: float, distance: float, mics: MicPair) -> Pose:
+    """The pose with the microphone midpoint ``distance`` in front of the source, facing it.
+
+    "In front" is along the source's facing direction, as when the paper learns E* with the
+    robot 80 cm in front of the loudspeaker (Sec. VI-B).
+    """
+    mx = float(source_xy[0]) + distance * math.cos(facing)
+    my = float(source_xy[1]) + distance * math.sin(facing)
+    theta = math.atan2(math.sin(facing + math.pi), math.cos(facing + math.pi))
+    return Pose(mx - mics.offset * math.cos(theta), my - mics.offset * math.sin(theta), theta)
+
+
+def teach_servo(
+    servo: Servo,
+    listener: Listener,
+    source: Trajectory,
+    distance: float,
+    *,
+    source_height: float = 0.4,
+    windows: int = 10,
+    rho: float | None = 1.0,
+    rng: np.random.Generator | int | None = None,
+) -> Pose:
+    """Teach ``servo`` its desired features at ``distance`` in front of the source at t = 0.
+
+    The energies are averaged over ``windows`` windows. rho* is set to ``rho`` (the paper's
+    1), or learned too when ``rho`` is None. Returns the teaching pose.
+    """
+    if windows < 1:
+        raise ValueError(f"windows must be >= 1, got {windows}")
+    listener.reset(_rng(rng))
+    src, facing = _source_xyz(source, 0.0, source_height)
+    pose = teach_pose(src[:2], facing, distance, servo.mics)
+    mics_xyz = Unicycle(servo.mics).microphones_xyz(pose.as_array())
+    heard = np.array([listener.hear(0.0, mics_xyz, src, facing) for _ in range(windows)])
+    left, right = heard.mean(axis=0)
+    servo.teach(left=float(left), right=float(right), rho=rho)
+    return pose
+
+
+def simulate(
+    servo: Servo,
+    listener: Listener,
+    source: Trajectory,
+    start: Pose | tuple[float, float, float],
+    *,
+    duration: float = 30.0,
+    dt: float = 0.05,
+    source_height: float = 0.4,
+    desired_distance: float | None = None,
+    rng: np.random.Generator | int | None = None,
+    on_step: StepCallback | None = None,
+    metadata: dict | None = None,
+) -> RunResult:
+    """Run the servo in closed loop for ``duration`` seconds at control period ``dt``.
+
+    At each step the robot hears a window at its current pose, the servo computes a command,
+    and the robot moves under it for ``dt``. ``on_step(t, pose, source_xy, energies, step)``
+    is called as each step completes (a logger can write and flush there).
+    """
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be finite and > 0, got {duration}")
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be finite and > 0, got {dt}")
+    robot = Unicycle(servo.mics)
+    listener.reset(_rng(rng))
+    pose = (start if isinstance(start, Pose) else Pose(*start)).as_array()
+    n = int(round(duration / dt))
+    t_out = np.arange(n) * dt
+    poses, sources = np.empty((n, 3)), np.empty((n, 2))
+    energies, commands = np.empty((n, 2)), np.empty((n, 2))
+    status: list[str] = []
+    for k, t in enumerate(t_out):
+        src, facing = _source_xyz(source, float(t), source_height)
+        heard = listener.hear(float(t), robot.microphones_xyz(pose), src, facing)
+        step = servo.step(left=heard[0], right=heard[1])
+        poses[k], sources[k], energies[k], commands[k] = pose, src[:2], heard, step.command
+        status.append(step.status.value)
+        if on_step is not None:
+            on_step(float(t), pose, src[:2], heard, step)
+        pose = robot.integrate(pose, step.command, dt)
+    return RunResult(
+        t=t_out,
+        pose=poses,
+        source=sources,
+        e_left=energies[:, 0],
+        e_right=energies[:, 1],
+        u=commands[:, 0],
+        omega=commands[:, 1],
+        status=tuple(status),
+        mics=servo.mics,
+        desired=servo.desired,
+        desired_distance=desired_distance,
+        metadata=dict(metadata or {}),
+    )

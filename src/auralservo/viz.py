@@ -1,0 +1,105 @@
+"""Figures of runs. Plotting lives here, apart from the models; matplotlib is imported lazily."""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from .results import RunResult
+
+__all__ = ["plot_trajectory", "plot_features", "save_figure"]
+
+
+def _pyplot():
+    import matplotlib
+
+    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
+        try:
+            matplotlib.use("Agg")
+        except Exception:  # pragma: no cover - a GUI backend already in use
+            pass
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_trajectory(
+    result: RunResult, ax: Any = None, rooms: Any = None, arrows: int = 12, title: str | None = None
+) -> Any:
+    """Top view: rooms (rectangles with x0, y0, width, depth, or objects with ``origin``
+    and ``size``), the source path, the robot path with its heading. Returns the axes."""
+    plt = _pyplot()
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6.4, 5.2))
+    from matplotlib.patches import Rectangle
+
+    for room in rooms or ():
+        if hasattr(room, "origin") and hasattr(room, "size"):
+            (x0, y0), (w, h) = room.origin[:2], room.size[:2]
+            label = getattr(room, "name", "") or None
+        else:
+            x0, y0, w, h = room
+            label = None
+        ax.add_patch(Rectangle((x0, y0), w, h, fill=False, lw=1.2, ec="0.4"))
+        if label:
+            ax.text(x0 + 0.05, y0 + h - 0.05, label, va="top", fontsize=8, color="0.4")
+    mids = np.array(
+        [[p[0] + result.mics.offset * math.cos(p[2]), p[1] + result.mics.offset * math.sin(p[2])]
+         for p in result.pose]
+    )  # fmt: skip
+    ax.plot(result.source[:, 0], result.source[:, 1], "-", color="tab:red", lw=1.5, label="source")
+    ax.plot(result.source[0, 0], result.source[0, 1], "*", color="tab:red", ms=12)
+    ax.plot(mids[:, 0], mids[:, 1], "-", color="tab:blue", lw=1.5, label="robot (mic midpoint)")
+    ax.plot(mids[0, 0], mids[0, 1], "o", color="tab:blue", ms=6, label="start")
+    idx = np.unique(np.linspace(0, len(result) - 1, max(arrows, 2)).astype(int))
+    th = result.pose[idx, 2]
+    ax.quiver(mids[idx, 0], mids[idx, 1], np.cos(th), np.sin(th), color="tab:blue",
+              angles="xy", scale_units="xy", scale=4.0, width=0.004)  # fmt: skip
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(title or "Trajectory")
+    return ax
+
+
+def plot_features(result: RunResult, fig: Any = None) -> Any:
+    """rho and rho*, E/E*, and the command over time. Returns the figure."""
+    plt = _pyplot()
+    if fig is None:
+        fig = plt.figure(figsize=(7.0, 6.4))
+    axes = fig.subplots(3, 1, sharex=True)
+    t = result.t
+    axes[0].plot(t, result.rho, color="tab:purple", label="rho = E_right / E_left")
+    if result.desired.get("rho") is not None:
+        axes[0].axhline(result.desired["rho"], ls="--", color="0.3", label="rho*")
+    axes[0].set_ylabel("ILD rho")
+    e_star = result.desired.get("energy")
+    if e_star:
+        axes[1].plot(t, result.energy / e_star, color="tab:green", label="E_M / E*")
+        axes[1].axhline(1.0, ls="--", color="0.3", label="desired")
+        axes[1].set_yscale("log")
+    else:
+        axes[1].plot(t, result.energy, color="tab:green", label="E_M")
+    axes[1].set_ylabel("energy")
+    axes[2].plot(t, result.u, label="u [m/s]")
+    axes[2].plot(t, result.omega, label="omega [rad/s]")
+    axes[2].set_ylabel("command")
+    axes[2].set_xlabel("t [s]")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def save_figure(obj: Any, path: Any, dpi: int = 120) -> None:
+    """Save an axes' or a figure's figure to ``path`` and close it."""
+    plt = _pyplot()
+    fig = obj.figure if hasattr(obj, "figure") and not hasattr(obj, "savefig") else obj
+    fig.savefig(path, dpi=dpi, bbox_inches="tight")
+    plt.close(fig)
