@@ -138,7 +138,8 @@ def test_waypoints_stays_on_polyline_and_respects_speed(pts, speed, loop, ts) ->
     # velocity magnitude is speed while moving, 0 when waiting or finished
     v = np.linalg.norm(w.velocity(t), axis=1)
     if w.length > 0:
-        moving = (t >= 0) & ((t < w.duration) | loop)
+        s = speed * t  # arc length, computed as the model does (t = -5e-324 gives s = -0.0)
+        moving = (s >= 0) & ((s < w.length) | loop)
         np.testing.assert_allclose(v[moving], speed, rtol=1e-12)
         np.testing.assert_allclose(v[~moving], 0.0)
     if not loop:
