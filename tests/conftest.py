@@ -1,0 +1,30 @@
+import math
+import os
+
+import numpy as np
+import pytest
+from hypothesis import settings
+
+import auralservo as asv
+
+
+def pose_seeing_source(source_xy, distance, bearing, mics):
+    """Robot pose whose mic midpoint is ``distance`` from the source at ``bearing`` (rad,
+    counter-clockwise from the robot's forward axis)."""
+    # Put M on the +x side of the source; the direction from M to the source is pi.
+    theta = math.pi - bearing
+    m = np.asarray(source_xy, dtype=float) + np.array([distance, 0.0])
+    r = m - mics.offset * np.array([math.cos(theta), math.sin(theta)])
+    return asv.Pose(r[0], r[1], theta)
+
+
+@pytest.fixture
+def mics():
+    return asv.MicPair(spacing=0.31, offset=0.30)
+
+
+# Property tests explore new examples locally; in CI they replay a fixed, derandomized set
+# so that a run on a clean checkout is reproducible.
+if os.environ.get("CI"):
+    settings.register_profile("ci", derandomize=True, deadline=None, print_blob=True)
+    settings.load_profile("ci")
