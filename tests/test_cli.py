@@ -1,0 +1,55 @@
+"""The auralservo command line."""
+
+import csv
+import json
+
+import pytest
+
+from auralservo.cli import DEFAULT_SCENARIO, main
+from auralservo.results import CSV_COLUMNS
+
+
+def test_simulate_writes_the_three_outputs_and_prints_a_summary(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["simulate", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "converged" in printed and "final distance" in printed
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("final_distance_m", "final_bearing_deg", "converged", "steps"):
+        assert key in summary
+    assert summary["converged"] is True
+    with (out / "trajectory.csv").open() as fh:
+        rows = list(csv.reader(fh))
+    assert tuple(rows[0]) == CSV_COLUMNS
+    assert len(rows) - 1 == summary["steps"]
+    assert (out / "trajectory.png").stat().st_size > 10_000
+    assert (out / "features.png").stat().st_size > 10_000
+    assert "seed" in (out / "scenario.toml").read_text()
+
+
+def test_simulate_overrides_and_reports_non_convergence(tmp_path, capsys):
+    out = tmp_path / "short"
+    args = ["simulate", DEFAULT_SCENARIO, "--out", str(out), "--duration", "1",
+            "--start", "4,0,0", "--no-plot"]  # fmt: skip
+    assert main(args) == 0
+    assert "did NOT converge" in capsys.readouterr().out
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["steps"] == 20 and summary["converged"] is False
+    assert not (out / "trajectory.png").exists()
+
+
+def test_bad_scenario_key_exits_2_naming_the_key(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[servo]\ntask = "ild+energy"\ngian = 3\n')
+    assert main(["simulate", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "servo.gian: unknown key" in capsys.readouterr().err
+
+
+def test_scenarios_lists_the_builtins(capsys):
+    assert main(["scenarios"]) == 0
+    assert f"{DEFAULT_SCENARIO} (default)" in capsys.readouterr().out
+
+
+def test_bad_start_pose_is_an_argparse_error(tmp_path):
+    with pytest.raises(SystemExit):
+        main(["simulate", "--start", "1,2", "--out", str(tmp_path)])

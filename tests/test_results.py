@@ -1,0 +1,63 @@
+"""Run results as data, and the trajectory log flushed as a run goes."""
+
+import csv
+import math
+
+import numpy as np
+
+import auralservo as asv
+from auralservo.listeners import FreeFieldListener
+from auralservo.results import CSV_COLUMNS
+from auralservo.runlog import TrajectoryLog
+from auralservo.simulation import simulate, teach_servo
+from auralservo.trajectories import Static
+
+
+def short_run(mics, on_step=None, duration=3.0):
+    servo = asv.Servo(mics)
+    teach_servo(servo, FreeFieldListener(), Static((0, 0)), 0.8)
+    return simulate(servo, FreeFieldListener(), Static((0, 0)), (2.0, 1.0, math.pi),
+                    duration=duration, desired_distance=0.8, on_step=on_step)  # fmt: skip
+
+
+def test_result_columns_are_consistent(mics):
+    r = short_run(mics)
+    rows = r.rows()
+    assert rows.shape == (len(r), len(CSV_COLUMNS))
+    assert np.allclose(rows[:, CSV_COLUMNS.index("rho")], r.e_right / r.e_left)
+    assert np.allclose(rows[:, CSV_COLUMNS.index("energy")], (r.e_left + r.e_right) / 2)
+    assert np.allclose(np.diff(r.t), 0.05)
+    assert r.summary()["steps"] == len(r)
+
+
+def test_to_csv_matches_the_streamed_log(mics, tmp_path):
+    log_path = tmp_path / "log.csv"
+    with TrajectoryLog(log_path) as log:
+        r = short_run(mics, on_step=log)
+    streamed = np.loadtxt(log_path, delimiter=",", skiprows=1)
+    r.to_csv(tmp_path / "after.csv")
+    after = np.loadtxt(tmp_path / "after.csv", delimiter=",", skiprows=1)
+    assert np.array_equal(streamed, after)
+
+
+def test_log_rows_are_on_disk_while_the_run_goes(mics, tmp_path):
+    log_path = tmp_path / "log.csv"
+    seen = []
+
+    with TrajectoryLog(log_path) as log:
+
+        def on_step(*args):
+            log(*args)
+            with log_path.open() as fh:
+                seen.append(len(list(csv.reader(fh))) - 1)
+
+        short_run(mics, on_step=on_step, duration=0.5)
+    assert seen == list(range(1, 11))
+
+
+def test_plots_return_axes_and_figures(mics):
+    r = short_run(mics)
+    ax = r.plot("trajectory", rooms=[(-1, -1, 4, 3)])
+    assert ax.get_xlabel() == "x [m]"
+    fig = r.plot("features")
+    assert len(fig.axes) == 3

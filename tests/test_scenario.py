@@ -1,0 +1,109 @@
+"""Scenario files: schema validation with clear errors, defaults, reproducibility."""
+
+import tomllib
+
+import numpy as np
+import pytest
+
+from auralservo.runner import build_servo, run_scenario
+from auralservo.scenario import (
+    SCHEMA,
+    ScenarioError,
+    builtin_scenarios,
+    dump_scenario,
+    load_scenario,
+    parse_scenario,
+)
+
+
+def test_defaults_fill_every_schema_key():
+    sc = parse_scenario({})
+
+    def walk(schema, data):
+        for key, spec in schema.items():
+            assert key in data
+            if isinstance(spec, dict):
+                walk(spec, data[key])
+
+    walk(SCHEMA, sc.data)
+    assert sc["servo"]["task"] == "ild+energy"
+    assert sc["teach"]["distance"] == 0.8
+
+
+@pytest.mark.parametrize(
+    ("table", "fragment"),
+    [
+        ({"servo": {"gian": 1}}, "servo.gian: unknown key"),
+        ({"durration": 3}, "durration: unknown key"),
+        ({"duration": -1.0}, "duration: must be > 0"),
+        ({"duration": "long"}, "duration: expected a finite number"),
+        ({"seed": 1.5}, "seed: expected an integer"),
+        ({"servo": {"task": "dance"}}, "servo.task: 'dance' is not one of"),
+        ({"robot": {"start": [1, 2]}}, "robot.start: expected a list of 3 numbers"),
+        ({"robot": {"mics": {"spacing": 0}}}, "robot.mics.spacing: must be > 0"),
+        ({"robot": {"mics": {"left_channel": 2}}}, "robot.mics.left_channel"),
+        ({"environment": {"zones": [{"rt60": 0.5}]}}, "environment.zones[0].size: required"),
+        (
+            {"environment": {"zones": [{"size": [4, 4, 3], "rt60": 0.5, "absorption": 0.3}]}},
+            "give rt60 or absorption",
+        ),  # fmt: skip
+        ({"engine": "signal"}, "needs [[environment.zones]]"),
+        ({"source": {"signal": {"power": 1}}}, "source.signal: expected a table with a 'kind'"),
+        ({"teach": {"windows": 0}}, "teach.windows"),
+    ],
+)
+def test_bad_keys_are_named_with_the_reason(table, fragment):
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(table)
+    assert fragment in str(info.value)
+
+
+def test_bad_factory_parameters_name_the_table():
+    sc = parse_scenario({"servo": {"gain": {"kind": "constant", "valeu": 1.0}}})
+    with pytest.raises(ScenarioError, match="servo.gain"):
+        build_servo(sc)
+    sc = parse_scenario({"source": {"signal": {"kind": "brown"}}})
+    with pytest.raises(ScenarioError, match="source.signal: unknown signal kind 'brown'"):
+        run_scenario(sc)
+
+
+def test_bad_toml_and_missing_file(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("duration = = 3\n")
+    with pytest.raises(ScenarioError, match="not valid TOML"):
+        load_scenario(bad)
+    with pytest.raises(ScenarioError, match="not found"):
+        load_scenario(tmp_path / "missing.toml")
+    with pytest.raises(ScenarioError, match="built-ins"):
+        load_scenario("no-such-builtin")
+
+
+def test_every_builtin_scenario_parses():
+    names = builtin_scenarios()
+    assert "freefield" in names
+    for name in names:
+        sc = load_scenario(name)
+        assert sc.name == name
+        assert names[name]  # each has a description
+
+
+def test_resolved_scenario_round_trips_and_reproduces_the_run(tmp_path):
+    sc = load_scenario("freefield").with_overrides(
+        duration=6.0, **{"acoustics.fluctuation_dof": 200.0}
+    )
+    path = dump_scenario(sc, tmp_path / "scenario.toml")
+    again = parse_scenario(tomllib.loads(path.read_text()))
+    assert again.data == sc.data
+    a, b = run_scenario(sc), run_scenario(again)
+    assert np.array_equal(a.pose, b.pose) and np.array_equal(a.e_left, b.e_left)
+    c = run_scenario(sc.with_overrides(seed=sc["seed"] + 1))
+    assert not np.array_equal(a.e_left, c.e_left)
+
+
+def test_snr_sets_a_fixed_noise_floor_from_the_desired_pose():
+    sc = load_scenario("freefield").with_overrides(duration=2.0, **{"acoustics.snr_db": 20.0})
+    result = run_scenario(sc)
+    noise = result.metadata["noise_power"]
+    e_star = result.desired["energy"]
+    # E* includes the noise: E* = S + N with N = S / 100.
+    assert noise == pytest.approx(e_star / 101.0, rel=1e-9)
