@@ -57,7 +57,10 @@ def solve(jacobian: tuple[tuple[float, ...], ...], error: tuple[float, ...]) -> 
     which stays finite and is reported with ``damped=True``.
     """
     k, n = len(jacobian), len(jacobian[0])
-    frob = sum(v * v for row in jacobian for v in row)
+    frob = 0.0
+    for row in jacobian:
+        for v in row:
+            frob += v * v
     if not math.isfinite(frob) or frob == 0.0:
         return Solution((0.0,) * n, 0.0, 0, True)
     mu2 = DAMPING_RATIO * frob

@@ -118,7 +118,7 @@ _STOPS = frozenset(
 _ZERO = Command(0.0, 0.0)
 
 
-@dataclass
+@dataclass(frozen=True)
 class Servo:
     """The aural servo: energies in, (u, omega) out, by q_dot = -lambda J-hat^+ e.
 
@@ -150,19 +150,27 @@ class Servo:
     min_energy: float = 0.0
 
     def __post_init__(self) -> None:
+        # The configuration is frozen; only the desired features change, through
+        # set_desired() and teach(), which rebuild the feature stack.
+        init = object.__setattr__
         if isinstance(self.task, str):
-            self.task = Task.preset(self.task)
-        self.interaction = InteractionAt(self.interaction)
-        self.min_energy = check_energy("min_energy", self.min_energy)
-        self._ild = ILDFeature(1.0)
-        self._energy: EnergyFeature | None = None
+            init(self, "task", Task.preset(self.task))
+        init(self, "interaction", InteractionAt(self.interaction))
+        init(self, "min_energy", check_energy("min_energy", self.min_energy))
+        init(self, "_ild", ILDFeature(1.0))
+        init(self, "_energy", None)
+        init(self, "_features", None)
 
     # -- desired features -------------------------------------------------------------
     def set_desired(self, rho: float = 1.0, energy: float | None = None) -> None:
         """Set rho* and the desired mean energy E* = (E_left + E_right) / 2."""
-        self._ild = ILDFeature(rho)
+        init = object.__setattr__
+        init(self, "_ild", ILDFeature(rho))
         if energy is not None:
-            self._energy = EnergyFeature(energy)
+            init(self, "_energy", EnergyFeature(energy))
+        task: Task = self.task  # type: ignore[assignment]
+        stack = tuple(self._ild if name == "ild" else self._energy for name in task.features)
+        init(self, "_features", None if None in stack else stack)
 
     def teach(self, left: float, right: float, rho: float | None = None) -> None:
         """Learn the desired features from energies measured at the desired pose.
@@ -190,8 +198,8 @@ class Servo:
 
     def step(self, left: float, right: float) -> ServoStep:
         """One control step with its diagnostics (features, error, J, det, gain, status)."""
-        task: Task = self.task  # type: ignore[assignment]
-        if task.uses_energy and self._energy is None:
+        features = self._features
+        if features is None:
             raise RuntimeError("desired energy not set: call set_desired(energy=...) or teach()")
         m = Measurement(check_energy("left", left), check_energy("right", right))
         floor = self.min_energy
@@ -200,17 +208,17 @@ class Servo:
         if m.e_left <= floor or m.e_right <= floor:
             return ServoStep(_ZERO, ServoStatus.SILENT_CHANNEL)
 
-        features = self._stack()
-        values = tuple(f.value(m) for f in features)
-        errors = tuple(f.value(m) - f.desired_value for f in features)
+        values = tuple([f.value(m) for f in features])
+        errors = tuple([v - f.desired_value for f, v in zip(features, values)])
         at = self.interaction
+        rho = values[0] if features[0] is self._ild else m.rho
         if at is InteractionAt.CURRENT:
-            est, rows = self._rows(m.rho, features, values)
+            est, rows = self._rows(rho, features, values)
         else:
             desired_values = tuple(f.desired_value for f in features)
             est, rows = self._rows(self._ild.desired, features, desired_values)
             if at is InteractionAt.MEAN and rows is not None:
-                est, rows_now = self._rows(m.rho, features, values)
+                est, rows_now = self._rows(rho, features, values)
                 rows = (
                     None
                     if rows_now is None
@@ -221,14 +229,14 @@ class Servo:
         if rows is None:
             return ServoStep(_ZERO, ServoStatus.DEGENERATE, values, errors, estimate=est)
 
-        dofs = task.dofs
+        dofs = self.task.dofs  # type: ignore[union-attr]
         if len(dofs) == 2:
             jac = tuple(rows)
         else:
             c = _DOFS.index(dofs[0])
             jac = tuple((row[c],) for row in rows)
         sol = solve(jac, errors)
-        lam = self.gain(max(abs(e) for e in errors))
+        lam = self.gain(max([abs(e) for e in errors]))
         if len(dofs) == 2:
             u, omega = -lam * sol.q[0], -lam * sol.q[1]
         elif dofs[0] == "u":
@@ -246,10 +254,6 @@ class Servo:
             else (ServoStatus.SATURATED if saturated else ServoStatus.OK)
         )
         return ServoStep(cmd, status, values, errors, jac, sol.determinant, lam, est)
-
-    def _stack(self) -> tuple[ILDFeature | EnergyFeature, ...]:
-        task: Task = self.task  # type: ignore[assignment]
-        return tuple(self._ild if name == "ild" else self._energy for name in task.features)  # type: ignore[misc]
 
     def _rows(
         self, rho: float, features: tuple, values: tuple[float, ...]
