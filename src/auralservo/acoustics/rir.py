@@ -1,0 +1,376 @@
+"""Per-pose room impulse responses: early image sources plus a fixed diffuse tail.
+
+The early part is the image-source model (paper eqs. 24-25) up to
+``max_order`` reflections.  The image structure comes from pyroomacoustics once
+per room (:mod:`._images`) and is evaluated in NumPy for every pose, so a
+control step never calls pyroomacoustics.  Amplitudes follow pyroomacoustics'
+convention (``damping / r``, no ``4 pi``) and every RIR carries its global
+delay of ``frac_delay_length // 2`` = 40 samples (a Hann-windowed sinc
+fractional delay of 81 taps, as in pyroomacoustics), so the early part is
+sample-for-sample pyroomacoustics' ISM RIR.
+
+A directional source multiplies each image's amplitude by
+``directivity.gain(cos)`` of its emission direction mirrored back into the
+real source's frame (per-axis mirror signs of the image).
+
+The late part (DESIGN.md section 5, after gpuRIR and Lehmann and Johansson
+2010) is a diffuse tail:
+
+* its energy envelope decays as ``exp(-13.8 t / RT60)`` with the zone's RT60;
+* it fills in exactly the image-source energy that the truncated ISM misses:
+  its density is ``4 pi c / V * C exp(-13.8 t / RT60) * m(c t)``, where
+  ``m(R)`` is the fraction of the (damping-weighted) image lattice at distance
+  ``R`` with order > ``max_order``, and ``C`` matches the ISM's own energy
+  decay where the handover happens (``0 < m < 1``), so the tail continues the
+  early part's energy;
+* it is scaled by ``1 / Q`` for a source of directivity factor ``Q`` (the
+  reverberant field is fed by the total radiated power);
+* it is fixed per episode (drawn once from ``rng``): late reverberation
+  barely depends on position;
+* it is decorrelated between the two microphones with the coherence of a
+  diffuse field, ``sinc(k d)``, by mixing two independent noises per
+  frequency bin with the Cholesky factor of the 2x2 coherence matrix;
+* each channel is renormalised to the analytic tail energy, so that
+  ``expected_energy_gains`` is exact for the tail.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ._images import ImageStructure, image_energy_profile, image_structure
+from .directivity import Directivity, Omnidirectional
+from .rooms import ShoeboxRoom
+
+__all__ = ["RIRModel", "FRAC_DELAY_LENGTH", "as_rng", "parse_facing", "kernel_energy"]
+
+log = logging.getLogger(__name__)
+
+#: Length of the fractional-delay filter (pyroomacoustics' default).
+FRAC_DELAY_LENGTH = 81
+_FDL2 = FRAC_DELAY_LENGTH // 2
+_TAPS = np.arange(-_FDL2, _FDL2 + 1)
+_HANN = np.hanning(FRAC_DELAY_LENGTH)
+_SIGNED_HANN = _HANN * np.where(_TAPS % 2 == 0, -1.0, 1.0)  # hann * (-1)^(f+1)
+_DECAY = 6.0 * math.log(10.0)  # 13.8: energy exp(-_DECAY t / RT60)
+
+_FRAC_GRID = np.linspace(0.0, 1.0, 65)
+_KERNEL_ENERGY = np.array(
+    [np.sum((_HANN * np.sinc(_TAPS - f)) ** 2) for f in _FRAC_GRID], dtype=np.float64
+)
+
+
+def kernel_energy(frac: ArrayLike) -> np.ndarray:
+    """Energy ``sum(k**2)`` of the windowed-sinc fractional-delay kernel (about 0.98-1)."""
+    return np.interp(frac, _FRAC_GRID, _KERNEL_ENERGY)
+
+
+def as_rng(rng: np.random.Generator | int | None) -> np.random.Generator:
+    """A Generator from a Generator, a seed, or None (fresh entropy), per SPEC 7."""
+    if isinstance(rng, np.random.Generator):
+        return rng
+    if rng is None or isinstance(rng, int | np.integer | np.random.SeedSequence):
+        return np.random.default_rng(rng)
+    raise ValueError(f"rng must be a numpy Generator, an int seed or None, got {type(rng)}")
+
+
+def parse_facing(facing: ArrayLike) -> np.ndarray:
+    """Unit facing vector ``(3,)`` from a heading angle (rad, CCW from +x) or a 2/3-vector."""
+    f = np.asarray(facing, dtype=np.float64)
+    if not np.all(np.isfinite(f)):
+        raise ValueError(f"facing must be finite, got {facing!r}")
+    if f.ndim == 0:
+        return np.array([math.cos(float(f)), math.sin(float(f)), 0.0])
+    if f.shape == (2,):
+        f = np.array([f[0], f[1], 0.0])
+    if f.shape != (3,):
+        raise ValueError(f"facing must be a heading angle or a 2/3-vector, got shape {f.shape}")
+    n = float(np.linalg.norm(f))
+    if n == 0.0:
+        raise ValueError("facing must be a non-zero vector")
+    return f / n
+
+
+class RIRModel:
+    """Early image sources (per pose) plus a fixed diffuse tail, for one zone.
+
+    Parameters
+    ----------
+    room
+        The zone.
+    fs
+        Sampling rate (Hz).
+    max_order
+        Image-source order of the early part (default 3).  An anechoic room
+        uses order 0 and no tail.
+    tail
+        Add the diffuse tail.
+    c
+        Speed of sound (m/s).
+    mic_spacing
+        Microphone spacing ``d`` used for the tail's coherence ``sinc(k d)``.
+    directivity
+        Default source directivity (omnidirectional).
+    rng
+        Generator for the tail's noise (drawn once, lazily).
+    min_distance
+        Source-microphone distances are floored at this value (m): near-field
+        guard that keeps energies finite if the robot reaches the source.
+    """
+
+    def __init__(
+        self,
+        room: ShoeboxRoom,
+        fs: int = 48000,
+        max_order: int = 3,
+        tail: bool = True,
+        c: float = 343.0,
+        mic_spacing: float = 0.31,
+        directivity: Directivity | None = None,
+        rng: np.random.Generator | int | None = None,
+        min_distance: float = 0.05,
+    ):
+        if not isinstance(room, ShoeboxRoom):
+            raise ValueError(f"room must be a ShoeboxRoom, got {type(room).__name__}")
+        if isinstance(fs, bool) or not isinstance(fs, int | np.integer) or fs <= 0:
+            raise ValueError(f"fs must be a positive integer (Hz), got {fs!r}")
+        if isinstance(max_order, bool) or not isinstance(max_order, int | np.integer):
+            raise ValueError(f"max_order must be an integer >= 0, got {max_order!r}")
+        if max_order < 0:
+            raise ValueError(f"max_order must be >= 0, got {max_order}")
+        for name, v in (("c", c), ("mic_spacing", mic_spacing), ("min_distance", min_distance)):
+            if not (math.isfinite(float(v)) and float(v) > 0):
+                raise ValueError(f"{name} must be finite and > 0, got {v!r}")
+        self.room = room
+        self.fs = int(fs)
+        self.c = float(c)
+        self.mic_spacing = float(mic_spacing)
+        self.min_distance = float(min_distance)
+        self.directivity: Directivity = (
+            directivity if directivity is not None else (Omnidirectional())
+        )
+        self._rng = as_rng(rng)
+        self.max_order = 0 if room.is_anechoic else int(max_order)
+        self.has_tail = bool(tail) and not room.is_anechoic
+        self.delay = _FDL2
+        self.structure: ImageStructure = image_structure(
+            room.size, room.wall_absorption, self.max_order
+        )
+        self._size = np.asarray(room.size)
+        self.n_early = self._early_length()
+        self._tail: np.ndarray | None = None
+        if self.has_tail:
+            self._density = self._tail_density()
+            self.tail_energy_omni = float(np.sum(self._density))
+        else:
+            self._density = np.zeros(0)
+            self.tail_energy_omni = 0.0
+        self.n_tail = int(self._density.size)
+        self.n_taps = max(self.n_early, self.n_tail)
+
+    # -- construction helpers ---------------------------------------------------------------
+    def _early_length(self) -> int:
+        s, o, L = self.structure.signs, self.structure.offsets, self._size
+        # per axis, s*p - m spans [-L, L] for s = +1 and [-2L, 0] for s = -1
+        lo = np.where(s > 0, -L, -2 * L)
+        hi = np.where(s > 0, L, 0.0)
+        reach = np.maximum(np.abs(o + lo), np.abs(o + hi))
+        d_max = float(np.max(np.linalg.norm(reach, axis=1)))
+        return int(math.ceil(d_max / self.c * self.fs)) + 2 * _FDL2 + 2
+
+    def _tail_density(self) -> np.ndarray:
+        """Tail energy per sample (omni source), indexed like the RIR (delay included)."""
+        room = self.room
+        rt = room.effective_rt60
+        kappa = _DECAY / rt
+        r_max = (self.max_order + 2.0) * float(np.max(self._size))
+        radii, e_all, e_kept = image_energy_profile(
+            room.size, room.wall_absorption, self.max_order, r_max
+        )
+        missing = np.clip(1.0 - e_kept / np.maximum(e_all, 1e-300), 0.0, 1.0)
+        w = missing * (1.0 - missing)
+        if np.sum(w) <= 0:
+            w = np.ones_like(missing)
+        ok = e_all > 0
+        log_c = np.sum((w * (np.log(np.where(ok, e_all, 1.0)) + kappa * radii / self.c))[ok]) / (
+            np.sum(w[ok])
+        )
+        scale = math.exp(float(log_c))
+        i_half = int(np.argmax(missing >= 0.5))
+        t_end = radii[i_half] / self.c + rt
+        n = int(math.ceil(t_end * self.fs)) + self.delay + 1
+        t = (np.arange(n) - self.delay) / self.fs
+        m = np.interp(self.c * t, radii, missing, left=0.0, right=1.0)
+        dens = 4.0 * math.pi * self.c / room.volume * scale * np.exp(-kappa * t) * m / self.fs
+        dens[t < 0] = 0.0
+        self.tail_scale = scale
+        log.debug("tail for %s: C=%.3f, %d taps", room.name or room.size, scale, n)
+        return dens
+
+    @property
+    def tail_density(self) -> np.ndarray:
+        """Expected tail energy per sample (omni source), shape ``(n_tail,)``."""
+        return self._density
+
+    @property
+    def tail(self) -> np.ndarray:
+        """The fixed tail for an omni source, ``(2, n_tail)``; drawn once from the rng."""
+        if self._tail is None:
+            self._tail = self._draw_tail()
+        return self._tail
+
+    def _draw_tail(self) -> np.ndarray:
+        n = self.n_tail
+        if n == 0:
+            return np.zeros((2, 0))
+        nfft = n + (n % 2)
+        noise = self._rng.standard_normal((2, nfft))
+        spec = np.fft.rfft(noise, axis=1)
+        f = np.fft.rfftfreq(nfft, 1.0 / self.fs)
+        gamma = np.sinc(2.0 * f * self.mic_spacing / self.c)  # sin(kd)/(kd)
+        mixed = np.empty_like(spec)
+        mixed[0] = spec[0]
+        mixed[1] = gamma * spec[0] + np.sqrt(np.maximum(1.0 - gamma**2, 0.0)) * spec[1]
+        tail = np.fft.irfft(mixed, n=nfft, axis=1)[:, :n] * np.sqrt(self._density)[None, :]
+        energy = np.sum(tail**2, axis=1, keepdims=True)
+        return tail * np.sqrt(self.tail_energy_omni / energy)
+
+    # -- poses ------------------------------------------------------------------------------
+    def check_pose(
+        self, source_xyz: ArrayLike, facing: ArrayLike, mic_xyz: ArrayLike
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Validate and convert to room-local ``(source (3,), facing (3,), mics (2, 3))``."""
+        src = np.asarray(source_xyz, dtype=np.float64)
+        if src.shape != (3,):
+            raise ValueError(f"source_xyz must have shape (3,), got {src.shape}")
+        if not np.all(np.isfinite(src)):
+            raise ValueError(f"source_xyz must be finite, got {src}")
+        mics = np.asarray(mic_xyz, dtype=np.float64)
+        if mics.shape != (2, 3):
+            raise ValueError(f"mic_xyz must have shape (2, 3) (left, right), got {mics.shape}")
+        if not np.all(np.isfinite(mics)):
+            raise ValueError(f"mic_xyz must be finite, got {mics}")
+        fac = parse_facing(facing)
+        src_l = self.room.to_local(src)
+        mics_l = self.room.to_local(mics)
+        tol = 1e-9
+        if np.any(mics_l < -tol) or np.any(mics_l > self._size + tol):
+            raise ValueError(
+                f"mic_xyz {mics.tolist()} is outside the room {self.room.name!r} "
+                f"(origin {self.room.origin}, size {self.room.size})"
+            )
+        return src_l, fac, mics_l
+
+    def early_amplitudes(
+        self,
+        source_xyz: ArrayLike,
+        facing: ArrayLike,
+        mic_xyz: ArrayLike,
+        directivity: Directivity | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Image amplitudes and distances, both ``(2, n_images)`` (left, right).
+
+        ``amplitude = damping * gain(cos) / max(r, min_distance)`` (eq. 24 with
+        the directivity; pyroomacoustics' 1/r convention).
+        """
+        src, fac, mics = self.check_pose(source_xyz, facing, mic_xyz)
+        return self._amplitudes(src, fac, mics, directivity)
+
+    def _amplitudes(
+        self, src: np.ndarray, fac: np.ndarray, mics: np.ndarray, directivity: Directivity | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        st = self.structure
+        img = st.signs * src + st.offsets  # (n, 3)
+        diff = mics[:, None, :] - img[None, :, :]  # (2, n, 3)
+        dist = np.sqrt(np.einsum("mnk,mnk->mn", diff, diff))
+        dist = np.maximum(dist, self.min_distance)
+        amp = st.damping[None, :] / dist
+        d = directivity if directivity is not None else self.directivity
+        if not isinstance(d, Omnidirectional):
+            # emission direction mirrored into the real source's frame
+            cos = np.einsum("mnk,nk->mn", diff, st.signs * fac[None, :]) / dist
+            amp = amp * d.gain(np.clip(cos, -1.0, 1.0))
+        return amp, dist
+
+    def early_rirs(
+        self,
+        source_xyz: ArrayLike,
+        facing: ArrayLike,
+        mic_xyz: ArrayLike,
+        directivity: Directivity | None = None,
+    ) -> np.ndarray:
+        """Early (image-source) RIRs ``(2, n_early)`` including the 40-sample global delay."""
+        amp, dist = self.early_amplitudes(source_xyz, facing, mic_xyz, directivity)
+        return self.build(amp, dist)
+
+    def build(self, amp: np.ndarray, dist: np.ndarray) -> np.ndarray:
+        """Early RIRs ``(2, n_early)`` from image amplitudes and distances ``(2, n)``."""
+        t = dist * (self.fs / self.c) + self.delay
+        ip = np.floor(t).astype(np.int64)
+        frac = np.clip(t - ip, 1e-9, 1.0 - 1e-9)
+        # sinc(f - frac) = (-1)^(f+1) sin(pi frac) / (pi (f - frac)) for integer f: one sine
+        # per image instead of one per tap.
+        scale = amp * (np.sin(np.pi * frac) / np.pi)
+        vals = (scale[..., None] * _SIGNED_HANN) / (_TAPS - frac[..., None])
+        n = self.n_early
+        idx = ip[..., None] + _TAPS + (np.arange(2) * n)[:, None, None]
+        out = np.bincount(idx.ravel(), weights=vals.ravel(), minlength=2 * n)
+        return out[: 2 * n].reshape(2, n)
+
+    def tail_gain(self, directivity: Directivity | None = None) -> float:
+        """Amplitude factor of the tail: ``1 / sqrt(Q)``."""
+        d = directivity if directivity is not None else self.directivity
+        return 1.0 / math.sqrt(float(d.directivity_factor))
+
+    def rirs(
+        self,
+        source_xyz: ArrayLike,
+        facing: ArrayLike,
+        mic_xyz: ArrayLike,
+        directivity: Directivity | None = None,
+    ) -> np.ndarray:
+        """Full RIRs ``(2, n_taps)``: early images plus the fixed tail (scaled by 1/sqrt(Q))."""
+        early = self.early_rirs(source_xyz, facing, mic_xyz, directivity)
+        out = np.zeros((2, self.n_taps))
+        out[:, : self.n_early] = early
+        if self.has_tail:
+            out[:, : self.n_tail] += self.tail_gain(directivity) * self.tail
+        return out
+
+    def expected_energy_gains(
+        self,
+        source_xyz: ArrayLike,
+        facing: ArrayLike,
+        mic_xyz: ArrayLike,
+        directivity: Directivity | None = None,
+    ) -> np.ndarray:
+        """``sum(h**2)`` per microphone ``(2,)``, analytic.
+
+        Sum of squared image amplitudes (times the fractional-delay kernel's
+        energy) plus the analytic tail energy ``E_tail / Q``.  Interference
+        between images arriving within a sample of each other is neglected.
+        """
+        src, fac, mics = self.check_pose(source_xyz, facing, mic_xyz)
+        amp, dist = self._amplitudes(src, fac, mics, directivity)
+        return self.energy_from_amplitudes(amp, dist, directivity)
+
+    def energy_from_amplitudes(
+        self, amp: np.ndarray, dist: np.ndarray, directivity: Directivity | None = None
+    ) -> np.ndarray:
+        """``(2,)`` energy gains from image amplitudes and distances (see above)."""
+        t = dist * (self.fs / self.c)
+        k = kernel_energy(t - np.floor(t))
+        e = np.sum(amp**2 * k, axis=1)
+        if self.has_tail:
+            d = directivity if directivity is not None else self.directivity
+            e = e + self.tail_energy_omni / float(d.directivity_factor)
+        return e
+
+    def tail_energy(self, directivity: Directivity | None = None) -> float:
+        """Analytic tail energy ``sum(tail**2)`` for this directivity (``E_tail,omni / Q``)."""
+        d = directivity if directivity is not None else self.directivity
+        return self.tail_energy_omni / float(d.directivity_factor) if self.has_tail else 0.0

@@ -1,0 +1,386 @@
+"""Rooms (shoebox zones) and multi-zone environments.
+
+A :class:`ShoeboxRoom` is one acoustic zone: an axis-aligned box placed in the
+world by ``origin`` (its ``(x, y)`` minimum corner; the floor is ``z = 0``),
+with a reverberation time, wall absorption and an ambient noise level.  The
+absorption comes from ``pyroomacoustics.inverse_sabine`` when ``rt60`` is
+given (which also returns the image-source order needed for a full-order
+simulation, kept as :attr:`ShoeboxRoom.full_order`), or from wall materials.
+
+An :class:`Environment` joins several zones (rooms joined by corridors, as in
+the paper's long-range navigation, Fig. 8).  The engines pick the active zone
+with :meth:`Environment.zone_for` and crossfade between zones when it changes
+(``crossfade`` seconds), so that a zone change never clicks.
+
+The reverberant energy of a zone scales as ``1 / r_c**2`` with the critical
+distance ``r_c = 0.057 sqrt(Q V / RT60)`` (paper eqs. 24-25, DESIGN.md
+section 5).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pyroomacoustics as pra
+from numpy.typing import ArrayLike
+
+__all__ = [
+    "WALLS",
+    "ShoeboxRoom",
+    "Environment",
+    "free_field",
+    "ZoneFader",
+]
+
+#: Wall names in pyroomacoustics' order: x = 0, x = Lx, y = 0, y = Ly, z = 0, z = Lz.
+WALLS: tuple[str, ...] = ("west", "east", "south", "north", "floor", "ceiling")
+
+_SABINE = 24.0 * math.log(10.0)  # RT60 = _SABINE V / (c S alpha)
+
+
+def _wall_absorption(value: object, wall: str) -> float:
+    """Broadband energy absorption of one wall from a float or a pyroomacoustics name."""
+    if isinstance(value, bool):
+        raise ValueError(f"materials[{wall!r}] must be a float or a material name, got bool")
+    if isinstance(value, int | float | np.number):
+        a = float(value)
+    elif isinstance(value, str):
+        try:
+            mat = pra.Material(value)
+        except KeyError as exc:
+            raise ValueError(
+                f"materials[{wall!r}]: unknown pyroomacoustics material {value!r}"
+            ) from exc
+        # Frequency-dependent coefficients are averaged over the octave bands: the
+        # simulator is broadband (one band), which keeps the energy model exact.
+        a = float(np.mean(mat.energy_absorption["coeffs"]))
+    else:
+        raise ValueError(
+            f"materials[{wall!r}] must be a float or a material name, got {type(value).__name__}"
+        )
+    if not (math.isfinite(a) and 0.0 <= a <= 1.0):
+        raise ValueError(f"materials[{wall!r}]: energy absorption must be in [0, 1], got {a!r}")
+    return a
+
+
+@dataclass(frozen=True)
+class ShoeboxRoom:
+    """One shoebox zone.
+
+    Parameters
+    ----------
+    size
+        ``(Lx, Ly, Lz)`` in metres, positive and finite.
+    rt60
+        Target reverberation time (s).  Absorption (uniform over the six walls)
+        from ``pyroomacoustics.inverse_sabine``.  Exactly one of ``rt60`` and
+        ``materials`` must be given.
+    materials
+        Either one energy absorption coefficient in [0, 1] for every wall, one
+        pyroomacoustics material name for every wall, or a mapping with the six
+        keys of :data:`WALLS` to coefficients or names.  Named materials are
+        averaged over their octave bands (the simulator is broadband).  An
+        absorption of 1 everywhere is anechoic (see :func:`free_field`).
+    origin
+        World ``(x, y)`` of the box's minimum corner.
+    noise_db
+        Ambient noise power per microphone in dB (``10 log10`` of the power in
+        the engines' arbitrary units); ``None`` lets the engine's ``noise_power``
+        apply.
+    name
+        A label for reports.
+    """
+
+    size: tuple[float, float, float]
+    rt60: float | None = None
+    materials: Mapping[str, float | str] | float | str | None = None
+    origin: tuple[float, float] = (0.0, 0.0)
+    noise_db: float | None = None
+    name: str = ""
+    wall_absorption: tuple[float, ...] = field(init=False, repr=False)
+    full_order: int = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        size = np.asarray(self.size, dtype=np.float64)
+        if size.shape != (3,) or not np.all(np.isfinite(size)) or np.any(size <= 0):
+            raise ValueError(f"size must be three positive finite lengths, got {self.size!r}")
+        object.__setattr__(self, "size", tuple(float(v) for v in size))
+        origin = np.asarray(self.origin, dtype=np.float64)
+        if origin.shape != (2,) or not np.all(np.isfinite(origin)):
+            raise ValueError(f"origin must be a finite (x, y) pair, got {self.origin!r}")
+        object.__setattr__(self, "origin", (float(origin[0]), float(origin[1])))
+        if self.noise_db is not None and not math.isfinite(float(self.noise_db)):
+            raise ValueError(f"noise_db must be finite or None, got {self.noise_db!r}")
+        if (self.rt60 is None) == (self.materials is None):
+            raise ValueError("give exactly one of rt60 and materials")
+        c = float(pra.constants.get("c"))
+        if self.rt60 is not None:
+            rt60 = float(self.rt60)
+            if not (math.isfinite(rt60) and rt60 > 0):
+                raise ValueError(f"rt60 must be finite and > 0, got {self.rt60!r}")
+            try:
+                alpha, order = pra.inverse_sabine(rt60, list(self.size), c=c)
+            except ValueError as exc:
+                raise ValueError(
+                    f"rt60={rt60} s is too short for a {self.size} m room "
+                    "(Sabine absorption would exceed 1)"
+                ) from exc
+            absorption = (float(alpha),) * 6
+            object.__setattr__(self, "rt60", rt60)
+        else:
+            mats = self.materials
+            if isinstance(mats, Mapping):
+                keys = set(mats)
+                if keys != set(WALLS):
+                    raise ValueError(
+                        f"materials must have exactly the keys {WALLS}, got {sorted(keys)}"
+                    )
+                absorption = tuple(_wall_absorption(mats[w], w) for w in WALLS)
+                object.__setattr__(self, "materials", tuple((w, mats[w]) for w in WALLS))
+            else:
+                absorption = (_wall_absorption(mats, "all walls"),) * 6
+            order = self._order_for(absorption, c)
+        object.__setattr__(self, "wall_absorption", absorption)
+        object.__setattr__(self, "full_order", int(order))
+
+    def _order_for(self, absorption: tuple[float, ...], c: float) -> int:
+        if all(a >= 1.0 for a in absorption):
+            return 0
+        rt = self._sabine(absorption, c)
+        pairs = [(0, 1), (0, 2), (1, 2)]
+        r_min = min(
+            self.size[i] * self.size[j] / math.hypot(self.size[i], self.size[j]) for i, j in pairs
+        )
+        return max(int(math.ceil(c * rt / r_min - 1)), 0)
+
+    def _sabine(self, absorption: tuple[float, ...], c: float) -> float:
+        lx, ly, lz = self.size
+        areas = (ly * lz, ly * lz, lx * lz, lx * lz, lx * ly, lx * ly)
+        a_total = sum(a * s for a, s in zip(absorption, areas, strict=True))
+        if a_total <= 0:
+            return math.inf
+        return _SABINE * self.volume / (c * a_total)
+
+    # -- geometry ---------------------------------------------------------------------------
+    @property
+    def volume(self) -> float:
+        """V = Lx Ly Lz (m^3)."""
+        lx, ly, lz = self.size
+        return lx * ly * lz
+
+    @property
+    def surface(self) -> float:
+        """S = 2 (Lx Ly + Lx Lz + Ly Lz) (m^2)."""
+        lx, ly, lz = self.size
+        return 2.0 * (lx * ly + lx * lz + ly * lz)
+
+    @property
+    def wall_areas(self) -> tuple[float, ...]:
+        """Areas of the walls in :data:`WALLS` order."""
+        lx, ly, lz = self.size
+        return (ly * lz, ly * lz, lx * lz, lx * lz, lx * ly, lx * ly)
+
+    @property
+    def mean_absorption(self) -> float:
+        """Area-weighted mean energy absorption coefficient."""
+        return sum(a * s for a, s in zip(self.wall_absorption, self.wall_areas, strict=True)) / (
+            self.surface
+        )
+
+    @property
+    def is_anechoic(self) -> bool:
+        """True when every wall absorbs everything: direct sound only."""
+        return all(a >= 1.0 for a in self.wall_absorption)
+
+    @property
+    def sabine_rt60(self) -> float:
+        """Sabine reverberation time ``0.161 V / (S alpha)`` (s); 0 when anechoic."""
+        if self.is_anechoic:
+            return 0.0
+        return self._sabine(self.wall_absorption, float(pra.constants.get("c")))
+
+    @property
+    def effective_rt60(self) -> float:
+        """The RT60 the simulator uses: ``rt60`` if given, else :attr:`sabine_rt60`."""
+        return float(self.rt60) if self.rt60 is not None else self.sabine_rt60
+
+    def critical_distance(self, q: float = 1.0) -> float:
+        """Critical distance ``r_c = 0.057 sqrt(Q V / RT60)`` (m); inf when anechoic.
+
+        Beyond ``r_c`` the reverberant energy exceeds the direct one and the ILD
+        flattens (paper eq. 25, DESIGN.md section 5).
+        """
+        if not (math.isfinite(q) and q > 0):
+            raise ValueError(f"q must be finite and > 0, got {q!r}")
+        rt = self.effective_rt60
+        if rt <= 0 or math.isinf(rt):
+            return math.inf if rt <= 0 else 0.0
+        return 0.057 * math.sqrt(q * self.volume / rt)
+
+    def to_local(self, points: ArrayLike) -> np.ndarray:
+        """World points ``(..., 2 or 3)`` to box coordinates (subtract the origin)."""
+        p = np.array(points, dtype=np.float64)
+        p[..., 0] -= self.origin[0]
+        p[..., 1] -= self.origin[1]
+        return p
+
+    def contains(self, point: ArrayLike, margin: float = 0.0) -> bool | np.ndarray:
+        """Whether world point(s) ``(..., 2)`` or ``(..., 3)`` lie inside the box.
+
+        With 2-D points only the floor plan is tested; 3-D points also test
+        ``0 <= z <= Lz``.  ``margin`` shrinks the box on every side.
+        """
+        p = np.asarray(point, dtype=np.float64)
+        if p.ndim == 0 or p.shape[-1] not in (2, 3):
+            raise ValueError(f"point must have a last dimension of 2 or 3, got shape {p.shape}")
+        if not np.all(np.isfinite(p)):
+            raise ValueError("point must be finite")
+        q = self.to_local(p)
+        k = p.shape[-1]
+        lo = np.full(k, margin)
+        hi = np.asarray(self.size[:k]) - margin
+        inside = np.all((q >= lo) & (q <= hi), axis=-1)
+        return bool(inside) if inside.ndim == 0 else inside
+
+    def distance_xy(self, point_xy: ArrayLike) -> float:
+        """Floor-plan distance from a world point to the box (0 inside)."""
+        q = self.to_local(np.asarray(point_xy, dtype=np.float64)[..., :2])
+        lo = np.zeros(2)
+        hi = np.asarray(self.size[:2])
+        d = np.maximum(np.maximum(lo - q, q - hi), 0.0)
+        return float(np.hypot(d[0], d[1]))
+
+
+def free_field(
+    size: tuple[float, float, float] = (200.0, 200.0, 100.0),
+    origin: tuple[float, float] = (-100.0, -100.0),
+    noise_db: float | None = None,
+    name: str = "free field",
+) -> ShoeboxRoom:
+    """An anechoic zone (absorption 1 on every wall): direct sound only, energies ~ 1/l^2.
+
+    The box only bounds where the robot may be; it reflects nothing.
+    """
+    return ShoeboxRoom(size=size, materials=1.0, origin=origin, noise_db=noise_db, name=name)
+
+
+class Environment:
+    """Several zones (rooms, corridors); a single room is an Environment with one zone.
+
+    ``zone_for(robot_xy, source_xy)`` returns, in this order of preference: the
+    first zone that contains both the robot and the source; else the first
+    zone that contains the robot; else the zone nearest to the robot (floor
+    plan distance).  Zones may overlap (doorways); earlier zones win ties.
+    When the active zone changes the engines crossfade over ``crossfade``
+    seconds.
+    """
+
+    def __init__(self, zones: Sequence[ShoeboxRoom] | ShoeboxRoom, crossfade: float = 0.2):
+        if isinstance(zones, ShoeboxRoom):
+            zones = [zones]
+        zones = list(zones)
+        if not zones:
+            raise ValueError("zones must hold at least one ShoeboxRoom")
+        for i, z in enumerate(zones):
+            if not isinstance(z, ShoeboxRoom):
+                raise ValueError(f"zones[{i}] must be a ShoeboxRoom, got {type(z).__name__}")
+        crossfade = float(crossfade)
+        if not (math.isfinite(crossfade) and crossfade >= 0):
+            raise ValueError(f"crossfade must be finite and >= 0 s, got {crossfade!r}")
+        self.zones: tuple[ShoeboxRoom, ...] = tuple(zones)
+        self.crossfade = crossfade
+
+    def __len__(self) -> int:
+        return len(self.zones)
+
+    def __repr__(self) -> str:
+        return f"Environment({len(self.zones)} zones, crossfade={self.crossfade})"
+
+    @classmethod
+    def single(cls, room: ShoeboxRoom) -> Environment:
+        """An environment of one zone."""
+        return cls([room])
+
+    def zone_for(self, robot_xy: ArrayLike, source_xy: ArrayLike) -> int:
+        """Index of the active zone for these world floor-plan positions (see class doc)."""
+        r = np.asarray(robot_xy, dtype=np.float64)[..., :2]
+        s = np.asarray(source_xy, dtype=np.float64)[..., :2]
+        if r.shape != (2,) or s.shape != (2,):
+            raise ValueError("robot_xy and source_xy must be single (x, y) points")
+        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(s))):
+            raise ValueError("robot_xy and source_xy must be finite")
+        holds_robot = [bool(z.contains(r)) for z in self.zones]
+        for i, z in enumerate(self.zones):
+            if holds_robot[i] and z.contains(s):
+                return i
+        for i, h in enumerate(holds_robot):
+            if h:
+                return i
+        return int(np.argmin([z.distance_xy(r) for z in self.zones]))
+
+
+def as_environment(env: Environment | ShoeboxRoom | Sequence[ShoeboxRoom]) -> Environment:
+    """Accept a room, a list of rooms or an Environment."""
+    if isinstance(env, Environment):
+        return env
+    return Environment(env)
+
+
+class ZoneFader:
+    """Per-zone weights that move linearly to the active zone over ``crossfade`` seconds.
+
+    After a zone change the weights move along the straight line from their
+    current value to the one-hot vector of the new zone, the new zone's weight
+    rising at ``1 / crossfade`` per second.  Weights are a convex combination at
+    every instant (they sum to 1), and a change during a fade stays continuous.
+    Used by both engines.
+    """
+
+    def __init__(self, n_zones: int, crossfade: float):
+        self.n = int(n_zones)
+        self.crossfade = float(crossfade)
+        self.weights = np.zeros(self.n)
+        self.time: float | None = None
+
+    def reset(self) -> None:
+        """Forget the history: the next zone starts at full weight."""
+        self.weights[:] = 0.0
+        self.time = None
+
+    def advance(self, zone: int, t_end: float, times: np.ndarray | None = None) -> np.ndarray:
+        """Set the active zone, advance to ``t_end`` and return weights.
+
+        Returns ``(n_zones,)`` weights at ``t_end`` when ``times`` is None, else
+        ``(len(times), n_zones)`` weights at those instants (in ``(previous
+        time, t_end]``).
+        """
+        if self.time is None:
+            self.weights[:] = 0.0
+            self.weights[zone] = 1.0
+            self.time = t_end
+            w = self.weights.copy()
+            return w if times is None else np.broadcast_to(w, (len(times), self.n)).copy()
+        start = self.weights.copy()
+        target = np.zeros(self.n)
+        target[zone] = 1.0
+        t_prev = self.time
+        gap = 1.0 - start[zone]
+
+        def at(dt: np.ndarray) -> np.ndarray:
+            dt = np.maximum(np.asarray(dt, dtype=np.float64), 0.0)[..., None]
+            if gap <= 0.0:
+                s = np.ones_like(dt)
+            elif self.crossfade <= 0.0:
+                s = np.ones_like(dt)
+            else:
+                s = np.minimum(dt / (self.crossfade * gap), 1.0)
+            return start + (target - start) * s
+
+        self.weights = at(np.array(t_end - t_prev))
+        self.time = t_end
+        if times is None:
+            return self.weights.copy()
+        return at(np.asarray(times, dtype=np.float64) - t_prev)
