@@ -53,3 +53,12 @@ def test_scenarios_lists_the_builtins(capsys):
 def test_bad_start_pose_is_an_argparse_error(tmp_path):
     with pytest.raises(SystemExit):
         main(["simulate", "--start", "1,2", "--out", str(tmp_path)])
+
+
+def test_docs_scenarios_md_is_the_generated_schema(capsys):
+    from pathlib import Path
+
+    assert main(["scenarios", "--schema"]) == 0
+    generated = capsys.readouterr().out
+    docs = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
+    assert docs.read_text() == generated, "regenerate: auralservo scenarios --schema"

@@ -42,7 +42,8 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--engine", choices=("freefield", "energy", "signal"), help="override")
     sim.add_argument("--start", type=_parse_pose, help="override the start pose: x,y,theta")
     sim.add_argument("--no-plot", action="store_true", help="skip the figures")
-    sub.add_parser("scenarios", help="list the built-in scenarios")
+    lst = sub.add_parser("scenarios", help="list the built-in scenarios")
+    lst.add_argument("--schema", action="store_true", help="print the scenario file schema")
     return parser
 
 
@@ -89,9 +90,12 @@ def _zones(scenario):
         yield (zone["origin"][0], zone["origin"][1], zone["size"][0], zone["size"][1])
 
 
-def _scenarios() -> int:
-    from .scenario import builtin_scenarios
+def _scenarios(schema: bool) -> int:
+    from .scenario import builtin_scenarios, schema_markdown
 
+    if schema:
+        print(schema_markdown(), end="")
+        return 0
     for name, description in builtin_scenarios().items():
         marker = " (default)" if name == DEFAULT_SCENARIO else ""
         print(f"{name}{marker}: {description}")
@@ -106,7 +110,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "simulate":
             return _simulate(args)
-        return _scenarios()
+        return _scenarios(args.schema)
     except ScenarioError as exc:
         print(f"auralservo: error: {exc}", file=sys.stderr)
         return 2

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -113,7 +114,7 @@ def build_listener(
 def _noise_power(scenario: Scenario, source: SourceSpec) -> float:
     """Fixed ambient noise floor from the SNR at the desired (teaching) pose."""
     snr = scenario["acoustics"]["snr_db"]
-    if snr == 0:
+    if math.isinf(snr):
         return 0.0
     clean = build_listener(scenario, source)
     src_xy = np.asarray(source.trajectory.position(0.0), dtype=float)
