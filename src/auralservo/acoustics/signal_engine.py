@@ -1,0 +1,380 @@
+"""Signal-level engine: the two-channel signal a moving robot hears.
+
+At every control step (:meth:`SignalEngine.render` call) the engine computes
+the RIRs at the current poses (:class:`~.rir.RIRModel`: early image sources,
+paper eqs. 24-25, plus the fixed diffuse tail of DESIGN.md section 5) and
+passes the source signal through them by time-varying convolution:
+
+* the early part changes every step.  The block is filtered by both the
+  previous and the new early RIR (exact FFT overlap-save over the signal's
+  history) and the two outputs are crossfaded linearly over the block, so the
+  filter moves continuously and block boundaries do not click
+  (``interpolation="switch"`` keeps a hard switch for comparison);
+* the tail is fixed per episode: its FFT is computed once per block size and
+  reused;
+* zone changes crossfade over the environment's ``crossfade`` time (early
+  parts linearly, since they share the direct sound; independent tails with
+  equal-power weights);
+* ambient noise is a fixed noise floor per zone (never renormalised per call,
+  unlike pyroomacoustics' ``simulate(snr=)`` that would destroy the distance
+  cue), diffuse-like: coherent between the microphones as ``sinc(k d)``
+  (``noise_coherence="independent"`` for independent channels);
+* optional microphone self-noise (independent per channel) and a gain
+  mismatch (the right channel is ``gain_mismatch_db`` louder).
+
+The source signal is a 1-D array at ``fs``.  By default it is looped
+(``loop=True``): it is taken to have been playing forever, so the very first
+block is already in reverberant steady state.  With ``loop=False`` it is
+silent before 0 and after its end.
+
+Everything random (tails, noise) comes from the ``rng`` passed in, spawned
+into independent streams; the same seed gives the same output.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.fft as sfft
+from numpy.typing import ArrayLike
+
+from .directivity import Directivity, Omnidirectional
+from .rir import RIRModel, as_rng
+from .rooms import Environment, ShoeboxRoom, ZoneFader, as_environment
+
+__all__ = ["SignalEngine", "noise_power_for_snr", "diffuse_noise_filters"]
+
+log = logging.getLogger(__name__)
+
+
+def noise_power_for_snr(
+    snr_db: float,
+    room: ShoeboxRoom,
+    source_xyz: ArrayLike,
+    facing: ArrayLike,
+    mic_xyz: ArrayLike,
+    signal_power: float = 1.0,
+    directivity: Directivity | None = None,
+    max_order: int = 3,
+    fs: int = 48000,
+    c: float = 343.0,
+) -> float:
+    """Ambient noise power per microphone that gives ``snr_db`` at this (desired) pose.
+
+    SNR = mean over the two microphones of the expected signal power
+    (``signal_power * sum(h**2)``, early images plus analytic tail) over the
+    noise power.  The paper's Fig. 5 setting is about 20 dB at the desired pose.
+    """
+    snr_db = float(snr_db)
+    if not math.isfinite(snr_db):
+        raise ValueError(f"snr_db must be finite, got {snr_db!r}")
+    if not (math.isfinite(signal_power) and signal_power > 0):
+        raise ValueError(f"signal_power must be finite and > 0, got {signal_power!r}")
+    model = RIRModel(room, fs=fs, max_order=max_order, c=c, directivity=directivity, rng=0)
+    gains = model.expected_energy_gains(source_xyz, facing, mic_xyz)
+    return float(signal_power * np.mean(gains) / 10.0 ** (snr_db / 10.0))
+
+
+def diffuse_noise_filters(
+    spacing: float, fs: int = 48000, c: float = 343.0, n_taps: int = 255
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Coherence FIRs: ``(delay(n1), g_a*n1 + g_b*n2)`` has the diffuse coherence sinc(k d).
+
+    Returns ``(g_a, g_b, delay)``.
+
+    Zero-phase designs (inverse FFT of ``sinc(kd)`` and ``sqrt(1 - sinc^2)``)
+    made causal by a delay of ``n_taps // 2`` samples, Hann-windowed, and
+    normalised so that the second channel keeps unit power.
+    """
+    nfft = 8192
+    f = np.fft.rfftfreq(nfft, 1.0 / fs)
+    gamma = np.sinc(2.0 * f * spacing / c)
+    half = n_taps // 2
+    win = np.hanning(n_taps + 2)[1:-1]
+    taps = []
+    for resp in (gamma, np.sqrt(np.maximum(1.0 - gamma**2, 0.0))):
+        ir = np.fft.irfft(resp, n=nfft)
+        ir = np.roll(ir, half)[:n_taps] * win
+        taps.append(ir)
+    g_a, g_b = taps
+    norm = math.sqrt(float(np.sum(g_a**2) + np.sum(g_b**2)))
+    return g_a / norm, g_b / norm, half
+
+
+class _Noise:
+    """Streaming ambient noise of unit power per channel (diffuse-coherent or independent)."""
+
+    def __init__(self, rng: np.random.Generator, coherence: str, spacing: float, fs: int, c: float):
+        self.rng = rng
+        self.coherent = coherence == "diffuse"
+        if self.coherent:
+            self.g_a, self.g_b, self.delay = diffuse_noise_filters(spacing, fs, c)
+            self.hist = self.rng.standard_normal((2, self.g_a.size - 1))
+
+    def draw(self, n: int) -> np.ndarray:
+        new = self.rng.standard_normal((2, n))
+        if not self.coherent:
+            return new.T
+        x = np.concatenate([self.hist, new], axis=1)
+        m = self.g_a.size
+        self.hist = x[:, -(m - 1) :]
+        nf = sfft.next_fast_len(x.shape[1], real=True)
+        spec = sfft.rfft(x, nf, axis=1)
+        ga = sfft.rfft(self.g_a, nf)
+        gb = sfft.rfft(self.g_b, nf)
+        ch1 = sfft.irfft(spec[0] * ga + spec[1] * gb, nf)[m - 1 : m - 1 + n]
+        ch0 = x[0, m - 1 - self.delay : m - 1 - self.delay + n]
+        return np.stack([ch0, ch1], axis=1)
+
+
+@dataclass
+class _ZoneState:
+    model: RIRModel
+    power: float  # ambient noise power of the zone
+    prev_early: np.ndarray | None = None  # (2, n_early), last RIR used
+    tail_fft: dict[int, np.ndarray] = field(default_factory=dict)
+
+
+class SignalEngine:
+    """Streaming two-channel renderer (channel 0 = left, 1 = right) at ``fs``.
+
+    Parameters
+    ----------
+    environment
+        An :class:`~.rooms.Environment`, one :class:`~.rooms.ShoeboxRoom` or a list of rooms.
+    signal
+        The source signal, 1-D array at ``fs`` (e.g. ``rng.standard_normal(n)``).
+    fs
+        Sampling rate (Hz).
+    directivity
+        Source directivity (default omnidirectional).
+    max_order
+        Image-source order of the per-step early part.
+    mic_spacing
+        Microphone spacing for the tail's and the noise's coherence (m).
+    noise_power
+        Ambient noise power per microphone, for zones whose ``noise_db`` is None.
+    self_noise_power
+        Microphone self-noise power, independent per channel.
+    gain_mismatch_db
+        The right channel's gain relative to the left (dB).
+    noise_coherence
+        ``"diffuse"`` (sinc(k d) coherent) or ``"independent"``.
+    interpolation
+        ``"crossfade"`` (default, no clicks) or ``"switch"`` (hard RIR switch at
+        block starts, for comparison).
+    loop
+        Loop the signal (steady state from the start) or pad it with silence.
+    tail
+        Include the diffuse tail.
+    c
+        Speed of sound.
+    rng
+        Generator (or seed) for every random stream.
+    """
+
+    def __init__(
+        self,
+        environment: Environment | ShoeboxRoom | list[ShoeboxRoom],
+        signal: ArrayLike,
+        fs: int = 48000,
+        directivity: Directivity | None = None,
+        max_order: int = 3,
+        mic_spacing: float = 0.31,
+        noise_power: float = 0.0,
+        self_noise_power: float = 0.0,
+        gain_mismatch_db: float = 0.0,
+        noise_coherence: str = "diffuse",
+        interpolation: str = "crossfade",
+        loop: bool = True,
+        tail: bool = True,
+        c: float = 343.0,
+        rng: np.random.Generator | int | None = None,
+    ):
+        self.environment = as_environment(environment)
+        sig = np.asarray(signal, dtype=np.float64)
+        if sig.ndim != 1 or sig.size == 0:
+            raise ValueError(f"signal must be a non-empty 1-D array, got shape {sig.shape}")
+        if not np.all(np.isfinite(sig)):
+            raise ValueError("signal must be finite")
+        for name, v in (("noise_power", noise_power), ("self_noise_power", self_noise_power)):
+            if not (math.isfinite(float(v)) and float(v) >= 0):
+                raise ValueError(f"{name} must be finite and >= 0, got {v!r}")
+        if not math.isfinite(float(gain_mismatch_db)):
+            raise ValueError(f"gain_mismatch_db must be finite, got {gain_mismatch_db!r}")
+        if noise_coherence not in ("diffuse", "independent"):
+            raise ValueError(
+                f"noise_coherence must be 'diffuse' or 'independent', got {noise_coherence!r}"
+            )
+        if interpolation not in ("crossfade", "switch"):
+            raise ValueError(
+                f"interpolation must be 'crossfade' or 'switch', got {interpolation!r}"
+            )
+        self.signal = sig
+        self.fs = int(fs)
+        self.directivity = directivity if directivity is not None else Omnidirectional()
+        self.noise_power = float(noise_power)
+        self.self_noise_power = float(self_noise_power)
+        self.gain_mismatch_db = float(gain_mismatch_db)
+        self.interpolation = interpolation
+        self.loop = bool(loop)
+        root = as_rng(rng)
+        streams = root.spawn(len(self.environment) + 2)
+        self._zones = []
+        for z, room in enumerate(self.environment.zones):
+            model = RIRModel(
+                room,
+                fs=self.fs,
+                max_order=max_order,
+                tail=tail,
+                c=c,
+                mic_spacing=mic_spacing,
+                directivity=self.directivity,
+                rng=streams[z],
+            )
+            p = 10.0 ** (room.noise_db / 10.0) if room.noise_db is not None else self.noise_power
+            self._zones.append(_ZoneState(model=model, power=p))
+        self._noise = _Noise(streams[-2], noise_coherence, mic_spacing, self.fs, c)
+        self._self_noise_rng = streams[-1]
+        self._fader = ZoneFader(len(self._zones), self.environment.crossfade)
+        self._next: int | None = None
+        self.zone: int | None = None
+
+    # -- state --------------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget the stream state (previous RIRs, time, zone fade); noise streams continue."""
+        for z in self._zones:
+            z.prev_early = None
+        self._fader.reset()
+        self._next = None
+        self.zone = None
+
+    @property
+    def next_t0(self) -> float | None:
+        """Start time (s) the next :meth:`render` call must use, or None before the first."""
+        return None if self._next is None else self._next / self.fs
+
+    def models(self) -> list[RIRModel]:
+        """The per-zone RIR models (shared tails)."""
+        return [z.model for z in self._zones]
+
+    def zone_noise_powers(self) -> np.ndarray:
+        """Ambient noise power of each zone."""
+        return np.array([z.power for z in self._zones])
+
+    # -- signal access ------------------------------------------------------------------------
+    def _segment(self, a: int, b: int) -> np.ndarray:
+        """Signal samples ``[a, b)`` (looped or zero-padded)."""
+        n = self.signal.size
+        if self.loop:
+            if 0 <= a and b <= n:
+                return self.signal[a:b]
+            return np.take(self.signal, np.arange(a, b) % n)
+        out = np.zeros(b - a)
+        lo, hi = max(a, 0), min(b, n)
+        if hi > lo:
+            out[lo - a : hi - a] = self.signal[lo:hi]
+        return out
+
+    def _filter(self, i0: int, n: int, h: np.ndarray) -> np.ndarray:
+        """Samples ``[i0, i0+n)`` of the signal through fixed FIRs ``h (k, L)``: ``(k, n)``."""
+        L = h.shape[1]
+        seg = self._segment(i0 - L + 1, i0 + n)
+        nf = sfft.next_fast_len(seg.size, real=True)
+        x = sfft.rfft(seg, nf)
+        y = sfft.irfft(x[None, :] * sfft.rfft(h, nf, axis=1), nf, axis=1)
+        return y[:, L - 1 : L - 1 + n]
+
+    def _tail_out(self, zs: _ZoneState, i0: int, n: int) -> np.ndarray:
+        model = zs.model
+        L = model.n_tail
+        seg = self._segment(i0 - L + 1, i0 + n)
+        nf = sfft.next_fast_len(seg.size, real=True)
+        H = zs.tail_fft.get(nf)
+        if H is None:
+            H = sfft.rfft(model.tail * model.tail_gain(), nf, axis=1)
+            zs.tail_fft[nf] = H
+        y = sfft.irfft(sfft.rfft(seg, nf)[None, :] * H, nf, axis=1)
+        return y[:, L - 1 : L - 1 + n]
+
+    def _early_out(self, zs: _ZoneState, i0: int, n: int, h_new: np.ndarray) -> np.ndarray:
+        h_old = zs.prev_early
+        zs.prev_early = h_new
+        if h_old is None or self.interpolation == "switch" or h_old is h_new:
+            return self._filter(i0, n, h_new)
+        both = self._filter(i0, n, np.vstack([h_old, h_new]))
+        ramp = np.arange(1, n + 1) / n
+        return both[:2] + ramp * (both[2:] - both[:2])
+
+    # -- rendering ----------------------------------------------------------------------------
+    def render(
+        self,
+        t0: float,
+        n_samples: int,
+        source_xyz: ArrayLike,
+        source_facing: ArrayLike,
+        mic_xyz: ArrayLike,
+    ) -> np.ndarray:
+        """The next block ``(n_samples, 2)`` (left, right) heard with these poses.
+
+        ``t0`` (s) must continue the previous block (``next_t0``) unless this is
+        the first call after construction or :meth:`reset`.  ``source_facing``
+        is a heading angle (rad) or a vector; ``mic_xyz`` is ``(2, 3)`` world
+        positions (left, right) and must lie inside the active zone.
+        """
+        if isinstance(n_samples, bool) or not isinstance(n_samples, int | np.integer):
+            raise ValueError(f"n_samples must be a positive integer, got {n_samples!r}")
+        n = int(n_samples)
+        if n <= 0:
+            raise ValueError(f"n_samples must be > 0, got {n}")
+        t0 = float(t0)
+        if not math.isfinite(t0):
+            raise ValueError(f"t0 must be finite, got {t0!r}")
+        i0 = int(round(t0 * self.fs))
+        if self._next is not None and i0 != self._next:
+            raise ValueError(
+                f"t0={t0} s does not continue the stream (expected {self._next / self.fs} s); "
+                "call reset() to start a new stream"
+            )
+        src = np.asarray(source_xyz, dtype=np.float64)
+        mics = np.asarray(mic_xyz, dtype=np.float64)
+        if src.shape != (3,) or not np.all(np.isfinite(src)):
+            raise ValueError(f"source_xyz must be a finite (3,) position, got {source_xyz!r}")
+        if mics.shape != (2, 3) or not np.all(np.isfinite(mics)):
+            raise ValueError(
+                f"mic_xyz must be a finite (2, 3) array (left, right), got {mic_xyz!r}"
+            )
+        zone = self.environment.zone_for(mics.mean(axis=0)[:2], src[:2])
+        times = (i0 + np.arange(1, n + 1)) / self.fs
+        weights = self._fader.advance(zone, (i0 + n) / self.fs, times)  # (n, n_zones)
+        self.zone = zone
+        out = np.zeros((2, n))
+        power = np.zeros(n)
+        for z, zs in enumerate(self._zones):
+            w = weights[:, z]
+            if not np.any(w > 0):
+                zs.prev_early = None
+                continue
+            if z == zone or bool(np.all(zs.model.room.contains(mics))):
+                h_new = zs.model.early_rirs(src, source_facing, mics)
+            else:
+                # the robot has left this zone during the fade-out: hold its last RIR
+                h_new = zs.prev_early
+                if h_new is None:
+                    continue
+            out += w * self._early_out(zs, i0, n, h_new)
+            if zs.model.has_tail:
+                out += np.sqrt(w) * self._tail_out(zs, i0, n)
+            power += w * zs.power
+        y = out.T
+        if np.any(power > 0):
+            y = y + self._noise.draw(n) * np.sqrt(power)[:, None]
+        if self.self_noise_power > 0:
+            y = y + math.sqrt(self.self_noise_power) * self._self_noise_rng.standard_normal((n, 2))
+        if self.gain_mismatch_db != 0.0:
+            y[:, 1] *= 10.0 ** (self.gain_mismatch_db / 20.0)
+        self._next = i0 + n
+        return y
