@@ -7,6 +7,7 @@ normalised by the window length, so that it does not depend on how long the wind
 from __future__ import annotations
 
 import math
+import operator
 from collections import deque
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -46,6 +47,8 @@ def _check_block(block: np.ndarray) -> np.ndarray:
 def _channel_sums(b: np.ndarray) -> tuple[float, float]:
     """Sum of squares per channel; raises on NaN, inf or overflow (an O(1) check on the sums)."""
     c0, c1 = b[:, 0], b[:, 1]
+    # No np.errstate here: it costs a microsecond on the hot path. NumPy may warn about
+    # the overflow just before the AudioInputError below.
     sums = (float(c0 @ c0), float(c1 @ c1))
     bad = [k for k in (0, 1) if not math.isfinite(sums[k])]
     if bad:
@@ -97,6 +100,7 @@ class StreamingEnergyEstimator:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
+            setattr(self, name, operator.index(value))  # plain int: numpy ints overflow
         self._frames: deque[tuple[float, float]] = deque(maxlen=self.n_frames)
         self._pending = np.empty((0, 2))
         self._samples_seen = 0

@@ -10,6 +10,8 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numpy as np
+
 from .estimates import SourceEstimate
 from .interaction import Row, energy_row, ild_row
 
@@ -33,8 +35,12 @@ class EnergyInputError(ValueError):
 
 def check_energy(name: str, value: float) -> float:
     """Return ``value`` as a float, or raise :class:`EnergyInputError` saying why not."""
+    if isinstance(value, complex | np.complexfloating):
+        raise EnergyInputError(f"{name} energy must be a real number, got {value!r}")
     try:
         value = float(value)
+    except OverflowError:
+        raise EnergyInputError(f"{name} energy must be finite, got a number too large") from None
     except (TypeError, ValueError):
         raise EnergyInputError(f"{name} energy must be a real number, got {value!r}") from None
     if not math.isfinite(value):

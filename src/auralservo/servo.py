@@ -157,9 +157,8 @@ class Servo:
             init(self, "task", Task.preset(self.task))
         init(self, "interaction", InteractionAt(self.interaction))
         init(self, "min_energy", check_energy("min_energy", self.min_energy))
-        init(self, "_ild", ILDFeature(1.0))
         init(self, "_energy", None)
-        init(self, "_features", None)
+        self.set_desired(rho=1.0)
 
     # -- desired features -------------------------------------------------------------
     def set_desired(self, rho: float = 1.0, energy: float | None = None) -> None:
