@@ -1,0 +1,399 @@
+"""Fast energy-domain engine: window energies without waveforms, for parameter sweeps.
+
+For a white source of power ``sigma^2`` the expected window energy (mean
+square) at microphone ``i`` is ``sigma^2 sum(h_i**2) + noise`` (DESIGN.md
+section 5).  ``sum(h**2)`` comes analytically from the same model as the
+signal engine (:class:`~.rir.RIRModel`): squared image amplitudes (paper
+eqs. 24-25, with directivity) plus the analytic diffuse-tail energy.  No
+pyroomacoustics call happens per step: the image structure is cached.
+
+The window energy of a finite window fluctuates.  For a stationary Gaussian
+output ``y`` with autocovariance ``R`` the window mean of ``y**2`` over ``N``
+samples has ``Var = (2/N) sum_m (1 - |m|/N) R(m)**2`` and, between the two
+channels, ``Cov = (2/N) sum_m (1 - |m|/N) R_12(m)**2``.  We evaluate these
+sums analytically from the image arrivals (binned at 128 samples), the tail's
+energy envelope and the noise powers: a single direct path gives the white
+noise value ``CV = sqrt(2/N) = 1/sqrt(B T)`` with ``B = fs/2``; reverberation
+(RIR colouring) lowers the effective bandwidth ``B_eff = mean**2 / (Var T)``
+to about ``fs/4`` for a diffuse field.  The two channels' fluctuations are
+correlated (the source's own window power is common to both): fully for a
+direct path, about 0.5 for independent diffuse tails.  Samples are drawn with
+gamma marginals of shape ``k = mean**2 / Var`` (about ``B T``, i.e. ``2 B T``
+degrees of freedom; Wilson-Hilferty transform) joined by a Gaussian copula
+with the model's correlation.  Consecutive calls are independent draws (the
+small overlap between successive windows and the tail's memory are ignored).
+
+``bandwidth`` (Hz) declares a band-limited source: the signal terms' degrees
+of freedom are scaled by ``bandwidth / (fs/2)`` (an approximation).
+
+Zones crossfade like the signal engine: energies are blended linearly with
+the zone weights at the call's time ``t`` (or every ``period`` seconds).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .directivity import Directivity, Omnidirectional
+from .rir import RIRModel, as_rng, kernel_energy, parse_facing
+from .rooms import Environment, ShoeboxRoom, ZoneFader, as_environment
+
+__all__ = ["EnergyEngine", "EnergyStats"]
+
+log = logging.getLogger(__name__)
+
+_BIN = 128  # samples per arrival-time bin for the image-pair sums
+
+
+class EnergyStats:
+    """Mean ``(2,)`` and covariance ``(2, 2)`` of the window energies (left, right)."""
+
+    __slots__ = ("mean", "cov")
+
+    def __init__(self, mean: np.ndarray, cov: np.ndarray):
+        self.mean = mean
+        self.cov = cov
+
+    @property
+    def cv(self) -> np.ndarray:
+        """Coefficient of variation per channel."""
+        return np.sqrt(np.diag(self.cov)) / self.mean
+
+    @property
+    def correlation(self) -> float:
+        """Correlation between the two channels' window energies."""
+        return float(self.cov[0, 1] / math.sqrt(self.cov[0, 0] * self.cov[1, 1]))
+
+    def __repr__(self) -> str:
+        return f"EnergyStats(mean={self.mean}, cv={self.cv}, correlation={self.correlation:.3f})"
+
+
+class _Zone:
+    """Per-zone precomputation: RIR model, tail lag sums, bin weights."""
+
+    def __init__(
+        self,
+        room: ShoeboxRoom,
+        fs: int,
+        window: int,
+        max_order: int,
+        mic_spacing: float,
+        c: float,
+        directivity: Directivity,
+        noise_power: float,
+    ):
+        self.model = RIRModel(
+            room,
+            fs=fs,
+            max_order=max_order,
+            tail=True,
+            c=c,
+            mic_spacing=mic_spacing,
+            directivity=directivity,
+            rng=0,  # the tail waveform is never drawn here
+        )
+        self.noise = 10.0 ** (room.noise_db / 10.0) if room.noise_db is not None else noise_power
+        self.samples_per_m = fs / c
+        self.delay = float(self.model.delay)
+        n = window
+        lags = np.arange(-(n - 1), n)
+        w = 1.0 - np.abs(lags) / n
+        p = self.model.tail_density  # per sample, omni
+        if p.size:
+            nf = 1 << int(math.ceil(math.log2(2 * p.size + 2 * n)))
+            pf = np.fft.rfft(p, nf)
+            acf = np.fft.irfft(pf * np.conj(pf), nf)  # acf[m] = sum_n p[n] p[n+m]
+            acf_lags = acf[np.abs(lags) % nf]
+            self.k_tt = float(np.sum(w * acf_lags) - acf[0])  # m != 0
+            self.p2 = float(acf[0])
+            # G[tau] = sum_m w(m) p(tau + m), tau on the early arrival grid
+            n_g = self.model.n_early + 1
+            full = np.convolve(p, w[::-1])  # index k -> tau = k - (n - 1)
+            g = np.zeros(n_g)
+            k = np.arange(n_g) + (n - 1)
+            ok = k < full.size
+            g[ok] = full[k[ok]]
+            self.g = g
+        else:
+            self.k_tt = 0.0
+            self.p2 = 0.0
+            self.g = np.zeros(self.model.n_early + 1)
+        n_bins = int(math.ceil((self.model.n_early + 1) / _BIN)) + 1
+        centres = np.arange(n_bins) * _BIN
+        self.n_bins = n_bins
+        self.wb = np.maximum(0.0, 1.0 - np.abs(centres[:, None] - centres[None, :]) / n)
+        self.bin_offsets = np.array([[0], [n_bins]])
+        self.offset3 = np.array([room.origin[0], room.origin[1], 0.0])
+        self.size = np.asarray(room.size, dtype=np.float64)
+        self.damping2 = self.model.structure.damping**2
+        self.min_d2 = self.model.min_distance**2
+        self.e_tail_omni = self.model.tail_energy_omni
+        self.last: tuple[np.ndarray, np.ndarray] | None = None
+
+
+class EnergyEngine:
+    """Expected and fluctuating window energies ``(e_left, e_right)`` per control step.
+
+    Parameters
+    ----------
+    environment
+        An Environment, one ShoeboxRoom or a list of rooms.
+    signal_power
+        Source power ``sigma^2`` (mean square of the emitted signal).
+    fs
+        Sampling rate (Hz).
+    window
+        Energy window in samples (2560 = 10 frames of 256 at 48 kHz, the paper's).
+    directivity
+        Source directivity (default omnidirectional).
+    max_order
+        Image-source order (must match the signal engine for like-for-like).
+    noise_power
+        Ambient noise power per microphone for zones whose ``noise_db`` is None.
+    self_noise_power
+        Microphone self-noise power, independent per channel.
+    gain_mismatch_db
+        Right channel gain relative to the left (dB).
+    bandwidth
+        Source bandwidth (Hz); None for white noise (``fs/2``).
+    mic_spacing
+        Microphone spacing for the diffuse coherence (m).
+    noise_coherence
+        ``"diffuse"`` or ``"independent"`` (only the inter-channel covariance).
+    period
+        Time step (s) assumed between calls when ``t`` is not given.
+    c
+        Speed of sound.
+    rng
+        Generator (or seed) for the fluctuations.
+    """
+
+    def __init__(
+        self,
+        environment: Environment | ShoeboxRoom | list[ShoeboxRoom],
+        signal_power: float = 1.0,
+        fs: int = 48000,
+        window: int = 2560,
+        directivity: Directivity | None = None,
+        max_order: int = 3,
+        noise_power: float = 0.0,
+        self_noise_power: float = 0.0,
+        gain_mismatch_db: float = 0.0,
+        bandwidth: float | None = None,
+        mic_spacing: float = 0.31,
+        noise_coherence: str = "diffuse",
+        period: float = 0.05,
+        c: float = 343.0,
+        rng: np.random.Generator | int | None = None,
+    ):
+        self.environment = as_environment(environment)
+        for name, v in (
+            ("signal_power", signal_power),
+            ("noise_power", noise_power),
+            ("self_noise_power", self_noise_power),
+        ):
+            if not (math.isfinite(float(v)) and float(v) >= 0):
+                raise ValueError(f"{name} must be finite and >= 0, got {v!r}")
+        if isinstance(window, bool) or not isinstance(window, int | np.integer) or window < 2:
+            raise ValueError(f"window must be an integer >= 2 samples, got {window!r}")
+        if not math.isfinite(float(gain_mismatch_db)):
+            raise ValueError(f"gain_mismatch_db must be finite, got {gain_mismatch_db!r}")
+        if bandwidth is not None and not (0 < float(bandwidth) <= fs / 2):
+            raise ValueError(f"bandwidth must be in (0, fs/2] Hz or None, got {bandwidth!r}")
+        if noise_coherence not in ("diffuse", "independent"):
+            raise ValueError(
+                f"noise_coherence must be 'diffuse' or 'independent', got {noise_coherence!r}"
+            )
+        if not (math.isfinite(float(period)) and float(period) > 0):
+            raise ValueError(f"period must be finite and > 0 s, got {period!r}")
+        self.signal_power = float(signal_power)
+        self.fs = int(fs)
+        self.window = int(window)
+        self.directivity = directivity if directivity is not None else Omnidirectional()
+        self._omni = isinstance(self.directivity, Omnidirectional)
+        self._q = float(self.directivity.directivity_factor)
+        self._tail_scale = self.signal_power / self._q
+        self.self_noise_power = float(self_noise_power)
+        self.gain = 10.0 ** (float(gain_mismatch_db) / 10.0)  # energy gain of the right channel
+        self.bandwidth = None if bandwidth is None else float(bandwidth)
+        self._dof_signal = 1.0 if bandwidth is None else float(bandwidth) / (fs / 2.0)
+        self.period = float(period)
+        self._rng = as_rng(rng)
+        f = np.linspace(0.0, fs / 2.0, 4097)
+        self._gbar = float(np.mean(np.sinc(2.0 * f * mic_spacing / c) ** 2))
+        self._noise_gbar = self._gbar if noise_coherence == "diffuse" else 0.0
+        self._zones = [
+            _Zone(
+                room,
+                self.fs,
+                self.window,
+                max_order,
+                mic_spacing,
+                c,
+                self.directivity,
+                float(noise_power),
+            )
+            for room in self.environment.zones
+        ]
+        self._fader = ZoneFader(len(self._zones), self.environment.crossfade)
+        self._clock = -self.period
+        self.zone: int | None = None
+
+    def reset(self) -> None:
+        """Forget the zone fade and the clock."""
+        self._fader.reset()
+        self._clock = -self.period
+        self.zone = None
+        for z in self._zones:
+            z.last = None
+
+    def models(self) -> list[RIRModel]:
+        """The per-zone RIR models."""
+        return [z.model for z in self._zones]
+
+    # -- core ---------------------------------------------------------------------------------
+    def _check(self, source_xyz: ArrayLike, facing: ArrayLike, mic_xyz: ArrayLike):
+        src = np.asarray(source_xyz, dtype=np.float64)
+        mics = np.asarray(mic_xyz, dtype=np.float64)
+        if src.shape != (3,) or not math.isfinite(float(src.sum())):
+            raise ValueError(f"source_xyz must be a finite (3,) position, got {source_xyz!r}")
+        if mics.shape != (2, 3) or not math.isfinite(float(mics.sum())):
+            raise ValueError(
+                f"mic_xyz must be a finite (2, 3) array (left, right), got {mic_xyz!r}"
+            )
+        if isinstance(facing, float | int) and not isinstance(facing, bool):
+            if not math.isfinite(facing):
+                raise ValueError(f"facing must be finite, got {facing!r}")
+            fac = np.array([math.cos(facing), math.sin(facing), 0.0])
+        else:
+            fac = parse_facing(facing)
+        return src, fac, mics
+
+    def _zone_stats(
+        self, z: _Zone, src: np.ndarray, fac: np.ndarray, mics: np.ndarray, strict: bool
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        local = mics - z.offset3
+        if local.min() < -1e-9 or (local - z.size).max() > 1e-9:
+            if strict:
+                room = z.model.room
+                raise ValueError(
+                    f"mic_xyz {mics.tolist()} is outside the room {room.name!r} "
+                    f"(origin {room.origin}, size {room.size})"
+                )
+            return z.last
+        st = z.model.structure
+        img = st.signs * (src - z.offset3) + st.offsets  # (n, 3) image sources, eq. 24
+        diff = local[:, None, :] - img[None, :, :]  # (2, n, 3)
+        dist2 = np.maximum(np.einsum("mnk,mnk->mn", diff, diff), z.min_d2)
+        dist = np.sqrt(dist2)
+        amp2 = z.damping2 / dist2
+        if not self._omni:
+            cos = np.einsum("mnk,nk->mn", diff, st.signs * fac) / dist
+            amp2 = amp2 * self.directivity.gain(np.clip(cos, -1.0, 1.0)) ** 2
+        t = dist * z.samples_per_m
+        e = (self.signal_power * kernel_energy(t - np.floor(t))) * amp2  # image energies
+        idx = (t + z.delay).astype(np.int64)
+        e_img = e.sum(axis=1)
+        e_tail = z.e_tail_omni * self._tail_scale
+        noise_amb = z.noise
+        noise = noise_amb + self.self_noise_power
+        # -- fluctuation: lag-weighted second moments (module doc) --
+        nb = z.n_bins
+        bins = idx // _BIN
+        h = np.bincount((bins + z.bin_offsets).ravel(), weights=e.ravel(), minlength=2 * nb)
+        h = h.reshape(2, nb)
+        pairs = h @ (z.wb @ h.T)  # (2, 2): sum_jl e_j e_l w(tau_j - tau_l)
+        e2 = np.einsum("mn,mn->m", e, e)
+        # same image at both mics: exact lag weight instead of the binned one
+        same = e[0] * e[1]
+        w_exact = 1.0 - np.abs(idx[0] - idx[1]) / self.window
+        corr_same = float(same @ (w_exact - z.wb[bins[0], bins[1]]))
+        it = self._tail_scale * np.einsum("mn,mn->m", e, z.g[idx])
+        ts2 = self._tail_scale**2
+        ktt = ts2 * z.k_tt
+        es0 = float(e_img[0]) + e_tail
+        es1 = float(e_img[1]) + e_tail
+        it0, it1 = float(it[0]), float(it[1])
+        s00 = es0 * es0 + float(pairs[0, 0] - e2[0]) + 2.0 * it0 + ktt
+        s11 = es1 * es1 + float(pairs[1, 1] - e2[1]) + 2.0 * it1 + ktt
+        s01 = float(pairs[0, 1]) + corr_same + it0 + it1 + ktt + ts2 * z.p2
+        s01 += self._gbar * e_tail * e_tail
+        d = self._dof_signal
+        c2 = 2.0 / self.window
+        var0 = c2 * (s00 / d + 2.0 * es0 * noise + noise * noise)
+        var1 = c2 * (s11 / d + 2.0 * es1 * noise + noise * noise)
+        cov = c2 * (s01 / d + self._noise_gbar * noise_amb * noise_amb)
+        g1 = self.gain
+        out_mean = np.array([es0 + noise, g1 * (es1 + noise)])
+        out_cov = np.array([[var0, g1 * cov], [g1 * cov, g1 * g1 * var1]])
+        z.last = (out_mean, out_cov)
+        return z.last
+
+    def statistics(
+        self, source_xyz: ArrayLike, facing: ArrayLike, mic_xyz: ArrayLike, t: float | None = None
+    ) -> EnergyStats:
+        """Mean and covariance of the window energies at this pose (advances the zone clock)."""
+        src, fac, mics = self._check(source_xyz, facing, mic_xyz)
+        if t is None:
+            t = self._clock + self.period
+        elif not math.isfinite(float(t)):
+            raise ValueError(f"t must be finite, got {t!r}")
+        self._clock = float(t)
+        if len(self._zones) == 1:
+            self.zone = 0
+            m, cv = self._zone_stats(self._zones[0], src, fac, mics, True)
+            return EnergyStats(m, cv)
+        zone = self.environment.zone_for(0.5 * (mics[0, :2] + mics[1, :2]), src[:2])
+        self.zone = zone
+        weights = self._fader.advance(zone, self._clock)
+        mean = np.zeros(2)
+        cov = np.zeros((2, 2))
+        for i, z in enumerate(self._zones):
+            if weights[i] <= 0:
+                z.last = None
+                continue
+            st = self._zone_stats(z, src, fac, mics, i == zone)
+            if st is None:
+                continue
+            mean += weights[i] * st[0]
+            cov += weights[i] * st[1]
+        return EnergyStats(mean, cov)
+
+    def mean_energies(
+        self, source_xyz: ArrayLike, facing: ArrayLike, mic_xyz: ArrayLike, t: float | None = None
+    ) -> np.ndarray:
+        """Expected window energies ``(2,)`` (left, right), no fluctuation."""
+        return self.statistics(source_xyz, facing, mic_xyz, t).mean
+
+    def energies(
+        self, source_xyz: ArrayLike, facing: ArrayLike, mic_xyz: ArrayLike, t: float | None = None
+    ) -> np.ndarray:
+        """One draw of the window energies ``(2,)`` (left, right): gamma marginals, correlated."""
+        st = self.statistics(source_xyz, facing, mic_xyz, t)
+        return self.sample(st)
+
+    def sample(self, stats: EnergyStats, size: int | None = None) -> np.ndarray:
+        """Draw window energies from ``stats``: ``(2,)`` or ``(size, 2)``."""
+        mean, cov = stats.mean, stats.cov
+        v0 = max(float(cov[0, 0]), 1e-300)
+        v1 = max(float(cov[1, 1]), 1e-300)
+        m0, m1 = float(mean[0]), float(mean[1])
+        rho = min(max(float(cov[0, 1]) / math.sqrt(v0 * v1), -0.999), 0.999)
+        a0 = 1.0 / (9.0 * max(m0 * m0 / v0, 1.0))
+        a1 = 1.0 / (9.0 * max(m1 * m1 / v1, 1.0))
+        if size is None:
+            g0, g1 = self._rng.standard_normal(2)
+            z1 = rho * g0 + math.sqrt(1.0 - rho * rho) * g1
+            b0 = max(1.0 - a0 + g0 * math.sqrt(a0), 0.0)
+            b1 = max(1.0 - a1 + z1 * math.sqrt(a1), 0.0)
+            return np.array([m0 * b0**3, m1 * b1**3])
+        g = self._rng.standard_normal((int(size), 2))
+        z0 = g[:, 0]
+        z1 = rho * g[:, 0] + math.sqrt(1.0 - rho * rho) * g[:, 1]
+        b0 = np.maximum(1.0 - a0 + z0 * math.sqrt(a0), 0.0)
+        b1 = np.maximum(1.0 - a1 + z1 * math.sqrt(a1), 0.0)
+        return np.stack([m0 * b0**3, m1 * b1**3], axis=1)

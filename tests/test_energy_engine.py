@@ -1,0 +1,230 @@
+"""The energy-domain engine against the signal-level engine, and its own properties."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from auralservo.acoustics.directivity import Cardioid
+from auralservo.acoustics.energy_engine import EnergyEngine
+from auralservo.acoustics.rooms import Environment, ShoeboxRoom, free_field
+from auralservo.acoustics.signal_engine import SignalEngine
+
+FS = 48000
+WIN = 2560
+HALF = np.array([[0.0, 0.155, 0.0], [0.0, -0.155, 0.0]])
+
+# (room, noise power, self-noise power, gain mismatch dB, directivity)
+SETTINGS = [
+    (ShoeboxRoom((8.0, 6.0, 3.0), rt60=0.2), 0.0, 0.0, 0.0, None),
+    (ShoeboxRoom((5.0, 4.0, 2.7), rt60=0.45), 2e-3, 0.0, 0.0, Cardioid(0.5)),
+    (ShoeboxRoom((8.0, 6.0, 3.0), rt60=0.58), 1e-3, 1e-4, 1.5, None),
+    (ShoeboxRoom((10.0, 7.0, 3.2), rt60=0.75), 0.0, 0.0, 0.0, Cardioid(0.6)),
+    (ShoeboxRoom((6.0, 5.0, 3.0), rt60=0.9), 5e-4, 0.0, -1.0, None),
+]
+
+
+def _random_pose(rng, room):
+    size = np.asarray(room.size)
+    mid = rng.uniform([0.5, 0.5, 0.3], [size[0] - 0.5, size[1] - 0.5, 0.6])
+    yaw = rng.uniform(-np.pi, np.pi)
+    rot = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
+    mics = mid + HALF @ rot.T
+    src = rng.uniform([0.4, 0.4, 0.5], [size[0] - 0.4, size[1] - 0.4, 1.8])
+    return src, rng.uniform(-np.pi, np.pi), mics
+
+
+def _features(e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """ILD 10 log10(E_right / E_left) and 10 log10 E_M, both in dB."""
+    e = np.atleast_2d(e)
+    return 10 * np.log10(e[:, 1] / e[:, 0]), 10 * np.log10(e.mean(axis=1))
+
+
+def test_energy_engine_matches_signal_engine_over_250_random_poses():
+    """Mean ILD and E_M differences below 0.5 dB over 250 poses, RT60 0.2-0.9 s.
+
+    Each pose: a fresh stream at a static pose, rendered from a different
+    point of the looped white-noise signal (the loop puts the first block in
+    reverberant steady state), and the last 2560 samples measured like the
+    feature code does.  The spreads are compared with the energy engine's own
+    predicted fluctuation.
+    """
+    sig = np.random.default_rng(0).standard_normal(1 << 17)
+    rng = np.random.default_rng(1)
+    d_ild, d_em, z_ild, z_em = [], [], [], []
+    for s, (room, noise, self_noise, mismatch, directivity) in enumerate(SETTINGS):
+        kw = dict(
+            max_order=2,
+            noise_power=noise,
+            self_noise_power=self_noise,
+            gain_mismatch_db=mismatch,
+            directivity=directivity,
+        )
+        se = SignalEngine(room, sig, rng=10 + s, **kw)
+        ee = EnergyEngine(room, signal_power=float(np.mean(sig**2)), rng=20 + s, **kw)
+        for k in range(50):
+            src, facing, mics = _random_pose(rng, room)
+            se.reset()
+            y = se.render(k * 0.0573, WIN, src, facing, mics)
+            ild_s, em_s = _features(np.mean(y[-WIN:] ** 2, axis=0))
+            stats = ee.statistics(src, facing, mics)
+            ild_e, em_e = _features(stats.mean)
+            draws = ee.sample(stats, 400)
+            ild_d, em_d = _features(draws)
+            d_ild.append(ild_s[0] - ild_e[0])
+            d_em.append(em_s[0] - em_e[0])
+            z_ild.append(np.std(ild_d))
+            z_em.append(np.std(em_d))
+    d_ild, d_em = np.array(d_ild), np.array(d_em)
+    assert d_ild.size >= 200
+    msg = (
+        f"ILD diff mean {d_ild.mean():+.3f} dB std {d_ild.std():.3f} dB "
+        f"(predicted {np.sqrt(np.mean(np.square(z_ild))):.3f}); "
+        f"E_M diff mean {d_em.mean():+.3f} dB std {d_em.std():.3f} dB "
+        f"(predicted {np.sqrt(np.mean(np.square(z_em))):.3f}); n={d_ild.size}"
+    )
+    assert abs(d_ild.mean()) < 0.5, msg
+    assert abs(d_em.mean()) < 0.5, msg
+    # finer than the requirement: the residual spread is the window fluctuation itself
+    assert abs(d_em.mean()) < 0.1 and abs(d_ild.mean()) < 0.1, msg
+    ratio_ild = d_ild.std() / np.sqrt(np.mean(np.square(z_ild)))
+    ratio_em = d_em.std() / np.sqrt(np.mean(np.square(z_em)))
+    assert 0.75 < ratio_ild < 1.33, msg
+    assert 0.75 < ratio_em < 1.33, msg
+
+
+@pytest.mark.parametrize(
+    "room, src, noise",
+    [
+        (ShoeboxRoom((8.0, 6.0, 3.0), rt60=0.58), np.array([3.8, 3.5, 1.0]), 0.0),
+        (ShoeboxRoom((8.0, 6.0, 3.0), rt60=0.58), np.array([7.0, 5.2, 1.2]), 0.01),
+        (free_field(), np.array([4.0, 1.0, 0.5]), 0.0),
+    ],
+)
+def test_window_fluctuation_and_channel_correlation_match_signal_engine(room, src, noise):
+    """Coefficient of variation and inter-channel correlation of consecutive windows."""
+    sig = np.random.default_rng(2).standard_normal(1 << 18)
+    mics = np.array([3.0, 3.0, 0.5]) + HALF
+    se = SignalEngine(room, sig, max_order=2, noise_power=noise, rng=3)
+    ee = EnergyEngine(room, max_order=2, noise_power=noise, rng=4)
+    e = np.array(
+        [np.mean(se.render(k * WIN / FS, WIN, src, 0.0, mics) ** 2, axis=0) for k in range(300)]
+    )
+    st = ee.statistics(src, 0.0, mics)
+    cv = e.std(axis=0) / e.mean(axis=0)
+    np.testing.assert_allclose(cv, st.cv, rtol=0.2)
+    assert np.corrcoef(e.T)[0, 1] == pytest.approx(st.correlation, abs=0.15)
+    ild = 10 * np.log10(e[:, 1] / e[:, 0])
+    paired = ee.sample(st, 4000)
+    assert np.std(ild) == pytest.approx(np.std(10 * np.log10(paired[:, 1] / paired[:, 0])), rel=0.3)
+
+
+def test_white_noise_direct_path_has_two_bt_degrees_of_freedom():
+    """Free field, no noise: CV = 1/sqrt(B T) with B = fs/2, channels nearly fully correlated."""
+    ee = EnergyEngine(free_field(), rng=0)
+    mics = np.array([0.0, 0.0, 0.5]) + HALF
+    st = ee.statistics(np.array([2.0, 0.5, 0.5]), 0.0, mics)
+    bt = FS / 2 * WIN / FS
+    np.testing.assert_allclose(st.cv, 1 / np.sqrt(bt), rtol=1e-3)
+    assert st.correlation > 0.98
+    draws = ee.sample(st, 20000)
+    np.testing.assert_allclose(draws.mean(axis=0), st.mean, rtol=2e-3)
+    np.testing.assert_allclose(draws.std(axis=0) / draws.mean(axis=0), st.cv, rtol=0.05)
+    # gamma skewness 2/sqrt(k) is reproduced by the Wilson-Hilferty draw
+    x = draws[:, 0] / st.mean[0] - 1
+    skew = np.mean(x**3) / np.std(x) ** 3
+    assert skew == pytest.approx(2 * st.cv[0], abs=0.03)
+    band = EnergyEngine(free_field(), bandwidth=6000.0, rng=0)
+    st_b = band.statistics(np.array([2.0, 0.5, 0.5]), 0.0, mics)
+    np.testing.assert_allclose(st_b.cv, 1 / np.sqrt(6000.0 * WIN / FS), rtol=1e-3)
+
+
+def test_free_field_energy_and_ild_follow_inverse_square():
+    ee = EnergyEngine(free_field(), rng=0)
+    mics = np.array([0.0, 0.0, 0.5]) + HALF  # left at y = +0.155
+    for r, ang in [(0.5, 0.3), (1.0, 1.0), (2.0, -0.7), (4.0, 2.0)]:
+        src = np.array([r * np.cos(ang), r * np.sin(ang), 0.5])
+        e = ee.mean_energies(src, 0.0, mics)
+        l2 = np.sum((mics - src) ** 2, axis=1)
+        np.testing.assert_allclose(e * l2, 1.0, rtol=0.03)
+        ild = 10 * np.log10(e[1] / e[0])
+        # the fractional-delay kernel's energy varies by up to 2 % with the sub-sample delay
+        assert ild == pytest.approx(10 * np.log10(l2[0] / l2[1]), abs=0.15)
+
+
+def test_reverberation_flattens_the_ild_with_distance():
+    """Paper eq. 25: image sources bias rho towards 1 when the DRR is low."""
+    room = ShoeboxRoom((10.0, 8.0, 3.0), rt60=0.8)
+    mics = np.array([2.0, 4.0, 0.5]) + HALF
+    rev = EnergyEngine(room, rng=0)
+    ff = EnergyEngine(free_field(), rng=0)
+    ratios = []
+    for r in (0.5, 1.0, 2.0, 4.0):
+        src = np.array([2.0 + r * np.cos(-0.6), 4.0 + r * np.sin(-0.6), 0.5])
+        ild_rev = 10 * np.log10(np.divide(*rev.mean_energies(src, 0.0, mics)[::-1]))
+        ild_ff = 10 * np.log10(np.divide(*ff.mean_energies(src, 0.0, mics)[::-1]))
+        assert ild_ff > 0 and ild_rev > 0  # source on the right
+        ratios.append(ild_rev / ild_ff)
+    assert all(b < a for a, b in zip(ratios, ratios[1:], strict=False))
+    assert ratios[-1] < 0.5 < ratios[0]
+
+
+def test_directional_source_scales_direct_term_only():
+    room = ShoeboxRoom((8.0, 6.0, 3.0), rt60=0.58)
+    mics = np.array([2.0, 3.0, 0.5]) + HALF
+    src = np.array([3.0, 3.0, 0.5])  # 1 m: inside the cardioid's critical distance
+    omni = EnergyEngine(room, rng=0).mean_energies(src, np.pi, mics)
+    card = EnergyEngine(room, directivity=Cardioid(0.5), rng=0)
+    toward = card.mean_energies(src, np.pi, mics)
+    away = card.mean_energies(src, 0.0, mics)
+    assert toward.mean() < omni.mean()  # tail / Q
+    assert away.mean() < 0.5 * toward.mean()  # the direct term vanishes behind a cardioid
+    tail = card.models()[0].tail_energy()
+    assert away.mean() > tail  # early reflections and tail remain
+
+
+def test_same_seed_same_draws_and_zone_blending_is_continuous():
+    a_room = ShoeboxRoom((5.0, 6.0, 3.0), rt60=0.3, noise_db=-30.0)
+    b_room = ShoeboxRoom((5.0, 6.0, 3.0), rt60=0.9, origin=(5.0, 0.0), noise_db=-20.0)
+    env = Environment([a_room, b_room], crossfade=0.2)
+    src = np.array([5.0, 1.0, 1.2])
+
+    def run(seed, fn="energies"):
+        ee = EnergyEngine(env, rng=seed)
+        out = []
+        for k in range(40):
+            x = 4.0 + 0.05 * k
+            out.append(getattr(ee, fn)(src, 0.0, np.array([x, 3.0, 0.5]) + HALF, t=0.05 * k))
+        return np.array(out)
+
+    assert np.array_equal(run(1), run(1))
+    assert not np.allclose(run(1), run(2))
+    steps = {}
+    for fade in (0.2, 0.0):
+        env = Environment([a_room, b_room], crossfade=fade)
+        mean = run(0, "mean_energies")
+        steps[fade] = np.abs(np.diff(10 * np.log10(mean.mean(axis=1))))
+    # the hard switch puts the whole change in one step; the fade spreads it over 4 steps
+    assert np.max(steps[0.0]) > 3.0, steps
+    assert np.max(steps[0.2]) < 0.4 * np.max(steps[0.0]), steps
+    assert np.sum(steps[0.2]) == pytest.approx(np.sum(steps[0.0]), rel=0.2)
+
+
+def test_bad_inputs_raise():
+    room = ShoeboxRoom((6.0, 5.0, 3.0), rt60=0.4)
+    ee = EnergyEngine(room, rng=0)
+    mics = np.array([3.0, 2.5, 0.5]) + HALF
+    with pytest.raises(ValueError, match="outside the room"):
+        ee.energies(np.array([1.0, 1.0, 1.0]), 0.0, mics + [5.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="source_xyz"):
+        ee.energies(np.array([np.inf, 1.0, 1.0]), 0.0, mics)
+    with pytest.raises(ValueError, match="mic_xyz"):
+        ee.energies(np.array([1.0, 1.0, 1.0]), 0.0, mics.T)
+    with pytest.raises(ValueError, match="facing"):
+        ee.energies(np.array([1.0, 1.0, 1.0]), float("nan"), mics)
+    with pytest.raises(ValueError, match="window"):
+        EnergyEngine(room, window=1)
+    with pytest.raises(ValueError, match="bandwidth"):
+        EnergyEngine(room, bandwidth=30000.0)
+    with pytest.raises(ValueError, match="signal_power"):
+        EnergyEngine(room, signal_power=-1.0)
