@@ -76,6 +76,8 @@ def _simulate(args: argparse.Namespace) -> int:
                     out / "trajectory.png")  # fmt: skip
         save_figure(result.plot("features"), out / "features.png")
     verdict = "converged" if summary["converged"] else "did NOT converge"
+    if "collision_time" in summary:
+        verdict += f" (hit a wall at t = {summary['collision_time']:.2f} s)"
     print(
         f"{scenario.name}: {verdict} in {summary['steps']} steps; "
         f"final distance {summary['final_distance_m']:.3f} m "

@@ -8,14 +8,20 @@ acoustic engines of :mod:`auralservo.acoustics` plug in through the same protoco
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from .acoustics.directivity import Directivity, Omnidirectional, emission_gain
+from .audio import StreamingEnergyEstimator
 
-__all__ = ["Listener", "FreeFieldListener"]
+if TYPE_CHECKING:
+    from .acoustics.energy_engine import EnergyEngine
+    from .acoustics.signal_engine import SignalEngine
+
+__all__ = ["Listener", "FreeFieldListener", "SignalListener", "EnergyListener"]
 
 
 class Listener(Protocol):
@@ -68,3 +74,80 @@ class FreeFieldListener:
         if self.dof is not None:
             e = e * self._rng.gamma(0.5 * self.dof, 2.0 / self.dof, size=2)
         return float(e[0]), float(e[1])
+
+
+class SignalListener:
+    """The signal-level engine behind the :class:`Listener` protocol.
+
+    Each :meth:`hear` renders the next ``block`` samples of two-channel audio at the
+    current poses (time-varying convolution in :class:`~.acoustics.signal_engine.SignalEngine`)
+    and feeds them to the same :class:`~.audio.StreamingEnergyEstimator` a live robot runs;
+    it returns the latest window's energies. The first call after :meth:`reset` renders one
+    extra window first, so that every reading covers a full window.
+
+    ``make_engine(rng)`` builds a fresh engine for a run; ``expected`` gives the noise-free
+    expected energies (for setting a noise floor from an SNR).
+    """
+
+    def __init__(
+        self,
+        make_engine: Callable[[np.random.Generator], SignalEngine],
+        block: int,
+        estimator: StreamingEnergyEstimator | None = None,
+        expected: Callable[[np.ndarray, np.ndarray, float], np.ndarray] | None = None,
+    ) -> None:
+        if block <= 0:
+            raise ValueError(f"block must be > 0 samples, got {block}")
+        self._make_engine = make_engine
+        self.block = int(block)
+        self.estimator = estimator or StreamingEnergyEstimator(hop=1)
+        self._expected = expected
+        self.engine: SignalEngine | None = None
+        self._t0 = 0.0
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self.engine = self._make_engine(rng)
+        self.estimator.reset()
+        self._t0 = 0.0
+
+    def hear(
+        self, t: float, mics_xyz: np.ndarray, source_xyz: np.ndarray, facing: float
+    ) -> tuple[float, float]:
+        if self.engine is None:
+            raise RuntimeError("call reset(rng) before hear()")
+        n = self.block
+        if self.estimator.latest is None:
+            n += self.estimator.window_length
+        audio = self.engine.render(self._t0, n, source_xyz, facing, mics_xyz)
+        self._t0 += n / self.engine.fs
+        self.estimator.update(audio, fs=self.engine.fs)
+        reading = self.estimator.latest
+        return reading.e_left, reading.e_right
+
+    def expected(self, mics_xyz: np.ndarray, source_xyz: np.ndarray, facing: float) -> np.ndarray:
+        if self._expected is None:
+            raise NotImplementedError("this SignalListener was built without expected energies")
+        return self._expected(mics_xyz, source_xyz, facing)
+
+
+class EnergyListener:
+    """The fast energy-domain engine behind the :class:`Listener` protocol (no waveforms)."""
+
+    def __init__(self, make_engine: Callable[[np.random.Generator], EnergyEngine]) -> None:
+        self._make_engine = make_engine
+        self.engine: EnergyEngine | None = None
+        self._reference = make_engine(np.random.default_rng(0))
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self.engine = self._make_engine(rng)
+
+    def hear(
+        self, t: float, mics_xyz: np.ndarray, source_xyz: np.ndarray, facing: float
+    ) -> tuple[float, float]:
+        if self.engine is None:
+            raise RuntimeError("call reset(rng) before hear()")
+        e_left, e_right = self.engine.energies(source_xyz, facing, mics_xyz)
+        return float(e_left), float(e_right)
+
+    def expected(self, mics_xyz: np.ndarray, source_xyz: np.ndarray, facing: float) -> np.ndarray:
+        return np.asarray(self._reference.mean_energies(source_xyz, facing, mics_xyz), dtype=float)

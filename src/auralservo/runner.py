@@ -94,73 +94,196 @@ def _signal_power(signal: Signal) -> float:
     return 1.0 if power is None else float(power)
 
 
-def build_listener(
-    scenario: Scenario, source: SourceSpec, noise_power: float = 0.0, rng: Any = None
-) -> Listener:
-    """The acoustic engine of the scenario behind the :class:`Listener` protocol."""
-    engine = scenario["engine"]
+#: Sampling rate and energy window of the acoustic engines (the paper's Sec. VI-A).
+FS = 48000
+WINDOW = 2560
+
+
+def build_environment(scenario: Scenario, noise_powers: list[float] | None = None):
+    """The scenario's zones as an :class:`~.acoustics.rooms.Environment`, or None."""
+    from .acoustics.rooms import Environment, ShoeboxRoom
+
+    zones = scenario["environment"]["zones"]
+    if not zones:
+        return None
+    rooms = []
+    for i, zone in enumerate(zones):
+        noise = None if noise_powers is None or noise_powers[i] <= 0 else noise_powers[i]
+        if zone["rt60"] > 0:
+            acoustic: dict[str, Any] = {"rt60": zone["rt60"]}
+        else:
+            acoustic = {"materials": zone["absorption"] if zone["absorption"] >= 0 else 1.0}
+        try:
+            rooms.append(
+                ShoeboxRoom(
+                    size=tuple(zone["size"]),
+                    origin=tuple(zone["origin"]),
+                    noise_db=None if noise is None else 10.0 * math.log10(noise),
+                    name=zone["name"],
+                    **acoustic,
+                )
+            )
+        except ValueError as exc:
+            raise ScenarioError(f"environment.zones[{i}]: {exc}") from None
+    return Environment(rooms, crossfade=scenario["environment"]["crossfade"])
+
+
+ExpectedFn = Callable[[np.ndarray, np.ndarray, float], np.ndarray]
+
+
+def _expected_fn(scenario: Scenario, source: SourceSpec) -> ExpectedFn:
+    """Noise-free expected energies per microphone (free field, or the energy-domain model)."""
+    power = _signal_power(source.signal)
+    if not scenario["environment"]["zones"]:
+        return FreeFieldListener(power=power, directivity=source.directivity).expected
+    from .acoustics.energy_engine import EnergyEngine
+
     ac = scenario["acoustics"]
-    if engine == "freefield":
-        dof = ac["fluctuation_dof"]
-        return FreeFieldListener(
-            power=_signal_power(source.signal),
-            directivity=source.directivity,
-            dof=dof if dof > 0 else None,
-            noise_power=noise_power,
-        )
-    raise ScenarioError(f"engine: {engine!r} is not available in this build")
+    engine = EnergyEngine(build_environment(scenario), signal_power=power, fs=FS, window=WINDOW,
+                          directivity=source.directivity, max_order=ac["max_order"],
+                          tail=ac["tail"], rng=0)  # fmt: skip
+    return lambda mics_xyz, source_xyz, facing: np.asarray(
+        engine.mean_energies(source_xyz, facing, mics_xyz), dtype=float
+    )
 
 
-def _noise_power(scenario: Scenario, source: SourceSpec) -> float:
-    """Fixed ambient noise floor from the SNR at the desired (teaching) pose."""
-    snr = scenario["acoustics"]["snr_db"]
-    if math.isinf(snr):
-        return 0.0
-    clean = build_listener(scenario, source)
+def _teach_geometry(scenario: Scenario, source: SourceSpec):
     src_xy = np.asarray(source.trajectory.position(0.0), dtype=float)
     facing = float(source.trajectory.heading(0.0))
     mics = mics_of(scenario)
     pose = teach_pose(src_xy, facing, scenario["teach"]["distance"], mics)
     mics_xyz = Unicycle(mics).microphones_xyz(pose.as_array())
-    src_xyz = np.array([src_xy[0], src_xy[1], source.height])
-    expected = clean.expected(mics_xyz, src_xyz, facing)
-    return float(np.mean(expected)) / 10 ** (snr / 10)
+    return mics_xyz, np.array([src_xy[0], src_xy[1], source.height]), facing
+
+
+def reference_power(scenario: Scenario, source: SourceSpec) -> float:
+    """Expected signal power (mean of the two mics) at the desired pose: the SNR reference."""
+    return float(np.mean(_expected_fn(scenario, source)(*_teach_geometry(scenario, source))))
+
+
+def noise_powers(scenario: Scenario, source: SourceSpec) -> list[float]:
+    """Fixed ambient noise floor of each zone (one value in free field), from the SNR at the
+    desired pose; a zone's own ``snr_db`` overrides the scenario's ``acoustics.snr_db``."""
+    reference = reference_power(scenario, source)
+    default = scenario["acoustics"]["snr_db"]
+
+    def floor(snr: float) -> float:
+        return 0.0 if math.isinf(snr) else reference / 10 ** (snr / 10)
+
+    zones = scenario["environment"]["zones"]
+    if not zones:
+        return [floor(default)]
+    return [floor(default if math.isinf(z["snr_db"]) else z["snr_db"]) for z in zones]
+
+
+def build_listener(
+    scenario: Scenario,
+    source: SourceSpec,
+    noise: list[float] | None = None,
+    duration: float | None = None,
+) -> Listener:
+    """The scenario's acoustic engine behind the :class:`Listener` protocol.
+
+    ``noise`` holds the ambient noise power of each zone (see :func:`noise_powers`);
+    ``duration`` bounds the source signal that the signal-level engine synthesises.
+    """
+    engine = scenario["engine"]
+    ac = scenario["acoustics"]
+    power = _signal_power(source.signal)
+    noise = noise if noise is not None else noise_powers(scenario, source)
+    if engine == "freefield":
+        dof = ac["fluctuation_dof"]
+        return FreeFieldListener(power=power, directivity=source.directivity,
+                                 dof=dof if dof > 0 else None, noise_power=max(noise))  # fmt: skip
+    env = build_environment(scenario, noise)
+    self_noise_db = ac["self_noise_db"]
+    self_noise = 0.0 if self_noise_db <= -150 else (
+        reference_power(scenario, source) * 10 ** (self_noise_db / 10)
+    )  # fmt: skip
+    common: dict[str, Any] = {
+        "directivity": source.directivity,
+        "max_order": ac["max_order"],
+        "self_noise_power": self_noise,
+        "gain_mismatch_db": ac["gain_mismatch_db"],
+        "tail": ac["tail"],
+    }
+    if engine == "energy":
+        from .acoustics.energy_engine import EnergyEngine
+        from .listeners import EnergyListener
+
+        return EnergyListener(
+            lambda rng: EnergyEngine(
+                env, signal_power=power, fs=FS, window=WINDOW, rng=rng, **common
+            )  # fmt: skip
+        )
+    from .acoustics.signal_engine import SignalEngine
+    from .listeners import SignalListener
+
+    spacing = mics_of(scenario).spacing
+    total = (duration if duration is not None else scenario["duration"]) + 1.0
+
+    def make(rng: np.random.Generator) -> SignalEngine:
+        signal_rng, engine_rng = rng.spawn(2)
+        signal = source.signal.generate(total, FS, signal_rng)
+        return SignalEngine(env, signal, fs=FS, mic_spacing=spacing, rng=engine_rng, **common)
+
+    return SignalListener(make, int(round(scenario["dt"] * FS)),
+                          expected=_expected_fn(scenario, source))  # fmt: skip
+
+
+def workspace(scenario: Scenario, margin: float = 0.1) -> Callable[[np.ndarray], bool] | None:
+    """True while the robot's wheel axis and both microphones are inside some zone, at least
+    ``margin`` from its walls; None in free field (no walls)."""
+    env = build_environment(scenario)
+    if env is None:
+        return None
+    robot = Unicycle(mics_of(scenario))
+
+    def inside(pose: np.ndarray) -> bool:
+        points = np.vstack([pose[:2], robot.microphones_xyz(pose)[:, :2]])
+        return all(any(z.contains(p, margin=margin) for z in env.zones) for p in points)
+
+    return inside
 
 
 def run_scenario(scenario: Scenario, on_step: Callable[..., None] | None = None) -> RunResult:
-    """Teach the desired features as the scenario says, then run the closed loop."""
-    seeds = np.random.SeedSequence(scenario["seed"]).spawn(3)
+    """Teach the desired features as the scenario says, then run the closed loop.
+
+    Random streams (SPEC 7): one seed, spawned into teaching acoustics, teaching draws,
+    and the run, so the same seed gives the same run.
+    """
+    teach_seed, run_seed = np.random.SeedSequence(scenario["seed"]).spawn(2)
     source = build_source(scenario)
-    noise = _noise_power(scenario, source)
+    noise = noise_powers(scenario, source)
     servo = build_servo(scenario)
     teach = scenario["teach"]
+    teach_duration = teach["windows"] * scenario["dt"] + 1.0
     teach_servo(
         servo,
-        build_listener(scenario, source, noise, np.random.default_rng(seeds[0])),
+        build_listener(scenario, source, noise, duration=teach_duration),
         source.trajectory,
         teach["distance"],
         source_height=source.height,
         windows=teach["windows"],
         rho=None if teach["rho"] == 0 else teach["rho"],
-        rng=np.random.default_rng(seeds[1]),
+        rng=np.random.default_rng(teach_seed),
     )
-    start = Pose(*scenario["robot"]["start"])
-    listener = build_listener(scenario, source, noise, np.random.default_rng(seeds[0]))
     return simulate(
         servo,
-        listener,
+        build_listener(scenario, source, noise),
         source.trajectory,
-        start,
+        Pose(*scenario["robot"]["start"]),
         duration=scenario["duration"],
         dt=scenario["dt"],
         source_height=source.height,
         desired_distance=teach["distance"],
-        rng=np.random.default_rng(seeds[2]),
+        rng=np.random.default_rng(run_seed),
         on_step=on_step,
+        inside=workspace(scenario),
         metadata={
             "scenario": scenario.name,
             "engine": scenario["engine"],
             "seed": scenario["seed"],
-            "noise_power": noise,
+            "noise_power": max(noise),
         },  # fmt: skip
     )

@@ -80,6 +80,7 @@ def simulate(
     desired_distance: float | None = None,
     rng: np.random.Generator | int | None = None,
     on_step: StepCallback | None = None,
+    inside: Callable[[np.ndarray], bool] | None = None,
     metadata: dict | None = None,
 ) -> RunResult:
     """Run the servo in closed loop for ``duration`` seconds at control period ``dt``.
@@ -87,6 +88,9 @@ def simulate(
     At each step the robot hears a window at its current pose, the servo computes a command,
     and the robot moves under it for ``dt``. ``on_step(t, pose, source_xy, energies, step)``
     is called as each step completes (a logger can write and flush there).
+
+    ``inside(pose)`` bounds the workspace: when it turns False (the robot would hit a wall)
+    the run stops there and ``metadata["collision_time"]`` records when.
     """
     if not (math.isfinite(duration) and duration > 0):
         raise ValueError(f"duration must be finite and > 0, got {duration}")
@@ -96,11 +100,18 @@ def simulate(
     listener.reset(_rng(rng))
     pose = (start if isinstance(start, Pose) else Pose(*start)).as_array()
     n = int(round(duration / dt))
+    if n < 1:
+        raise ValueError(f"duration ({duration} s) must cover at least one step of dt = {dt} s")
     t_out = np.arange(n) * dt
     poses, sources = np.empty((n, 3)), np.empty((n, 2))
     energies, commands = np.empty((n, 2)), np.empty((n, 2))
     status: list[str] = []
+    collision: float | None = None
+    k = -1
     for k, t in enumerate(t_out):
+        if inside is not None and not inside(pose):
+            collision, k = float(t), k - 1
+            break
         src, facing = _source_xyz(source, float(t), source_height)
         heard = listener.hear(float(t), robot.microphones_xyz(pose), src, facing)
         step = servo.step(left=heard[0], right=heard[1])
@@ -109,17 +120,21 @@ def simulate(
         if on_step is not None:
             on_step(float(t), pose, src[:2], heard, step)
         pose = robot.integrate(pose, step.command, dt)
+    m = k + 1
+    meta = dict(metadata or {})
+    if collision is not None:
+        meta["collision_time"] = collision
     return RunResult(
-        t=t_out,
-        pose=poses,
-        source=sources,
-        e_left=energies[:, 0],
-        e_right=energies[:, 1],
-        u=commands[:, 0],
-        omega=commands[:, 1],
+        t=t_out[:m],
+        pose=poses[:m],
+        source=sources[:m],
+        e_left=energies[:m, 0],
+        e_right=energies[:m, 1],
+        u=commands[:m, 0],
+        omega=commands[:m, 1],
         status=tuple(status),
         mics=servo.mics,
         desired=servo.desired,
         desired_distance=desired_distance,
-        metadata=dict(metadata or {}),
+        metadata=meta,
     )
