@@ -146,7 +146,7 @@ class EnergyListener:
     ) -> tuple[float, float]:
         if self.engine is None:
             raise RuntimeError("call reset(rng) before hear()")
-        e_left, e_right = self.engine.energies(source_xyz, facing, mics_xyz)
+        e_left, e_right = self.engine.energies(source_xyz, facing, mics_xyz, t)
         return float(e_left), float(e_right)
 
     def expected(self, mics_xyz: np.ndarray, source_xyz: np.ndarray, facing: float) -> np.ndarray:

@@ -141,7 +141,7 @@ def _expected_fn(scenario: Scenario, source: SourceSpec) -> ExpectedFn:
     ac = scenario["acoustics"]
     engine = EnergyEngine(build_environment(scenario), signal_power=power, fs=FS, window=WINDOW,
                           directivity=source.directivity, max_order=ac["max_order"],
-                          tail=ac["tail"], rng=0)  # fmt: skip
+                          mic_spacing=mics_of(scenario).spacing, rng=0)  # fmt: skip
     return lambda mics_xyz, source_xyz, facing: np.asarray(
         engine.mean_energies(source_xyz, facing, mics_xyz), dtype=float
     )
@@ -205,27 +205,27 @@ def build_listener(
         "max_order": ac["max_order"],
         "self_noise_power": self_noise,
         "gain_mismatch_db": ac["gain_mismatch_db"],
-        "tail": ac["tail"],
     }
+    spacing = mics_of(scenario).spacing
     if engine == "energy":
         from .acoustics.energy_engine import EnergyEngine
         from .listeners import EnergyListener
 
         return EnergyListener(
-            lambda rng: EnergyEngine(
-                env, signal_power=power, fs=FS, window=WINDOW, rng=rng, **common
-            )  # fmt: skip
+            lambda rng: EnergyEngine(env, signal_power=power, fs=FS, window=WINDOW,
+                                     mic_spacing=spacing, period=scenario["dt"], rng=rng,
+                                     **common)  # fmt: skip
         )
     from .acoustics.signal_engine import SignalEngine
     from .listeners import SignalListener
 
-    spacing = mics_of(scenario).spacing
     total = (duration if duration is not None else scenario["duration"]) + 1.0
 
     def make(rng: np.random.Generator) -> SignalEngine:
         signal_rng, engine_rng = rng.spawn(2)
         signal = source.signal.generate(total, FS, signal_rng)
-        return SignalEngine(env, signal, fs=FS, mic_spacing=spacing, rng=engine_rng, **common)
+        return SignalEngine(env, signal, fs=FS, mic_spacing=spacing, tail=ac["tail"],
+                            rng=engine_rng, **common)  # fmt: skip
 
     return SignalListener(make, int(round(scenario["dt"] * FS)),
                           expected=_expected_fn(scenario, source))  # fmt: skip
