@@ -228,3 +228,19 @@ def test_bad_inputs_raise():
         EnergyEngine(room, bandwidth=30000.0)
     with pytest.raises(ValueError, match="signal_power"):
         EnergyEngine(room, signal_power=-1.0)
+
+
+def test_source_outside_the_zone_agrees_between_engines():
+    room = ShoeboxRoom((6.0, 5.0, 3.0), rt60=0.6)
+    mics = np.array([0.6, 2.5, 0.5]) + HALF
+    src = np.array([-0.8, 3.0, 1.0])  # behind the west wall
+    sig = np.random.default_rng(3).standard_normal(1 << 16)
+    se = SignalEngine(room, sig, max_order=2, rng=0)
+    e_sig = np.mean(
+        np.concatenate([se.render(k * 0.05, 2400, src, 0.0, mics) for k in range(30)]) ** 2,
+        axis=0,
+    )
+    e_mod = EnergyEngine(room, max_order=2, signal_power=float(np.mean(sig**2)), rng=0)
+    np.testing.assert_allclose(
+        10 * np.log10(e_sig / e_mod.mean_energies(src, 0.0, mics)), 0.0, atol=0.3
+    )

@@ -245,3 +245,18 @@ def test_bad_poses_raise_clear_errors():
     with pytest.raises(ValueError, match="max_order"):
         RIRModel(ShoeboxRoom((6.0, 5.0, 3.0), rt60=0.4), max_order=-1)
     assert set(WALLS) == {"west", "east", "south", "north", "floor", "ceiling"}
+
+
+def test_source_outside_the_zone_keeps_direct_path_and_no_image_lands_on_the_mics():
+    room = ShoeboxRoom((6.0, 5.0, 3.0), rt60=0.6)
+    model = RIRModel(room, rng=0)
+    mics = np.array([[0.5, 2.655, 0.5], [0.5, 2.345, 0.5]])
+    outside = np.array([-0.5, 2.5, 0.5])  # 1 m away, behind the west wall
+    amp, dist = model.early_amplitudes(outside, 0.0, mics)
+    np.testing.assert_allclose(dist[:, 0], np.linalg.norm(mics - outside, axis=1))
+    # naive mirroring would put the first west image at x = +0.5, on the microphones
+    assert np.min(dist[:, 1:]) > 0.9
+    assert np.all(amp[:, 1:] <= amp[:, :1])
+    e = model.expected_energy_gains(outside, 0.0, mics)
+    inside = model.expected_energy_gains(np.array([0.01, 2.5, 0.5]), 0.0, mics)
+    assert np.all(e < inside)  # farther direct path, similar reverberation

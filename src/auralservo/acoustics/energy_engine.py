@@ -128,7 +128,7 @@ class _Zone:
         self.wb = np.maximum(0.0, 1.0 - np.abs(centres[:, None] - centres[None, :]) / n)
         self.bin_offsets = np.array([[0], [n_bins]])
         self.offset3 = np.array([room.origin[0], room.origin[1], 0.0])
-        self.size = np.asarray(room.size, dtype=np.float64)
+        self.size_t = tuple(float(v) for v in room.size)
         self.damping2 = self.model.structure.damping**2
         self.min_d2 = self.model.min_distance**2
         self.e_tail_omni = self.model.tail_energy_omni
@@ -277,7 +277,17 @@ class EnergyEngine:
         self, z: _Zone, src: np.ndarray, fac: np.ndarray, mics: np.ndarray, strict: bool
     ) -> tuple[np.ndarray, np.ndarray] | None:
         local = mics - z.offset3
-        if local.min() < -1e-9 or (local - z.size).max() > 1e-9:
+        (x0, y0, z0), (x1, y1, z1) = local.tolist()
+        lx, ly, lz = z.size_t
+        tol = 1e-9
+        if not (
+            -tol <= x0 <= lx + tol
+            and -tol <= x1 <= lx + tol
+            and -tol <= y0 <= ly + tol
+            and -tol <= y1 <= ly + tol
+            and -tol <= z0 <= lz + tol
+            and -tol <= z1 <= lz + tol
+        ):
             if strict:
                 room = z.model.room
                 raise ValueError(
@@ -286,13 +296,20 @@ class EnergyEngine:
                 )
             return z.last
         st = z.model.structure
-        img = st.signs * (src - z.offset3) + st.offsets  # (n, 3) image sources, eq. 24
+        img, extra = z.model.image_positions(src - z.offset3)  # (n, 3) image sources, eq. 24
         diff = local[:, None, :] - img[None, :, :]  # (2, n, 3)
         dist2 = np.maximum(np.einsum("mnk,mnk->mn", diff, diff), z.min_d2)
         dist = np.sqrt(dist2)
+        if extra > 0.0:  # source outside the zone (see RIRModel.image_positions)
+            geo = dist
+            dist = dist.copy()
+            dist[:, 1:] += extra
+            dist2 = dist * dist
+        else:
+            geo = dist
         amp2 = z.damping2 / dist2
         if not self._omni:
-            cos = np.einsum("mnk,nk->mn", diff, st.signs * fac) / dist
+            cos = np.einsum("mnk,nk->mn", diff, st.signs * fac) / geo
             amp2 = amp2 * self.directivity.gain(np.clip(cos, -1.0, 1.0)) ** 2
         t = dist * z.samples_per_m
         e = (self.signal_power * kernel_energy(t - np.floor(t))) * amp2  # image energies
@@ -309,9 +326,11 @@ class EnergyEngine:
         pairs = h @ (z.wb @ h.T)  # (2, 2): sum_jl e_j e_l w(tau_j - tau_l)
         e2 = np.einsum("mn,mn->m", e, e)
         # same image at both mics: exact lag weight instead of the binned one
-        same = e[0] * e[1]
-        w_exact = 1.0 - np.abs(idx[0] - idx[1]) / self.window
-        corr_same = float(same @ (w_exact - z.wb[bins[0], bins[1]]))
+        # (the binned weight of a pair in bins b0, b1 is 1 - |b0 - b1| _BIN / N)
+        corr_same = (
+            float(np.dot(e[0] * e[1], np.abs(bins[0] - bins[1]) * _BIN - np.abs(idx[0] - idx[1])))
+            / self.window
+        )
         it = self._tail_scale * np.einsum("mn,mn->m", e, z.g[idx])
         ts2 = self._tail_scale**2
         ktt = ts2 * z.k_tt

@@ -161,6 +161,8 @@ class RIRModel:
             room.size, room.wall_absorption, self.max_order
         )
         self._size = np.asarray(room.size)
+        if self.structure.orders[0] != 0 or not np.all(self.structure.signs[0] == 1):
+            raise RuntimeError("image structure must start with the direct path")
         self.n_early = self._early_length()
         self._tail: np.ndarray | None = None
         if self.has_tail:
@@ -280,21 +282,48 @@ class RIRModel:
         src, fac, mics = self.check_pose(source_xyz, facing, mic_xyz)
         return self._amplitudes(src, fac, mics, directivity)
 
+    def image_positions(self, source_local: np.ndarray) -> tuple[np.ndarray, float]:
+        """Room-local image sources ``(n_images, 3)`` (row 0 = direct) and an extra path (m).
+
+        A source outside the room (e.g. in the next zone, heard through a door)
+        keeps its true direct path, while its reflections start from the
+        nearest point inside the room (1 cm inset), as if the sound entered
+        there: every reflected path is lengthened by the distance from the
+        source to that point (the returned extra path), so no reflection is
+        shorter than the direct path.  A crude model of sound through openings;
+        the extra path is 0 for a source inside.
+        """
+        st = self.structure
+        x, y, z = source_local.tolist()
+        lx, ly, lz = self.room.size
+        if 0.0 <= x <= lx and 0.0 <= y <= ly and 0.0 <= z <= lz:
+            return st.signs * source_local + st.offsets, 0.0
+        inset = min(0.01, 0.25 * min(lx, ly, lz))
+        clamped = np.clip(source_local, inset, self._size - inset)
+        img = st.signs * clamped + st.offsets
+        img[0] = source_local
+        return img, float(np.linalg.norm(source_local - clamped))
+
     def _amplitudes(
         self, src: np.ndarray, fac: np.ndarray, mics: np.ndarray, directivity: Directivity | None
     ) -> tuple[np.ndarray, np.ndarray]:
         st = self.structure
-        img = st.signs * src + st.offsets  # (n, 3)
+        img, extra = self.image_positions(src)  # (n, 3)
         diff = mics[:, None, :] - img[None, :, :]  # (2, n, 3)
         dist = np.sqrt(np.einsum("mnk,mnk->mn", diff, diff))
         dist = np.maximum(dist, self.min_distance)
-        amp = st.damping[None, :] / dist
+        if extra > 0.0:
+            path = dist.copy()
+            path[:, 1:] += extra
+        else:
+            path = dist
+        amp = st.damping[None, :] / path
         d = directivity if directivity is not None else self.directivity
         if not isinstance(d, Omnidirectional):
             # emission direction mirrored into the real source's frame
             cos = np.einsum("mnk,nk->mn", diff, st.signs * fac[None, :]) / dist
             amp = amp * d.gain(np.clip(cos, -1.0, 1.0))
-        return amp, dist
+        return amp, path
 
     def early_rirs(
         self,
