@@ -38,7 +38,8 @@ def test_materials_room_sabine_rt60_and_named_material():
 def test_critical_distance_formula():
     room = ShoeboxRoom((8.0, 6.0, 3.0), rt60=0.58)
     assert room.critical_distance() == pytest.approx(0.057 * math.sqrt(144.0 / 0.58))
-    assert room.critical_distance(3.0) == pytest.approx(0.057 * math.sqrt(3 * 144.0 / 0.58))
+    assert room.critical_distance(Q=3.0) == pytest.approx(0.057 * math.sqrt(3 * 144.0 / 0.58))
+    assert room.critical_distance(q=3.0) == room.critical_distance(3.0)
 
 
 @pytest.mark.parametrize(

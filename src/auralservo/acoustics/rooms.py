@@ -207,12 +207,14 @@ class ShoeboxRoom:
         """The RT60 the simulator uses: ``rt60`` if given, else :attr:`sabine_rt60`."""
         return float(self.rt60) if self.rt60 is not None else self.sabine_rt60
 
-    def critical_distance(self, q: float = 1.0) -> float:
+    def critical_distance(self, Q: float = 1.0, *, q: float | None = None) -> float:  # noqa: N803
         """Critical distance ``r_c = 0.057 sqrt(Q V / RT60)`` (m); inf when anechoic.
 
-        Beyond ``r_c`` the reverberant energy exceeds the direct one and the ILD
-        flattens (paper eq. 25, DESIGN.md section 5).
+        ``Q`` is the source's directivity factor (``q`` is accepted as an
+        alias).  Beyond ``r_c`` the reverberant energy exceeds the direct one
+        and the ILD flattens (paper eq. 25, DESIGN.md section 5).
         """
+        q = float(Q if q is None else q)
         if not (math.isfinite(q) and q > 0):
             raise ValueError(f"q must be finite and > 0, got {q!r}")
         rt = self.effective_rt60
