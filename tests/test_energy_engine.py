@@ -244,3 +244,17 @@ def test_source_outside_the_zone_agrees_between_engines():
     np.testing.assert_allclose(
         10 * np.log10(e_sig / e_mod.mean_energies(src, 0.0, mics)), 0.0, atol=0.3
     )
+
+
+def test_tail_flag_matches_signal_engine_without_tail():
+    room = ShoeboxRoom((6.0, 5.0, 3.0), rt60=0.7)
+    mics = np.array([2.0, 2.5, 0.5]) + HALF
+    src = np.array([4.5, 3.5, 1.2])
+    sig = np.random.default_rng(4).standard_normal(1 << 16)
+    se = SignalEngine(room, sig, max_order=2, tail=False, rng=0)
+    y = np.concatenate([se.render(k * 0.05, 2400, src, 0.0, mics) for k in range(20)])
+    dry = EnergyEngine(room, max_order=2, tail=False, signal_power=float(np.mean(sig**2)), rng=0)
+    wet = EnergyEngine(room, max_order=2, signal_power=float(np.mean(sig**2)), rng=0)
+    e_dry = dry.mean_energies(src, 0.0, mics)
+    np.testing.assert_allclose(10 * np.log10(np.mean(y**2, axis=0) / e_dry), 0.0, atol=0.3)
+    assert np.all(wet.mean_energies(src, 0.0, mics) > 1.5 * e_dry)

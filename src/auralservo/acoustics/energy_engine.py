@@ -85,12 +85,13 @@ class _Zone:
         c: float,
         directivity: Directivity,
         noise_power: float,
+        tail: bool = True,
     ):
         self.model = RIRModel(
             room,
             fs=fs,
             max_order=max_order,
-            tail=True,
+            tail=tail,
             c=c,
             mic_spacing=mic_spacing,
             directivity=directivity,
@@ -168,6 +169,8 @@ class EnergyEngine:
         Time step (s) assumed between calls when ``t`` is not given.
     c
         Speed of sound.
+    tail
+        Include the diffuse tail (match the signal engine's ``tail``).
     rng
         Generator (or seed) for the fluctuations.
     """
@@ -188,6 +191,7 @@ class EnergyEngine:
         noise_coherence: str = "diffuse",
         period: float = 0.05,
         c: float = 343.0,
+        tail: bool = True,
         rng: np.random.Generator | int | None = None,
     ):
         self.environment = as_environment(environment)
@@ -236,6 +240,7 @@ class EnergyEngine:
                 c,
                 self.directivity,
                 float(noise_power),
+                bool(tail),
             )
             for room in self.environment.zones
         ]
