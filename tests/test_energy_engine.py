@@ -200,14 +200,16 @@ def test_same_seed_same_draws_and_zone_blending_is_continuous():
     assert np.array_equal(run(1), run(1))
     assert not np.allclose(run(1), run(2))
     steps = {}
-    for fade in (0.2, 0.0):
-        env = Environment([a_room, b_room], crossfade=fade)
+    for name, fade, blend in (("hard", 0.0, 0.0), ("time", 0.2, 0.0), ("space", 0.0, 0.6)):
+        env = Environment([a_room, b_room], crossfade=fade, blend=blend)
         mean = run(0, "mean_energies")
-        steps[fade] = np.abs(np.diff(10 * np.log10(mean.mean(axis=1))))
-    # the hard switch puts the whole change in one step; the fade spreads it over 4 steps
-    assert np.max(steps[0.0]) > 3.0, steps
-    assert np.max(steps[0.2]) < 0.4 * np.max(steps[0.0]), steps
-    assert np.sum(steps[0.2]) == pytest.approx(np.sum(steps[0.0]), rel=0.2)
+        steps[name] = np.abs(np.diff(10 * np.log10(mean.mean(axis=1))))
+    # the hard switch puts the whole change in one step; the time fade spreads it over
+    # 4 steps, the spatial blend over the 0.6 m either side of the shared wall
+    assert np.max(steps["hard"]) > 3.0, steps
+    for smooth in ("time", "space"):
+        assert np.max(steps[smooth]) < 0.4 * np.max(steps["hard"]), steps
+        assert np.sum(steps[smooth]) == pytest.approx(np.sum(steps["hard"]), rel=0.2)
 
 
 def test_bad_inputs_raise():
@@ -258,3 +260,27 @@ def test_tail_flag_matches_signal_engine_without_tail():
     e_dry = dry.mean_energies(src, 0.0, mics)
     np.testing.assert_allclose(10 * np.log10(np.mean(y**2, axis=0) / e_dry), 0.0, atol=0.3)
     assert np.all(wet.mean_energies(src, 0.0, mics) > 1.5 * e_dry)
+
+
+def test_robot_straddling_a_doorway_between_touching_zones_is_heard_in_both_engines():
+    """Zones that share a wall connect: a mic just past the active zone's wall (the other
+    mic and the midpoint inside) is heard, with its direct path true, in both engines."""
+    from auralservo.acoustics.rooms import Environment, ShoeboxRoom
+    from auralservo.acoustics.signal_engine import SignalEngine
+
+    env = Environment([ShoeboxRoom((8.0, 6.0, 3.0), rt60=0.5),
+                       ShoeboxRoom((6.0, 2.5, 3.0), rt60=0.6, origin=(8.0, 2.0))])  # fmt: skip
+    src = np.array([5.0, 3.2, 0.4])
+    mics = np.array([[8.0004, 3.35, 0.4], [7.9996, 3.04, 0.4]])  # one mic in each zone
+    energy = EnergyEngine(env, rng=0)
+    e = energy.mean_energies(src, 0.0, mics)
+    assert np.all(np.isfinite(e)) and np.all(e > 0)
+    rng = np.random.default_rng(1)
+    signal = SignalEngine(env, rng.standard_normal(48000), rng=2)
+    block = signal.render(0.0, 4800, src, 0.0, mics)
+    assert np.all(np.isfinite(block))
+    measured = np.mean(block[-2560:] ** 2, axis=0)
+    # The wall image of a mic 0.4 mm from the wall arrives with the direct sound: the
+    # signal engine sums it coherently (pressure doubling), the energy engine adds
+    # energies, so the engines differ here by up to 3 dB (a known limit).
+    assert np.all(np.abs(10 * np.log10(measured / e)) < 3.0)

@@ -122,3 +122,20 @@ def test_zone_fader_ramps_linearly_and_sums_to_one():
     assert np.allclose(all_w.sum(axis=1), 1.0)
     assert np.max(np.abs(np.diff(all_w, axis=0))) <= 0.051 + 1e-12
     assert w2[-1].tolist() == pytest.approx([0.0, 0.0, 1.0])
+
+
+def test_zone_weights_blend_only_across_shared_walls():
+    a = ShoeboxRoom((8.0, 6.0, 3.0), rt60=0.5)
+    b = ShoeboxRoom((6.0, 2.5, 3.0), rt60=0.6, origin=(8.0, 2.0))
+    env = Environment([a, b], blend=0.6)
+    src = (4.0, 3.0)
+    assert np.allclose(env.zone_weights((4.0, 3.0), src), [1.0, 0.0])  # deep inside
+    assert np.allclose(env.zone_weights((11.0, 3.0), src), [0.0, 1.0])
+    assert np.allclose(env.zone_weights((8.0, 3.0), src), [0.5, 0.5])  # in the doorway
+    assert np.allclose(env.zone_weights((7.95, 1.0), src), [1.0, 0.0])  # a wall, no door
+    xs = np.linspace(7.5, 8.5, 101)
+    wb = np.array([env.zone_weights((x, 3.0), src)[1] for x in xs])
+    assert np.all(np.diff(wb) >= 0) and wb[0] == 0.0 and wb[-1] == 1.0
+    assert np.max(np.diff(wb)) < 0.05  # smooth: no jump at the wall
+    hard = Environment([a, b], blend=0.0)
+    assert np.allclose(hard.zone_weights((8.05, 3.0), src), [0.0, 1.0])

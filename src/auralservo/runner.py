@@ -125,7 +125,8 @@ def build_environment(scenario: Scenario, noise_powers: list[float] | None = Non
             )
         except ValueError as exc:
             raise ScenarioError(f"environment.zones[{i}]: {exc}") from None
-    return Environment(rooms, crossfade=scenario["environment"]["crossfade"])
+    table = scenario["environment"]
+    return Environment(rooms, crossfade=table["crossfade"], blend=table["blend"])
 
 
 ExpectedFn = Callable[[np.ndarray, np.ndarray, float], np.ndarray]
@@ -238,10 +239,19 @@ def workspace(scenario: Scenario, margin: float = 0.1) -> Callable[[np.ndarray],
     if env is None:
         return None
     robot = Unicycle(mics_of(scenario))
+    angles = np.linspace(0.0, 2.0 * math.pi, 8, endpoint=False)
+    # A point is clear of the walls when a ring of radius ``margin`` around it lies in the
+    # union of the zones: zones that touch (a door between a room and a corridor) connect.
+    circle = margin * np.column_stack([np.cos(angles), np.sin(angles)])
+    ring = np.concatenate([[[0.0, 0.0]], circle])
 
     def inside(pose: np.ndarray) -> bool:
         points = np.vstack([pose[:2], robot.microphones_xyz(pose)[:, :2]])
-        return all(any(z.contains(p, margin=margin) for z in env.zones) for p in points)
+        probes = (points[:, None, :] + ring[None, :, :]).reshape(-1, 2)
+        held = np.zeros(len(probes), dtype=bool)
+        for zone in env.zones:
+            held |= np.asarray(zone.contains(probes), dtype=bool)
+        return bool(held.all())
 
     return inside
 

@@ -73,6 +73,7 @@ SCHEMA: dict[str, Any] = {
     "engine": _k("str", "freefield", "acoustic engine", choices=("freefield", "energy", "signal")),
     "environment": {
         "crossfade": _k("number", 0.2, "s of crossfade when the active zone changes"),
+        "blend": _k("number", 0.6, "m over which touching zones blend across a doorway"),
         "zones": _k("zones", [], "rooms and corridors; none = free field"),
     },
     "source": {

@@ -39,7 +39,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .directivity import Directivity, Omnidirectional
-from .rir import RIRModel, as_rng, kernel_energy, parse_facing
+from .rir import MIC_TOLERANCE, RIRModel, as_rng, kernel_energy, parse_facing, reflection_offsets
 from .rooms import Environment, ShoeboxRoom, ZoneFader, as_environment
 
 __all__ = ["EnergyEngine", "EnergyStats"]
@@ -130,6 +130,7 @@ class _Zone:
         self.bin_offsets = np.array([[0], [n_bins]])
         self.offset3 = np.array([room.origin[0], room.origin[1], 0.0])
         self.size_t = tuple(float(v) for v in room.size)
+        self.size3 = np.array(self.size_t)
         self.damping2 = self.model.structure.damping**2
         self.min_d2 = self.model.min_distance**2
         self.e_tail_omni = self.model.tail_energy_omni
@@ -284,7 +285,7 @@ class EnergyEngine:
         local = mics - z.offset3
         (x0, y0, z0), (x1, y1, z1) = local.tolist()
         lx, ly, lz = z.size_t
-        tol = 1e-9
+        tol = MIC_TOLERANCE
         if not (
             -tol <= x0 <= lx + tol
             and -tol <= x1 <= lx + tol
@@ -302,7 +303,11 @@ class EnergyEngine:
             return z.last
         st = z.model.structure
         img, extra = z.model.image_positions(src - z.offset3)  # (n, 3) image sources, eq. 24
-        diff = local[:, None, :] - img[None, :, :]  # (2, n, 3)
+        outside = not (
+            0.0 <= x0 <= lx and 0.0 <= x1 <= lx and 0.0 <= y0 <= ly and 0.0 <= y1 <= ly
+            and 0.0 <= z0 <= lz and 0.0 <= z1 <= lz
+        )  # fmt: skip
+        diff = reflection_offsets(local, img, z.size3, outside)  # (2, n, 3)
         dist2 = np.maximum(np.einsum("mnk,mnk->mn", diff, diff), z.min_d2)
         dist = np.sqrt(dist2)
         if extra > 0.0:  # source outside the zone (see RIRModel.image_positions)
@@ -318,7 +323,9 @@ class EnergyEngine:
             amp2 = amp2 * self.directivity.gain(np.clip(cos, -1.0, 1.0)) ** 2
         t = dist * z.samples_per_m
         e = (self.signal_power * kernel_energy(t - np.floor(t))) * amp2  # image energies
-        idx = (t + z.delay).astype(np.int64)
+        # arrival sample; paths longer than the early RIR (a mic or source outside the zone)
+        # are held at its end, as the signal engine truncates them
+        idx = np.minimum((t + z.delay).astype(np.int64), z.model.n_early)
         e_img = e.sum(axis=1)
         e_tail = z.e_tail_omni * self._tail_scale
         noise_amb = z.noise
@@ -371,9 +378,10 @@ class EnergyEngine:
             self.zone = 0
             m, cv = self._zone_stats(self._zones[0], src, fac, mics, True)
             return EnergyStats(m, cv)
-        zone = self.environment.zone_for(0.5 * (mics[0, :2] + mics[1, :2]), src[:2])
+        target = self.environment.zone_weights(0.5 * (mics[0, :2] + mics[1, :2]), src[:2])
+        zone = int(np.argmax(target))
         self.zone = zone
-        weights = self._fader.advance(zone, self._clock)
+        weights = self._fader.advance(target, self._clock)
         mean = np.zeros(2)
         cov = np.zeros((2, 2))
         for i, z in enumerate(self._zones):

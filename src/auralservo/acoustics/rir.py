@@ -46,7 +46,15 @@ from ._images import ImageStructure, image_energy_profile, image_structure
 from .directivity import Directivity, Omnidirectional
 from .rooms import ShoeboxRoom
 
-__all__ = ["RIRModel", "FRAC_DELAY_LENGTH", "as_rng", "parse_facing", "kernel_energy"]
+__all__ = [
+    "RIRModel",
+    "FRAC_DELAY_LENGTH",
+    "MIC_TOLERANCE",
+    "as_rng",
+    "parse_facing",
+    "kernel_energy",
+    "reflection_offsets",
+]
 
 log = logging.getLogger(__name__)
 
@@ -62,6 +70,27 @@ _FRAC_GRID = np.linspace(0.0, 1.0, 65)
 _KERNEL_ENERGY = np.array(
     [np.sum((_HANN * np.sinc(_TAPS - f)) ** 2) for f in _FRAC_GRID], dtype=np.float64
 )
+
+
+#: A microphone may stand this far (m) outside the active zone, as when the robot straddles
+#: the doorway between two zones that touch; its reflections are then computed from the
+#: nearest point inside, while its direct path stays true.
+MIC_TOLERANCE = 0.5
+
+
+def reflection_offsets(
+    mics_local: np.ndarray, images: np.ndarray, size: np.ndarray, outside: bool
+) -> np.ndarray:
+    """Vectors from every image to each microphone, ``(2, n, 3)``; row 0 is the direct path.
+
+    A microphone ``outside`` the box (by at most :data:`MIC_TOLERANCE`) hears reflections
+    as from the nearest point inside; its direct path uses its true position.
+    """
+    if not outside:
+        return mics_local[:, None, :] - images[None, :, :]
+    diff = np.clip(mics_local, 0.0, size)[:, None, :] - images[None, :, :]
+    diff[:, 0, :] = mics_local - images[0]
+    return diff
 
 
 def kernel_energy(frac: ArrayLike) -> np.ndarray:
@@ -259,7 +288,7 @@ class RIRModel:
         fac = parse_facing(facing)
         src_l = self.room.to_local(src)
         mics_l = self.room.to_local(mics)
-        tol = 1e-9
+        tol = MIC_TOLERANCE
         if np.any(mics_l < -tol) or np.any(mics_l > self._size + tol):
             raise ValueError(
                 f"mic_xyz {mics.tolist()} is outside the room {self.room.name!r} "
@@ -309,7 +338,8 @@ class RIRModel:
     ) -> tuple[np.ndarray, np.ndarray]:
         st = self.structure
         img, extra = self.image_positions(src)  # (n, 3)
-        diff = mics[:, None, :] - img[None, :, :]  # (2, n, 3)
+        outside = bool(np.any(mics < 0.0) or np.any(mics > self._size))
+        diff = reflection_offsets(mics, img, self._size, outside)  # (2, n, 3)
         dist = np.sqrt(np.einsum("mnk,mnk->mn", diff, diff))
         dist = np.maximum(dist, self.min_distance)
         if extra > 0.0:
@@ -346,7 +376,12 @@ class RIRModel:
         scale = amp * (np.sin(np.pi * frac) / np.pi)
         vals = (scale[..., None] * _SIGNED_HANN) / (_TAPS - frac[..., None])
         n = self.n_early
-        idx = ip[..., None] + _TAPS + (np.arange(2) * n)[:, None, None]
+        taps = ip[..., None] + _TAPS
+        late = taps >= n  # a path longer than the early part (mic or source outside the zone)
+        if late.any():  # drop those taps rather than let them spill into the other channel
+            vals = np.where(late, 0.0, vals)
+            taps = np.minimum(taps, n - 1)
+        idx = taps + (np.arange(2) * n)[:, None, None]
         out = np.bincount(idx.ravel(), weights=vals.ravel(), minlength=2 * n)
         return out[: 2 * n].reshape(2, n)
 

@@ -280,7 +280,12 @@ class Environment:
     seconds.
     """
 
-    def __init__(self, zones: Sequence[ShoeboxRoom] | ShoeboxRoom, crossfade: float = 0.2):
+    def __init__(
+        self,
+        zones: Sequence[ShoeboxRoom] | ShoeboxRoom,
+        crossfade: float = 0.2,
+        blend: float = 0.6,
+    ):
         if isinstance(zones, ShoeboxRoom):
             zones = [zones]
         zones = list(zones)
@@ -292,8 +297,12 @@ class Environment:
         crossfade = float(crossfade)
         if not (math.isfinite(crossfade) and crossfade >= 0):
             raise ValueError(f"crossfade must be finite and >= 0 s, got {crossfade!r}")
+        blend = float(blend)
+        if not (math.isfinite(blend) and blend >= 0):
+            raise ValueError(f"blend must be finite and >= 0 m, got {blend!r}")
         self.zones: tuple[ShoeboxRoom, ...] = tuple(zones)
         self.crossfade = crossfade
+        self.blend = blend
 
     def __len__(self) -> int:
         return len(self.zones)
@@ -322,6 +331,33 @@ class Environment:
             if h:
                 return i
         return int(np.argmin([z.distance_xy(r) for z in self.zones]))
+
+    def zone_weights(self, robot_xy: ArrayLike, source_xy: ArrayLike) -> np.ndarray:
+        """Weights ``(n_zones,)`` of the zones' acoustics for a listener at ``robot_xy``.
+
+        Deep inside a zone, that zone alone (weight 1). Within ``blend / 2`` of the wall
+        shared with a zone that touches it (a doorway), the two zones blend smoothly with
+        the listener's signed distance to each box, so that the reverberant level, which
+        differs from zone to zone, does not jump at the door. Walls with no neighbour do
+        not blend. Outside every zone: the zone of :meth:`zone_for`.
+        """
+        r = np.asarray(robot_xy, dtype=np.float64)[..., :2]
+        primary = self.zone_for(r, source_xy)
+        w = np.zeros(len(self.zones))
+        if len(self.zones) == 1 or self.blend <= 0.0:
+            w[primary] = 1.0
+            return w
+        half = 0.5 * self.blend
+        for i, z in enumerate(self.zones):
+            q = z.to_local(r)
+            depth = min(q[0], z.size[0] - q[0], q[1], z.size[1] - q[1])  # < 0 outside
+            if depth > -half:
+                x = min(max((depth + half) / self.blend, 0.0), 1.0)
+                w[i] = x * x * (3.0 - 2.0 * x)  # smoothstep
+        if w.sum() <= 0.0 or w[primary] <= 0.0:
+            w[:] = 0.0
+            w[primary] = 1.0
+        return w / w.sum()
 
 
 def as_environment(env: Environment | ShoeboxRoom | Sequence[ShoeboxRoom]) -> Environment:
@@ -352,24 +388,29 @@ class ZoneFader:
         self.weights[:] = 0.0
         self.time = None
 
-    def advance(self, zone: int, t_end: float, times: np.ndarray | None = None) -> np.ndarray:
-        """Set the active zone, advance to ``t_end`` and return weights.
+    def advance(
+        self, zone: int | np.ndarray, t_end: float, times: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Set the active zone (an index, or target weights summing to 1), advance to
+        ``t_end`` and return weights.
 
         Returns ``(n_zones,)`` weights at ``t_end`` when ``times`` is None, else
         ``(len(times), n_zones)`` weights at those instants (in ``(previous
         time, t_end]``).
         """
+        if np.ndim(zone) == 0:
+            target = np.zeros(self.n)
+            target[int(zone)] = 1.0
+        else:
+            target = np.asarray(zone, dtype=np.float64)
         if self.time is None:
-            self.weights[:] = 0.0
-            self.weights[zone] = 1.0
+            self.weights[:] = target
             self.time = t_end
             w = self.weights.copy()
             return w if times is None else np.broadcast_to(w, (len(times), self.n)).copy()
         start = self.weights.copy()
-        target = np.zeros(self.n)
-        target[zone] = 1.0
         t_prev = self.time
-        gap = 1.0 - start[zone]
+        gap = float(np.max(np.abs(target - start)))
 
         def at(dt: np.ndarray) -> np.ndarray:
             dt = np.maximum(np.asarray(dt, dtype=np.float64), 0.0)[..., None]

@@ -42,7 +42,7 @@ import scipy.fft as sfft
 from numpy.typing import ArrayLike
 
 from .directivity import Directivity, Omnidirectional
-from .rir import RIRModel, as_rng
+from .rir import MIC_TOLERANCE, RIRModel, as_rng
 from .rooms import Environment, ShoeboxRoom, ZoneFader, as_environment
 
 __all__ = ["SignalEngine", "noise_power_for_snr", "diffuse_noise_filters"]
@@ -347,9 +347,10 @@ class SignalEngine:
             raise ValueError(
                 f"mic_xyz must be a finite (2, 3) array (left, right), got {mic_xyz!r}"
             )
-        zone = self.environment.zone_for(mics.mean(axis=0)[:2], src[:2])
+        target = self.environment.zone_weights(mics.mean(axis=0)[:2], src[:2])
+        zone = int(np.argmax(target))
         times = (i0 + np.arange(1, n + 1)) / self.fs
-        weights = self._fader.advance(zone, (i0 + n) / self.fs, times)  # (n, n_zones)
+        weights = self._fader.advance(target, (i0 + n) / self.fs, times)  # (n, n_zones)
         self.zone = zone
         out = np.zeros((2, n))
         power = np.zeros(n)
@@ -358,7 +359,7 @@ class SignalEngine:
             if not np.any(w > 0):
                 zs.prev_early = None
                 continue
-            if z == zone or bool(np.all(zs.model.room.contains(mics))):
+            if z == zone or bool(np.all(zs.model.room.contains(mics, margin=-MIC_TOLERANCE))):
                 h_new = zs.model.early_rirs(src, source_facing, mics)
             else:
                 # the robot has left this zone during the fade-out: hold its last RIR
