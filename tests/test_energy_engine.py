@@ -284,3 +284,23 @@ def test_robot_straddling_a_doorway_between_touching_zones_is_heard_in_both_engi
     # signal engine sums it coherently (pressure doubling), the energy engine adds
     # energies, so the engines differ here by up to 3 dB (a known limit).
     assert np.all(np.abs(10 * np.log10(measured / e)) < 3.0)
+
+
+def test_source_down_a_corridor_fades_in_both_engines_alike():
+    """A source in the next zone feeds the listener's zone through the door: the energy
+    falls as it moves away, and the two engines agree on it."""
+    from auralservo.acoustics.signal_engine import SignalEngine
+
+    env = Environment([ShoeboxRoom((8.0, 6.0, 3.0), rt60=0.5),
+                       ShoeboxRoom((12.0, 1.6, 2.7), rt60=0.6, origin=(8.0, 2.5))],
+                      blend=0.0)  # fmt: skip
+    mics = np.array([[6.0, 3.45, 0.4], [6.0, 3.14, 0.4]])  # deep in the room
+    means, measured = [], []
+    for x in (9.0, 12.0, 18.0):
+        src = np.array([x, 3.3, 0.4])  # in the corridor
+        means.append(EnergyEngine(env, rng=0).mean_energies(src, np.pi, mics).mean())
+        engine = SignalEngine(env, np.random.default_rng(3).standard_normal(96000), rng=4)
+        block = np.vstack([engine.render(0.1 * k, 4800, src, np.pi, mics) for k in range(10)])
+        measured.append(np.mean(block[-24000:] ** 2))
+    assert means[0] > 2 * means[1] > 4 * means[2]
+    assert np.allclose(10 * np.log10(np.array(measured) / means), 0.0, atol=1.0)

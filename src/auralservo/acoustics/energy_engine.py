@@ -39,7 +39,15 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .directivity import Directivity, Omnidirectional
-from .rir import MIC_TOLERANCE, RIRModel, as_rng, kernel_energy, parse_facing, reflection_offsets
+from .rir import (
+    MIC_TOLERANCE,
+    RIRModel,
+    as_rng,
+    kernel_energy,
+    outside_tail_factor,
+    parse_facing,
+    reflection_offsets,
+)
 from .rooms import Environment, ShoeboxRoom, ZoneFader, as_environment
 
 __all__ = ["EnergyEngine", "EnergyStats"]
@@ -327,7 +335,8 @@ class EnergyEngine:
         # are held at its end, as the signal engine truncates them
         idx = np.minimum((t + z.delay).astype(np.int64), z.model.n_early)
         e_img = e.sum(axis=1)
-        e_tail = z.e_tail_omni * self._tail_scale
+        tail_scale = self._tail_scale * outside_tail_factor(extra)
+        e_tail = z.e_tail_omni * tail_scale
         noise_amb = z.noise
         noise = noise_amb + self.self_noise_power
         # -- fluctuation: lag-weighted second moments (module doc) --
@@ -343,8 +352,8 @@ class EnergyEngine:
             float(np.dot(e[0] * e[1], np.abs(bins[0] - bins[1]) * _BIN - np.abs(idx[0] - idx[1])))
             / self.window
         )
-        it = self._tail_scale * np.einsum("mn,mn->m", e, z.g[idx])
-        ts2 = self._tail_scale**2
+        it = tail_scale * np.einsum("mn,mn->m", e, z.g[idx])
+        ts2 = tail_scale**2
         ktt = ts2 * z.k_tt
         es0 = float(e_img[0]) + e_tail
         es1 = float(e_img[1]) + e_tail

@@ -53,6 +53,7 @@ __all__ = [
     "as_rng",
     "parse_facing",
     "kernel_energy",
+    "outside_tail_factor",
     "reflection_offsets",
 ]
 
@@ -91,6 +92,26 @@ def reflection_offsets(
     diff = np.clip(mics_local, 0.0, size)[:, None, :] - images[None, :, :]
     diff[:, 0, :] = mics_local - images[0]
     return diff
+
+
+#: Reference distance (m) of :func:`outside_tail_factor`.
+OUTSIDE_REFERENCE = 1.0
+#: How far inside the zone (m) the reflections of a source outside it start.
+OUTSIDE_INSET = 0.25
+
+
+def outside_tail_factor(extra: float) -> float:
+    """Energy factor of a zone's diffuse tail for a source ``extra`` metres outside it.
+
+    Sound from a source in another zone enters through the opening nearest to it; the
+    reflections already travel the extra path, and the reverberant field it feeds is
+    weakened by the same spherical spreading, (r0 / (r0 + extra))^2 with r0 = 1 m. A crude
+    model of coupled rooms: without it, a source far down a corridor would still excite
+    the listener's room at full strength and the distance cue would vanish.
+    """
+    if extra <= 0.0:
+        return 1.0
+    return (OUTSIDE_REFERENCE / (OUTSIDE_REFERENCE + extra)) ** 2
 
 
 def kernel_energy(frac: ArrayLike) -> np.ndarray:
@@ -316,7 +337,7 @@ class RIRModel:
 
         A source outside the room (e.g. in the next zone, heard through a door)
         keeps its true direct path, while its reflections start from the
-        nearest point inside the room (1 cm inset), as if the sound entered
+        nearest point inside the room (25 cm inset), as if the sound entered
         there: every reflected path is lengthened by the distance from the
         source to that point (the returned extra path), so no reflection is
         shorter than the direct path.  A crude model of sound through openings;
@@ -327,7 +348,9 @@ class RIRModel:
         lx, ly, lz = self.room.size
         if 0.0 <= x <= lx and 0.0 <= y <= ly and 0.0 <= z <= lz:
             return st.signs * source_local + st.offsets, 0.0
-        inset = min(0.01, 0.25 * min(lx, ly, lz))
+        # 0.25 m inside, not at the wall: images of a point at the wall pair up with their
+        # reflection in that wall and would interfere (coherent in the signal engine only)
+        inset = min(OUTSIDE_INSET, 0.25 * min(lx, ly, lz))
         clamped = np.clip(source_local, inset, self._size - inset)
         img = st.signs * clamped + st.offsets
         img[0] = source_local
@@ -402,8 +425,14 @@ class RIRModel:
         out = np.zeros((2, self.n_taps))
         out[:, : self.n_early] = early
         if self.has_tail:
-            out[:, : self.n_tail] += self.tail_gain(directivity) * self.tail
+            gain = self.tail_gain(directivity) * math.sqrt(self.source_tail_factor(source_xyz))
+            out[:, : self.n_tail] += gain * self.tail
         return out
+
+    def source_tail_factor(self, source_xyz: ArrayLike) -> float:
+        """:func:`outside_tail_factor` for a world source position (1 inside the zone)."""
+        local = self.room.to_local(np.asarray(source_xyz, dtype=np.float64))
+        return outside_tail_factor(self.image_positions(local)[1])
 
     def expected_energy_gains(
         self,
@@ -420,10 +449,15 @@ class RIRModel:
         """
         src, fac, mics = self.check_pose(source_xyz, facing, mic_xyz)
         amp, dist = self._amplitudes(src, fac, mics, directivity)
-        return self.energy_from_amplitudes(amp, dist, directivity)
+        tail_factor = outside_tail_factor(self.image_positions(src)[1])
+        return self.energy_from_amplitudes(amp, dist, directivity, tail_factor)
 
     def energy_from_amplitudes(
-        self, amp: np.ndarray, dist: np.ndarray, directivity: Directivity | None = None
+        self,
+        amp: np.ndarray,
+        dist: np.ndarray,
+        directivity: Directivity | None = None,
+        tail_factor: float = 1.0,
     ) -> np.ndarray:
         """``(2,)`` energy gains from image amplitudes and distances (see above)."""
         t = dist * (self.fs / self.c)
@@ -431,7 +465,7 @@ class RIRModel:
         e = np.sum(amp**2 * k, axis=1)
         if self.has_tail:
             d = directivity if directivity is not None else self.directivity
-            e = e + self.tail_energy_omni / float(d.directivity_factor)
+            e = e + tail_factor * self.tail_energy_omni / float(d.directivity_factor)
         return e
 
     def tail_energy(self, directivity: Directivity | None = None) -> float:

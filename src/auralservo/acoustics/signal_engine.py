@@ -135,6 +135,7 @@ class _ZoneState:
     model: RIRModel
     power: float  # ambient noise power of the zone
     prev_early: np.ndarray | None = None  # (2, n_early), last RIR used
+    prev_tail_amp: float | None = None  # tail amplitude factor of the last block
     tail_fft: dict[int, np.ndarray] = field(default_factory=dict)
 
 
@@ -248,6 +249,7 @@ class SignalEngine:
         """Forget the stream state (previous RIRs, time, zone fade); noise streams continue."""
         for z in self._zones:
             z.prev_early = None
+            z.prev_tail_amp = None
         self._fader.reset()
         self._next = None
         self.zone = None
@@ -358,6 +360,7 @@ class SignalEngine:
             w = weights[:, z]
             if not np.any(w > 0):
                 zs.prev_early = None
+                zs.prev_tail_amp = None
                 continue
             if z == zone or bool(np.all(zs.model.room.contains(mics, margin=-MIC_TOLERANCE))):
                 h_new = zs.model.early_rirs(src, source_facing, mics)
@@ -368,7 +371,13 @@ class SignalEngine:
                     continue
             out += w * self._early_out(zs, i0, n, h_new)
             if zs.model.has_tail:
-                out += np.sqrt(w) * self._tail_out(zs, i0, n)
+                # A source outside the zone feeds a weaker tail (rir.outside_tail_factor);
+                # the factor moves linearly over the block so that it does not click.
+                amp = math.sqrt(zs.model.source_tail_factor(src))
+                start = amp if zs.prev_tail_amp is None else zs.prev_tail_amp
+                ramp = start + (amp - start) * np.arange(1, n + 1) / n
+                zs.prev_tail_amp = amp
+                out += (np.sqrt(w) * ramp) * self._tail_out(zs, i0, n)
             power += w * zs.power
         y = out.T
         if np.any(power > 0):
