@@ -12,7 +12,7 @@ from pathlib import Path
 __all__ = ["main", "DEFAULT_SCENARIO"]
 
 #: What ``auralservo simulate`` runs without a scenario argument.
-DEFAULT_SCENARIO = "freefield"
+DEFAULT_SCENARIO = "paper-positioning"
 
 
 def _parse_pose(text: str) -> list[float]:
@@ -78,11 +78,14 @@ def _simulate(args: argparse.Namespace) -> int:
     verdict = "converged" if summary["converged"] else "did NOT converge"
     if "collision_time" in summary:
         verdict += f" (hit a wall at t = {summary['collision_time']:.2f} s)"
+    desired = summary["desired_distance_m"]
+    wanted = f" (desired {desired:.3f} m)" if desired is not None else ""
     print(
         f"{scenario.name}: {verdict} in {summary['steps']} steps; "
-        f"final distance {summary['final_distance_m']:.3f} m "
-        f"(desired {summary['desired_distance_m']:.3f} m), "
-        f"bearing {summary['final_bearing_deg']:+.2f} deg. Outputs in {out}/"
+        f"final distance {summary['final_distance_m']:.3f} m{wanted}, "
+        f"bearing {summary['final_bearing_deg']:+.2f} deg; second half: mean distance "
+        f"{summary['mean_distance_second_half_m']:.2f} m, mean |bearing| "
+        f"{summary['mean_abs_bearing_second_half_deg']:.1f} deg. Outputs in {out}/"
     )
     return 0
 

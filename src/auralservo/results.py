@@ -95,13 +95,17 @@ class RunResult:
         return bool(ok)
 
     def summary(self) -> dict[str, Any]:
-        """The figures of ``summary.json``."""
+        """The figures of ``summary.json``. For a moving source the second-half means of the
+        distance and of |bearing| say how well it was followed."""
+        half = self.t >= 0.5 * self.t[-1]
         return {
             "final_distance_m": self.final_distance,
             "desired_distance_m": self.desired_distance,
             "final_bearing_deg": self.final_bearing_deg,
             "converged": self.converged(),
             "steps": len(self),
+            "mean_distance_second_half_m": float(np.mean(self.distance[half])),
+            "mean_abs_bearing_second_half_deg": float(np.mean(np.abs(self.bearing_deg[half]))),
             "duration_s": float(self.t[-1]) if len(self) else 0.0,
             "desired_rho": self.desired.get("rho"),
             "desired_energy": self.desired.get("energy"),
