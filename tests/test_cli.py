@@ -30,7 +30,7 @@ def test_simulate_writes_the_three_outputs_and_prints_a_summary(tmp_path, capsys
 def test_simulate_overrides_and_reports_non_convergence(tmp_path, capsys):
     out = tmp_path / "short"
     args = ["simulate", DEFAULT_SCENARIO, "--out", str(out), "--duration", "1",
-            "--start", "4,0,0", "--no-plot"]  # fmt: skip
+            "--start", "6,1,0", "--no-plot"]  # fmt: skip
     assert main(args) == 0
     assert "did NOT converge" in capsys.readouterr().out
     summary = json.loads((out / "summary.json").read_text())
@@ -62,3 +62,9 @@ def test_docs_scenarios_md_is_the_generated_schema(capsys):
     generated = capsys.readouterr().out
     docs = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
     assert docs.read_text() == generated, "regenerate: auralservo scenarios --schema"
+
+
+def test_start_pose_in_a_wall_is_a_clear_error(tmp_path, capsys):
+    args = ["simulate", "--out", str(tmp_path / "o"), "--start", "4,0,0", "--no-plot"]
+    assert main(args) == 2
+    assert "robot.start" in capsys.readouterr().err

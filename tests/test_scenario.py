@@ -107,3 +107,12 @@ def test_snr_sets_a_fixed_noise_floor_from_the_desired_pose():
     e_star = result.desired["energy"]
     # E* includes the noise: E* = S + N with N = S / 100.
     assert noise == pytest.approx(e_star / 101.0, rel=1e-9)
+
+
+@pytest.mark.parametrize("name", sorted(builtin_scenarios()))
+def test_every_builtin_scenario_runs(name):
+    sc = load_scenario(name).with_overrides(duration=1.0)
+    result = run_scenario(sc)
+    assert len(result) == 20
+    assert np.all(np.isfinite(result.e_left)) and np.all(result.e_left > 0)
+    assert np.all(np.isfinite(result.u)) and np.all(np.isfinite(result.omega))

@@ -94,6 +94,19 @@ class RunResult:
             )
         return bool(ok)
 
+    def features_converged(self, tol: float = 0.05, window: float = 1.0) -> bool:
+        """s -> s*: over the last ``window`` seconds the medians of |rho / rho* - 1| and of
+        |E / E* - 1| are within ``tol``. With a directional source, or a biased
+        reverberant ILD, this can hold at a pose that does not face the source."""
+        last = self.t >= self.t[-1] - window
+        ok = True
+        rho_star, e_star = self.desired.get("rho"), self.desired.get("energy")
+        if rho_star:
+            ok = ok and float(np.median(np.abs(self.rho[last] / rho_star - 1.0))) <= tol
+        if e_star:
+            ok = ok and float(np.median(np.abs(self.energy[last] / e_star - 1.0))) <= tol
+        return bool(ok)
+
     def summary(self) -> dict[str, Any]:
         """The figures of ``summary.json``. For a moving source the second-half means of the
         distance and of |bearing| say how well it was followed."""
@@ -103,6 +116,7 @@ class RunResult:
             "desired_distance_m": self.desired_distance,
             "final_bearing_deg": self.final_bearing_deg,
             "converged": self.converged(),
+            "features_converged": self.features_converged(),
             "steps": len(self),
             "mean_distance_second_half_m": float(np.mean(self.distance[half])),
             "mean_abs_bearing_second_half_deg": float(np.mean(np.abs(self.bearing_deg[half]))),

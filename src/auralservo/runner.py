@@ -263,6 +263,13 @@ def run_scenario(scenario: Scenario, on_step: Callable[..., None] | None = None)
     and the run, so the same seed gives the same run.
     """
     teach_seed, run_seed = np.random.SeedSequence(scenario["seed"]).spawn(2)
+    inside = workspace(scenario)
+    start = Pose(*scenario["robot"]["start"])
+    if inside is not None and not inside(start.as_array()):
+        raise ScenarioError(
+            "robot.start: the robot and its microphones must stand inside the zones, "
+            f"at least 0.1 m from the walls; got {list(start.as_array())}"
+        )
     source = build_source(scenario)
     noise = noise_powers(scenario, source)
     servo = build_servo(scenario)
@@ -282,14 +289,14 @@ def run_scenario(scenario: Scenario, on_step: Callable[..., None] | None = None)
         servo,
         build_listener(scenario, source, noise),
         source.trajectory,
-        Pose(*scenario["robot"]["start"]),
+        start,
         duration=scenario["duration"],
         dt=scenario["dt"],
         source_height=source.height,
         desired_distance=teach["distance"] if servo.task.uses_energy else None,
         rng=np.random.default_rng(run_seed),
         on_step=on_step,
-        inside=workspace(scenario),
+        inside=inside,
         metadata={
             "scenario": scenario.name,
             "engine": scenario["engine"],

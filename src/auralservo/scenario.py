@@ -60,7 +60,11 @@ ZONE = {
         "number", -1.0, "energy absorption coefficient of all walls, instead of rt60; -1 = unset"
     ),
     "snr_db": _k(
-        "number", 0.0, "ambient noise: SNR in dB at the desired pose in this zone; 0 = none"
+        "number",
+        math.inf,
+        "ambient noise: SNR in dB at the desired pose in this zone; inf = the scenario's "
+        "acoustics.snr_db",
+        allow_inf=True,
     ),
 }
 

@@ -97,8 +97,10 @@ def simulate(
     if not (math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be finite and > 0, got {dt}")
     robot = Unicycle(servo.mics)
-    listener.reset(_rng(rng))
     pose = (start if isinstance(start, Pose) else Pose(*start)).as_array()
+    if inside is not None and not inside(pose):
+        raise ValueError(f"start pose {tuple(pose)} is not inside the workspace (walls)")
+    listener.reset(_rng(rng))
     n = int(round(duration / dt))
     if n < 1:
         raise ValueError(f"duration ({duration} s) must cover at least one step of dt = {dt} s")
