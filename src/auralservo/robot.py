@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import MicPair, mic_positions
+from .geometry import MicPair
 from .law import Command
 
 __all__ = ["Unicycle"]
@@ -41,7 +41,14 @@ class Unicycle:
         return np.array([x, y, theta])
 
     def microphones_xyz(self, pose: np.ndarray) -> np.ndarray:
-        """World positions of the (left, right) microphones, shape (2, 3), at ``mics.height``."""
-        left, right = mic_positions(pose, self.mics)
-        h = self.mics.height
-        return np.array([[left[0], left[1], h], [right[0], right[1], h]])
+        """World positions of the (left, right) microphones, shape (2, 3), at ``mics.height``.
+
+        The same geometry as :func:`~auralservo.geometry.mic_positions`, on plain floats:
+        the simulator calls it at every step.
+        """
+        x, y, theta = float(pose[0]), float(pose[1]), float(pose[2])
+        c, s = math.cos(theta), math.sin(theta)
+        m = self.mics
+        mx, my = x + m.offset * c, y + m.offset * s
+        hx, hy = -0.5 * m.spacing * s, 0.5 * m.spacing * c  # half baseline, to the left
+        return np.array([[mx + hx, my + hy, m.height], [mx - hx, my - hy, m.height]])

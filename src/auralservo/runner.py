@@ -233,24 +233,25 @@ def build_listener(
 
 
 def workspace(scenario: Scenario, margin: float = 0.1) -> Callable[[np.ndarray], bool] | None:
-    """True while the robot's wheel axis and both microphones are inside some zone, at least
-    ``margin`` from its walls; None in free field (no walls)."""
+    """True while the robot's wheel axis and both microphones are inside the zones, at least
+    ``margin`` from any wall; None in free field (no walls).
+
+    A point is clear when a ring of radius ``margin`` around it lies in the union of the
+    zones, so zones that touch (a door between a room and a corridor) connect.
+    """
     env = build_environment(scenario)
     if env is None:
         return None
     robot = Unicycle(mics_of(scenario))
+    lo = np.array([z.origin for z in env.zones])  # (Z, 2)
+    hi = lo + np.array([z.size[:2] for z in env.zones])
     angles = np.linspace(0.0, 2.0 * math.pi, 8, endpoint=False)
-    # A point is clear of the walls when a ring of radius ``margin`` around it lies in the
-    # union of the zones: zones that touch (a door between a room and a corridor) connect.
-    circle = margin * np.column_stack([np.cos(angles), np.sin(angles)])
-    ring = np.concatenate([[[0.0, 0.0]], circle])
+    ring = np.vstack([[0.0, 0.0], margin * np.column_stack([np.cos(angles), np.sin(angles)])])
 
     def inside(pose: np.ndarray) -> bool:
-        points = np.vstack([pose[:2], robot.microphones_xyz(pose)[:, :2]])
-        probes = (points[:, None, :] + ring[None, :, :]).reshape(-1, 2)
-        held = np.zeros(len(probes), dtype=bool)
-        for zone in env.zones:
-            held |= np.asarray(zone.contains(probes), dtype=bool)
+        points = np.vstack([pose[:2], robot.microphones_xyz(pose)[:, :2]])  # (3, 2)
+        probes = (points[:, None, :] + ring[None, :, :]).reshape(-1, 1, 2)  # (27, 1, 2)
+        held = ((probes >= lo) & (probes <= hi)).all(axis=2).any(axis=1)
         return bool(held.all())
 
     return inside

@@ -111,11 +111,15 @@ class Static(Trajectory):
 
     def position(self, t: ArrayLike) -> np.ndarray:
         """The fixed position, broadcast over ``t``."""
+        if type(t) is float and math.isfinite(t):  # the simulator's per-step call
+            return np.array(self.position_xy)
         tt = _time(t)
         return np.broadcast_to(np.array(self.position_xy), tt.shape + (2,)).copy()
 
     def heading(self, t: ArrayLike) -> np.ndarray | float:
         """The fixed heading, broadcast over ``t``."""
+        if type(t) is float and math.isfinite(t):
+            return self.heading_rad
         return _scalar_or_array(np.full(_time(t).shape, self.heading_rad))
 
     def velocity(self, t: ArrayLike) -> np.ndarray:
