@@ -116,3 +116,15 @@ def test_every_builtin_scenario_runs(name):
     assert len(result) == 20
     assert np.all(np.isfinite(result.e_left)) and np.all(result.e_left > 0)
     assert np.all(np.isfinite(result.u)) and np.all(np.isfinite(result.omega))
+
+
+def test_workspace_connects_touching_zones_and_stops_at_walls():
+    from auralservo.runner import workspace
+
+    inside = workspace(load_scenario("paper-navigation"))
+    assert inside(np.array([4.0, 3.0, 0.0]))  # in the lab room
+    assert inside(np.array([7.95, 3.3, 0.0]))  # through the door into the hall
+    assert inside(np.array([14.0, 3.3, 0.0]))  # hall to corridor
+    assert not inside(np.array([4.0, 0.05, 0.0]))  # against the room's wall
+    assert not inside(np.array([7.9, 0.5, 0.0]))  # mics in the wall beside the door
+    assert workspace(load_scenario("freefield")) is None

@@ -248,11 +248,22 @@ def workspace(scenario: Scenario, margin: float = 0.1) -> Callable[[np.ndarray],
     angles = np.linspace(0.0, 2.0 * math.pi, 8, endpoint=False)
     ring = np.vstack([[0.0, 0.0], margin * np.column_stack([np.cos(angles), np.sin(angles)])])
 
+    boxes = [(a[0] + margin, a[1] + margin, b[0] - margin, b[1] - margin)
+             for a, b in zip(lo.tolist(), hi.tolist())]  # fmt: skip
+
+    def clear_of_walls(x: float, y: float) -> bool:
+        if any(x0 <= x <= x1 and y0 <= y <= y1 for x0, y0, x1, y1 in boxes):
+            return True  # well inside one zone: the common case, on plain floats
+        probes = (np.array([x, y]) + ring)[:, None, :]  # near a wall or in a doorway
+        return bool(((probes >= lo) & (probes <= hi)).all(axis=2).any(axis=1).all())
+
     def inside(pose: np.ndarray) -> bool:
-        points = np.vstack([pose[:2], robot.microphones_xyz(pose)[:, :2]])  # (3, 2)
-        probes = (points[:, None, :] + ring[None, :, :]).reshape(-1, 1, 2)  # (27, 1, 2)
-        held = ((probes >= lo) & (probes <= hi)).all(axis=2).any(axis=1)
-        return bool(held.all())
+        mics = robot.microphones_xyz(pose)
+        return (
+            clear_of_walls(float(pose[0]), float(pose[1]))
+            and clear_of_walls(float(mics[0, 0]), float(mics[0, 1]))
+            and clear_of_walls(float(mics[1, 0]), float(mics[1, 1]))
+        )
 
     return inside
 
