@@ -68,3 +68,32 @@ def test_start_pose_in_a_wall_is_a_clear_error(tmp_path, capsys):
     args = ["simulate", "--out", str(tmp_path / "o"), "--start", "4,0,0", "--no-plot"]
     assert main(args) == 2
     assert "robot.start" in capsys.readouterr().err
+
+
+def test_a_run_is_reproduced_from_its_resolved_scenario(tmp_path):
+    first, second = tmp_path / "first", tmp_path / "second"
+    args = ["--duration", "2", "--no-plot"]
+    assert main(["simulate", "--out", str(first), *args]) == 0
+    assert main(["simulate", str(first / "scenario.toml"), "--out", str(second), "--no-plot"]) == 0
+    assert (first / "trajectory.csv").read_bytes() == (second / "trajectory.csv").read_bytes()
+
+
+def test_scenario_with_a_wav_file_next_to_it(tmp_path):
+    import numpy as np
+    import soundfile
+
+    rng = np.random.default_rng(0)
+    soundfile.write(tmp_path / "source.wav", 0.1 * rng.standard_normal(16000), 16000)
+    (tmp_path / "wav.toml").write_text(
+        'engine = "energy"\nduration = 2.0\n[[environment.zones]]\nsize = [6.0, 5.0, 3.0]\n'
+        "rt60 = 0.4\n[source]\n"
+        'signal = { kind = "wav", path = "source.wav", power = 1.0 }\n'
+        'trajectory = { kind = "static", position = [1.5, 2.5] }\n'
+        "[robot]\nstart = [4.0, 2.0, 3.0]\n"
+    )
+    out = tmp_path / "out"
+    assert main(["simulate", str(tmp_path / "wav.toml"), "--out", str(out), "--no-plot"]) == 0
+    resolved = (out / "scenario.toml").read_text()
+    assert str(tmp_path / "source.wav") in resolved
+    assert main(["simulate", str(out / "scenario.toml"), "--out", str(tmp_path / "again"),
+                 "--engine", "signal", "--no-plot"]) == 0  # fmt: skip

@@ -244,12 +244,23 @@ class Scenario:
             for part in parts[:-1]:
                 table = table[part]
             table[parts[-1]] = value
-        return parse_scenario(data, self.source_path)
+        return parse_scenario(data, self.source_path)  # paths are already absolute
 
 
-def parse_scenario(table: dict[str, Any], source_path: str = "") -> Scenario:
-    """Validate a scenario table and fill its defaults; raises :class:`ScenarioError`."""
+def parse_scenario(
+    table: dict[str, Any], source_path: str = "", base_dir: str | Path | None = None
+) -> Scenario:
+    """Validate a scenario table and fill its defaults; raises :class:`ScenarioError`.
+
+    A relative WAV ``path`` is made absolute against ``base_dir`` (the scenario file's
+    folder), so that the resolved scenario written next to a run's outputs still finds it.
+    """
     data = _resolve("", SCHEMA, table)
+    signal = data["source"]["signal"]
+    if signal.get("kind") == "wav" and isinstance(signal.get("path"), str) and base_dir:
+        path = Path(signal["path"]).expanduser()
+        if not path.is_absolute():
+            signal["path"] = str((Path(base_dir) / path).resolve())
     if data["robot"]["mics"]["left_channel"] not in (0, 1):
         raise _fail("robot.mics.left_channel", "must be 0 or 1")
     for i, zone in enumerate(data["environment"]["zones"]):
@@ -301,7 +312,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         table = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{source}: not valid TOML: {exc}") from None
-    return parse_scenario(table, source)
+    return parse_scenario(table, source, base_dir=path.parent if path.is_file() else None)
 
 
 def dump_scenario(scenario: Scenario, path: str | Path) -> Path:
