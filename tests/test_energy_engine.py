@@ -9,88 +9,30 @@ from auralservo.acoustics.directivity import Cardioid
 from auralservo.acoustics.energy_engine import EnergyEngine
 from auralservo.acoustics.rooms import Environment, ShoeboxRoom, free_field
 from auralservo.acoustics.signal_engine import SignalEngine
+from auralservo.acoustics.validation import compare_engines
 
 FS = 48000
 WIN = 2560
 HALF = np.array([[0.0, 0.155, 0.0], [0.0, -0.155, 0.0]])
 
-# (room, noise power, self-noise power, gain mismatch dB, directivity)
-SETTINGS = [
-    (ShoeboxRoom((8.0, 6.0, 3.0), rt60=0.2), 0.0, 0.0, 0.0, None),
-    (ShoeboxRoom((5.0, 4.0, 2.7), rt60=0.45), 2e-3, 0.0, 0.0, Cardioid(0.5)),
-    (ShoeboxRoom((8.0, 6.0, 3.0), rt60=0.58), 1e-3, 1e-4, 1.5, None),
-    (ShoeboxRoom((10.0, 7.0, 3.2), rt60=0.75), 0.0, 0.0, 0.0, Cardioid(0.6)),
-    (ShoeboxRoom((6.0, 5.0, 3.0), rt60=0.9), 5e-4, 0.0, -1.0, None),
-]
-
-
-def _random_pose(rng, room):
-    size = np.asarray(room.size)
-    mid = rng.uniform([0.5, 0.5, 0.3], [size[0] - 0.5, size[1] - 0.5, 0.6])
-    yaw = rng.uniform(-np.pi, np.pi)
-    rot = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
-    mics = mid + HALF @ rot.T
-    src = rng.uniform([0.4, 0.4, 0.5], [size[0] - 0.4, size[1] - 0.4, 1.8])
-    return src, rng.uniform(-np.pi, np.pi), mics
-
-
-def _features(e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """ILD 10 log10(E_right / E_left) and 10 log10 E_M, both in dB."""
-    e = np.atleast_2d(e)
-    return 10 * np.log10(e[:, 1] / e[:, 0]), 10 * np.log10(e.mean(axis=1))
-
-
 def test_energy_engine_matches_signal_engine_over_250_random_poses():
     """Mean ILD and E_M differences below 0.5 dB over 250 poses, RT60 0.2-0.9 s.
 
-    Each pose: a fresh stream at a static pose, rendered from a different
-    point of the looped white-noise signal (the loop puts the first block in
-    reverberant steady state), and the last 2560 samples measured like the
-    feature code does.  The spreads are compared with the energy engine's own
-    predicted fluctuation.
+    Each pose: a fresh stream at a static pose, rendered from a different point of the
+    looped white-noise signal (the loop puts the first block in reverberant steady
+    state), and the last 2560 samples measured like the feature code does. The spreads
+    are compared with the energy engine's own predicted fluctuation, at image order 3 as
+    in the scenarios (benchmarks/validate_energy_engine.py prints the figures).
     """
-    sig = np.random.default_rng(0).standard_normal(1 << 17)
-    rng = np.random.default_rng(1)
-    d_ild, d_em, z_ild, z_em = [], [], [], []
-    for s, (room, noise, self_noise, mismatch, directivity) in enumerate(SETTINGS):
-        kw = dict(
-            max_order=2,
-            noise_power=noise,
-            self_noise_power=self_noise,
-            gain_mismatch_db=mismatch,
-            directivity=directivity,
-        )
-        se = SignalEngine(room, sig, rng=10 + s, **kw)
-        ee = EnergyEngine(room, signal_power=float(np.mean(sig**2)), rng=20 + s, **kw)
-        for k in range(50):
-            src, facing, mics = _random_pose(rng, room)
-            se.reset()
-            y = se.render(k * 0.0573, WIN, src, facing, mics)
-            ild_s, em_s = _features(np.mean(y[-WIN:] ** 2, axis=0))
-            stats = ee.statistics(src, facing, mics)
-            ild_e, em_e = _features(stats.mean)
-            draws = ee.sample(stats, 400)
-            ild_d, em_d = _features(draws)
-            d_ild.append(ild_s[0] - ild_e[0])
-            d_em.append(em_s[0] - em_e[0])
-            z_ild.append(np.std(ild_d))
-            z_em.append(np.std(em_d))
-    d_ild, d_em = np.array(d_ild), np.array(d_em)
-    assert d_ild.size >= 200
-    msg = (
-        f"ILD diff mean {d_ild.mean():+.3f} dB std {d_ild.std():.3f} dB "
-        f"(predicted {np.sqrt(np.mean(np.square(z_ild))):.3f}); "
-        f"E_M diff mean {d_em.mean():+.3f} dB std {d_em.std():.3f} dB "
-        f"(predicted {np.sqrt(np.mean(np.square(z_em))):.3f}); n={d_ild.size}"
-    )
-    assert abs(d_ild.mean()) < 0.5, msg
-    assert abs(d_em.mean()) < 0.5, msg
+    result = compare_engines(poses_per_room=50, max_order=3, seed=0)
+    s, msg = result.summary(), str(result)
+    assert result.n_poses >= 200 and s["rt60_min_s"] <= 0.2 and s["rt60_max_s"] >= 0.9
+    assert abs(s["ild_mean_diff_db"]) < 0.5, msg
+    assert abs(s["energy_mean_diff_db"]) < 0.5, msg
     # finer than the requirement: the residual spread is the window fluctuation itself
-    assert abs(d_em.mean()) < 0.1 and abs(d_ild.mean()) < 0.1, msg
-    ratio_ild = d_ild.std() / np.sqrt(np.mean(np.square(z_ild)))
-    ratio_em = d_em.std() / np.sqrt(np.mean(np.square(z_em)))
-    assert 0.75 < ratio_ild < 1.33, msg
-    assert 0.75 < ratio_em < 1.33, msg
+    assert abs(s["energy_mean_diff_db"]) < 0.1 and abs(s["ild_mean_diff_db"]) < 0.1, msg
+    assert 0.75 < s["ild_std_db"] / s["ild_predicted_std_db"] < 1.33, msg
+    assert 0.75 < s["energy_std_db"] / s["energy_predicted_std_db"] < 1.33, msg
 
 
 @pytest.mark.parametrize(
