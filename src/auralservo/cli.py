@@ -49,7 +49,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def _simulate(args: argparse.Namespace) -> int:
     from .runlog import TrajectoryLog
-    from .runner import run_scenario
+    from .runner import build_environment, run_scenario
     from .scenario import dump_scenario, load_scenario
 
     scenario = load_scenario(args.scenario)
@@ -71,7 +71,8 @@ def _simulate(args: argparse.Namespace) -> int:
     if not args.no_plot:
         from .viz import save_figure
 
-        rooms = [z for z in _zones(scenario)]
+        env = build_environment(scenario)
+        rooms = env.zones if env is not None else ()
         save_figure(result.plot("trajectory", rooms=rooms, title=scenario.name),
                     out / "trajectory.png")  # fmt: skip
         save_figure(result.plot("features"), out / "features.png")
@@ -88,11 +89,6 @@ def _simulate(args: argparse.Namespace) -> int:
         f"{summary['mean_abs_bearing_second_half_deg']:.1f} deg. Outputs in {out}/"
     )
     return 0
-
-
-def _zones(scenario):
-    for zone in scenario["environment"]["zones"]:
-        yield (zone["origin"][0], zone["origin"][1], zone["size"][0], zone["size"][1])
 
 
 def _scenarios(schema: bool) -> int:

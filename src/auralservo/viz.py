@@ -39,7 +39,11 @@ def plot_trajectory(
     for room in rooms or ():
         if hasattr(room, "origin") and hasattr(room, "size"):
             (x0, y0), (w, h) = room.origin[:2], room.size[:2]
-            label = getattr(room, "name", "") or None
+            label = getattr(room, "name", "") or ""
+            rt60 = getattr(room, "rt60", None)
+            label = (f"{label}, RT60 {rt60:.2f} s" if label else f"RT60 {rt60:.2f} s") if (
+                rt60
+            ) else (label or None)  # fmt: skip
         else:
             x0, y0, w, h = room
             label = None
