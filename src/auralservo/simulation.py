@@ -10,6 +10,7 @@ import numpy as np
 from .geometry import MicPair, Pose
 from .listeners import Listener
 from .results import RunResult
+from .rng import as_rng
 from .robot import Unicycle
 from .servo import Servo, ServoStep
 from .trajectories import Trajectory
@@ -17,10 +18,6 @@ from .trajectories import Trajectory
 __all__ = ["simulate", "teach_pose", "teach_servo"]
 
 StepCallback = Callable[[float, np.ndarray, np.ndarray, tuple[float, float], ServoStep], None]
-
-
-def _rng(seed: int | np.random.Generator | None) -> np.random.Generator:
-    return seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
 
 
 def _source_xyz(source: Trajectory, t: float, height: float) -> tuple[np.ndarray, float]:
@@ -58,7 +55,7 @@ def teach_servo(
     """
     if windows < 1:
         raise ValueError(f"windows must be >= 1, got {windows}")
-    listener.reset(_rng(rng))
+    listener.reset(as_rng(rng))
     src, facing = _source_xyz(source, 0.0, source_height)
     pose = teach_pose(src[:2], facing, distance, servo.mics)
     mics_xyz = Unicycle(servo.mics).microphones_xyz(pose.as_array())
@@ -100,7 +97,7 @@ def simulate(
     pose = (start if isinstance(start, Pose) else Pose(*start)).as_array()
     if inside is not None and not inside(pose):
         raise ValueError(f"start pose {tuple(pose)} is not inside the workspace (walls)")
-    listener.reset(_rng(rng))
+    listener.reset(as_rng(rng))
     n = int(round(duration / dt))
     if n < 1:
         raise ValueError(f"duration ({duration} s) must cover at least one step of dt = {dt} s")

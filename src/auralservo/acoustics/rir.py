@@ -42,6 +42,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..rng import as_rng
 from ._images import ImageStructure, image_energy_profile, image_structure
 from .directivity import Directivity, Omnidirectional
 from .rooms import ShoeboxRoom
@@ -117,15 +118,6 @@ def outside_tail_factor(extra: float) -> float:
 def kernel_energy(frac: ArrayLike) -> np.ndarray:
     """Energy ``sum(k**2)`` of the windowed-sinc fractional-delay kernel (about 0.98-1)."""
     return np.interp(frac, _FRAC_GRID, _KERNEL_ENERGY)
-
-
-def as_rng(rng: np.random.Generator | int | None) -> np.random.Generator:
-    """A Generator from a Generator, a seed, or None (fresh entropy), per SPEC 7."""
-    if isinstance(rng, np.random.Generator):
-        return rng
-    if rng is None or isinstance(rng, int | np.integer | np.random.SeedSequence):
-        return np.random.default_rng(rng)
-    raise ValueError(f"rng must be a numpy Generator, an int seed or None, got {type(rng)}")
 
 
 def parse_facing(facing: ArrayLike) -> np.ndarray:
