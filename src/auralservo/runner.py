@@ -14,6 +14,7 @@ from .acoustics.signals import Signal, make_signal
 from .estimates import CircleEstimate, EstimateStrategy, FixedEstimate
 from .gains import AdaptiveGain, ConstantGain, Gain
 from .geometry import MicPair, Pose
+from .kinds import build_kind
 from .law import VelocityLimits
 from .listeners import FreeFieldListener, Listener
 from .results import RunResult
@@ -35,23 +36,17 @@ def _factory(path: str, factory: Callable[..., Any], table: dict[str, Any]) -> A
         raise ScenarioError(f"{path}: {exc}") from None
 
 
+_GAINS = {"adaptive": AdaptiveGain, "constant": ConstantGain}
+_ESTIMATES = {"fixed": FixedEstimate, "circle": CircleEstimate}
+
+
 def _gain(table: dict[str, Any]) -> Gain:
-    kinds = {"adaptive": AdaptiveGain, "constant": ConstantGain}
-    return _factory("servo.gain", lambda k, **p: _kinded(kinds, "gain", k, p), table)
+    return _factory("servo.gain", lambda k, **p: build_kind(_GAINS, "gain", k, p), table)
 
 
 def _estimate(table: dict[str, Any]) -> EstimateStrategy:
-    kinds = {"fixed": FixedEstimate, "circle": CircleEstimate}
-    return _factory("servo.estimate", lambda k, **p: _kinded(kinds, "estimate", k, p), table)
-
-
-def _kinded(kinds: dict[str, type], what: str, kind: str, params: dict[str, Any]) -> Any:
-    if kind not in kinds:
-        raise ValueError(f"unknown {what} kind {kind!r}; valid kinds: {', '.join(kinds)}")
-    try:
-        return kinds[kind](**params)
-    except TypeError as exc:
-        raise ValueError(f"bad parameters for {what} kind {kind!r}: {exc}") from None
+    build = lambda k, **p: build_kind(_ESTIMATES, "estimate", k, p)  # noqa: E731
+    return _factory("servo.estimate", build, table)
 
 
 def mics_of(scenario: Scenario) -> MicPair:

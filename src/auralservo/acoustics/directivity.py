@@ -19,7 +19,6 @@ NumPy with broadcasting.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -27,6 +26,8 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
+
+from ..kinds import build_kind
 
 __all__ = [
     "Directivity",
@@ -226,17 +227,4 @@ def make_directivity(kind: str, **params: Any) -> Directivity:
 
     Unknown kinds or parameters raise ValueError listing the valid ones.
     """
-    if not isinstance(kind, str) or kind.lower() not in DIRECTIVITY_KINDS:
-        raise ValueError(
-            f"unknown directivity kind {kind!r}; valid kinds: "
-            f"{', '.join(sorted(DIRECTIVITY_KINDS))}"
-        )
-    cls = DIRECTIVITY_KINDS[kind.lower()]
-    valid = [f.name for f in dataclasses.fields(cls) if f.init]
-    bad = sorted(set(params) - set(valid))
-    if bad:
-        raise ValueError(
-            f"unknown parameter(s) {', '.join(map(repr, bad))} for directivity kind {kind!r}; "
-            f"valid parameters: {', '.join(valid) if valid else '(none)'}"
-        )
-    return cls(**params)
+    return build_kind(DIRECTIVITY_KINDS, "directivity", kind, params)

@@ -27,7 +27,6 @@ energy ``sigma^2 * sum(h**2)`` (DESIGN.md section 5).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 from dataclasses import dataclass, field
@@ -38,6 +37,7 @@ import numpy as np
 import soundfile
 from scipy.signal import resample_poly
 
+from ..kinds import kind_class
 from ..rng import RngLike, as_rng
 
 __all__ = [
@@ -535,18 +535,7 @@ def make_signal(kind: str, **params: Any) -> Signal:
     ``carrier`` of ``intermittent`` may be a table ``{kind = "...", ...}``.
     Unknown kinds or parameters raise ValueError listing the valid ones.
     """
-    if not isinstance(kind, str) or kind.lower() not in SIGNAL_KINDS:
-        raise ValueError(
-            f"unknown signal kind {kind!r}; valid kinds: {', '.join(sorted(SIGNAL_KINDS))}"
-        )
-    cls = SIGNAL_KINDS[kind.lower()]
-    valid = [f.name for f in dataclasses.fields(cls) if f.init]
-    bad = sorted(set(params) - set(valid))
-    if bad:
-        raise ValueError(
-            f"unknown parameter(s) {', '.join(map(repr, bad))} for signal kind {kind!r}; "
-            f"valid parameters: {', '.join(valid)}"
-        )
+    cls = kind_class(SIGNAL_KINDS, "signal", kind, params)
     params = dict(params)
     if cls is IntermittentSource and isinstance(params.get("carrier"), dict):
         sub = dict(params["carrier"])
