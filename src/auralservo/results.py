@@ -16,7 +16,7 @@ import numpy as np
 
 from .geometry import MicPair, mic_midpoint, source_in_mic_frame
 
-__all__ = ["RunResult", "CSV_COLUMNS"]
+__all__ = ["RunResult", "CSV_COLUMNS", "csv_row", "step_values"]
 
 #: Columns of ``trajectory.csv``; poses are of the wheel-axis centre, energies are window
 #: mean squares, rho = E_right / E_left, energy = (E_left + E_right) / 2.
@@ -24,6 +24,17 @@ CSV_COLUMNS = (
     "t", "x", "y", "theta", "source_x", "source_y",
     "e_left", "e_right", "rho", "energy", "u", "omega",
 )  # fmt: skip
+
+
+def csv_row(values) -> list[str]:
+    """One CSV row, every value written exactly (``repr`` of the float)."""
+    return [repr(float(v)) for v in values]
+
+
+def step_values(t, pose, source_xy, e_left, e_right, u, omega) -> tuple[float, ...]:
+    """One step in the order of :data:`CSV_COLUMNS` (rho and energy derived here)."""
+    rho = e_right / e_left if e_left > 0 else float("nan")
+    return (t, *pose, *source_xy, e_left, e_right, rho, 0.5 * e_left + 0.5 * e_right, u, omega)
 
 
 @dataclass(frozen=True)
@@ -139,7 +150,7 @@ class RunResult:
         with path.open("w", newline="") as fh:
             writer = csv.writer(fh)
             writer.writerow(CSV_COLUMNS)
-            writer.writerows([repr(float(v)) for v in row] for row in self.rows())
+            writer.writerows(csv_row(row) for row in self.rows())
         return path
 
     def plot(self, kind: str = "trajectory", ax: Any = None, **kwargs: Any) -> Any:

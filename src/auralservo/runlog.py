@@ -9,7 +9,7 @@ from types import TracebackType
 
 import numpy as np
 
-from .results import CSV_COLUMNS
+from .results import CSV_COLUMNS, csv_row, step_values
 from .servo import ServoStep
 
 __all__ = ["TrajectoryLog"]
@@ -38,11 +38,8 @@ class TrajectoryLog:
         energies: tuple[float, float],
         step: ServoStep,
     ) -> None:
-        e_left, e_right = energies
-        rho = e_right / e_left if e_left > 0 else float("nan")
-        row = (t, *pose, *source_xy, e_left, e_right, rho, 0.5 * e_left + 0.5 * e_right,
-               step.command.u, step.command.omega)  # fmt: skip
-        self._writer.writerow([repr(float(v)) for v in row])
+        values = step_values(t, pose, source_xy, *energies, *step.command)
+        self._writer.writerow(csv_row(values))
         self._fh.flush()
         if self._fsync:
             os.fsync(self._fh.fileno())
