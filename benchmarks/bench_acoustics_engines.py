@@ -8,8 +8,9 @@ moving source.  Measured side by side in one run, medians per step:
   crossfaded time-varying convolution, noise), including the RIR computation;
 * full-order pyroomacoustics: a fresh ShoeBox at the ``inverse_sabine`` order
   (74), ``compute_rir`` and the block convolution, for a few steps only;
-* the energy-domain engine (``energies()``, with fluctuation, and
-  ``mean_energies()``).
+* the energy-domain engine (``energies()``, with fluctuation, for an omni and the
+  paper's loudspeaker, and ``mean_energies()``); the first call, which loads (or on a
+  fresh checkout compiles) its kernel, is timed apart.
 
 Usage: ``.venv/bin/python benchmarks/bench_acoustics_engines.py [--steps N]``.
 Pin to one core with e.g. ``taskset -c 0`` for the single-core figures.
@@ -30,6 +31,7 @@ import pyroomacoustics as pra  # noqa: E402
 from scipy.signal import oaconvolve  # noqa: E402
 
 from auralservo.acoustics._images import pra_shoebox  # noqa: E402
+from auralservo.acoustics.directivity import Loudspeaker  # noqa: E402
 from auralservo.acoustics.energy_engine import EnergyEngine  # noqa: E402
 from auralservo.acoustics.rooms import ShoeboxRoom  # noqa: E402
 from auralservo.acoustics.signal_engine import SignalEngine  # noqa: E402
@@ -113,6 +115,9 @@ def main() -> None:
     pra_med = float(np.median(pra_times))
 
     energy = EnergyEngine(room, max_order=args.order, noise_power=0.0, rng=2)
+    t = time.perf_counter()
+    energy.energies(*path[0])
+    first = time.perf_counter() - t
     e_times, m_times = [], []
     for k in range(args.energy_steps):
         src, facing, mics = path[k % len(path)]
@@ -126,6 +131,14 @@ def main() -> None:
         m_times.append(time.perf_counter() - t)
     e_med = float(np.median(e_times))
     m_med = float(np.median(m_times))
+    loud = EnergyEngine(room, max_order=args.order, directivity=Loudspeaker(), rng=2)
+    l_times = []
+    for k in range(args.energy_steps):
+        src, facing, mics = path[k % len(path)]
+        t = time.perf_counter()
+        loud.energies(src, facing, mics)
+        l_times.append(time.perf_counter() - t)
+    l_med = float(np.median(l_times))
 
     print()
     print(f"{'engine':<46}{'median/step':>14}{'x real time':>14}")
@@ -134,8 +147,9 @@ def main() -> None:
         ("  of which early RIRs (image sources + sinc)", float(np.median(rir_times))),
         (f"full-order pyroomacoustics ({room.full_order}) + conv", pra_med),
         ("  of which compute_rir", float(np.median(pra_rir_times))),
-        ("energy engine energies()", e_med),
-        ("energy engine mean_energies()", m_med),
+        ("energy engine energies(), omni", e_med),
+        ("energy engine energies(), loudspeaker", l_med),
+        ("energy engine mean_energies(), omni", m_med),
     ]
     for name, v in rows:
         unit = f"{v * 1e3:10.3f} ms" if v > 1e-3 else f"{v * 1e6:10.1f} us"
@@ -144,7 +158,9 @@ def main() -> None:
     print(f"signal engine vs real time        : {PERIOD / sig_med:8.1f}x  (target >= 10x)")
     print(f"signal engine vs full-order pra   : {pra_med / sig_med:8.1f}x  (target >= 50x)")
     print(f"energy engine vs real time        : {PERIOD / e_med:8.0f}x  (target >= 1000x)")
+    print(f"  loudspeaker source              : {PERIOD / l_med:8.0f}x")
     print(f"energy engine vs signal engine    : {sig_med / e_med:8.1f}x")
+    print(f"energy engine first call (kernel load or compile): {first * 1e3:.0f} ms")
     print(
         f"({args.steps} signal steps, {args.pra_steps} pyroomacoustics steps, "
         f"{args.energy_steps} energy steps)"

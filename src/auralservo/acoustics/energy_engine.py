@@ -28,19 +28,33 @@ of freedom are scaled by ``bandwidth / (fs/2)`` (an approximation).
 
 Zones crossfade like the signal engine: energies are blended linearly with
 the zone weights at the call's time ``t`` (or every ``period`` seconds).
+
+Speed: a closed-loop step must cost a few microseconds.  The per-pose statistics of a
+zone come from one compiled kernel (:mod:`._energy_kernels`, numba, cached on disk; the
+first call of a fresh checkout compiles it in about 2 s) for omnidirectional and
+first-order (:class:`~.directivity.Cardioid`) sources; any other directivity, or a
+machine without numba, uses the NumPy reference ``_zone_stats_reference``, which the
+kernel equals to rounding (tested).  The engine's parameters are packed for the kernel at
+construction: change them by building a new engine.
 """
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
+from types import ModuleType
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy.signal import fftconvolve
 
-from .directivity import Directivity, Omnidirectional
+from . import rir as _rir
+from .directivity import Cardioid, Directivity, Omnidirectional
 from .rir import (
     MIC_TOLERANCE,
+    OUTSIDE_INSET,
+    OUTSIDE_REFERENCE,
     RIRModel,
     as_rng,
     kernel_energy,
@@ -55,6 +69,8 @@ __all__ = ["EnergyEngine", "EnergyStats"]
 log = logging.getLogger(__name__)
 
 _BIN = 128  # samples per arrival-time bin for the image-pair sums
+#: ``(2, k)`` fractional-delay kernel energy table (grid, values) for the compiled kernel.
+_KERNEL_TABLE = np.ascontiguousarray(np.stack([_rir._FRAC_GRID, _rir._KERNEL_ENERGY]))
 
 
 class EnergyStats:
@@ -121,7 +137,7 @@ class _Zone:
             self.p2 = float(acf[0])
             # G[tau] = sum_m w(m) p(tau + m), tau on the early arrival grid
             n_g = self.model.n_early + 1
-            full = np.convolve(p, w[::-1])  # index k -> tau = k - (n - 1)
+            full = _full_convolve(p, w[::-1])  # index k -> tau = k - (n - 1)
             g = np.zeros(n_g)
             k = np.arange(n_g) + (n - 1)
             ok = k < full.size
@@ -142,7 +158,46 @@ class _Zone:
         self.damping2 = self.model.structure.damping**2
         self.min_d2 = self.model.min_distance**2
         self.e_tail_omni = self.model.tail_energy_omni
-        self.last: tuple[np.ndarray, np.ndarray] | None = None
+        # compiled-kernel inputs (see _energy_kernels): image table, bin lag weights; the
+        # scalar parameters are packed by the engine (_pack)
+        st = self.model.structure
+        self.img = np.ascontiguousarray(
+            np.concatenate([st.signs, st.offsets, self.damping2[:, None]], axis=1),
+            dtype=np.float64,
+        )
+        self.wbv = np.ascontiguousarray(self.wb[0])
+        self.g = np.ascontiguousarray(self.g, dtype=np.float64)
+        self.par = np.zeros(0)
+        # last statistics (mean_left, mean_right, var_left, cov, var_right), held for a
+        # microphone that leaves the zone while it still has weight
+        self.out = np.zeros(5)
+        self.valid = False
+
+    @property
+    def last(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The zone's last ``(mean (2,), cov (2, 2))``, or None."""
+        return _unpack(self.out) if self.valid else None
+
+    @last.setter
+    def last(self, value: tuple[np.ndarray, np.ndarray] | None) -> None:
+        if value is None:
+            self.valid = False
+            return
+        mean, cov = value
+        self.out[:] = (mean[0], mean[1], cov[0, 0], cov[0, 1], cov[1, 1])
+        self.valid = True
+
+
+def _full_convolve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.convolve(a, b)`` (full) through FFTs: the same to rounding, far faster."""
+    if min(a.size, b.size) < 64:
+        return np.convolve(a, b)
+    return fftconvolve(a, b)
+
+
+def _unpack(out: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    m0, m1, v0, c, v1 = out.tolist()
+    return np.array([m0, m1]), np.array([[v0, c], [c, v1]])
 
 
 class EnergyEngine:
@@ -256,6 +311,47 @@ class EnergyEngine:
         self._fader = ZoneFader(len(self._zones), self.environment.crossfade)
         self._clock = -self.period
         self.zone: int | None = None
+        self._boxes = [
+            (float(r.origin[0]), float(r.origin[1]), float(r.size[0]), float(r.size[1]))
+            for r in self.environment.zones
+        ]
+        mode = _kernel_mode(self.directivity)
+        self._kernels = _kernel_module() if mode is not None else None
+        self._use_kernel = self._kernels is not None
+        if self._use_kernel:
+            for z in self._zones:
+                z.par = self._pack(z, mode)
+
+    def _pack(self, z: _Zone, mode: int) -> np.ndarray:
+        """The compiled kernel's scalar parameters for zone ``z`` (see _energy_kernels)."""
+        k = self._kernels
+        par = np.zeros(k.N_PAR)
+        room = z.model.room
+        lx, ly, lz = z.size_t
+        par[k.P_OX], par[k.P_OY] = float(room.origin[0]), float(room.origin[1])
+        par[k.P_LX], par[k.P_LY], par[k.P_LZ] = lx, ly, lz
+        par[k.P_SPM] = z.samples_per_m
+        par[k.P_DELAY] = z.delay
+        par[k.P_NEARLY] = z.model.n_early
+        par[k.P_MIND2] = z.min_d2
+        par[k.P_ETAIL] = z.e_tail_omni
+        par[k.P_NOISE] = z.noise
+        par[k.P_KTT] = z.k_tt
+        par[k.P_P2] = z.p2
+        par[k.P_INSET] = min(OUTSIDE_INSET, 0.25 * min(room.size))  # RIRModel.image_positions
+        par[k.P_OUTREF] = OUTSIDE_REFERENCE
+        par[k.P_SIGNAL] = self.signal_power
+        par[k.P_TAILSCALE] = self._tail_scale
+        par[k.P_MODE] = mode
+        par[k.P_P] = float(self.directivity.p) if mode == 1 else 1.0
+        par[k.P_SELF] = self.self_noise_power
+        par[k.P_GBAR] = self._gbar
+        par[k.P_NGBAR] = self._noise_gbar
+        par[k.P_DOF] = self._dof_signal
+        par[k.P_WINDOW] = self.window
+        par[k.P_GAIN] = self.gain
+        par[k.P_TOL] = MIC_TOLERANCE
+        return par
 
     def reset(self) -> None:
         """Forget the zone fade and the clock."""
@@ -287,97 +383,95 @@ class EnergyEngine:
             fac = parse_facing(facing)
         return src, fac, mics
 
-    def _zone_stats(
-        self, z: _Zone, src: np.ndarray, fac: np.ndarray, mics: np.ndarray, strict: bool
-    ) -> tuple[np.ndarray, np.ndarray] | None:
-        local = mics - z.offset3
-        (x0, y0, z0), (x1, y1, z1) = local.tolist()
-        lx, ly, lz = z.size_t
-        tol = MIC_TOLERANCE
-        if not (
-            -tol <= x0 <= lx + tol
-            and -tol <= x1 <= lx + tol
-            and -tol <= y0 <= ly + tol
-            and -tol <= y1 <= ly + tol
-            and -tol <= z0 <= lz + tol
-            and -tol <= z1 <= lz + tol
-        ):
-            if strict:
-                room = z.model.room
-                raise ValueError(
-                    f"mic_xyz {mics.tolist()} is outside the room {room.name!r} "
-                    f"(origin {room.origin}, size {room.size})"
-                )
-            return z.last
-        st = z.model.structure
-        img, extra = z.model.image_positions(src - z.offset3)  # (n, 3) image sources, eq. 24
-        outside = not (
-            0.0 <= x0 <= lx and 0.0 <= x1 <= lx and 0.0 <= y0 <= ly and 0.0 <= y1 <= ly
-            and 0.0 <= z0 <= lz and 0.0 <= z1 <= lz
-        )  # fmt: skip
-        diff = reflection_offsets(local, img, z.size3, outside)  # (2, n, 3)
-        dist2 = np.maximum(np.einsum("mnk,mnk->mn", diff, diff), z.min_d2)
-        dist = np.sqrt(dist2)
-        if extra > 0.0:  # source outside the zone (see RIRModel.image_positions)
-            geo = dist
-            dist = dist.copy()
-            dist[:, 1:] += extra
-            dist2 = dist * dist
-        else:
-            geo = dist
-        amp2 = z.damping2 / dist2
-        if not self._omni:
-            cos = np.einsum("mnk,nk->mn", diff, st.signs * fac) / geo
-            amp2 = amp2 * self.directivity.gain(np.clip(cos, -1.0, 1.0)) ** 2
-        t = dist * z.samples_per_m
-        e = (self.signal_power * kernel_energy(t - np.floor(t))) * amp2  # image energies
-        # arrival sample; paths longer than the early RIR (a mic or source outside the zone)
-        # are held at its end, as the signal engine truncates them
-        idx = np.minimum((t + z.delay).astype(np.int64), z.model.n_early)
-        e_img = e.sum(axis=1)
-        tail_scale = self._tail_scale * outside_tail_factor(extra)
-        e_tail = z.e_tail_omni * tail_scale
-        noise_amb = z.noise
-        noise = noise_amb + self.self_noise_power
-        # -- fluctuation: lag-weighted second moments (module doc) --
-        nb = z.n_bins
-        bins = idx // _BIN
-        h = np.bincount((bins + z.bin_offsets).ravel(), weights=e.ravel(), minlength=2 * nb)
-        h = h.reshape(2, nb)
-        pairs = h @ (z.wb @ h.T)  # (2, 2): sum_jl e_j e_l w(tau_j - tau_l)
-        e2 = np.einsum("mn,mn->m", e, e)
-        # same image at both mics: exact lag weight instead of the binned one
-        # (the binned weight of a pair in bins b0, b1 is 1 - |b0 - b1| _BIN / N)
-        corr_same = (
-            float(np.dot(e[0] * e[1], np.abs(bins[0] - bins[1]) * _BIN - np.abs(idx[0] - idx[1])))
-            / self.window
-        )
-        it = tail_scale * np.einsum("mn,mn->m", e, z.g[idx])
-        ts2 = tail_scale**2
-        ktt = ts2 * z.k_tt
-        es0 = float(e_img[0]) + e_tail
-        es1 = float(e_img[1]) + e_tail
-        it0, it1 = float(it[0]), float(it[1])
-        s00 = es0 * es0 + float(pairs[0, 0] - e2[0]) + 2.0 * it0 + ktt
-        s11 = es1 * es1 + float(pairs[1, 1] - e2[1]) + 2.0 * it1 + ktt
-        s01 = float(pairs[0, 1]) + corr_same + it0 + it1 + ktt + ts2 * z.p2
-        s01 += self._gbar * e_tail * e_tail
-        d = self._dof_signal
-        c2 = 2.0 / self.window
-        var0 = c2 * (s00 / d + 2.0 * es0 * noise + noise * noise)
-        var1 = c2 * (s11 / d + 2.0 * es1 * noise + noise * noise)
-        cov = c2 * (s01 / d + self._noise_gbar * noise_amb * noise_amb)
-        g1 = self.gain
-        out_mean = np.array([es0 + noise, g1 * (es1 + noise)])
-        out_cov = np.array([[var0, g1 * cov], [g1 * cov, g1 * g1 * var1]])
-        z.last = (out_mean, out_cov)
-        return z.last
+    def _pose(self, source_xyz: ArrayLike, facing: ArrayLike, mic_xyz: ArrayLike) -> tuple:
+        """Validated pose as 12 floats: source, left mic, right mic, unit facing (world).
 
-    def statistics(
-        self, source_xyz: ArrayLike, facing: ArrayLike, mic_xyz: ArrayLike, t: float | None = None
-    ) -> EnergyStats:
-        """Mean and covariance of the window energies at this pose (advances the zone clock)."""
-        src, fac, mics = self._check(source_xyz, facing, mic_xyz)
+        The same checks and errors as :meth:`_check`, without its array operations on the
+        common path (a heading angle as facing).
+        """
+        src = np.asarray(source_xyz, dtype=np.float64)
+        mics = np.asarray(mic_xyz, dtype=np.float64)
+        if src.shape == (3,) and mics.shape == (2, 3):
+            sx, sy, sz = src.tolist()
+            (ax, ay, az), (bx, by, bz) = mics.tolist()
+            if (
+                math.isfinite(sx + sy + sz)
+                and math.isfinite(ax + ay + az + bx + by + bz)
+                and isinstance(facing, float | int)
+                and not isinstance(facing, bool)
+                and math.isfinite(facing)
+            ):
+                return (sx, sy, sz, ax, ay, az, bx, by, bz, math.cos(facing), math.sin(facing), 0.0)
+        src, fac, mics = self._check(source_xyz, facing, mic_xyz)  # raises if invalid
+        return (*src.tolist(), *mics.ravel().tolist(), *fac.tolist())
+
+    def _zone_stats(self, z: _Zone, pose: tuple, strict: bool) -> list[float] | None:
+        """Zone ``z``'s ``[mean_l, mean_r, var_l, cov, var_r]``; None if it has none."""
+        if self._use_kernel:
+            kernels = self._kernels
+            status = kernels.zone_stats(*pose, z.par, z.img, z.g, z.wbv, _KERNEL_TABLE, z.out)
+            if status == kernels.OK:
+                z.valid = True
+                return z.out.tolist()
+            if strict:
+                _outside(z, pose)
+            return z.out.tolist() if z.valid else None
+        src = np.array(pose[:3])
+        mics = np.array(pose[3:9]).reshape(2, 3)
+        fac = np.array(pose[9:])
+        st = _zone_stats_reference(self, z, src, fac, mics, strict)
+        if st is None:
+            return None
+        return [st[0][0], st[0][1], st[1][0, 0], st[1][0, 1], st[1][1, 1]]
+
+    def _zone_weights(self, rx: float, ry: float, sx: float, sy: float) -> list[float]:
+        """``Environment.zone_weights((rx, ry), (sx, sy))`` in plain floats (same numbers).
+
+        An Environment of this module's kind only; anything else, and a robot outside every
+        zone, goes through the Environment's own methods.
+        """
+        env = self.environment
+        if type(env) is not Environment:
+            w = env.zone_weights(np.array([rx, ry]), np.array([sx, sy]))
+            return [float(v) for v in w]
+        boxes = self._boxes
+        holds = [0.0 <= rx - ox <= lx and 0.0 <= ry - oy <= ly for ox, oy, lx, ly in boxes]
+        primary = -1
+        for i, (ox, oy, lx, ly) in enumerate(boxes):
+            if holds[i] and 0.0 <= sx - ox <= lx and 0.0 <= sy - oy <= ly:
+                primary = i
+                break
+        else:
+            for i, h in enumerate(holds):
+                if h:
+                    primary = i
+                    break
+        if primary < 0:
+            primary = env.zone_for(np.array([rx, ry]), np.array([sx, sy]))
+        w = [0.0] * len(boxes)
+        blend = env.blend
+        if len(boxes) == 1 or blend <= 0.0:
+            w[primary] = 1.0
+            return w
+        half = 0.5 * blend
+        for i, (ox, oy, lx, ly) in enumerate(boxes):
+            qx = rx - ox
+            qy = ry - oy
+            depth = min(qx, lx - qx, qy, ly - qy)
+            if depth > -half:
+                x = min(max((depth + half) / blend, 0.0), 1.0)
+                w[i] = x * x * (3.0 - 2.0 * x)
+        total = 0.0
+        for v in w:
+            total += v
+        if total <= 0.0 or w[primary] <= 0.0:
+            w = [0.0] * len(boxes)
+            w[primary] = 1.0
+            return w
+        return [v / total for v in w]
+
+    def _moments(self, pose: tuple, t: float | None) -> list[float]:
+        """Advance the clock and the zone fade; blended ``[m_l, m_r, var_l, cov, var_r]``."""
         if t is None:
             t = self._clock + self.period
         elif not math.isfinite(float(t)):
@@ -385,56 +479,205 @@ class EnergyEngine:
         self._clock = float(t)
         if len(self._zones) == 1:
             self.zone = 0
-            m, cv = self._zone_stats(self._zones[0], src, fac, mics, True)
-            return EnergyStats(m, cv)
-        target = self.environment.zone_weights(0.5 * (mics[0, :2] + mics[1, :2]), src[:2])
-        zone = int(np.argmax(target))
+            return self._zone_stats(self._zones[0], pose, True)
+        target = self._zone_weights(
+            0.5 * (pose[3] + pose[6]), 0.5 * (pose[4] + pose[7]), pose[0], pose[1]
+        )
+        zone = max(range(len(target)), key=target.__getitem__)  # first maximum, as argmax
         self.zone = zone
-        weights = self._fader.advance(target, self._clock)
-        mean = np.zeros(2)
-        cov = np.zeros((2, 2))
+        fader = self._fader
+        if fader.time is not None and fader.weights.tolist() == target:
+            fader.time = self._clock  # settled: ZoneFader.advance would return the same
+            weights = target
+        else:
+            weights = fader.advance(np.array(target), self._clock).tolist()
+        acc = [0.0] * 5
         for i, z in enumerate(self._zones):
-            if weights[i] <= 0:
+            w = weights[i]
+            if w <= 0:
                 z.last = None
                 continue
-            st = self._zone_stats(z, src, fac, mics, i == zone)
+            st = self._zone_stats(z, pose, i == zone)
             if st is None:
                 continue
-            mean += weights[i] * st[0]
-            cov += weights[i] * st[1]
-        return EnergyStats(mean, cov)
+            for k in range(5):
+                acc[k] += w * st[k]
+        return acc
+
+    def statistics(
+        self, source_xyz: ArrayLike, facing: ArrayLike, mic_xyz: ArrayLike, t: float | None = None
+    ) -> EnergyStats:
+        """Mean and covariance of the window energies at this pose (advances the zone clock)."""
+        m0, m1, v0, c, v1 = self._moments(self._pose(source_xyz, facing, mic_xyz), t)
+        return EnergyStats(np.array([m0, m1]), np.array([[v0, c], [c, v1]]))
 
     def mean_energies(
         self, source_xyz: ArrayLike, facing: ArrayLike, mic_xyz: ArrayLike, t: float | None = None
     ) -> np.ndarray:
         """Expected window energies ``(2,)`` (left, right), no fluctuation."""
-        return self.statistics(source_xyz, facing, mic_xyz, t).mean
+        m = self._moments(self._pose(source_xyz, facing, mic_xyz), t)
+        return np.array(m[:2])
 
     def energies(
         self, source_xyz: ArrayLike, facing: ArrayLike, mic_xyz: ArrayLike, t: float | None = None
     ) -> np.ndarray:
         """One draw of the window energies ``(2,)`` (left, right): gamma marginals, correlated."""
-        st = self.statistics(source_xyz, facing, mic_xyz, t)
-        return self.sample(st)
+        m0, m1, v0, c, v1 = self._moments(self._pose(source_xyz, facing, mic_xyz), t)
+        return self._draw(m0, m1, v0, c, v1)
+
+    def _draw(self, m0: float, m1: float, c00: float, c01: float, c11: float) -> np.ndarray:
+        """One draw for means ``m0, m1`` and covariance entries (see :meth:`sample`)."""
+        v0 = max(c00, 1e-300)
+        v1 = max(c11, 1e-300)
+        rho = min(max(c01 / math.sqrt(v0 * v1), -0.999), 0.999)
+        a0 = 1.0 / (9.0 * max(m0 * m0 / v0, 1.0))
+        a1 = 1.0 / (9.0 * max(m1 * m1 / v1, 1.0))
+        g0, g1 = self._rng.standard_normal(2).tolist()
+        z1 = rho * g0 + math.sqrt(1.0 - rho * rho) * g1
+        b0 = max(1.0 - a0 + g0 * math.sqrt(a0), 0.0)
+        b1 = max(1.0 - a1 + z1 * math.sqrt(a1), 0.0)
+        return np.array([m0 * b0**3, m1 * b1**3])
 
     def sample(self, stats: EnergyStats, size: int | None = None) -> np.ndarray:
         """Draw window energies from ``stats``: ``(2,)`` or ``(size, 2)``."""
         mean, cov = stats.mean, stats.cov
+        m0, m1 = float(mean[0]), float(mean[1])
+        if size is None:
+            return self._draw(m0, m1, float(cov[0, 0]), float(cov[0, 1]), float(cov[1, 1]))
         v0 = max(float(cov[0, 0]), 1e-300)
         v1 = max(float(cov[1, 1]), 1e-300)
-        m0, m1 = float(mean[0]), float(mean[1])
         rho = min(max(float(cov[0, 1]) / math.sqrt(v0 * v1), -0.999), 0.999)
         a0 = 1.0 / (9.0 * max(m0 * m0 / v0, 1.0))
         a1 = 1.0 / (9.0 * max(m1 * m1 / v1, 1.0))
-        if size is None:
-            g0, g1 = self._rng.standard_normal(2)
-            z1 = rho * g0 + math.sqrt(1.0 - rho * rho) * g1
-            b0 = max(1.0 - a0 + g0 * math.sqrt(a0), 0.0)
-            b1 = max(1.0 - a1 + z1 * math.sqrt(a1), 0.0)
-            return np.array([m0 * b0**3, m1 * b1**3])
         g = self._rng.standard_normal((int(size), 2))
         z0 = g[:, 0]
         z1 = rho * g[:, 0] + math.sqrt(1.0 - rho * rho) * g[:, 1]
         b0 = np.maximum(1.0 - a0 + z0 * math.sqrt(a0), 0.0)
         b1 = np.maximum(1.0 - a1 + z1 * math.sqrt(a1), 0.0)
         return np.stack([m0 * b0**3, m1 * b1**3], axis=1)
+
+
+@functools.cache
+def _kernel_module() -> ModuleType | None:
+    """The compiled per-pose kernel (imported on first use: numba loads in ~0.2 s), or None.
+
+    None when numba is not installed: the engine then uses the NumPy reference.
+    """
+    try:
+        from . import _energy_kernels
+    except ImportError:  # pragma: no cover - numba missing
+        log.warning("numba is not available: the energy engine uses its NumPy path (slower)")
+        return None
+    if _energy_kernels.BIN != _BIN:  # pragma: no cover
+        raise RuntimeError("energy kernel bin size differs from the engine's")
+    return _energy_kernels
+
+
+def _kernel_mode(d: Directivity) -> int | None:
+    """The compiled kernel's directivity mode: 0 omni, 1 ``|p + (1 - p) cos|``, else None."""
+    if isinstance(d, Omnidirectional):
+        return 0
+    if isinstance(d, Cardioid) and type(d).gain is Cardioid.gain:
+        return 1
+    return None  # a pattern the kernel does not know: NumPy reference path
+
+
+def _outside(z: _Zone, pose: tuple) -> None:
+    room = z.model.room
+    mics = [list(pose[3:6]), list(pose[6:9])]
+    raise ValueError(
+        f"mic_xyz {mics} is outside the room {room.name!r} (origin {room.origin}, size {room.size})"
+    )
+
+
+def _zone_stats_reference(
+    eng: EnergyEngine, z: _Zone, src: np.ndarray, fac: np.ndarray, mics: np.ndarray, strict: bool
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """One zone's ``(mean (2,), cov (2, 2))`` in NumPy: the reference of the compiled kernel.
+
+    None if a microphone is outside the zone (beyond MIC_TOLERANCE) and the zone has no
+    previous statistics; ValueError instead when ``strict``.  Used for directivities the
+    kernel does not know, and by the tests.
+    """
+    local = mics - z.offset3
+    (x0, y0, z0), (x1, y1, z1) = local.tolist()
+    lx, ly, lz = z.size_t
+    tol = MIC_TOLERANCE
+    if not (
+        -tol <= x0 <= lx + tol
+        and -tol <= x1 <= lx + tol
+        and -tol <= y0 <= ly + tol
+        and -tol <= y1 <= ly + tol
+        and -tol <= z0 <= lz + tol
+        and -tol <= z1 <= lz + tol
+    ):
+        if strict:
+            room = z.model.room
+            raise ValueError(
+                f"mic_xyz {mics.tolist()} is outside the room {room.name!r} "
+                f"(origin {room.origin}, size {room.size})"
+            )
+        return z.last
+    st = z.model.structure
+    img, extra = z.model.image_positions(src - z.offset3)  # (n, 3) image sources, eq. 24
+    outside = not (
+        0.0 <= x0 <= lx and 0.0 <= x1 <= lx and 0.0 <= y0 <= ly and 0.0 <= y1 <= ly
+        and 0.0 <= z0 <= lz and 0.0 <= z1 <= lz
+    )  # fmt: skip
+    diff = reflection_offsets(local, img, z.size3, outside)  # (2, n, 3)
+    dist2 = np.maximum(np.einsum("mnk,mnk->mn", diff, diff), z.min_d2)
+    dist = np.sqrt(dist2)
+    if extra > 0.0:  # source outside the zone (see RIRModel.image_positions)
+        geo = dist
+        dist = dist.copy()
+        dist[:, 1:] += extra
+        dist2 = dist * dist
+    else:
+        geo = dist
+    amp2 = z.damping2 / dist2
+    if not eng._omni:
+        cos = np.einsum("mnk,nk->mn", diff, st.signs * fac) / geo
+        amp2 = amp2 * eng.directivity.gain(np.clip(cos, -1.0, 1.0)) ** 2
+    t = dist * z.samples_per_m
+    e = (eng.signal_power * kernel_energy(t - np.floor(t))) * amp2  # image energies
+    # arrival sample; paths longer than the early RIR (a mic or source outside the zone)
+    # are held at its end, as the signal engine truncates them
+    idx = np.minimum((t + z.delay).astype(np.int64), z.model.n_early)
+    e_img = e.sum(axis=1)
+    tail_scale = eng._tail_scale * outside_tail_factor(extra)
+    e_tail = z.e_tail_omni * tail_scale
+    noise_amb = z.noise
+    noise = noise_amb + eng.self_noise_power
+    # -- fluctuation: lag-weighted second moments (module doc) --
+    nb = z.n_bins
+    bins = idx // _BIN
+    h = np.bincount((bins + z.bin_offsets).ravel(), weights=e.ravel(), minlength=2 * nb)
+    h = h.reshape(2, nb)
+    pairs = h @ (z.wb @ h.T)  # (2, 2): sum_jl e_j e_l w(tau_j - tau_l)
+    e2 = np.einsum("mn,mn->m", e, e)
+    # same image at both mics: exact lag weight instead of the binned one
+    # (the binned weight of a pair in bins b0, b1 is 1 - |b0 - b1| _BIN / N)
+    corr_same = (
+        float(np.dot(e[0] * e[1], np.abs(bins[0] - bins[1]) * _BIN - np.abs(idx[0] - idx[1])))
+        / eng.window
+    )
+    it = tail_scale * np.einsum("mn,mn->m", e, z.g[idx])
+    ts2 = tail_scale**2
+    ktt = ts2 * z.k_tt
+    es0 = float(e_img[0]) + e_tail
+    es1 = float(e_img[1]) + e_tail
+    it0, it1 = float(it[0]), float(it[1])
+    s00 = es0 * es0 + float(pairs[0, 0] - e2[0]) + 2.0 * it0 + ktt
+    s11 = es1 * es1 + float(pairs[1, 1] - e2[1]) + 2.0 * it1 + ktt
+    s01 = float(pairs[0, 1]) + corr_same + it0 + it1 + ktt + ts2 * z.p2
+    s01 += eng._gbar * e_tail * e_tail
+    d = eng._dof_signal
+    c2 = 2.0 / eng.window
+    var0 = c2 * (s00 / d + 2.0 * es0 * noise + noise * noise)
+    var1 = c2 * (s11 / d + 2.0 * es1 * noise + noise * noise)
+    cov = c2 * (s01 / d + eng._noise_gbar * noise_amb * noise_amb)
+    g1 = eng.gain
+    out_mean = np.array([es0 + noise, g1 * (es1 + noise)])
+    out_cov = np.array([[var0, g1 * cov], [g1 * cov, g1 * g1 * var1]])
+    z.last = (out_mean, out_cov)
+    return out_mean, out_cov

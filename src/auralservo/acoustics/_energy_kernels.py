@@ -1,0 +1,281 @@
+"""Compiled per-pose kernel of the energy engine (numba); see :mod:`.energy_engine`.
+
+One jitted function, :func:`zone_stats`, evaluates the mean and covariance of one zone's
+window energies for one pose: image sources, distances, directivity (the first-order family
+``|p + (1 - p) cos|``), fractional-delay kernel energy, arrival bins and the lag-weighted
+second moments.  It is a line-by-line transcription of the NumPy reference
+``energy_engine._zone_stats_reference`` (same operations in the same order wherever the
+order changes a rounding; sums may differ in the last bits), which the tests compare it to.
+
+Everything per zone and per engine is packed by ``energy_engine`` into a few arrays, so a
+call unboxes few arguments: ``par`` (scalars, indexed by the ``P_*`` constants below),
+``img`` (``(n_images, 7)``: mirror signs, offsets, squared damping), ``g`` (the tail's
+lag-weighted density on the arrival grid), ``wbv`` (bin lag weights ``w(|b0 - b1|)``),
+``kern`` (``(2, k)``: the fractional-delay kernel energy table, grid and values).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+#: Samples per arrival-time bin for the image-pair sums.
+BIN = 128
+
+# indices into ``par``
+P_OX = 0  # zone origin x (m)
+P_OY = 1  # zone origin y (m)
+P_LX = 2  # zone size (m)
+P_LY = 3
+P_LZ = 4
+P_SPM = 5  # samples per metre, fs / c
+P_DELAY = 6  # global RIR delay (samples)
+P_NEARLY = 7  # early RIR length (samples)
+P_MIND2 = 8  # squared minimum distance (m^2)
+P_ETAIL = 9  # tail energy, omni source
+P_NOISE = 10  # ambient noise power of the zone
+P_KTT = 11  # tail-tail lag sum (m != 0)
+P_P2 = 12  # sum of the squared tail density
+P_INSET = 13  # reflections of a source outside start this far inside (m)
+P_OUTREF = 14  # reference distance of the outside tail factor (m)
+P_SIGNAL = 15  # source power
+P_TAILSCALE = 16  # signal_power / Q
+P_MODE = 17  # 0 omnidirectional, 1 first-order |p + (1 - p) cos|
+P_P = 18  # p of the first-order pattern
+P_SELF = 19  # microphone self-noise power
+P_GBAR = 20  # mean diffuse coherence^2 (tail)
+P_NGBAR = 21  # same for the ambient noise (0 if independent)
+P_DOF = 22  # degrees-of-freedom factor of the signal terms
+P_WINDOW = 23  # window length N (samples)
+P_GAIN = 24  # energy gain of the right channel
+P_TOL = 25  # MIC_TOLERANCE (m)
+N_PAR = 26
+
+#: Status codes of :func:`zone_stats`.
+OK = 0
+MIC_OUTSIDE = 1
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def zone_stats(
+    sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, img, g, wbv, kern, out
+):  # pragma: no cover - compiled (its equivalence to the reference is tested)
+    """Mean and covariance of one zone's window energies; ``out`` gets 5 values.
+
+    Returns :data:`MIC_OUTSIDE` (``out`` untouched) when a microphone is more than
+    ``MIC_TOLERANCE`` outside the zone, else :data:`OK` with ``out = (mean_left,
+    mean_right, var_left, cov, var_right)`` (the right channel's gain included).
+    """
+    ox = par[P_OX]
+    oy = par[P_OY]
+    lx = par[P_LX]
+    ly = par[P_LY]
+    lz = par[P_LZ]
+    tol = par[P_TOL]
+    # room-local microphones
+    x0 = m0x - ox
+    y0 = m0y - oy
+    z0 = m0z - 0.0
+    x1 = m1x - ox
+    y1 = m1y - oy
+    z1 = m1z - 0.0
+    if not (
+        -tol <= x0 <= lx + tol
+        and -tol <= x1 <= lx + tol
+        and -tol <= y0 <= ly + tol
+        and -tol <= y1 <= ly + tol
+        and -tol <= z0 <= lz + tol
+        and -tol <= z1 <= lz + tol
+    ):
+        return MIC_OUTSIDE
+    outside = not (
+        0.0 <= x0 <= lx
+        and 0.0 <= x1 <= lx
+        and 0.0 <= y0 <= ly
+        and 0.0 <= y1 <= ly
+        and 0.0 <= z0 <= lz
+        and 0.0 <= z1 <= lz
+    )
+    # reflections of a microphone outside come from the nearest point inside
+    if outside:
+        r0x = min(max(x0, 0.0), lx)
+        r0y = min(max(y0, 0.0), ly)
+        r0z = min(max(z0, 0.0), lz)
+        r1x = min(max(x1, 0.0), lx)
+        r1y = min(max(y1, 0.0), ly)
+        r1z = min(max(z1, 0.0), lz)
+    else:
+        r0x, r0y, r0z, r1x, r1y, r1z = x0, y0, z0, x1, y1, z1
+    # room-local source; outside the zone its reflections start from an inset point
+    px = sx - ox
+    py = sy - oy
+    pz = sz - 0.0
+    if 0.0 <= px <= lx and 0.0 <= py <= ly and 0.0 <= pz <= lz:
+        cx, cy, cz = px, py, pz
+        extra = 0.0
+    else:
+        inset = par[P_INSET]
+        cx = min(max(px, inset), lx - inset)
+        cy = min(max(py, inset), ly - inset)
+        cz = min(max(pz, inset), lz - inset)
+        dx = px - cx
+        dy = py - cy
+        dz = pz - cz
+        extra = math.sqrt(dx * dx + dy * dy + dz * dz)
+    has_extra = extra > 0.0
+
+    spm = par[P_SPM]
+    delay = par[P_DELAY]
+    n_early = int(par[P_NEARLY])
+    min_d2 = par[P_MIND2]
+    power = par[P_SIGNAL]
+    cardioid = par[P_MODE] == 1.0
+    p = par[P_P]
+    q = 1.0 - p
+    window = par[P_WINDOW]
+    kx = kern[0]
+    ky = kern[1]
+    nk = kx.size
+    nb = wbv.size
+    h0 = np.zeros(nb)
+    h1 = np.zeros(nb)
+    e_img0 = 0.0
+    e_img1 = 0.0
+    e2_0 = 0.0
+    e2_1 = 0.0
+    it0 = 0.0
+    it1 = 0.0
+    corr_same = 0.0
+    n = img.shape[0]
+    for j in range(n):
+        if j == 0:
+            ix, iy, iz = px, py, pz  # the direct path from the true source
+        else:
+            ix = img[j, 0] * cx + img[j, 3]
+            iy = img[j, 1] * cy + img[j, 4]
+            iz = img[j, 2] * cz + img[j, 5]
+        damp2 = img[j, 6]
+        e_pair = 0.0
+        b_pair = 0
+        i_pair = 0
+        for m in range(2):
+            if m == 0:
+                if j == 0:
+                    ax, ay, az = x0, y0, z0
+                else:
+                    ax, ay, az = r0x, r0y, r0z
+            else:
+                if j == 0:
+                    ax, ay, az = x1, y1, z1
+                else:
+                    ax, ay, az = r1x, r1y, r1z
+            dx = ax - ix
+            dy = ay - iy
+            dz = az - iz
+            d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
+            geo = math.sqrt(d2)
+            if has_extra:
+                dist = geo + extra if j > 0 else geo
+                d2 = dist * dist
+            else:
+                dist = geo
+            amp2 = damp2 / d2
+            if cardioid:
+                cos = (dx * (img[j, 0] * fx) + dy * (img[j, 1] * fy) + dz * (img[j, 2] * fz)) / geo
+                cos = min(max(cos, -1.0), 1.0)
+                gain = abs(p + q * cos)
+                amp2 = amp2 * (gain * gain)
+            t = dist * spm
+            frac = t - math.floor(t)
+            # np.interp on the kernel table (uniform grid: direct index, then adjust)
+            k = int(frac * (nk - 1))
+            if k > nk - 2:
+                k = nk - 2
+            while k > 0 and kx[k] > frac:
+                k -= 1
+            while k < nk - 2 and kx[k + 1] <= frac:
+                k += 1
+            if frac == kx[k]:
+                ke = ky[k]
+            else:
+                slope = (ky[k + 1] - ky[k]) / (kx[k + 1] - kx[k])
+                ke = slope * (frac - kx[k]) + ky[k]
+            e = (power * ke) * amp2
+            idx = int(t + delay)
+            if idx > n_early:
+                idx = n_early
+            b = idx // BIN
+            if m == 0:
+                e_img0 += e
+                e2_0 += e * e
+                h0[b] += e
+                it0 += e * g[idx]
+                e_pair = e
+                b_pair = b
+                i_pair = idx
+            else:
+                e_img1 += e
+                e2_1 += e * e
+                h1[b] += e
+                it1 += e * g[idx]
+                corr_same += (e_pair * e) * float(abs(b_pair - b) * BIN - abs(i_pair - idx))
+    corr_same = corr_same / window
+    # lag-weighted image pairs, sum_jl e_j e_l w(bin_j - bin_l), over the occupied bins
+    lo = nb
+    hi = -1
+    for b in range(nb):
+        if h0[b] != 0.0 or h1[b] != 0.0:
+            if b < lo:
+                lo = b
+            hi = b
+    nw = 0
+    while nw < nb and wbv[nw] > 0.0:
+        nw += 1
+    pair00 = 0.0
+    pair11 = 0.0
+    pair01 = 0.0
+    for a in range(lo, hi + 1):
+        v0 = 0.0
+        v1 = 0.0
+        c_lo = max(lo, a - nw + 1)
+        c_hi = min(hi, a + nw - 1)
+        for c in range(c_lo, c_hi + 1):
+            w = wbv[abs(a - c)]
+            v0 += w * h0[c]
+            v1 += w * h1[c]
+        pair00 += h0[a] * v0
+        pair11 += h1[a] * v1
+        pair01 += h0[a] * v1
+
+    if has_extra:
+        r = par[P_OUTREF] / (par[P_OUTREF] + extra)
+        tail_scale = par[P_TAILSCALE] * (r * r)
+    else:
+        tail_scale = par[P_TAILSCALE] * 1.0
+    e_tail = par[P_ETAIL] * tail_scale
+    noise_amb = par[P_NOISE]
+    noise = noise_amb + par[P_SELF]
+    it0 = tail_scale * it0
+    it1 = tail_scale * it1
+    ts2 = tail_scale * tail_scale
+    ktt = ts2 * par[P_KTT]
+    es0 = e_img0 + e_tail
+    es1 = e_img1 + e_tail
+    s00 = es0 * es0 + (pair00 - e2_0) + 2.0 * it0 + ktt
+    s11 = es1 * es1 + (pair11 - e2_1) + 2.0 * it1 + ktt
+    s01 = pair01 + corr_same + it0 + it1 + ktt + ts2 * par[P_P2]
+    s01 += par[P_GBAR] * e_tail * e_tail
+    d = par[P_DOF]
+    c2 = 2.0 / window
+    var0 = c2 * (s00 / d + 2.0 * es0 * noise + noise * noise)
+    var1 = c2 * (s11 / d + 2.0 * es1 * noise + noise * noise)
+    cov = c2 * (s01 / d + par[P_NGBAR] * noise_amb * noise_amb)
+    g1 = par[P_GAIN]
+    out[0] = es0 + noise
+    out[1] = g1 * (es1 + noise)
+    out[2] = var0
+    out[3] = g1 * cov
+    out[4] = g1 * g1 * var1
+    return OK
