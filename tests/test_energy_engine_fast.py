@@ -258,9 +258,29 @@ def test_six_zones_equal_the_original_statistics_and_draws(directivity):
     assert blended > 50
 
 
-def test_zone_weights_equal_the_environment():
+def _reference_zone_weights(env, r, s):
+    """Environment.zone_weights written with numpy box tests, independently."""
+    holds = [bool(z.contains(r)) for z in env.zones]
+    both = [i for i, z in enumerate(env.zones) if holds[i] and z.contains(s)]
+    robot = [i for i, h in enumerate(holds) if h]
+    primary = (both or robot or [int(np.argmin([z.distance_xy(r) for z in env.zones]))])[0]
+    w = np.zeros(len(env.zones))
+    if len(env.zones) == 1 or env.blend <= 0:
+        w[primary] = 1.0
+        return w
+    for i, z in enumerate(env.zones):
+        q = np.asarray(r) - np.asarray(z.origin)
+        depth = np.min(np.concatenate([q, np.asarray(z.size[:2]) - q]))
+        x = np.clip((depth + env.blend / 2) / env.blend, 0.0, 1.0)
+        w[i] = x * x * (3 - 2 * x) if depth > -env.blend / 2 else 0.0
+    if w.sum() <= 0 or w[primary] <= 0:
+        w[:] = 0.0
+        w[primary] = 1.0
+    return w / w.sum()
+
+
+def test_zone_weights_equal_an_independent_reference():
     env = _navigation()
-    eng = EnergyEngine(env, max_order=0)
     rng = np.random.default_rng(11)
     n_outside = 0
     for _ in range(1500):
@@ -273,15 +293,15 @@ def test_zone_weights_equal_the_environment():
             r[axis] = z.origin[axis] + size[axis] * rng.integers(2) + rng.uniform(-0.5, 0.5)
         s = rng.uniform([-2.0, -2.0], [36.0, 23.0])
         n_outside += not any(z.contains(r) for z in env.zones)
-        w = eng._zone_weights(float(r[0]), float(r[1]), float(s[0]), float(s[1]))
-        np.testing.assert_allclose(w, env.zone_weights(r, s), rtol=1e-14, atol=0)
+        np.testing.assert_allclose(
+            env.zone_weights(r, s), _reference_zone_weights(env, r, s), rtol=1e-12, atol=1e-15
+        )
     assert n_outside > 50
-    # one zone, and no blending
-    single = EnergyEngine(ShoeboxRoom((4.0, 3.0, 2.5), rt60=0.3), max_order=0)
-    assert single._zone_weights(9.0, 9.0, 1.0, 1.0) == [1.0]
-    sharp = EnergyEngine(Environment(env.zones, blend=0.0), max_order=0)
+    single = Environment([ShoeboxRoom((4.0, 3.0, 2.5), rt60=0.3)])
+    assert single.zone_weights([9.0, 9.0], [1.0, 1.0]).tolist() == [1.0]
+    sharp = Environment(env.zones, blend=0.0)
     np.testing.assert_array_equal(
-        sharp._zone_weights(8.0, 3.0, 1.0, 1.0), sharp.environment.zone_weights([8.0, 3.0], [1, 1])
+        sharp.zone_weights([8.0, 3.0], [1, 1]), _reference_zone_weights(sharp, [8.0, 3.0], [1, 1])
     )
 
 

@@ -311,10 +311,6 @@ class EnergyEngine:
         self._fader = ZoneFader(len(self._zones), self.environment.crossfade)
         self._clock = -self.period
         self.zone: int | None = None
-        self._boxes = [
-            (float(r.origin[0]), float(r.origin[1]), float(r.size[0]), float(r.size[1]))
-            for r in self.environment.zones
-        ]
         mode = _kernel_mode(self.directivity)
         self._kernels = _kernel_module() if mode is not None else None
         self._use_kernel = self._kernels is not None
@@ -424,52 +420,6 @@ class EnergyEngine:
             return None
         return [st[0][0], st[0][1], st[1][0, 0], st[1][0, 1], st[1][1, 1]]
 
-    def _zone_weights(self, rx: float, ry: float, sx: float, sy: float) -> list[float]:
-        """``Environment.zone_weights((rx, ry), (sx, sy))`` in plain floats (same numbers).
-
-        An Environment of this module's kind only; anything else, and a robot outside every
-        zone, goes through the Environment's own methods.
-        """
-        env = self.environment
-        if type(env) is not Environment:
-            w = env.zone_weights(np.array([rx, ry]), np.array([sx, sy]))
-            return [float(v) for v in w]
-        boxes = self._boxes
-        holds = [0.0 <= rx - ox <= lx and 0.0 <= ry - oy <= ly for ox, oy, lx, ly in boxes]
-        primary = -1
-        for i, (ox, oy, lx, ly) in enumerate(boxes):
-            if holds[i] and 0.0 <= sx - ox <= lx and 0.0 <= sy - oy <= ly:
-                primary = i
-                break
-        else:
-            for i, h in enumerate(holds):
-                if h:
-                    primary = i
-                    break
-        if primary < 0:
-            primary = env.zone_for(np.array([rx, ry]), np.array([sx, sy]))
-        w = [0.0] * len(boxes)
-        blend = env.blend
-        if len(boxes) == 1 or blend <= 0.0:
-            w[primary] = 1.0
-            return w
-        half = 0.5 * blend
-        for i, (ox, oy, lx, ly) in enumerate(boxes):
-            qx = rx - ox
-            qy = ry - oy
-            depth = min(qx, lx - qx, qy, ly - qy)
-            if depth > -half:
-                x = min(max((depth + half) / blend, 0.0), 1.0)
-                w[i] = x * x * (3.0 - 2.0 * x)
-        total = 0.0
-        for v in w:
-            total += v
-        if total <= 0.0 or w[primary] <= 0.0:
-            w = [0.0] * len(boxes)
-            w[primary] = 1.0
-            return w
-        return [v / total for v in w]
-
     def _moments(self, pose: tuple, t: float | None) -> list[float]:
         """Advance the clock and the zone fade; blended ``[m_l, m_r, var_l, cov, var_r]``."""
         if t is None:
@@ -480,9 +430,9 @@ class EnergyEngine:
         if len(self._zones) == 1:
             self.zone = 0
             return self._zone_stats(self._zones[0], pose, True)
-        target = self._zone_weights(
-            0.5 * (pose[3] + pose[6]), 0.5 * (pose[4] + pose[7]), pose[0], pose[1]
-        )
+        env = self.environment
+        rx, ry = 0.5 * (pose[3] + pose[6]), 0.5 * (pose[4] + pose[7])
+        target = env.weights_at(rx, ry, env._zone_for(rx, ry, pose[0], pose[1]))
         zone = max(range(len(target)), key=target.__getitem__)  # first maximum, as argmax
         self.zone = zone
         fader = self._fader

@@ -303,6 +303,7 @@ class Environment:
         self.zones: tuple[ShoeboxRoom, ...] = tuple(zones)
         self.crossfade = crossfade
         self.blend = blend
+        self._boxes = [(z.origin[0], z.origin[1], z.size[0], z.size[1]) for z in self.zones]
 
     def __len__(self) -> int:
         return len(self.zones)
@@ -323,14 +324,18 @@ class Environment:
             raise ValueError("robot_xy and source_xy must be single (x, y) points")
         if not (np.all(np.isfinite(r)) and np.all(np.isfinite(s))):
             raise ValueError("robot_xy and source_xy must be finite")
-        holds_robot = [bool(z.contains(r)) for z in self.zones]
-        for i, z in enumerate(self.zones):
-            if holds_robot[i] and z.contains(s):
+        return self._zone_for(float(r[0]), float(r[1]), float(s[0]), float(s[1]))
+
+    def _zone_for(self, rx: float, ry: float, sx: float, sy: float) -> int:
+        boxes = self._boxes
+        holds = [0.0 <= rx - ox <= lx and 0.0 <= ry - oy <= ly for ox, oy, lx, ly in boxes]
+        for i, (ox, oy, lx, ly) in enumerate(boxes):
+            if holds[i] and 0.0 <= sx - ox <= lx and 0.0 <= sy - oy <= ly:
                 return i
-        for i, h in enumerate(holds_robot):
+        for i, h in enumerate(holds):
             if h:
                 return i
-        return int(np.argmin([z.distance_xy(r) for z in self.zones]))
+        return int(np.argmin([z.distance_xy((rx, ry)) for z in self.zones]))
 
     def zone_weights(self, robot_xy: ArrayLike, source_xy: ArrayLike) -> np.ndarray:
         """Weights ``(n_zones,)`` of the zones' acoustics for a listener at ``robot_xy``.
@@ -341,23 +346,31 @@ class Environment:
         differs from zone to zone, does not jump at the door. Walls with no neighbour do
         not blend. Outside every zone: the zone of :meth:`zone_for`.
         """
-        r = np.asarray(robot_xy, dtype=np.float64)[..., :2]
-        primary = self.zone_for(r, source_xy)
-        w = np.zeros(len(self.zones))
-        if len(self.zones) == 1 or self.blend <= 0.0:
+        primary = self.zone_for(robot_xy, source_xy)
+        r = np.asarray(robot_xy, dtype=np.float64)
+        return np.array(self.weights_at(float(r[0]), float(r[1]), primary))
+
+    def weights_at(self, rx: float, ry: float, primary: int) -> list[float]:
+        """:meth:`zone_weights` on plain floats, given the primary zone (the engines' path)."""
+        boxes = self._boxes
+        w = [0.0] * len(boxes)
+        blend = self.blend
+        if len(boxes) == 1 or blend <= 0.0:
             w[primary] = 1.0
             return w
-        half = 0.5 * self.blend
-        for i, z in enumerate(self.zones):
-            q = z.to_local(r)
-            depth = min(q[0], z.size[0] - q[0], q[1], z.size[1] - q[1])  # < 0 outside
+        half = 0.5 * blend
+        for i, (ox, oy, lx, ly) in enumerate(boxes):
+            qx, qy = rx - ox, ry - oy
+            depth = min(qx, lx - qx, qy, ly - qy)  # < 0 outside
             if depth > -half:
-                x = min(max((depth + half) / self.blend, 0.0), 1.0)
+                x = min(max((depth + half) / blend, 0.0), 1.0)
                 w[i] = x * x * (3.0 - 2.0 * x)  # smoothstep
-        if w.sum() <= 0.0 or w[primary] <= 0.0:
-            w[:] = 0.0
+        total = sum(w)
+        if total <= 0.0 or w[primary] <= 0.0:
+            w = [0.0] * len(boxes)
             w[primary] = 1.0
-        return w / w.sum()
+            return w
+        return [v / total for v in w]
 
 
 def as_environment(env: Environment | ShoeboxRoom | Sequence[ShoeboxRoom]) -> Environment:
