@@ -9,7 +9,9 @@ The episode is the paper's positioning task (built-in scenario ``paper-positioni
 * the same per-step cost against recomputing full-order pyroomacoustics RIRs at every step
   (a fresh ShoeBox at the inverse-Sabine order, ``compute_rir``, and the convolution of the
   block), timed on a few of the episode's own poses;
-* the energy-domain engine's episode, as simulated seconds per wall-clock second.
+* the energy-domain engine's episode (longer by default, 300 s, so that the one-off set-up
+  of teaching and building the engines is amortised), as simulated seconds per wall-clock
+  second.
 
 Run: .venv/bin/python benchmarks/bench_closed_loop.py [--duration S] [--pra-steps N]
 """
@@ -79,11 +81,13 @@ def full_order_step(result, k: int, rt60: float, size: tuple[float, float, float
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds")
+    ap.add_argument("--energy-duration", type=float, default=300.0,
+                    help="simulated seconds of the energy-engine episode")  # fmt: skip
     ap.add_argument("--pra-steps", type=int, default=3, help="full-order steps to time")
     args = ap.parse_args()
 
     signal, wall_signal, clock_signal = episode("signal", args.duration)
-    energy, wall_energy, clock_energy = episode("energy", args.duration)
+    energy, wall_energy, clock_energy = episode("energy", args.energy_duration)
     steps = np.linspace(0, len(signal) - 1, args.pra_steps).astype(int)
     full = statistics.median(full_order_step(signal, int(k), 0.58, (8.0, 6.0, 3.0))
                              for k in steps)  # fmt: skip
@@ -99,9 +103,9 @@ def main() -> None:
           f"{len(steps)} steps)")  # fmt: skip
     print(f"  signal engine faster than full-order ISM per step: {full / sig_step:8.1f}x "
           "(target >= 50x)")
-    print(f"energy engine : {wall_energy:7.2f} s wall for the run, {en_step * 1e6:7.1f} us "
-          "per step (median)")
-    print(f"  faster than real time: {args.duration / wall_energy:8.1f}x whole run, "
+    print(f"energy engine : {wall_energy:7.2f} s wall for a {args.energy_duration:.0f} s run, "
+          f"{en_step * 1e6:7.1f} us per step (median)")  # fmt: skip
+    print(f"  faster than real time: {args.energy_duration / wall_energy:8.1f}x whole run, "
           f"{dt / en_step:8.1f}x per step   (target >= 1000x)")  # fmt: skip
     print(f"final distance: signal {signal.final_distance:.3f} m, energy "
           f"{energy.final_distance:.3f} m (desired 0.8 m)")  # fmt: skip
