@@ -1,5 +1,6 @@
 """Scenario files: schema validation with clear errors, defaults, reproducibility."""
 
+import re
 import tomllib
 
 import numpy as np
@@ -44,8 +45,8 @@ def test_defaults_fill_every_schema_key():
         ({"robot": {"mics": {"left_channel": 2}}}, "robot.mics.left_channel"),
         ({"environment": {"zones": [{"rt60": 0.5}]}}, "environment.zones[0].size: required"),
         (
-            {"environment": {"zones": [{"size": [4, 4, 3], "rt60": 0.5, "absorption": 0.3}]}},
-            "give rt60 or absorption",
+            {"environment": {"zones": [{"size": [4, 4, 3], "rt60": 0.5, "materials": 0.3}]}},
+            "give rt60 or materials",
         ),  # fmt: skip
         ({"engine": "signal"}, "needs [[environment.zones]]"),
         ({"source": {"signal": {"power": 1}}}, "source.signal: expected a table with a 'kind'"),
@@ -128,3 +129,41 @@ def test_workspace_connects_touching_zones_and_stops_at_walls():
     assert not inside(np.array([4.0, 0.05, 0.0]))  # against the room's wall
     assert not inside(np.array([7.9, 0.5, 0.0]))  # mics in the wall beside the door
     assert workspace(load_scenario("freefield")) is None
+
+
+@pytest.mark.parametrize(
+    "materials",
+    [0.3, "brickwork", {"west": 0.2, "east": 0.2, "south": "glass_window", "north": 0.3,
+                        "floor": "carpet_cotton", "ceiling": 0.4}],
+)  # fmt: skip
+def test_zones_by_materials_run_and_keep_their_absorption(materials):
+    from auralservo.runner import build_environment
+
+    sc = parse_scenario({"engine": "energy", "duration": 1.0,
+                         "environment": {"zones": [{"size": [6.0, 5.0, 3.0],
+                                                    "materials": materials}]},
+                         "source": {"trajectory": {"kind": "static", "position": [1.5, 2.5]}},
+                         "robot": {"start": [4.0, 2.0, 3.0]}})  # fmt: skip
+    room = build_environment(sc).zones[0]
+    assert all(0.0 < a < 1.0 for a in room.wall_absorption)
+    assert 0.05 < room.sabine_rt60 < 10.0
+    assert len(run_scenario(sc)) == 20
+
+
+@pytest.mark.parametrize(
+    ("materials", "fragment"),
+    [(1.5, "must lie in [0, 1]"), ("unobtainium", "environment.zones[0]"), (True, "expected")],
+)
+def test_bad_materials_are_named(materials, fragment):
+    table = {"engine": "energy", "environment": {"zones": [{"size": [6, 5, 3],
+                                                            "materials": materials}]}}  # fmt: skip
+    with pytest.raises(ScenarioError, match=re.escape(fragment)):
+        run_scenario(parse_scenario(table))
+
+
+def test_teaching_pose_outside_the_room_is_a_clear_error():
+    sc = load_scenario("paper-positioning").with_overrides(
+        **{"source.trajectory": {"kind": "static", "position": [0.5, 3.0], "heading": 3.1416}}
+    )
+    with pytest.raises(ScenarioError, match="teach.distance"):
+        run_scenario(sc)

@@ -107,7 +107,7 @@ def build_environment(scenario: Scenario, noise_powers: list[float] | None = Non
         if zone["rt60"] > 0:
             acoustic: dict[str, Any] = {"rt60": zone["rt60"]}
         else:
-            acoustic = {"materials": zone["absorption"] if zone["absorption"] >= 0 else 1.0}
+            acoustic = {"materials": zone["materials"] if zone["materials"] != "" else 1.0}
         try:
             rooms.append(
                 ShoeboxRoom(
@@ -278,6 +278,14 @@ def run_scenario(scenario: Scenario, on_step: Callable[..., None] | None = None)
             f"at least 0.1 m from the walls; got {list(start.as_array())}"
         )
     source = build_source(scenario)
+    if inside is not None:
+        mics_xyz, _, _ = _teach_geometry(scenario, source)
+        if not all(any(z.contains(m) for z in build_environment(scenario).zones) for m in mics_xyz):
+            raise ScenarioError(
+                "teach.distance: the teaching pose, this far in front of the source along its "
+                "heading at t = 0, puts the microphones outside the zones; move the source or "
+                "turn it"
+            )
     noise = noise_powers(scenario, source)
     servo = build_servo(scenario)
     teach = scenario["teach"]

@@ -56,8 +56,12 @@ ZONE = {
     "rt60": _k(
         "number", 0.0, "reverberation time in s (absorption by inverse Sabine); 0 = anechoic"
     ),
-    "absorption": _k(
-        "number", -1.0, "energy absorption coefficient of all walls, instead of rt60; -1 = unset"
+    "materials": _k(
+        "materials",
+        "",
+        "instead of rt60: one energy absorption coefficient in [0, 1], a pyroomacoustics "
+        "material name, or a table of the six walls (west, east, south, north, floor, "
+        "ceiling) of coefficients or names; unset with rt60 = 0 = anechoic",
     ),
     "snr_db": _k(
         "number",
@@ -193,6 +197,12 @@ def _check(path: str, key: Key, value: Any) -> Any:
         if not isinstance(value, dict) or "kind" not in value:
             raise _fail(path, f"expected a table with a 'kind' entry, got {value!r}")
         return copy.deepcopy(value)
+    if t == "materials":
+        if isinstance(value, bool) or not isinstance(value, str | int | float | dict):
+            raise _fail(path, f"expected a coefficient, a material name or a table, got {value!r}")
+        if isinstance(value, int | float) and not 0.0 <= value <= 1.0:
+            raise _fail(path, f"an absorption coefficient must lie in [0, 1], got {value!r}")
+        return copy.deepcopy(value)
     if t == "zones":
         if not isinstance(value, list):
             raise _fail(path, "expected an array of tables [[environment.zones]]")
@@ -264,10 +274,8 @@ def parse_scenario(
     if data["robot"]["mics"]["left_channel"] not in (0, 1):
         raise _fail("robot.mics.left_channel", "must be 0 or 1")
     for i, zone in enumerate(data["environment"]["zones"]):
-        if zone["rt60"] > 0 and zone["absorption"] >= 0:
-            raise _fail(f"environment.zones[{i}]", "give rt60 or absorption, not both")
-        if zone["absorption"] > 1:
-            raise _fail(f"environment.zones[{i}].absorption", "must lie in [0, 1]")
+        if zone["rt60"] > 0 and zone["materials"] != "":
+            raise _fail(f"environment.zones[{i}]", "give rt60 or materials, not both")
     if data["engine"] != "freefield" and not data["environment"]["zones"]:
         raise _fail("engine", f"engine {data['engine']!r} needs [[environment.zones]]")
     if data["acoustics"]["max_order"] < 0:
