@@ -280,7 +280,8 @@ def run_scenario(scenario: Scenario, on_step: Callable[..., None] | None = None)
     source = build_source(scenario)
     if inside is not None:
         mics_xyz, _, _ = _teach_geometry(scenario, source)
-        if not all(any(z.contains(m) for z in build_environment(scenario).zones) for m in mics_xyz):
+        zones = build_environment(scenario).zones
+        if not all(any(z.contains(m) for z in zones) for m in mics_xyz):
             raise ScenarioError(
                 "teach.distance: the teaching pose, this far in front of the source along its "
                 "heading at t = 0, puts the microphones outside the zones; move the source or "
