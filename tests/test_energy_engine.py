@@ -222,10 +222,9 @@ def test_robot_straddling_a_doorway_between_touching_zones_is_heard_in_both_engi
     block = signal.render(0.0, 4800, src, 0.0, mics)
     assert np.all(np.isfinite(block))
     measured = np.mean(block[-2560:] ** 2, axis=0)
-    # The wall image of a mic 0.4 mm from the wall arrives with the direct sound: the
-    # signal engine sums it coherently (pressure doubling), the energy engine adds
-    # energies, so the engines differ here by up to 3 dB (a known limit).
-    assert np.all(np.abs(10 * np.log10(measured / e)) < 3.0)
+    # Reflections are heard from rir.MIC_INSET inside the walls, so the wall image of a
+    # mic in the doorway does not arrive with the direct sound and double it.
+    assert np.all(np.abs(10 * np.log10(measured / e)) < 1.0)
 
 
 def test_source_down_a_corridor_fades_in_both_engines_alike():
@@ -246,3 +245,22 @@ def test_source_down_a_corridor_fades_in_both_engines_alike():
         measured.append(np.mean(block[-24000:] ** 2))
     assert means[0] > 2 * means[1] > 4 * means[2]
     assert np.allclose(10 * np.log10(np.array(measured) / means), 0.0, atol=1.0)
+
+
+@pytest.mark.parametrize("x", [7.85, 8.0, 8.15])
+def test_engines_agree_where_touching_zones_blend(x):
+    """In a doorway both zones carry weight: the signal engine renders the direct sound
+    once and blends the zones' reflections and tails incoherently, by the same energy
+    shares as the energy engine."""
+    env = Environment([ShoeboxRoom((8.0, 6.0, 3.0), rt60=0.4),
+                       ShoeboxRoom((6.0, 4.0, 3.0), rt60=0.9, origin=(8.0, 1.0))],
+                      blend=0.6)  # fmt: skip
+    mics = np.array([[x, 3.155, 0.4], [x, 2.845, 0.4]])
+    weights = env.zone_weights(mics.mean(axis=0)[:2], (5.0, 3.0))
+    assert np.all(weights > 0.1)  # both zones heard
+    src = np.array([5.0, 2.5, 0.4])
+    expected = EnergyEngine(env, rng=0).mean_energies(src, 0.0, mics)
+    engine = SignalEngine(env, np.random.default_rng(5).standard_normal(1 << 17), rng=6)
+    y = np.vstack([engine.render(0.05 * k, 2400, src, 0.0, mics) for k in range(40)])
+    measured = np.mean(y[2400:] ** 2, axis=0)
+    assert np.allclose(10 * np.log10(measured / expected), 0.0, atol=0.5)

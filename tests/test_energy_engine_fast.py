@@ -179,17 +179,19 @@ def _old_statistics(eng: EnergyEngine, src, facing, mics, t=None):
     target = eng.environment.zone_weights(0.5 * (mics[0, :2] + mics[1, :2]), src[:2])
     zone = int(np.argmax(target))
     weights = eng._fader.advance(target, eng._clock)
-    mean = np.zeros(2)
-    cov = np.zeros((2, 2))
+    heard = {}
     for i, z in enumerate(eng._zones):
         if weights[i] <= 0:
             z.last = None
             continue
         st = _zone_stats_reference(eng, z, src, fac, mics, i == zone)
-        if st is None:
-            continue
-        mean += weights[i] * st[0]
-        cov += weights[i] * st[1]
+        if st is not None:
+            heard[i] = st
+    # zones blend by their energy shares sin^2(pi w / 2), normalised (rooms.energy_weights)
+    shares = np.sin(0.5 * np.pi * np.array([weights[i] for i in heard])) ** 2
+    shares = shares / shares.sum()
+    mean = sum(w * st[0] for w, st in zip(shares, heard.values()))
+    cov = sum(w * st[1] for w, st in zip(shares, heard.values()))
     return mean, cov
 
 

@@ -164,10 +164,12 @@ def test_zone_change_crossfades_without_click():
             assert ratio < 3.0, ratio
         else:
             assert ratio > 5.0, ratio  # the hard zone switch is a click
-    # the level moves to the wet zone gradually over ~0.2 s (10 ms blocks)
+    # the level moves to the wet zone gradually over ~0.2 s (10 ms blocks); the energy
+    # shares sin^2(pi w / 2) change at most pi/2 times faster than a linear fade
     env_e = np.sqrt(np.mean(outs[0.2].reshape(-1, block) ** 2, axis=1))
     steps = np.abs(np.diff(20 * np.log10(env_e)))
-    assert np.max(steps) < 1.0, np.max(steps)
+    assert np.max(steps) < 1.5, np.max(steps)
+    assert np.sum(steps > 0.3) >= 8  # spread over many blocks, not one jump
     assert 20 * np.log10(env_e[-1] / env_e[0]) > 3.0, env_e
 
 

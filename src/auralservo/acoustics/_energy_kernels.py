@@ -51,7 +51,8 @@ P_DOF = 22  # degrees-of-freedom factor of the signal terms
 P_WINDOW = 23  # window length N (samples)
 P_GAIN = 24  # energy gain of the right channel
 P_TOL = 25  # MIC_TOLERANCE (m)
-N_PAR = 26
+P_MICINSET = 26  # MIC_INSET (m): reflections are heard from at least this far inside
+N_PAR = 27
 
 #: Status codes of :func:`zone_stats`.
 OK = 0
@@ -90,22 +91,27 @@ def zone_stats(
         and -tol <= z1 <= lz + tol
     ):
         return MIC_OUTSIDE
-    outside = not (
-        0.0 <= x0 <= lx
-        and 0.0 <= x1 <= lx
-        and 0.0 <= y0 <= ly
-        and 0.0 <= y1 <= ly
-        and 0.0 <= z0 <= lz
-        and 0.0 <= z1 <= lz
+    # rir.reflection_offsets: reflections of a microphone near a wall, or outside, are
+    # heard from MIC_INSET inside (the direct path stays true)
+    mi = par[P_MICINSET]
+    ix = min(mi, 0.5 * lx)
+    iy = min(mi, 0.5 * ly)
+    iz = min(mi, 0.5 * lz)
+    near = not (
+        ix <= x0 <= lx - ix
+        and ix <= x1 <= lx - ix
+        and iy <= y0 <= ly - iy
+        and iy <= y1 <= ly - iy
+        and iz <= z0 <= lz - iz
+        and iz <= z1 <= lz - iz
     )
-    # reflections of a microphone outside come from the nearest point inside
-    if outside:
-        r0x = min(max(x0, 0.0), lx)
-        r0y = min(max(y0, 0.0), ly)
-        r0z = min(max(z0, 0.0), lz)
-        r1x = min(max(x1, 0.0), lx)
-        r1y = min(max(y1, 0.0), ly)
-        r1z = min(max(z1, 0.0), lz)
+    if near:
+        r0x = min(max(x0, ix), lx - ix)
+        r0y = min(max(y0, iy), ly - iy)
+        r0z = min(max(z0, iz), lz - iz)
+        r1x = min(max(x1, ix), lx - ix)
+        r1y = min(max(y1, iy), ly - iy)
+        r1z = min(max(z1, iz), lz - iz)
     else:
         r0x, r0y, r0z, r1x, r1y, r1z = x0, y0, z0, x1, y1, z1
     # room-local source; outside the zone its reflections start from an inset point

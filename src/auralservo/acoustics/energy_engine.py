@@ -52,17 +52,19 @@ from scipy.signal import fftconvolve
 from . import rir as _rir
 from .directivity import Cardioid, Directivity, Omnidirectional
 from .rir import (
+    MIC_INSET,
     MIC_TOLERANCE,
     OUTSIDE_INSET,
     OUTSIDE_REFERENCE,
     RIRModel,
     as_rng,
     kernel_energy,
+    near_walls,
     outside_tail_factor,
     parse_facing,
     reflection_offsets,
 )
-from .rooms import Environment, ShoeboxRoom, ZoneFader, as_environment
+from .rooms import Environment, ShoeboxRoom, ZoneFader, as_environment, energy_weights
 
 __all__ = ["EnergyEngine", "EnergyStats"]
 
@@ -346,6 +348,7 @@ class EnergyEngine:
         par[k.P_DOF] = self._dof_signal
         par[k.P_WINDOW] = self.window
         par[k.P_GAIN] = self.gain
+        par[k.P_MICINSET] = MIC_INSET
         par[k.P_TOL] = MIC_TOLERANCE
         return par
 
@@ -441,17 +444,22 @@ class EnergyEngine:
             weights = target
         else:
             weights = fader.advance(np.array(target), self._clock).tolist()
-        acc = [0.0] * 5
+        stats = {}
         for i, z in enumerate(self._zones):
-            w = weights[i]
-            if w <= 0:
+            if weights[i] <= 0:
                 z.last = None
                 continue
             st = self._zone_stats(z, pose, i == zone)
-            if st is None:
-                continue
+            if st is not None:
+                stats[i] = st
+        if len(stats) == 1:
+            return list(next(iter(stats.values())))
+        # energy shares of the zones that can be heard, as the signal engine blends them
+        shares = energy_weights(np.array([weights[i] for i in stats]))
+        acc = [0.0] * 5
+        for share, st in zip(shares.tolist(), stats.values()):
             for k in range(5):
-                acc[k] += w * st[k]
+                acc[k] += share * st[k]
         return acc
 
     def statistics(
@@ -570,11 +578,7 @@ def _zone_stats_reference(
         return z.last
     st = z.model.structure
     img, extra = z.model.image_positions(src - z.offset3)  # (n, 3) image sources, eq. 24
-    outside = not (
-        0.0 <= x0 <= lx and 0.0 <= x1 <= lx and 0.0 <= y0 <= ly and 0.0 <= y1 <= ly
-        and 0.0 <= z0 <= lz and 0.0 <= z1 <= lz
-    )  # fmt: skip
-    diff = reflection_offsets(local, img, z.size3, outside)  # (2, n, 3)
+    diff = reflection_offsets(local, img, z.size3, near_walls(local, z.size3))  # (2, n, 3)
     dist2 = np.maximum(np.einsum("mnk,mnk->mn", diff, diff), z.min_d2)
     dist = np.sqrt(dist2)
     if extra > 0.0:  # source outside the zone (see RIRModel.image_positions)

@@ -50,11 +50,13 @@ from .rooms import ShoeboxRoom
 __all__ = [
     "RIRModel",
     "FRAC_DELAY_LENGTH",
+    "MIC_INSET",
     "MIC_TOLERANCE",
     "as_rng",
     "parse_facing",
     "kernel_energy",
     "outside_tail_factor",
+    "near_walls",
     "reflection_offsets",
 ]
 
@@ -80,17 +82,32 @@ _KERNEL_ENERGY = np.array(
 MIC_TOLERANCE = 0.5
 
 
+#: Reflections are heard from at least this far (m) inside the walls. A microphone closer
+#: to a wall (the robot's workspace keeps 0.1 m from real walls, so this happens in the
+#: doorway between touching zones) or outside the zone hears them from the nearest point
+#: that far inside, and its direct path stays true. Otherwise the wall image of a
+#: microphone standing in a doorway would arrive with the direct sound and double it,
+#: although a doorway has no wall.
+MIC_INSET = 0.1
+
+
+def near_walls(mics_local: np.ndarray, size: np.ndarray) -> bool:
+    """Whether a microphone is within :data:`MIC_INSET` of a wall of the box, or outside."""
+    return bool(np.any(mics_local < MIC_INSET) or np.any(mics_local > size - MIC_INSET))
+
+
 def reflection_offsets(
-    mics_local: np.ndarray, images: np.ndarray, size: np.ndarray, outside: bool
+    mics_local: np.ndarray, images: np.ndarray, size: np.ndarray, near: bool
 ) -> np.ndarray:
     """Vectors from every image to each microphone, ``(2, n, 3)``; row 0 is the direct path.
 
-    A microphone ``outside`` the box (by at most :data:`MIC_TOLERANCE`) hears reflections
-    as from the nearest point inside; its direct path uses its true position.
+    ``near``: a microphone is within :data:`MIC_INSET` of a wall or outside the box (by at
+    most :data:`MIC_TOLERANCE`); reflections are then heard from :data:`MIC_INSET` inside.
     """
-    if not outside:
+    if not near:
         return mics_local[:, None, :] - images[None, :, :]
-    diff = np.clip(mics_local, 0.0, size)[:, None, :] - images[None, :, :]
+    inset = np.minimum(MIC_INSET, 0.5 * size)
+    diff = np.clip(mics_local, inset, size - inset)[:, None, :] - images[None, :, :]
     diff[:, 0, :] = mics_local - images[0]
     return diff
 
@@ -353,8 +370,7 @@ class RIRModel:
     ) -> tuple[np.ndarray, np.ndarray]:
         st = self.structure
         img, extra = self.image_positions(src)  # (n, 3)
-        outside = bool(np.any(mics < 0.0) or np.any(mics > self._size))
-        diff = reflection_offsets(mics, img, self._size, outside)  # (2, n, 3)
+        diff = reflection_offsets(mics, img, self._size, near_walls(mics, self._size))
         dist = np.sqrt(np.einsum("mnk,mnk->mn", diff, diff))
         dist = np.maximum(dist, self.min_distance)
         if extra > 0.0:

@@ -33,6 +33,7 @@ __all__ = [
     "Environment",
     "free_field",
     "ZoneFader",
+    "energy_weights",
 ]
 
 #: Wall names in pyroomacoustics' order: x = 0, x = Lx, y = 0, y = Ly, z = 0, z = Lz.
@@ -378,6 +379,19 @@ def as_environment(env: Environment | ShoeboxRoom | Sequence[ShoeboxRoom]) -> En
     if isinstance(env, Environment):
         return env
     return Environment(env)
+
+
+def energy_weights(weights: np.ndarray) -> np.ndarray:
+    """Energy shares of blended zones: sin^2(pi w / 2), normalised to sum to 1.
+
+    Zones blend incoherently (each brings its own reflections and tail), so their
+    amplitudes add as sqrt of these shares. Unlike sqrt(w), sin(pi w / 2) starts with a
+    finite slope, so a zone fading in or out does not click; for two zones the shares
+    are exactly sin^2 and cos^2. Both engines blend with these shares. The last axis
+    runs over the zones.
+    """
+    s = np.sin(0.5 * np.pi * np.clip(weights, 0.0, 1.0)) ** 2
+    return s / np.maximum(s.sum(axis=-1, keepdims=True), 1e-300)
 
 
 class ZoneFader:

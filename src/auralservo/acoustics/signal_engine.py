@@ -43,7 +43,7 @@ from numpy.typing import ArrayLike
 
 from .directivity import Directivity, Omnidirectional
 from .rir import MIC_TOLERANCE, RIRModel, as_rng
-from .rooms import Environment, ShoeboxRoom, ZoneFader, as_environment
+from .rooms import Environment, ShoeboxRoom, ZoneFader, as_environment, energy_weights
 
 __all__ = ["SignalEngine", "noise_power_for_snr", "diffuse_noise_filters"]
 
@@ -134,7 +134,9 @@ class _Noise:
 class _ZoneState:
     model: RIRModel
     power: float  # ambient noise power of the zone
-    prev_early: np.ndarray | None = None  # (2, n_early), last RIR used
+    prev_early: np.ndarray | None = None  # (2, n_early), last RIR used (direct + reflections)
+    prev_refl: np.ndarray | None = None  # last reflections-only RIR (while zones blend)
+    parts: tuple[np.ndarray, np.ndarray] | None = None  # last image amplitudes, distances
     prev_tail_amp: float | None = None  # tail amplitude factor of the last block
     tail_fft: dict[int, np.ndarray] = field(default_factory=dict)
 
@@ -241,6 +243,7 @@ class SignalEngine:
         self._noise = _Noise(streams[-2], noise_coherence, mic_spacing, self.fs, c)
         self._self_noise_rng = streams[-1]
         self._fader = ZoneFader(len(self._zones), self.environment.crossfade)
+        self._direct = _ZoneState(model=self._zones[0].model, power=0.0)  # blended direct path
         self._next: int | None = None
         self.zone: int | None = None
 
@@ -248,8 +251,9 @@ class SignalEngine:
     def reset(self) -> None:
         """Forget the stream state (previous RIRs, time, zone fade); noise streams continue."""
         for z in self._zones:
-            z.prev_early = None
+            z.prev_early = z.prev_refl = z.parts = None
             z.prev_tail_amp = None
+        self._direct = _ZoneState(model=self._zones[0].model, power=0.0)
         self._fader.reset()
         self._next = None
         self.zone = None
@@ -302,14 +306,48 @@ class SignalEngine:
         y = sfft.irfft(sfft.rfft(seg, nf)[None, :] * H, nf, axis=1)
         return y[:, L - 1 : L - 1 + n]
 
-    def _early_out(self, zs: _ZoneState, i0: int, n: int, h_new: np.ndarray) -> np.ndarray:
-        h_old = zs.prev_early
-        zs.prev_early = h_new
+    def _early_out(
+        self, zs: _ZoneState, i0: int, n: int, h_new: np.ndarray, attr: str = "prev_early"
+    ) -> np.ndarray:
+        """The block through the RIR moving from ``zs.<attr>`` to ``h_new`` (crossfade)."""
+        h_old = getattr(zs, attr)
+        setattr(zs, attr, h_new)
         if h_old is None or self.interpolation == "switch" or h_old is h_new:
             return self._filter(i0, n, h_new)
+        if h_old.shape != h_new.shape:  # zones differ in early length
+            m = max(h_old.shape[1], h_new.shape[1])
+            h_old = np.pad(h_old, ((0, 0), (0, m - h_old.shape[1])))
+            h_new = np.pad(h_new, ((0, 0), (0, m - h_new.shape[1])))
         both = self._filter(i0, n, np.vstack([h_old, h_new]))
         ramp = np.arange(1, n + 1) / n
         return both[:2] + ramp * (both[2:] - both[:2])
+
+    def _blended_early(
+        self, i0: int, n: int, gains: np.ndarray, parts: dict[int, tuple], primary: int
+    ) -> np.ndarray:
+        """Early sound while several zones carry weight (a doorway, a crossfade).
+
+        The direct sound is the same in every zone and is rendered once; each zone's
+        reflections are incoherent with the others', so they take amplitude ``gains``
+        (square roots of the energy shares, as the energy engine blends energies).
+        """
+        first = primary if primary in parts else next(iter(parts))
+        amp, dist = parts[first]
+        model = self._zones[first].model
+        if self._direct.prev_early is None:  # entering the blend: continue the direct path
+            last = next((zs.parts for zs in self._zones if zs.parts is not None), None)
+            if last is not None:
+                self._direct.prev_early = model.build(last[0][:, :1], last[1][:, :1])
+        out = self._early_out(self._direct, i0, n, model.build(amp[:, :1], dist[:, :1]))
+        for z, (amp, dist) in parts.items():
+            zs = self._zones[z]
+            if zs.prev_refl is None and zs.parts is not None and zs.prev_early is not None:
+                old_amp, old_dist = zs.parts  # entering the blend: continue from the last RIR
+                zs.prev_refl = zs.model.build(old_amp[:, 1:], old_dist[:, 1:])
+            refl = zs.model.build(amp[:, 1:], dist[:, 1:])
+            out = out + gains[:, z] * self._early_out(zs, i0, n, refl, "prev_refl")
+            zs.prev_early = None  # rebuilt from ``parts`` when the blend ends
+        return out
 
     # -- rendering ----------------------------------------------------------------------------
     def render(
@@ -356,20 +394,39 @@ class SignalEngine:
         self.zone = zone
         out = np.zeros((2, n))
         power = np.zeros(n)
+        parts: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         for z, zs in enumerate(self._zones):
-            w = weights[:, z]
-            if not np.any(w > 0):
-                zs.prev_early = None
+            if not np.any(weights[:, z] > 0):
+                zs.prev_early = zs.prev_refl = zs.parts = None
                 zs.prev_tail_amp = None
                 continue
             if z == zone or bool(np.all(zs.model.room.contains(mics, margin=-MIC_TOLERANCE))):
-                h_new = zs.model.early_rirs(src, source_facing, mics)
-            else:
+                parts[z] = zs.model.early_amplitudes(src, source_facing, mics)
+            elif zs.parts is not None:
                 # the robot has left this zone during the fade-out: hold its last RIR
-                h_new = zs.prev_early
-                if h_new is None:
-                    continue
-            out += w * self._early_out(zs, i0, n, h_new)
+                parts[z] = zs.parts
+        # Energy shares of the zones that can be heard (the others give theirs away);
+        # amplitudes are their square roots (rooms.energy_weights).
+        heard = sorted(parts)
+        gains = np.zeros_like(weights)
+        if heard:
+            gains[:, heard] = np.sqrt(energy_weights(weights[:, heard]))
+        if len(parts) == 1:
+            ((z, (amp, dist)),) = parts.items()
+            zs = self._zones[z]
+            if zs.prev_early is None and zs.prev_refl is not None and zs.parts is not None:
+                old_amp, old_dist = zs.parts  # leaving a blend: continue from the last RIR
+                zs.prev_early = zs.model.build(old_amp, old_dist)
+            zs.prev_refl = None
+            self._direct.prev_early = None
+            out += self._early_out(zs, i0, n, zs.model.build(amp, dist))
+        elif parts:
+            out += self._blended_early(i0, n, gains, parts, zone)
+        for z, zs in enumerate(self._zones):
+            g = gains[:, z]
+            if z not in parts:
+                continue
+            zs.parts = parts[z]
             if zs.model.has_tail:
                 # A source outside the zone feeds a weaker tail (rir.outside_tail_factor);
                 # the factor moves linearly over the block so that it does not click.
@@ -377,8 +434,8 @@ class SignalEngine:
                 start = amp if zs.prev_tail_amp is None else zs.prev_tail_amp
                 ramp = start + (amp - start) * np.arange(1, n + 1) / n
                 zs.prev_tail_amp = amp
-                out += (np.sqrt(w) * ramp) * self._tail_out(zs, i0, n)
-            power += w * zs.power
+                out += (g * ramp) * self._tail_out(zs, i0, n)
+            power += g * g * zs.power
         y = out.T
         if np.any(power > 0):
             y = y + self._noise.draw(n) * np.sqrt(power)[:, None]

@@ -55,6 +55,7 @@ __all__ = [
     "make_signal",
 ]
 
+
 def n_samples(duration: float, fs: int) -> int:
     """Number of samples ``round(duration * fs)``, after validating both."""
     _check_fs(fs)
