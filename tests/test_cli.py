@@ -85,7 +85,7 @@ def test_scenario_with_a_wav_file_next_to_it(tmp_path):
     rng = np.random.default_rng(0)
     soundfile.write(tmp_path / "source.wav", 0.1 * rng.standard_normal(16000), 16000)
     (tmp_path / "wav.toml").write_text(
-        'engine = "energy"\nduration = 2.0\n[[environment.zones]]\nsize = [6.0, 5.0, 3.0]\n'
+        'engine = "signal"\nduration = 2.0\n[[environment.zones]]\nsize = [6.0, 5.0, 3.0]\n'
         "rt60 = 0.4\n[source]\n"
         'signal = { kind = "wav", path = "source.wav", power = 1.0 }\n'
         'trajectory = { kind = "static", position = [1.5, 2.5] }\n'
@@ -95,5 +95,9 @@ def test_scenario_with_a_wav_file_next_to_it(tmp_path):
     assert main(["simulate", str(tmp_path / "wav.toml"), "--out", str(out), "--no-plot"]) == 0
     resolved = (out / "scenario.toml").read_text()
     assert str(tmp_path / "source.wav") in resolved
-    assert main(["simulate", str(out / "scenario.toml"), "--out", str(tmp_path / "again"),
-                 "--engine", "signal", "--no-plot"]) == 0  # fmt: skip
+    again = tmp_path / "again"
+    assert main(["simulate", str(out / "scenario.toml"), "--out", str(again), "--no-plot"]) == 0
+    assert (again / "trajectory.csv").read_bytes() == (out / "trajectory.csv").read_bytes()
+    # a recording is not stationary: the energy engine refuses it, naming the key
+    args = ["simulate", str(out / "scenario.toml"), "--engine", "energy", "--out", str(again)]
+    assert main(args) == 2

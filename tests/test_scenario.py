@@ -167,3 +167,122 @@ def test_teaching_pose_outside_the_room_is_a_clear_error():
     )
     with pytest.raises(ScenarioError, match="teach.distance"):
         run_scenario(sc)
+
+
+ROOM = {"zones": [{"size": [8.0, 6.0, 3.0], "rt60": 0.5}]}
+IN_ROOM = {"environment": ROOM, "source": {"trajectory": {"kind": "static",
+                                                          "position": [1.5, 3.0]}},
+           "robot": {"start": [5.0, 3.0, 3.1]}}  # fmt: skip
+
+
+def _with(table, **changes):
+    import copy
+
+    out = copy.deepcopy(table)
+    for dotted, value in changes.items():
+        node = out
+        *parents, last = dotted.split(".")
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[last] = value
+    return out
+
+
+@pytest.mark.parametrize(
+    ("changes", "fragment"),
+    [
+        ({"environment.crossfade": -1.0}, "environment.crossfade"),
+        ({"environment.blend": -1.0}, "environment.blend"),
+        ({"environment.blend": 2.0}, "environment.blend"),
+        ({"duration": 0.01}, "duration"),
+        ({"dt": 1e-5}, "dt"),
+        ({"duration": 1e9}, "duration"),
+        ({"seed": -1}, "seed"),
+        ({"source.height": 5.0}, "source.height"),
+        ({"robot.mics.height": 4.0}, "robot.mics.height"),
+        ({"robot.mics.height": -1.0}, "robot.mics.height"),
+        ({"acoustics.fluctuation_dof": -1.0}, "acoustics.fluctuation_dof"),
+        ({"engine": "energy", "source.signal": {"kind": "intermittent"}}, "engine"),
+    ],
+)
+def test_bad_values_are_rejected_when_parsed_naming_the_key(changes, fragment):
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(_with(IN_ROOM, **changes))
+    assert str(info.value).startswith(fragment)
+
+
+@pytest.mark.parametrize(
+    ("changes", "fragment"),
+    [
+        ({"source.trajectory": {"kind": "static", "position": [-0.5, 3.0]}},
+         "source.trajectory"),
+        ({"source.trajectory": {"kind": "line", "start": [1.5, 3.0], "end": [12.0, 3.0],
+                                "speed": 1.0}}, "source.trajectory: the source is outside"),
+        ({"source.trajectory": {"kind": "waypoints", "points": [[1, 1], [2, 2]], "speed": 0.2,
+                                "loop": "false"}}, "loop must be true or false"),
+        ({"source.signal": {"kind": "wav", "path": "/no/such/file.wav"}}, "source.signal"),
+    ],
+)  # fmt: skip
+def test_bad_sources_are_rejected_before_the_run_naming_the_key(changes, fragment):
+    sc = parse_scenario(_with(IN_ROOM, **changes))
+    with pytest.raises(ScenarioError, match=re.escape(fragment)):
+        run_scenario(sc)
+
+
+def test_negative_rt60_is_an_error_not_an_anechoic_room():
+    with pytest.raises(ScenarioError, match=re.escape("environment.zones[0].rt60")):
+        parse_scenario(_with(IN_ROOM, **{"environment.zones": [{"size": [8, 6, 3], "rt60": -0.5}]}))
+
+
+def test_a_wobbling_source_is_reproducible_from_the_resolved_scenario(tmp_path):
+    table = _with(IN_ROOM, duration=1.0, **{"source.trajectory": {
+        "kind": "wobble", "base": {"kind": "static", "position": [1.5, 3.0]},
+        "amplitude": 0.3, "jitter": 0.05}})  # fmt: skip
+    sc = parse_scenario(table)
+    assert isinstance(sc["source"]["trajectory"]["seed"], int)  # pinned from the seed
+    again = parse_scenario(tomllib.loads((dump_scenario(sc, tmp_path / "s.toml")).read_text()))
+    a, b = run_scenario(sc), run_scenario(again)
+    assert np.array_equal(a.source, b.source) and np.array_equal(a.pose, b.pose)
+    other = parse_scenario(_with(table, seed=5))
+    assert other["source"]["trajectory"]["seed"] != sc["source"]["trajectory"]["seed"]
+
+
+def test_tail_flag_reaches_the_energy_engine_and_the_snr_reference():
+    from auralservo.runner import build_listener, build_source, reference_power
+
+    on = parse_scenario(_with(IN_ROOM, engine="energy"))
+    off = parse_scenario(_with(IN_ROOM, engine="energy", **{"acoustics.tail": False}))
+    mics = np.array([[5.0, 3.15, 0.4], [5.0, 2.85, 0.4]])
+    heard = []
+    for sc in (on, off):
+        listener = build_listener(sc, build_source(sc))
+        heard.append(listener.expected(mics, np.array([1.5, 3.0, 0.4]), 0.0).mean())
+    assert heard[1] < 0.8 * heard[0]  # the tail carries much of the energy at 3.5 m
+    assert reference_power(off, build_source(off)) < reference_power(on, build_source(on))
+
+
+def test_freefield_engine_ignores_the_zones_for_its_snr_reference():
+    from auralservo.runner import build_source, reference_power
+
+    sc = parse_scenario(_with(IN_ROOM, engine="freefield"))
+    source = build_source(sc)
+    free = parse_scenario(_with(IN_ROOM, engine="freefield", environment={"zones": []}))
+    assert reference_power(sc, source) == reference_power(free, build_source(free))
+
+
+def test_wav_without_power_sets_the_snr_from_its_own_level(tmp_path):
+    import soundfile
+
+    from auralservo.runner import _signal_power, build_source, reference_power
+
+    rng = np.random.default_rng(0)
+    soundfile.write(tmp_path / "quiet.wav", 0.1 * rng.standard_normal(48000), 48000)
+    wav = {"kind": "wav", "path": str(tmp_path / "quiet.wav")}
+    table = _with(IN_ROOM, engine="signal", **{"source.signal": wav})
+    sc = parse_scenario(table)
+    source = build_source(sc)
+    assert _signal_power(source.signal) == pytest.approx(0.01, rel=0.05)
+    loud = parse_scenario(_with(table, **{"source.signal": {
+        "kind": "wav", "path": str(tmp_path / "quiet.wav"), "power": 1.0}}))  # fmt: skip
+    ratio = reference_power(loud, build_source(loud)) / reference_power(sc, source)
+    assert ratio == pytest.approx(100.0, rel=0.05)

@@ -63,6 +63,8 @@ def _simulate(args: argparse.Namespace) -> int:
         scenario = scenario.with_overrides(**overrides)
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
+    for stale in ("summary.json", "trajectory.png", "features.png"):  # from an earlier run
+        (out / stale).unlink(missing_ok=True)
     dump_scenario(scenario, out / "scenario.toml")
     with TrajectoryLog(out / "trajectory.csv") as log:
         result = run_scenario(scenario, on_step=log)

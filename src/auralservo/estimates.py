@@ -65,7 +65,10 @@ class CircleEstimate:
     y-hat is ``depth``, capped at ``max_fraction`` of the radius c_r. Of the two points of C
     at that y-hat, the one nearer the microphone axis is taken (it matches a source ahead
     of the robot); if it does not satisfy l-hat > d/2 (1 + margin), the far one is taken,
-    which always does, since it lies beyond the circle's centre c_x and |c_x| > d/2.
+    which lies beyond the circle's centre c_x, |c_x| > d/2. For a very large ILD (rho or
+    1/rho beyond about 1e3) C shrinks onto M1 and even that point sits at l-hat ~ d/2: the
+    estimate stays finite and on the louder side, but J-hat is large and the command
+    saturates.
     For rho = 1, C degenerates into the bisector (eq. 20): x-hat = 0, y-hat = depth.
     """
 

@@ -19,7 +19,7 @@ from .law import VelocityLimits
 from .listeners import FreeFieldListener, Listener
 from .results import RunResult
 from .robot import Unicycle
-from .scenario import Scenario, ScenarioError
+from .scenario import STATIONARY_SIGNALS, Scenario, ScenarioError
 from .servo import Servo
 from .simulation import simulate, teach_pose, teach_servo
 from .trajectories import Trajectory, make_trajectory
@@ -32,7 +32,7 @@ def _factory(path: str, factory: Callable[..., Any], table: dict[str, Any]) -> A
     kind = params.pop("kind")
     try:
         return factory(kind, **params)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OSError) as exc:  # OSError: a WAV file that is missing
         raise ScenarioError(f"{path}: {exc}") from None
 
 
@@ -85,13 +85,43 @@ def build_source(scenario: Scenario) -> SourceSpec:
 
 
 def _signal_power(signal: Signal) -> float:
+    """The signal's mean square: its ``power``, or measured when it has none (a WAV file
+    kept at its own level)."""
     power = getattr(signal, "power", None)
-    return 1.0 if power is None else float(power)
+    if power is not None:
+        return float(power)
+    return float(np.mean(signal.generate(10.0, FS, np.random.default_rng(0)) ** 2))
 
 
 #: Sampling rate and energy window of the acoustic engines (the paper's Sec. VI-A).
 FS = 48000
 WINDOW = 2560
+#: A stationary source signal is synthesised this long at most, and looped.
+LOOP_SECONDS = 60.0
+#: A non-stationary one is synthesised for the whole run, up to this long.
+MAX_SIGNAL_SECONDS = 900.0
+
+
+def source_kind(scenario: Scenario) -> str:
+    return str(scenario["source"]["signal"].get("kind"))
+
+
+def check_source_path(scenario: Scenario, source: SourceSpec) -> None:
+    """The source must stay inside the zones for the whole run (sampled every step)."""
+    env = build_environment(scenario)
+    if env is None:
+        return
+    t = np.arange(0.0, scenario["duration"], scenario["dt"])
+    xy = np.asarray(source.trajectory.position(t), dtype=float).reshape(-1, 2)
+    lo = np.array([z.origin for z in env.zones])
+    hi = lo + np.array([z.size[:2] for z in env.zones])
+    held = ((xy[:, None, :] >= lo) & (xy[:, None, :] <= hi)).all(axis=2).any(axis=1)
+    if not held.all():
+        k = int(np.argmin(held))
+        raise ScenarioError(
+            f"source.trajectory: the source is outside every zone at t = {t[k]:.2f} s, "
+            f"at ({xy[k, 0]:.2f}, {xy[k, 1]:.2f})"
+        )
 
 
 def build_environment(scenario: Scenario, noise_powers: list[float] | None = None):
@@ -121,7 +151,10 @@ def build_environment(scenario: Scenario, noise_powers: list[float] | None = Non
         except ValueError as exc:
             raise ScenarioError(f"environment.zones[{i}]: {exc}") from None
     table = scenario["environment"]
-    return Environment(rooms, crossfade=table["crossfade"], blend=table["blend"])
+    try:
+        return Environment(rooms, crossfade=table["crossfade"], blend=table["blend"])
+    except ValueError as exc:
+        raise ScenarioError(f"environment: {exc}") from None
 
 
 ExpectedFn = Callable[[np.ndarray, np.ndarray, float], np.ndarray]
@@ -130,14 +163,15 @@ ExpectedFn = Callable[[np.ndarray, np.ndarray, float], np.ndarray]
 def _expected_fn(scenario: Scenario, source: SourceSpec) -> ExpectedFn:
     """Noise-free expected energies per microphone (free field, or the energy-domain model)."""
     power = _signal_power(source.signal)
-    if not scenario["environment"]["zones"]:
+    if scenario["engine"] == "freefield":
         return FreeFieldListener(power=power, directivity=source.directivity).expected
     from .acoustics.energy_engine import EnergyEngine
 
     ac = scenario["acoustics"]
     engine = EnergyEngine(build_environment(scenario), signal_power=power, fs=FS, window=WINDOW,
                           directivity=source.directivity, max_order=ac["max_order"],
-                          mic_spacing=mics_of(scenario).spacing, rng=0)  # fmt: skip
+                          mic_spacing=mics_of(scenario).spacing, tail=ac["tail"],
+                          rng=0)  # fmt: skip
     return lambda mics_xyz, source_xyz, facing: np.asarray(
         engine.mean_energies(source_xyz, facing, mics_xyz), dtype=float
     )
@@ -201,6 +235,7 @@ def build_listener(
         "max_order": ac["max_order"],
         "self_noise_power": self_noise,
         "gain_mismatch_db": ac["gain_mismatch_db"],
+        "tail": ac["tail"],
     }
     spacing = mics_of(scenario).spacing
     if engine == "energy":
@@ -208,20 +243,33 @@ def build_listener(
         from .listeners import EnergyListener
 
         return EnergyListener(
-            lambda rng: EnergyEngine(env, signal_power=power, fs=FS, window=WINDOW,
-                                     mic_spacing=spacing, period=scenario["dt"], rng=rng,
-                                     **common)  # fmt: skip
+            lambda rng: EnergyEngine(
+                env,
+                signal_power=power,
+                fs=FS,
+                window=WINDOW,
+                mic_spacing=spacing,
+                period=scenario["dt"],
+                rng=rng,
+                **common,
+            )  # fmt: skip
         )
     from .acoustics.signal_engine import SignalEngine
     from .listeners import SignalListener
 
     total = (duration if duration is not None else scenario["duration"]) + 1.0
+    if source_kind(scenario) in STATIONARY_SIGNALS:
+        total = min(total, LOOP_SECONDS)  # the engine loops it; memory stays bounded
+    elif total > MAX_SIGNAL_SECONDS:
+        raise ScenarioError(
+            f"duration: the signal engine synthesises a {source_kind(scenario)!r} signal for the "
+            f"whole run; keep it under {MAX_SIGNAL_SECONDS:.0f} s"
+        )
 
     def make(rng: np.random.Generator) -> SignalEngine:
         signal_rng, engine_rng = rng.spawn(2)
         signal = source.signal.generate(total, FS, signal_rng)
-        return SignalEngine(env, signal, fs=FS, mic_spacing=spacing, tail=ac["tail"],
-                            rng=engine_rng, **common)  # fmt: skip
+        return SignalEngine(env, signal, fs=FS, mic_spacing=spacing, rng=engine_rng, **common)
 
     return SignalListener(make, int(round(scenario["dt"] * FS)),
                           expected=_expected_fn(scenario, source))  # fmt: skip
@@ -275,9 +323,10 @@ def run_scenario(scenario: Scenario, on_step: Callable[..., None] | None = None)
     if inside is not None and not inside(start.as_array()):
         raise ScenarioError(
             "robot.start: the robot and its microphones must stand inside the zones, "
-            f"at least 0.1 m from the walls; got {list(start.as_array())}"
+            f"at least 0.1 m from the walls; got {start.as_array().tolist()}"
         )
     source = build_source(scenario)
+    check_source_path(scenario, source)
     if inside is not None:
         mics_xyz, _, _ = _teach_geometry(scenario, source)
         zones = build_environment(scenario).zones

@@ -14,6 +14,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 __all__ = [
     "ScenarioError",
     "Scenario",
@@ -23,6 +25,12 @@ __all__ = [
     "builtin_scenarios",
     "dump_scenario",
 ]
+
+
+#: Signals whose statistics do not change with time: the energy engine can model them.
+STATIONARY_SIGNALS = ("white", "pink")
+#: The longest run, in control steps.
+MAX_STEPS = 1_000_000
 
 
 class ScenarioError(ValueError):
@@ -66,8 +74,8 @@ ZONE = {
     "snr_db": _k(
         "number",
         math.inf,
-        "ambient noise: SNR in dB at the desired pose in this zone; inf = the scenario's "
-        "acoustics.snr_db",
+        "ambient noise of this zone: SNR in dB against the signal power at the desired "
+        "(teaching) pose; inf = the scenario's acoustics.snr_db",
         allow_inf=True,
     ),
 }
@@ -271,6 +279,39 @@ def parse_scenario(
         path = Path(signal["path"]).expanduser()
         if not path.is_absolute():
             signal["path"] = str((Path(base_dir) / path).resolve())
+    if data["seed"] < 0:
+        raise _fail("seed", f"must be >= 0, got {data['seed']}")
+    if data["dt"] * 48000 < 256:
+        raise _fail("dt", "must cover at least one 256-sample frame at 48 kHz (5.3 ms)")
+    if data["duration"] < data["dt"]:
+        raise _fail("duration", f"must cover at least one control step of dt = {data['dt']} s")
+    if data["duration"] / data["dt"] > MAX_STEPS:
+        raise _fail("duration", f"more than {MAX_STEPS} control steps; split the run")
+    env = data["environment"]
+    if env["crossfade"] < 0:
+        raise _fail("environment.crossfade", f"must be >= 0 s, got {env['crossfade']}")
+    if not 0 <= env["blend"] <= 1.0:
+        raise _fail("environment.blend", f"must lie in [0, 1] m, got {env['blend']}")
+    if data["acoustics"]["fluctuation_dof"] < 0:
+        raise _fail("acoustics.fluctuation_dof", "must be >= 0 (0 = exact energies)")
+    kind = data["source"]["signal"].get("kind")
+    if data["engine"] == "energy" and kind not in STATIONARY_SIGNALS:
+        raise _fail(
+            "engine",
+            f"the energy engine models stationary sources ({', '.join(STATIONARY_SIGNALS)}); "
+            f'a {kind!r} signal needs engine = "signal"',
+        )
+    trajectory = data["source"]["trajectory"]
+    if trajectory.get("kind") == "wobble" and "seed" not in trajectory:
+        # pinned in the resolved scenario, so that it reproduces the run
+        trajectory["seed"] = int(np.random.SeedSequence([data["seed"], 1]).generate_state(1)[0])
+    for i, zone in enumerate(env["zones"]):
+        if zone["rt60"] < 0:
+            raise _fail(f"environment.zones[{i}].rt60", f"must be >= 0 s, got {zone['rt60']}")
+        for key, height in (("robot.mics.height", data["robot"]["mics"]["height"]),
+                            ("source.height", data["source"]["height"])):  # fmt: skip
+            if not 0 < height < zone["size"][2]:
+                raise _fail(key, f"{height} m is not inside zone {i} (height {zone['size'][2]} m)")
     if data["robot"]["mics"]["left_channel"] not in (0, 1):
         raise _fail("robot.mics.left_channel", "must be 0 or 1")
     for i, zone in enumerate(data["environment"]["zones"]):
@@ -304,7 +345,7 @@ def builtin_scenarios() -> dict[str, str]:
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """Load a scenario from a TOML file, or a built-in one by name."""
     path = Path(name_or_path)
-    if path.suffix == ".toml" or path.exists():
+    if path.suffix == ".toml" or path.is_file():
         if not path.is_file():
             raise ScenarioError(f"scenario file not found: {path}")
         text, source = path.read_text(), str(path)

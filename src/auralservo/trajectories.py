@@ -65,6 +65,12 @@ def _finite_number(value: Any, name: str) -> float:
     return v
 
 
+def _flag(value: Any, name: str) -> bool:
+    if not isinstance(value, bool | np.bool_):
+        raise ValueError(f"{name} must be true or false, got {value!r}")
+    return bool(value)
+
+
 def _point(value: Any, name: str) -> np.ndarray:
     try:
         p = np.asarray(value, dtype=np.float64)
@@ -193,8 +199,8 @@ class Waypoints(Trajectory):
         pts.setflags(write=False)
         object.__setattr__(self, "points", pts)
         object.__setattr__(self, "speed", speed)
-        object.__setattr__(self, "loop", bool(loop))
-        object.__setattr__(self, "face_motion", bool(face_motion))
+        object.__setattr__(self, "loop", _flag(loop, "loop"))
+        object.__setattr__(self, "face_motion", _flag(face_motion, "face_motion"))
         object.__setattr__(self, "heading_rad", heading)
         object.__setattr__(self, "start_time", start_time)
         object.__setattr__(self, "_cum", cum)
@@ -292,8 +298,8 @@ class Circle(Trajectory):
         object.__setattr__(self, "radius", radius)
         object.__setattr__(self, "speed", speed)
         object.__setattr__(self, "phase", _finite_number(phase, "phase"))
-        object.__setattr__(self, "clockwise", bool(clockwise))
-        object.__setattr__(self, "face_motion", bool(face_motion))
+        object.__setattr__(self, "clockwise", _flag(clockwise, "clockwise"))
+        object.__setattr__(self, "face_motion", _flag(face_motion, "face_motion"))
         object.__setattr__(
             self, "heading_rad", float(wrap_angle(_finite_number(heading, "heading")))
         )
