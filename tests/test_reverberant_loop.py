@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 from auralservo.audio import frame_energies
-from auralservo.runner import build_listener, build_source, noise_powers, run_scenario
+from auralservo.runner import (
+    _teach_geometry,
+    build_listener,
+    build_source,
+    noise_powers,
+    run_scenario,
+)
 from auralservo.scenario import load_scenario
 
 SOURCE = np.array([1.5, 3.0])  # the loudspeaker of the paper-positioning scenario, facing +x
@@ -97,28 +103,44 @@ def test_same_seed_same_run_with_the_signal_engine():
 
 
 def test_signal_listener_runs_the_live_estimator_on_the_rendered_audio():
+    """Each reading is the streaming estimator's, on exactly the audio the engine renders:
+    replaying the same engine (same seed) into an independent estimator gives it again."""
     sc = load_scenario("paper-positioning")
     source = build_source(sc)
     listener = build_listener(sc, source, noise_powers(sc, source), duration=2.0)
-    listener.reset(np.random.default_rng(0))
     mics = np.array([[3.0, 3.15, 0.4], [3.0, 2.85, 0.4]])
     src = np.array([1.5, 3.0, 0.4])
-    for k in range(3):
-        heard = listener.hear(0.05 * k, mics, src, 0.0)
-    # the reading is frame_energies of the last full window of what the engine rendered
-    estimator = listener.estimator
-    assert estimator.window_length == 2560
-    assert heard == (estimator.latest.e_left, estimator.latest.e_right)
-    assert np.all(np.isfinite(heard)) and min(heard) > 0
-    left, right = frame_energies(np.ones((2560, 2)))
-    assert left == right == 1.0
+    listener.reset(np.random.default_rng(0))
+    heard = [listener.hear(0.05 * k, mics, src, 0.0) for k in range(4)]
+
+    replay = build_listener(sc, source, noise_powers(sc, source), duration=2.0)
+    replay.reset(np.random.default_rng(0))
+    engine = replay.engine
+    blocks = [engine.render(0.0, 2400 + 2560, src, 0.0, mics)]  # first call: one extra window
+    t0 = (2400 + 2560) / 48000
+    for _ in range(3):
+        blocks.append(engine.render(t0, 2400, src, 0.0, mics))
+        t0 += 2400 / 48000
+    audio = np.vstack(blocks)
+    for k, reading in enumerate(heard):
+        end = 2400 + 2560 + 2400 * k
+        end -= end % 256  # the estimator reads whole 256-sample frames
+        assert reading == pytest.approx(frame_energies(audio[end - 2560 : end]), rel=1e-12)
+    assert len({h for h in heard}) == 4  # a new window every step
 
 
-def test_snr_sets_the_noise_floor_at_the_desired_pose():
-    sc = load_scenario("paper-positioning")
+def test_snr_at_the_desired_pose_is_the_one_asked_for():
+    """The fixed noise floor, measured on rendered audio at the desired pose."""
+    sc = load_scenario("paper-positioning").with_overrides(**{"acoustics.snr_db": 10.0})
     source = build_source(sc)
-    quiet = noise_powers(sc.with_overrides(**{"acoustics.snr_db": math.inf}), source)
-    noisy = noise_powers(sc, source)  # 20 dB
-    ten = noise_powers(sc.with_overrides(**{"acoustics.snr_db": 10.0}), source)
-    assert quiet == [0.0]
-    assert ten[0] == pytest.approx(10 * noisy[0], rel=1e-9)
+    quiet = sc.with_overrides(**{"acoustics.snr_db": math.inf})
+    mics, src, facing = _teach_geometry(sc, source)
+    energies = []
+    for scenario in (sc, quiet):
+        listener = build_listener(scenario, build_source(scenario), duration=6.0)
+        listener.reset(np.random.default_rng(3))
+        energies.append(np.mean([listener.hear(0.0, mics, src, facing) for _ in range(100)]))
+    noisy, clean = energies
+    snr = 10 * np.log10(clean / (noisy - clean))
+    assert snr == pytest.approx(10.0, abs=0.7)
+    assert noise_powers(quiet, source) == [0.0]
