@@ -70,6 +70,13 @@ class Measurement(NamedTuple):
         return 0.5 * self.e_left + 0.5 * self.e_right
 
 
+def _positive_desired(name: str, value: float) -> float:
+    desired = float(value)
+    if not (math.isfinite(desired) and desired > 0):
+        raise ValueError(f"desired {name} must be finite and > 0, got {value}")
+    return desired
+
+
 @dataclass(frozen=True)
 class ILDFeature:
     """s = rho, e = rho - rho*; row of L_rho-hat from eq. (17)."""
@@ -78,10 +85,7 @@ class ILDFeature:
     name = "rho"
 
     def __post_init__(self) -> None:
-        desired = float(self.desired)
-        if not (math.isfinite(desired) and desired > 0):
-            raise ValueError(f"desired rho must be finite and > 0, got {self.desired}")
-        object.__setattr__(self, "desired", desired)
+        object.__setattr__(self, "desired", _positive_desired("rho", self.desired))
 
     @property
     def desired_value(self) -> float:
@@ -109,10 +113,7 @@ class EnergyFeature:
     name = "energy"
 
     def __post_init__(self) -> None:
-        desired = float(self.desired)
-        if not (math.isfinite(desired) and desired > 0):
-            raise ValueError(f"desired energy must be finite and > 0, got {self.desired}")
-        object.__setattr__(self, "desired", desired)
+        object.__setattr__(self, "desired", _positive_desired("energy", self.desired))
 
     @property
     def desired_value(self) -> float:
