@@ -10,6 +10,8 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple, Protocol
 
+from .checks import positive
+
 __all__ = ["SourceEstimate", "EstimateStrategy", "FixedEstimate", "CircleEstimate", "sign"]
 
 
@@ -33,13 +35,6 @@ class EstimateStrategy(Protocol):
     def estimate(self, rho: float, spacing: float) -> SourceEstimate: ...
 
 
-def _positive(name: str, value: float) -> float:
-    value = float(value)
-    if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be finite and > 0, got {value}")
-    return value
-
-
 @dataclass(frozen=True)
 class FixedEstimate:
     """x-hat = sign(rho - 1) * lateral, y-hat = depth: the paper's Fig. 6 (1 m and 1 m)."""
@@ -48,11 +43,8 @@ class FixedEstimate:
     lateral: float = 1.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "depth", _positive("depth", self.depth))
-        lateral = float(self.lateral)
-        if not (math.isfinite(lateral) and lateral >= 0):
-            raise ValueError(f"lateral must be finite and >= 0, got {self.lateral}")
-        object.__setattr__(self, "lateral", lateral)
+        object.__setattr__(self, "depth", positive("depth", self.depth))
+        object.__setattr__(self, "lateral", positive("lateral", self.lateral, allow_zero=True))
 
     def estimate(self, rho: float, spacing: float) -> SourceEstimate:
         return SourceEstimate(sign(rho - 1.0) * self.lateral, self.depth)
@@ -77,11 +69,11 @@ class CircleEstimate:
     margin: float = 0.05
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "depth", _positive("depth", self.depth))
+        object.__setattr__(self, "depth", positive("depth", self.depth))
         fraction = float(self.max_fraction)
         if not (0 < fraction < 1):
             raise ValueError(f"max_fraction must lie in (0, 1), got {self.max_fraction}")
-        object.__setattr__(self, "margin", _positive("margin", self.margin))
+        object.__setattr__(self, "margin", positive("margin", self.margin))
 
     def estimate(self, rho: float, spacing: float) -> SourceEstimate:
         d = spacing

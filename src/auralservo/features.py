@@ -12,6 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .checks import positive
 from .estimates import SourceEstimate
 from .interaction import Row, energy_row, ild_row
 
@@ -70,13 +71,6 @@ class Measurement(NamedTuple):
         return 0.5 * self.e_left + 0.5 * self.e_right
 
 
-def _positive_desired(name: str, value: float) -> float:
-    desired = float(value)
-    if not (math.isfinite(desired) and desired > 0):
-        raise ValueError(f"desired {name} must be finite and > 0, got {value}")
-    return desired
-
-
 @dataclass(frozen=True)
 class ILDFeature:
     """s = rho, e = rho - rho*; row of L_rho-hat from eq. (17)."""
@@ -85,7 +79,7 @@ class ILDFeature:
     name = "rho"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "desired", _positive_desired("rho", self.desired))
+        object.__setattr__(self, "desired", positive("desired rho", self.desired))
 
     @property
     def desired_value(self) -> float:
@@ -113,7 +107,7 @@ class EnergyFeature:
     name = "energy"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "desired", _positive_desired("energy", self.desired))
+        object.__setattr__(self, "desired", positive("desired energy", self.desired))
 
     @property
     def desired_value(self) -> float:

@@ -6,19 +6,13 @@ import math
 from dataclasses import dataclass
 from typing import Protocol
 
+from .checks import positive
+
 __all__ = ["Gain", "ConstantGain", "AdaptiveGain", "paper_gain"]
 
 
 class Gain(Protocol):
     def __call__(self, error_norm: float) -> float: ...
-
-
-def _check(name: str, value: float, allow_zero: bool = False) -> float:
-    value = float(value)
-    ok = math.isfinite(value) and (value >= 0 if allow_zero else value > 0)
-    if not ok:
-        raise ValueError(f"{name} must be finite and {'>=' if allow_zero else '>'} 0, got {value}")
-    return value
 
 
 @dataclass(frozen=True)
@@ -28,7 +22,7 @@ class ConstantGain:
     value: float = 0.5
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "value", _check("value", self.value))
+        object.__setattr__(self, "value", positive("value", self.value))
 
     def __call__(self, error_norm: float) -> float:
         return self.value
@@ -47,9 +41,9 @@ class AdaptiveGain:
     slope_at_zero: float = 0.675
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "at_zero", _check("at_zero", self.at_zero))
-        object.__setattr__(self, "at_infinity", _check("at_infinity", self.at_infinity, True))
-        object.__setattr__(self, "slope_at_zero", _check("slope_at_zero", self.slope_at_zero))
+        object.__setattr__(self, "at_zero", positive("at_zero", self.at_zero))
+        object.__setattr__(self, "at_infinity", positive("at_infinity", self.at_infinity, True))
+        object.__setattr__(self, "slope_at_zero", positive("slope_at_zero", self.slope_at_zero))
         if self.at_infinity >= self.at_zero:
             raise ValueError(
                 f"at_infinity ({self.at_infinity}) must be below at_zero ({self.at_zero})"

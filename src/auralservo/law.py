@@ -10,6 +10,8 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+from .checks import positive
+
 __all__ = ["Command", "VelocityLimits", "Solution", "solve", "saturate"]
 
 #: A square J whose |det| falls below this fraction of ||J||_F^2 is treated as singular.
@@ -34,9 +36,7 @@ class VelocityLimits:
 
     def __post_init__(self) -> None:
         for name in ("linear", "angular"):
-            value = float(getattr(self, name))
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} velocity limit must be finite and > 0, got {value}")
+            value = positive(f"{name} velocity limit", getattr(self, name))
             object.__setattr__(self, name, value)
 
 
