@@ -136,7 +136,7 @@ class EnergyListener:
     def __init__(self, make_engine: Callable[[np.random.Generator], EnergyEngine]) -> None:
         self._make_engine = make_engine
         self.engine: EnergyEngine | None = None
-        self._reference = make_engine(np.random.default_rng(0))
+        self._reference: EnergyEngine | None = None  # built on the first expected() call
 
     def reset(self, rng: np.random.Generator) -> None:
         self.engine = self._make_engine(rng)
@@ -150,4 +150,6 @@ class EnergyListener:
         return float(e_left), float(e_right)
 
     def expected(self, mics_xyz: np.ndarray, source_xyz: np.ndarray, facing: float) -> np.ndarray:
+        if self._reference is None:
+            self._reference = self._make_engine(np.random.default_rng(0))
         return np.asarray(self._reference.mean_energies(source_xyz, facing, mics_xyz), dtype=float)
