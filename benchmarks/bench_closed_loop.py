@@ -33,8 +33,8 @@ import numpy as np  # noqa: E402
 import pyroomacoustics as pra  # noqa: E402
 from scipy.signal import oaconvolve  # noqa: E402
 
-from auralservo.runner import run_scenario  # noqa: E402
-from auralservo.scenario import load_scenario  # noqa: E402
+from auralservo.experiments.build import run_scenario  # noqa: E402
+from auralservo.experiments.schema import load_scenario  # noqa: E402
 
 
 class StepClock:

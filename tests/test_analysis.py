@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import auralservo as asv
-from auralservo.analysis import (
+from auralservo.core.analysis import (
     combined_kernel,
     determinant,
     energy_kernel,
@@ -16,7 +16,7 @@ from auralservo.analysis import (
     lyapunov_f,
     paper_determinant,
 )
-from auralservo.interaction import ild_from_geometry, ild_row
+from auralservo.core.interaction import ild_from_geometry, ild_row
 
 D = 0.31
 

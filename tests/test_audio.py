@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import auralservo as asv
-from auralservo.audio import AudioInputError, EnergyReading, StreamingEnergyEstimator
+from auralservo.sensing.energies import AudioInputError, EnergyReading, StreamingEnergyEstimator
 
 WINDOW = 2560  # 10 frames of 256 samples (Sec. VI-A)
 

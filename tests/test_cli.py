@@ -6,7 +6,7 @@ import json
 import pytest
 
 from auralservo.cli import DEFAULT_SCENARIO, main
-from auralservo.results import CSV_COLUMNS
+from auralservo.simulation.results import CSV_COLUMNS
 
 
 def test_simulate_writes_the_three_outputs_and_prints_a_summary(tmp_path, capsys):

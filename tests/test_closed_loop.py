@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 import auralservo as asv
-from auralservo.listeners import FreeFieldListener
-from auralservo.simulation import simulate, teach_pose, teach_servo
-from auralservo.trajectories import Static, Waypoints
+from auralservo.simulation.driver import simulate, teach_pose, teach_servo
+from auralservo.simulation.listeners import FreeFieldListener
+from auralservo.simulation.robot import Unicycle
+from auralservo.simulation.trajectories import Static, Waypoints
 from conftest import pose_seeing_source
 
 SOURCE = Static((0.0, 0.0))
@@ -125,7 +126,7 @@ def test_following_lags_more_when_the_source_is_faster(mics):
 def test_first_command_turns_towards_the_louder_side(mics, bearing_deg, sign):
     servo = taught_servo(mics)
     pose = pose_seeing_source((0.0, 0.0), 2.0, math.radians(bearing_deg), mics)
-    mics_xyz = asv.robot.Unicycle(mics).microphones_xyz(pose.as_array())
+    mics_xyz = Unicycle(mics).microphones_xyz(pose.as_array())
     e_left, e_right = FreeFieldListener().expected(mics_xyz, np.array([0, 0, 0.4]), 0.0)
     assert (e_left > e_right) == (sign > 0)
     omega = servo.command(left=e_left, right=e_right).omega

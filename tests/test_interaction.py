@@ -16,8 +16,8 @@ import scipy.linalg
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from auralservo.geometry import MicPair, Pose, mic_midpoint, mic_positions, source_in_mic_frame
-from auralservo.interaction import (
+from auralservo.core.geometry import MicPair, Pose, mic_midpoint, mic_positions, source_in_mic_frame
+from auralservo.core.interaction import (
     apply_robot_jacobian,
     energy_row,
     exact_energy_interaction,

@@ -16,7 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import auralservo as asv
-from auralservo.law import saturate
+from auralservo.core.law import saturate
 
 D = 0.31
 DX = 0.30

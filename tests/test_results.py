@@ -6,11 +6,11 @@ import math
 import numpy as np
 
 import auralservo as asv
-from auralservo.listeners import FreeFieldListener
-from auralservo.results import CSV_COLUMNS
-from auralservo.runlog import TrajectoryLog
-from auralservo.simulation import simulate, teach_servo
-from auralservo.trajectories import Static
+from auralservo.simulation.driver import simulate, teach_servo
+from auralservo.simulation.listeners import FreeFieldListener
+from auralservo.simulation.results import CSV_COLUMNS
+from auralservo.simulation.runlog import TrajectoryLog
+from auralservo.simulation.trajectories import Static
 
 
 def short_run(mics, on_step=None, duration=3.0):

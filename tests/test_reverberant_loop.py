@@ -5,15 +5,15 @@ import math
 import numpy as np
 import pytest
 
-from auralservo.audio import frame_energies
-from auralservo.runner import (
+from auralservo.experiments.build import (
     _teach_geometry,
     build_listener,
     build_source,
     noise_powers,
     run_scenario,
 )
-from auralservo.scenario import load_scenario
+from auralservo.experiments.schema import load_scenario
+from auralservo.sensing.energies import frame_energies
 
 SOURCE = np.array([1.5, 3.0])  # the loudspeaker of the paper-positioning scenario, facing +x
 

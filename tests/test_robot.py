@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import auralservo as asv
-from auralservo.robot import Unicycle
+from auralservo.simulation.robot import Unicycle
 
 finite = st.floats(min_value=-10, max_value=10, allow_nan=False)
 

@@ -6,8 +6,8 @@ import tomllib
 import numpy as np
 import pytest
 
-from auralservo.runner import build_servo, run_scenario
-from auralservo.scenario import (
+from auralservo.experiments.build import build_servo, run_scenario
+from auralservo.experiments.schema import (
     SCHEMA,
     ScenarioError,
     builtin_scenarios,
@@ -120,7 +120,7 @@ def test_every_builtin_scenario_runs(name):
 
 
 def test_workspace_connects_touching_zones_and_stops_at_walls():
-    from auralservo.runner import workspace
+    from auralservo.experiments.build import workspace
 
     inside = workspace(load_scenario("paper-navigation"))
     assert inside(np.array([4.0, 3.0, 0.0]))  # in the lab room
@@ -137,7 +137,7 @@ def test_workspace_connects_touching_zones_and_stops_at_walls():
                         "floor": "carpet_cotton", "ceiling": 0.4}],
 )  # fmt: skip
 def test_zones_by_materials_run_and_keep_their_absorption(materials):
-    from auralservo.runner import build_environment
+    from auralservo.experiments.build import build_environment
 
     sc = parse_scenario({"engine": "energy", "duration": 1.0,
                          "environment": {"zones": [{"size": [6.0, 5.0, 3.0],
@@ -248,7 +248,7 @@ def test_a_wobbling_source_is_reproducible_from_the_resolved_scenario(tmp_path):
 
 
 def test_tail_flag_reaches_the_energy_engine_and_the_snr_reference():
-    from auralservo.runner import build_listener, build_source, reference_power
+    from auralservo.experiments.build import build_listener, build_source, reference_power
 
     on = parse_scenario(_with(IN_ROOM, engine="energy"))
     off = parse_scenario(_with(IN_ROOM, engine="energy", **{"acoustics.tail": False}))
@@ -262,7 +262,7 @@ def test_tail_flag_reaches_the_energy_engine_and_the_snr_reference():
 
 
 def test_freefield_engine_ignores_the_zones_for_its_snr_reference():
-    from auralservo.runner import build_source, reference_power
+    from auralservo.experiments.build import build_source, reference_power
 
     sc = parse_scenario(_with(IN_ROOM, engine="freefield"))
     source = build_source(sc)
@@ -273,7 +273,7 @@ def test_freefield_engine_ignores_the_zones_for_its_snr_reference():
 def test_wav_without_power_sets_the_snr_from_its_own_level(tmp_path):
     import soundfile
 
-    from auralservo.runner import _signal_power, build_source, reference_power
+    from auralservo.experiments.build import _signal_power, build_source, reference_power
 
     rng = np.random.default_rng(0)
     soundfile.write(tmp_path / "quiet.wav", 0.1 * rng.standard_normal(48000), 48000)

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import auralservo as asv
-from auralservo.features import EnergyInputError
+from auralservo.core.features import EnergyInputError
 
 TASK_NAMES = sorted(asv.TASKS)
 ESTIMATES = [asv.FixedEstimate(), asv.CircleEstimate()]

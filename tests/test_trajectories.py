@@ -1,4 +1,4 @@
-"""Tests for auralservo.trajectories."""
+"""Tests for auralservo.simulation.trajectories"""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from auralservo.trajectories import (
+from auralservo.simulation.trajectories import (
     Circle,
     Scripted,
     Static,

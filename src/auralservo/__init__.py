@@ -4,19 +4,24 @@ A reference implementation of Magassouba, Bertin and Chaumette, "Audio-based rob
 control from interchannel level difference and absolute sound energy" (IROS 2016).
 """
 
-from .audio import AudioInputError, EnergyReading, StreamingEnergyEstimator, frame_energies
-from .estimates import CircleEstimate, FixedEstimate, SourceEstimate
-from .features import EnergyFeature, EnergyInputError, ILDFeature, Measurement
-from .gains import AdaptiveGain, ConstantGain, paper_gain
-from .geometry import MicPair, Pose, bearing, mic_midpoint, mic_positions, source_in_mic_frame
-from .interaction import (
+from .core.estimates import CircleEstimate, FixedEstimate, SourceEstimate
+from .core.features import EnergyFeature, EnergyInputError, ILDFeature, Measurement
+from .core.gains import AdaptiveGain, ConstantGain, paper_gain
+from .core.geometry import MicPair, Pose, bearing, mic_midpoint, mic_positions, source_in_mic_frame
+from .core.interaction import (
     exact_energy_interaction,
     exact_ild_interaction,
     ild_from_geometry,
     robot_jacobian,
 )
-from .law import Command, VelocityLimits
-from .servo import TASKS, InteractionAt, Servo, ServoStatus, ServoStep, Task
+from .core.law import Command, VelocityLimits
+from .core.servo import TASKS, InteractionAt, Servo, ServoStatus, ServoStep, Task
+from .sensing.energies import (
+    AudioInputError,
+    EnergyReading,
+    StreamingEnergyEstimator,
+    frame_energies,
+)
 
 __version__ = "0.1.0"
 

@@ -48,9 +48,9 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from .runlog import TrajectoryLog
-    from .runner import build_environment, run_scenario
-    from .scenario import dump_scenario, load_scenario
+    from .experiments.build import build_environment, run_scenario
+    from .experiments.schema import dump_scenario, load_scenario
+    from .simulation.runlog import TrajectoryLog
 
     scenario = load_scenario(args.scenario)
     overrides = {
@@ -94,7 +94,7 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _scenarios(schema: bool) -> int:
-    from .scenario import builtin_scenarios, schema_markdown
+    from .experiments.schema import builtin_scenarios, schema_markdown
 
     if schema:
         print(schema_markdown(), end="")
@@ -108,7 +108,7 @@ def _scenarios(schema: bool) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING)
-    from .scenario import ScenarioError
+    from .experiments.schema import ScenarioError
 
     try:
         if args.command == "simulate":

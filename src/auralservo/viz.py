@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
-    from .results import RunResult
+    from .simulation.results import RunResult
 
 __all__ = ["plot_trajectory", "plot_features", "save_figure"]
 

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..kinds import build_kind
+from ..core.kinds import build_kind
 
 __all__ = [
     "Directivity",

@@ -49,7 +49,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.signal import fftconvolve
 
-from . import rir as _rir
+from ..acoustics import rir as _rir
 from .directivity import Cardioid, Directivity, Omnidirectional
 from .rir import (
     MIC_INSET,
@@ -522,7 +522,7 @@ def _kernel_module() -> ModuleType | None:
     None when numba is not installed: the engine then uses the NumPy reference.
     """
     try:
-        from . import _energy_kernels
+        from ..acoustics import _energy_kernels
     except ImportError:  # pragma: no cover - numba missing
         log.warning("numba is not available: the energy engine uses its NumPy path (slower)")
         return None

@@ -37,7 +37,7 @@ import numpy as np
 import soundfile
 from scipy.signal import resample_poly
 
-from ..kinds import kind_class
+from ..core.kinds import kind_class
 from ..rng import RngLike, as_rng
 
 __all__ = [

@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import MicPair
-from .law import Command
+from ..core.geometry import MicPair
+from ..core.law import Command
 
 __all__ = ["Unicycle"]
 

@@ -329,7 +329,7 @@ def parse_scenario(
 
 
 def _builtin_dir():
-    return resources.files("auralservo") / "scenarios"
+    return resources.files("auralservo.experiments") / "scenarios"
 
 
 def builtin_scenarios() -> dict[str, str]:

@@ -14,7 +14,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .geometry import MicPair
+from ..core.geometry import MicPair
 
 __all__ = [
     "AudioInputError",

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from .geometry import MicPair, mic_midpoint, source_in_mic_frame
+from ..core.geometry import MicPair, mic_midpoint, source_in_mic_frame
 
 __all__ = ["RunResult", "CSV_COLUMNS", "csv_row", "step_values"]
 
@@ -155,7 +155,7 @@ class RunResult:
 
     def plot(self, kind: str = "trajectory", ax: Any = None, **kwargs: Any) -> Any:
         """Plot the run (``"trajectory"`` or ``"features"``); see :mod:`auralservo.viz`."""
-        from . import viz
+        from .. import viz
 
         if kind == "trajectory":
             return viz.plot_trajectory(self, ax=ax, **kwargs)

@@ -14,12 +14,12 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from .acoustics.directivity import Directivity, Omnidirectional, emission_gain
-from .audio import StreamingEnergyEstimator
+from ..acoustics.directivity import Directivity, Omnidirectional, emission_gain
+from ..sensing.energies import StreamingEnergyEstimator
 
 if TYPE_CHECKING:
-    from .acoustics.energy_engine import EnergyEngine
-    from .acoustics.signal_engine import SignalEngine
+    from ..acoustics.energy_engine import EnergyEngine
+    from ..acoustics.signal_engine import SignalEngine
 
 __all__ = ["Listener", "FreeFieldListener", "SignalListener", "EnergyListener"]
 

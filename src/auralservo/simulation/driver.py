@@ -7,12 +7,12 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .geometry import MicPair, Pose
+from ..core.geometry import MicPair, Pose
+from ..core.servo import Servo, ServoStep
+from ..rng import as_rng
 from .listeners import Listener
 from .results import RunResult
-from .rng import as_rng
 from .robot import Unicycle
-from .servo import Servo, ServoStep
 from .trajectories import Trajectory
 
 __all__ = ["simulate", "teach_pose", "teach_servo"]

@@ -9,8 +9,8 @@ from types import TracebackType
 
 import numpy as np
 
+from ..core.servo import ServoStep
 from .results import CSV_COLUMNS, csv_row, step_values
-from .servo import ServoStep
 
 __all__ = ["TrajectoryLog"]
 

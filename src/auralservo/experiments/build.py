@@ -9,20 +9,20 @@ from typing import Any
 
 import numpy as np
 
-from .acoustics.directivity import Directivity, make_directivity
-from .acoustics.signals import Signal, make_signal
-from .estimates import CircleEstimate, EstimateStrategy, FixedEstimate
-from .gains import AdaptiveGain, ConstantGain, Gain
-from .geometry import MicPair, Pose
-from .kinds import build_kind
-from .law import VelocityLimits
-from .listeners import FreeFieldListener, Listener
-from .results import RunResult
-from .robot import Unicycle
-from .scenario import STATIONARY_SIGNALS, Scenario, ScenarioError
-from .servo import Servo
-from .simulation import simulate, teach_pose, teach_servo
-from .trajectories import Trajectory, make_trajectory
+from ..acoustics.directivity import Directivity, make_directivity
+from ..acoustics.signals import Signal, make_signal
+from ..core.estimates import CircleEstimate, EstimateStrategy, FixedEstimate
+from ..core.gains import AdaptiveGain, ConstantGain, Gain
+from ..core.geometry import MicPair, Pose
+from ..core.kinds import build_kind
+from ..core.law import VelocityLimits
+from ..core.servo import Servo
+from ..simulation.driver import simulate, teach_pose, teach_servo
+from ..simulation.listeners import FreeFieldListener, Listener
+from ..simulation.results import RunResult
+from ..simulation.robot import Unicycle
+from ..simulation.trajectories import Trajectory, make_trajectory
+from .schema import STATIONARY_SIGNALS, Scenario, ScenarioError
 
 __all__ = ["SourceSpec", "build_servo", "build_source", "build_listener", "run_scenario"]
 
@@ -126,7 +126,7 @@ def check_source_path(scenario: Scenario, source: SourceSpec) -> None:
 
 def build_environment(scenario: Scenario, noise_powers: list[float] | None = None):
     """The scenario's zones as an :class:`~.acoustics.rooms.Environment`, or None."""
-    from .acoustics.rooms import Environment, ShoeboxRoom
+    from ..acoustics.rooms import Environment, ShoeboxRoom
 
     zones = scenario["environment"]["zones"]
     if not zones:
@@ -165,7 +165,7 @@ def _expected_fn(scenario: Scenario, source: SourceSpec) -> ExpectedFn:
     power = _signal_power(source.signal)
     if scenario["engine"] == "freefield":
         return FreeFieldListener(power=power, directivity=source.directivity).expected
-    from .acoustics.energy_engine import EnergyEngine
+    from ..acoustics.energy_engine import EnergyEngine
 
     ac = scenario["acoustics"]
     engine = EnergyEngine(build_environment(scenario), signal_power=power, fs=FS, window=WINDOW,
@@ -239,8 +239,8 @@ def build_listener(
     }
     spacing = mics_of(scenario).spacing
     if engine == "energy":
-        from .acoustics.energy_engine import EnergyEngine
-        from .listeners import EnergyListener
+        from ..acoustics.energy_engine import EnergyEngine
+        from ..simulation.listeners import EnergyListener
 
         return EnergyListener(
             lambda rng: EnergyEngine(
@@ -254,8 +254,8 @@ def build_listener(
                 **common,
             )  # fmt: skip
         )
-    from .acoustics.signal_engine import SignalEngine
-    from .listeners import SignalListener
+    from ..acoustics.signal_engine import SignalEngine
+    from ..simulation.listeners import SignalListener
 
     total = (duration if duration is not None else scenario["duration"]) + 1.0
     if source_kind(scenario) in STATIONARY_SIGNALS:

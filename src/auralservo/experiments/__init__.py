@@ -1,0 +1,1 @@
+"""Experiments: the scenario schema, building a run from a scenario, the built-in scenarios."""
