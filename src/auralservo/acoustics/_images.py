@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 import pyroomacoustics as pra
 
+from ..core.paper import SAMPLE_RATE
+
 __all__ = ["ImageStructure", "image_structure", "pra_shoebox", "image_energy_profile"]
 
 
@@ -45,7 +47,7 @@ def pra_shoebox(
     size: tuple[float, ...],
     wall_absorption: tuple[float, ...],
     max_order: int,
-    fs: int = 48000,
+    fs: int = SAMPLE_RATE,
 ) -> pra.ShoeBox:
     """A fresh pyroomacoustics ShoeBox with explicit ``fs`` and ``max_order`` (no stale state)."""
     from .rooms import WALLS

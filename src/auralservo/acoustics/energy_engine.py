@@ -50,6 +50,7 @@ from numpy.typing import ArrayLike
 from scipy.signal import fftconvolve
 
 from ..acoustics import rir as _rir
+from ..core.paper import SAMPLE_RATE, WINDOW_LENGTH
 from .directivity import Cardioid, Directivity, Omnidirectional
 from .rir import (
     MIC_INSET,
@@ -245,8 +246,8 @@ class EnergyEngine:
         self,
         environment: Environment | ShoeboxRoom | list[ShoeboxRoom],
         signal_power: float = 1.0,
-        fs: int = 48000,
-        window: int = 2560,
+        fs: int = SAMPLE_RATE,
+        window: int = WINDOW_LENGTH,
         directivity: Directivity | None = None,
         max_order: int = 3,
         noise_power: float = 0.0,

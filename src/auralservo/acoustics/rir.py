@@ -42,6 +42,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..core.paper import SAMPLE_RATE
 from ..rng import as_rng
 from ._images import ImageStructure, image_energy_profile, image_structure
 from .directivity import Directivity, Omnidirectional
@@ -184,7 +185,7 @@ class RIRModel:
     def __init__(
         self,
         room: ShoeboxRoom,
-        fs: int = 48000,
+        fs: int = SAMPLE_RATE,
         max_order: int = 3,
         tail: bool = True,
         c: float = 343.0,

@@ -41,6 +41,7 @@ import numpy as np
 import scipy.fft as sfft
 from numpy.typing import ArrayLike
 
+from ..core.paper import SAMPLE_RATE
 from .directivity import Directivity, Omnidirectional
 from .rir import MIC_TOLERANCE, RIRModel, as_rng
 from .rooms import Environment, ShoeboxRoom, ZoneFader, as_environment, energy_weights
@@ -59,7 +60,7 @@ def noise_power_for_snr(
     signal_power: float = 1.0,
     directivity: Directivity | None = None,
     max_order: int = 3,
-    fs: int = 48000,
+    fs: int = SAMPLE_RATE,
     c: float = 343.0,
 ) -> float:
     """Ambient noise power per microphone that gives ``snr_db`` at this (desired) pose.
@@ -79,7 +80,7 @@ def noise_power_for_snr(
 
 
 def diffuse_noise_filters(
-    spacing: float, fs: int = 48000, c: float = 343.0, n_taps: int = 255
+    spacing: float, fs: int = SAMPLE_RATE, c: float = 343.0, n_taps: int = 255
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """Coherence FIRs: ``(delay(n1), g_a*n1 + g_b*n2)`` has the diffuse coherence sinc(k d).
 
@@ -183,7 +184,7 @@ class SignalEngine:
         self,
         environment: Environment | ShoeboxRoom | list[ShoeboxRoom],
         signal: ArrayLike,
-        fs: int = 48000,
+        fs: int = SAMPLE_RATE,
         directivity: Directivity | None = None,
         max_order: int = 3,
         mic_spacing: float = 0.31,

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.paper import WINDOW_LENGTH
 from .directivity import Cardioid, Directivity
 from .energy_engine import EnergyEngine
 from .rooms import ShoeboxRoom
@@ -21,7 +22,7 @@ from .signal_engine import SignalEngine
 
 __all__ = ["Setting", "DEFAULT_SETTINGS", "EngineComparison", "compare_engines"]
 
-WINDOW = 2560
+WINDOW = WINDOW_LENGTH
 _HALF = np.array([[0.0, 0.155, 0.0], [0.0, -0.155, 0.0]])
 
 

@@ -11,8 +11,17 @@ from dataclasses import dataclass
 from typing import NamedTuple, Protocol
 
 from .checks import positive
+from .kinds import build_kind
 
-__all__ = ["SourceEstimate", "EstimateStrategy", "FixedEstimate", "CircleEstimate", "sign"]
+__all__ = [
+    "SourceEstimate",
+    "EstimateStrategy",
+    "FixedEstimate",
+    "CircleEstimate",
+    "sign",
+    "ESTIMATE_KINDS",
+    "make_estimate",
+]
 
 
 def sign(value: float) -> float:
@@ -92,3 +101,12 @@ class CircleEstimate:
         if x * x + y * y <= (0.5 * d * (1.0 + self.margin)) ** 2:
             x = c_x + side * half_chord
         return SourceEstimate(x, y)
+
+
+#: Estimate strategies by kind name, as scenario files give them.
+ESTIMATE_KINDS: dict[str, type] = {"fixed": FixedEstimate, "circle": CircleEstimate}
+
+
+def make_estimate(kind: str, **params: float) -> EstimateStrategy:
+    """An estimate strategy by kind name (see :data:`ESTIMATE_KINDS`) and parameters."""
+    return build_kind(ESTIMATE_KINDS, "estimate", kind, params)

@@ -7,8 +7,9 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from .checks import positive
+from .kinds import build_kind
 
-__all__ = ["Gain", "ConstantGain", "AdaptiveGain", "paper_gain"]
+__all__ = ["Gain", "ConstantGain", "AdaptiveGain", "paper_gain", "GAIN_KINDS", "make_gain"]
 
 
 class Gain(Protocol):
@@ -57,3 +58,12 @@ class AdaptiveGain:
 def paper_gain() -> AdaptiveGain:
     """The paper's lambda(x) = 0.45 exp(-1.5 x) (Fig. 6): l0 = 0.45, linf = 0, l0' = 0.675."""
     return AdaptiveGain(at_zero=0.45, at_infinity=0.0, slope_at_zero=0.675)
+
+
+#: Gains by kind name, as scenario files give them.
+GAIN_KINDS: dict[str, type] = {"adaptive": AdaptiveGain, "constant": ConstantGain}
+
+
+def make_gain(kind: str, **params: float) -> Gain:
+    """A gain by kind name (see :data:`GAIN_KINDS`) and parameters."""
+    return build_kind(GAIN_KINDS, "gain", kind, params)

@@ -11,11 +11,11 @@ import numpy as np
 
 from ..acoustics.directivity import Directivity, make_directivity
 from ..acoustics.signals import Signal, make_signal
-from ..core.estimates import CircleEstimate, EstimateStrategy, FixedEstimate
-from ..core.gains import AdaptiveGain, ConstantGain, Gain
+from ..core.estimates import EstimateStrategy, make_estimate
+from ..core.gains import Gain, make_gain
 from ..core.geometry import MicPair, Pose
-from ..core.kinds import build_kind
 from ..core.law import VelocityLimits
+from ..core.paper import SAMPLE_RATE, WINDOW_LENGTH
 from ..core.servo import Servo
 from ..simulation.driver import simulate, teach_pose, teach_servo
 from ..simulation.listeners import FreeFieldListener, Listener
@@ -36,17 +36,12 @@ def _factory(path: str, factory: Callable[..., Any], table: dict[str, Any]) -> A
         raise ScenarioError(f"{path}: {exc}") from None
 
 
-_GAINS = {"adaptive": AdaptiveGain, "constant": ConstantGain}
-_ESTIMATES = {"fixed": FixedEstimate, "circle": CircleEstimate}
-
-
 def _gain(table: dict[str, Any]) -> Gain:
-    return _factory("servo.gain", lambda k, **p: build_kind(_GAINS, "gain", k, p), table)
+    return _factory("servo.gain", make_gain, table)
 
 
 def _estimate(table: dict[str, Any]) -> EstimateStrategy:
-    build = lambda k, **p: build_kind(_ESTIMATES, "estimate", k, p)  # noqa: E731
-    return _factory("servo.estimate", build, table)
+    return _factory("servo.estimate", make_estimate, table)
 
 
 def mics_of(scenario: Scenario) -> MicPair:
@@ -94,8 +89,8 @@ def _signal_power(signal: Signal) -> float:
 
 
 #: Sampling rate and energy window of the acoustic engines (the paper's Sec. VI-A).
-FS = 48000
-WINDOW = 2560
+FS = SAMPLE_RATE
+WINDOW = WINDOW_LENGTH
 #: A stationary source signal is synthesised this long at most, and looped.
 LOOP_SECONDS = 60.0
 #: A non-stationary one is synthesised for the whole run, up to this long.

@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from ..core.paper import FRAME_LENGTH, SAMPLE_RATE
+
 __all__ = [
     "ScenarioError",
     "Scenario",
@@ -281,8 +283,12 @@ def parse_scenario(
             signal["path"] = str((Path(base_dir) / path).resolve())
     if data["seed"] < 0:
         raise _fail("seed", f"must be >= 0, got {data['seed']}")
-    if data["dt"] * 48000 < 256:
-        raise _fail("dt", "must cover at least one 256-sample frame at 48 kHz (5.3 ms)")
+    if data["dt"] * SAMPLE_RATE < FRAME_LENGTH:
+        raise _fail(
+            "dt",
+            f"must cover at least one {FRAME_LENGTH}-sample frame at {SAMPLE_RATE} Hz "
+            f"({1000 * FRAME_LENGTH / SAMPLE_RATE:.1f} ms)",
+        )
     if data["duration"] < data["dt"]:
         raise _fail("duration", f"must cover at least one control step of dt = {data['dt']} s")
     if data["duration"] / data["dt"] > MAX_STEPS:

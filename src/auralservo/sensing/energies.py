@@ -15,6 +15,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..core.geometry import MicPair
+from ..core.paper import FRAME_LENGTH, FRAMES_PER_WINDOW, SAMPLE_RATE
 
 __all__ = [
     "AudioInputError",
@@ -89,10 +90,10 @@ class StreamingEnergyEstimator:
     estimator's state untouched, so nothing already received is lost.
     """
 
-    fs: int = 48000
-    frame_length: int = 256
-    n_frames: int = 10
-    hop: int = 10
+    fs: int = SAMPLE_RATE
+    frame_length: int = FRAME_LENGTH
+    n_frames: int = FRAMES_PER_WINDOW
+    hop: int = FRAMES_PER_WINDOW
     mics: MicPair = _DEFAULT_MICS
 
     def __post_init__(self) -> None:
