@@ -1,0 +1,115 @@
+"""The closed loop, stepped from outside: what a world observes, and the driver of servo and world.
+
+A *world* is anything the servo closes its loop through: the simulated robot in its
+acoustic scene, a live robot with a sound card, a learning environment. It is reset and
+stepped, in the manner of Gymnasium:
+
+- ``reset(seed) -> Observation``: the first window heard;
+- ``step(command) -> Transition``: apply (u, omega) for one control period and hear the
+  next window; the transition says whether the episode is over (``terminated`` by an event
+  such as a wall hit, ``truncated`` when the duration is over).
+
+:func:`drive` is the loop itself: observe, compute the law, act, until the world says stop.
+Every run (simulated or live) goes through it and returns a
+:class:`~auralservo.simulation.results.RunResult` with every step's diagnostics.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING, NamedTuple, Protocol
+
+import numpy as np
+
+from .core.law import Command
+from .core.servo import Servo, ServoStep
+
+if TYPE_CHECKING:
+    from .simulation.results import RunResult
+
+__all__ = ["GroundTruth", "Observation", "Transition", "World", "StepCallback", "drive"]
+
+
+class GroundTruth(NamedTuple):
+    """What a simulator knows and a robot does not: the robot's pose and the source."""
+
+    pose: np.ndarray  # (x, y, theta) of the wheel-axis centre, world frame (REP-103)
+    source: np.ndarray  # (x, y) of the source, world frame
+
+
+class Observation(NamedTuple):
+    """One window heard: its time and the energies of the left and right microphones.
+
+    ``truth`` is the ground truth at that time, for logging and scoring; None on a real
+    robot. A world that cannot hear (a pose inside a wall, a device gone) reports NaN
+    energies; the driver never passes those to the servo.
+    """
+
+    t: float
+    left: float
+    right: float
+    truth: GroundTruth | None = None
+
+
+class Transition(NamedTuple):
+    """The outcome of one :meth:`World.step`."""
+
+    observation: Observation
+    terminated: bool = False  # ended by an event: a wall hit, a device that is gone
+    truncated: bool = False  # the duration is over
+    reason: str = ""  # why it ended: "collision", "timeout", ...
+
+
+class World(Protocol):
+    """What the servo's loop is closed through (see the module docstring)."""
+
+    @property
+    def dt(self) -> float: ...
+
+    def reset(self, seed: np.random.Generator | np.random.SeedSequence | int | None = None
+              ) -> Observation: ...  # fmt: skip
+
+    def step(self, command: Command) -> Transition: ...
+
+
+#: ``on_step(observation, step)``: called once the servo has answered an observation,
+#: before the command is applied. A logger writes and flushes its row here.
+StepCallback = Callable[[Observation, ServoStep], None]
+
+
+def drive(
+    servo: Servo,
+    world: World,
+    *,
+    seed: np.random.Generator | np.random.SeedSequence | int | None = None,
+    on_step: StepCallback | None = None,
+    max_steps: int | None = None,
+    desired_distance: float | None = None,
+    metadata: dict | None = None,
+) -> RunResult:
+    """Close the loop of ``servo`` through ``world`` until the world ends the episode.
+
+    Each iteration: the servo answers the last observation (eq. 6 / 40), ``on_step`` sees
+    both, and the world applies the command for one period. ``max_steps`` bounds the loop
+    for worlds without a duration. Returns the run with every step's diagnostics.
+    """
+    from .simulation.results import RunRecorder
+
+    recorder = RunRecorder(servo, desired_distance=desired_distance, metadata=metadata)
+    observation = world.reset(seed)
+    k = 0
+    while True:
+        step = servo.step(left=observation.left, right=observation.right)
+        recorder.record(observation, step)
+        if on_step is not None:
+            on_step(observation, step)
+        k += 1
+        transition = world.step(step.command)
+        if transition.terminated or transition.truncated:
+            recorder.end(transition)
+            break
+        if max_steps is not None and k >= max_steps:
+            recorder.end(transition._replace(truncated=True, reason="max_steps"))
+            break
+        observation = transition.observation
+    return recorder.result()
