@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 
 import auralservo as asv
 from auralservo.core.law import saturate
+from auralservo.core.servo import VANISHING_GAIN_RATIO
 
 D = 0.31
 DX = 0.30
@@ -141,7 +142,12 @@ def test_servo_matches_oracle_hypothesis(task, log_left, log_right, log_star, dx
     servo = _servo(task, e_star, dx=dx)
     step = servo.step(left=e_left, right=e_right)
     # |D_x| < 1 = y-hat: det of eq. (42) (with -D_x) stays away from zero.
-    assert step.status in (asv.ServoStatus.OK, asv.ServoStatus.SATURATED)
+    assert step.status in (
+        asv.ServoStatus.OK, asv.ServoStatus.SATURATED, asv.ServoStatus.GAIN_VANISHED
+    )
+    # A vanishing gain has its own status, exactly when lambda < 1e-3 lambda(0).
+    vanished = step.gain < VANISHING_GAIN_RATIO * 0.45
+    assert (step.status is asv.ServoStatus.GAIN_VANISHED) == vanished
     assert np.allclose(step.command, expected, rtol=1e-8, atol=1e-12)
 
 
@@ -352,6 +358,8 @@ def test_servo_saturation_matches_oracle_and_reports_it():
             assert step.status is asv.ServoStatus.SATURATED
             # Direction preserved.
             assert step.command.u * raw[1] == pytest.approx(step.command.omega * raw[0], abs=1e-12)
+        elif step.gain < VANISHING_GAIN_RATIO * 0.45:
+            assert step.status is asv.ServoStatus.GAIN_VANISHED
         else:
             assert step.status is asv.ServoStatus.OK
     assert n_saturated > 50

@@ -5,7 +5,14 @@ control from interchannel level difference and absolute sound energy" (IROS 2016
 """
 
 from .core.estimates import CircleEstimate, FixedEstimate, SourceEstimate
-from .core.features import EnergyFeature, EnergyInputError, ILDFeature, Measurement
+from .core.features import (
+    EnergyFeature,
+    EnergyInputError,
+    Feature,
+    ILDFeature,
+    LogILDFeature,
+    Measurement,
+)
 from .core.gains import AdaptiveGain, ConstantGain, paper_gain
 from .core.geometry import MicPair, Pose, bearing, mic_midpoint, mic_positions, source_in_mic_frame
 from .core.interaction import (
@@ -15,7 +22,16 @@ from .core.interaction import (
     robot_jacobian,
 )
 from .core.law import Command, VelocityLimits
-from .core.servo import TASKS, InteractionAt, Servo, ServoStatus, ServoStep, Task
+from .core.servo import (
+    TASKS,
+    GainNorm,
+    InteractionAt,
+    Servo,
+    ServoConfig,
+    ServoStatus,
+    ServoStep,
+    Task,
+)
 from .sensing.energies import (
     AudioInputError,
     EnergyReading,
@@ -34,13 +50,17 @@ __all__ = [
     "EnergyFeature",
     "EnergyInputError",
     "EnergyReading",
+    "Feature",
+    "GainNorm",
     "FixedEstimate",
     "ILDFeature",
     "InteractionAt",
+    "LogILDFeature",
     "Measurement",
     "MicPair",
     "Pose",
     "Servo",
+    "ServoConfig",
     "ServoStatus",
     "ServoStep",
     "SourceEstimate",

@@ -10,8 +10,9 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple, Protocol
 
-from .checks import positive
+from .checks import positive, real
 from .kinds import build_kind
+from .paper import DEPTH_ESTIMATE, LATERAL_ESTIMATE
 
 __all__ = [
     "SourceEstimate",
@@ -25,8 +26,11 @@ __all__ = [
 
 
 def sign(value: float) -> float:
-    """sign() with sign(0) = 0: rho = 1 gives x-hat = 0, the bisector of eq. (20)."""
-    return (value > 0) - (value < 0)
+    """sign() with sign(0) = 0: rho = 1 gives x-hat = 0, the bisector of eq. (20).
+
+    Works for Python and NumPy scalars alike, and returns a float.
+    """
+    return 1.0 if value > 0 else (-1.0 if value < 0 else 0.0)
 
 
 class SourceEstimate(NamedTuple):
@@ -48,8 +52,8 @@ class EstimateStrategy(Protocol):
 class FixedEstimate:
     """x-hat = sign(rho - 1) * lateral, y-hat = depth: the paper's Fig. 6 (1 m and 1 m)."""
 
-    depth: float = 1.0
-    lateral: float = 1.0
+    depth: float = DEPTH_ESTIMATE
+    lateral: float = LATERAL_ESTIMATE
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "depth", positive("depth", self.depth))
@@ -79,9 +83,10 @@ class CircleEstimate:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "depth", positive("depth", self.depth))
-        fraction = float(self.max_fraction)
+        fraction = real("max_fraction", self.max_fraction)
         if not (0 < fraction < 1):
             raise ValueError(f"max_fraction must lie in (0, 1), got {self.max_fraction}")
+        object.__setattr__(self, "max_fraction", fraction)
         object.__setattr__(self, "margin", positive("margin", self.margin))
 
     def estimate(self, rho: float, spacing: float) -> SourceEstimate:

@@ -12,17 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .checks import finite, integer
+from .paper import OFFSET, SPACING
+
 __all__ = ["MicPair", "Pose", "mic_midpoint", "mic_positions", "source_in_mic_frame", "bearing"]
-
-
-def _finite(name: str, value: float) -> float:
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise TypeError(f"{name} must be a real number, got {value!r}") from None
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value}")
-    return value
 
 
 @dataclass(frozen=True)
@@ -42,20 +35,22 @@ class MicPair:
         Height of the microphones above the floor, in metres (used by the simulators).
     """
 
-    spacing: float = 0.31
-    offset: float = 0.30
+    spacing: float = SPACING
+    offset: float = OFFSET
     left_channel: int = 0
     height: float = 0.4
 
     def __post_init__(self) -> None:
-        spacing = _finite("spacing", self.spacing)
+        spacing = finite("spacing", self.spacing)
         if spacing <= 0:
             raise ValueError(f"spacing must be > 0 m, got {spacing}")
         object.__setattr__(self, "spacing", spacing)
-        object.__setattr__(self, "offset", _finite("offset", self.offset))
-        object.__setattr__(self, "height", _finite("height", self.height))
-        if self.left_channel not in (0, 1):
+        object.__setattr__(self, "offset", finite("offset", self.offset))
+        object.__setattr__(self, "height", finite("height", self.height))
+        left = integer("left_channel", self.left_channel)
+        if left not in (0, 1):
             raise ValueError(f"left_channel must be 0 or 1, got {self.left_channel!r}")
+        object.__setattr__(self, "left_channel", left)
 
     @property
     def right_channel(self) -> int:
@@ -72,7 +67,7 @@ class Pose:
 
     def __post_init__(self) -> None:
         for name in ("x", "y", "theta"):
-            object.__setattr__(self, name, _finite(name, getattr(self, name)))
+            object.__setattr__(self, name, finite(name, getattr(self, name)))
 
     def as_array(self) -> np.ndarray:
         return np.array([self.x, self.y, self.theta])

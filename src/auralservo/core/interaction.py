@@ -13,6 +13,8 @@ from .geometry import MicPair
 __all__ = [
     "ild_from_geometry",
     "ild_row",
+    "log_ild_row",
+    "exact_log_ild_interaction",
     "energy_row",
     "exact_ild_interaction",
     "exact_energy_interaction",
@@ -46,6 +48,31 @@ def ild_row(rho: float, x: float, y: float, spacing: float) -> Row:
     )
 
 
+def log_ild_row(x: float, y: float, spacing: float) -> Row:
+    """Row of the interaction matrix of s = ln rho = ln l2^2 - ln l1^2 at the point (x, y).
+
+    Derived for ln rho itself with the kinematics of eq. (14): d(l_i^2)/dt is
+    2 (x -+ d/2) x_dot + 2 y y_dot with x_dot = -v_x + omega y, y_dot = -v_y - omega x, so
+
+        L_ln_rho = [ 2 (x - d/2) / l1^2 - 2 (x + d/2) / l2^2,
+                     2 y / l1^2 - 2 y / l2^2,
+                     d y (1 / l1^2 + 1 / l2^2) ].
+
+    At the true source it equals L_rho / rho (eq. 16); at an estimate it does not depend on
+    the measured rho, unlike L_rho-hat of eq. (17), so mirrored estimates give exactly
+    mirrored rows. The caller checks that neither l1^2 nor l2^2 vanishes.
+    """
+    half = 0.5 * spacing
+    l1_sq = (x - half) ** 2 + y * y
+    l2_sq = (x + half) ** 2 + y * y
+    inv1, inv2 = 1.0 / l1_sq, 1.0 / l2_sq
+    return (
+        2.0 * (x - half) * inv1 - 2.0 * (x + half) * inv2,
+        2.0 * y * (inv1 - inv2),
+        spacing * y * (inv1 + inv2),
+    )
+
+
 def energy_row(energy: float, x: float, y: float) -> Row:
     """Row of L_E, eq. (35), or of L_E-hat, eq. (36), for the energy value ``energy``.
 
@@ -59,6 +86,11 @@ def exact_ild_interaction(x_s: float, y_s: float, spacing: float) -> np.ndarray:
     """Exact 1x3 L_rho of eq. (16) for a known source position (x_s, y_s) in F_m."""
     rho = ild_from_geometry(x_s, y_s, spacing)
     return np.array([ild_row(rho, x_s, y_s, spacing)])
+
+
+def exact_log_ild_interaction(x_s: float, y_s: float, spacing: float) -> np.ndarray:
+    """Exact 1x3 interaction matrix of ln rho for a known source position (x_s, y_s) in F_m."""
+    return np.array([log_ild_row(x_s, y_s, spacing)])
 
 
 def exact_energy_interaction(x_s: float, y_s: float, energy: float) -> np.ndarray:

@@ -49,12 +49,20 @@ class Solution(NamedTuple):
     damped: bool
 
 
-def solve(jacobian: tuple[tuple[float, ...], ...], error: tuple[float, ...]) -> Solution:
+def solve(
+    jacobian: tuple[tuple[float, ...], ...],
+    error: tuple[float, ...],
+    scale: float | None = None,
+) -> Solution:
     """J^+ e for a k x n Jacobian with k, n in {1, 2}.
 
     Square systems use the inverse (eq. 40); wide ones the minimum-norm pseudo-inverse;
-    tall ones least squares. A singular or near-singular J gets damped least squares,
-    which stays finite and is reported with ``damped=True``.
+    tall ones least squares. A square J is near-singular when |det J| falls below
+    :data:`SINGULAR_RATIO` times ``scale``, the squared Frobenius norm of the task's whole
+    Jacobian before its inputs were selected (by default, that of ``jacobian``). Then
+    damped least squares, J^T (J J^T + mu^2 I)^-1 e with mu^2 = :data:`DAMPING_RATIO`
+    ``scale``, keeps the answer finite and ``damped=True`` reports it. The 1x1 system of a
+    one-input task is checked in the same way: j^2 against ``scale``.
     """
     k, n = len(jacobian), len(jacobian[0])
     frob = 0.0
@@ -63,14 +71,18 @@ def solve(jacobian: tuple[tuple[float, ...], ...], error: tuple[float, ...]) -> 
             frob += v * v
     if not math.isfinite(frob) or frob == 0.0:
         return Solution((0.0,) * n, 0.0, 0, True)
-    mu2 = DAMPING_RATIO * frob
+    if scale is None or not (math.isfinite(scale) and scale >= frob):
+        scale = frob
+    mu2 = DAMPING_RATIO * scale
     if k == 1 and n == 1:
         j, e = jacobian[0][0], error[0]
-        return Solution((e / j,), j, 1, False)
+        if j * j > SINGULAR_RATIO * scale:
+            return Solution((e / j,), j, 1, False)
+        return Solution((j * e / (j * j + mu2),), j, 0, True)
     if k == 2 and n == 2:
         (a, b), (c, d) = jacobian
         det = a * d - b * c
-        if abs(det) > SINGULAR_RATIO * frob:
+        if abs(det) > SINGULAR_RATIO * scale:
             e0, e1 = error
             return Solution(((d * e0 - b * e1) / det, (a * e1 - c * e0) / det), det, 2, False)
         # Damped least squares: J^T (J J^T + mu^2 I)^-1 e.
@@ -90,8 +102,15 @@ def solve(jacobian: tuple[tuple[float, ...], ...], error: tuple[float, ...]) -> 
 
 
 def saturate(u: float, omega: float, limits: VelocityLimits) -> tuple[Command, bool]:
-    """Scale (u, omega) by one factor so both are within limits; returns (command, saturated)."""
+    """Scale (u, omega) by one factor so both are within limits; returns (command, saturated).
+
+    The direction of (u, omega) is kept even when the ratio to the limits overflows.
+    """
     scale = max(abs(u) / limits.linear, abs(omega) / limits.angular)
-    if scale > 1.0:
-        return Command(u / scale, omega / scale), True
-    return Command(u, omega), False
+    if scale <= 1.0:
+        return Command(u, omega), False
+    if math.isinf(scale):  # e.g. u ~ 1e306 against a limit of 1e-3: normalise first
+        big = max(abs(u), abs(omega))
+        u, omega = u / big, omega / big
+        scale = max(abs(u) / limits.linear, abs(omega) / limits.angular)
+    return Command(u / scale, omega / scale), True

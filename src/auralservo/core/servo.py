@@ -1,73 +1,131 @@
-"""Tasks and the aural servo: features stacked into a task, and the law computed from it.
+"""Tasks and the aural servo: features stacked into a task, and the law computed over it.
 
-In the spirit of ViSP's vpServo: a :class:`Task` names the features it stacks and the
-robot inputs it drives; a :class:`Servo` holds the microphone pair, the desired features,
-the gain and the parameter estimate, and turns each pair of energies into a command.
+In the spirit of ViSP's vpServo: a :class:`Task` stacks feature objects (see
+:mod:`auralservo.core.features`) and names the robot inputs it drives; a :class:`Servo`
+turns each pair of energies into a command by q_dot = -lambda J-hat^+ e (eqs. 6 and 40),
+with J-hat = L-hat J_r (eqs. 4 and 41). Nothing in the law is specific to a feature.
+
+The servo's configuration (:class:`ServoConfig`) is immutable. Its desired features are
+its only state: they change through :meth:`Servo.set_desired` and :meth:`Servo.teach`,
+and they are part of its repr, its equality and its copies.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
+from .checks import positive
 from .estimates import EstimateStrategy, FixedEstimate, SourceEstimate
-from .features import EnergyFeature, ILDFeature, Measurement, check_energy
+from .features import (
+    ILD_FEATURES,
+    EnergyFeature,
+    Feature,
+    ILDFeature,
+    LogILDFeature,
+    Measurement,
+    check_energy,
+)
 from .gains import Gain, paper_gain
 from .geometry import MicPair
 from .interaction import apply_robot_jacobian
 from .law import Command, VelocityLimits, saturate, solve
 
-__all__ = ["Task", "TASKS", "Servo", "ServoStatus", "ServoStep", "InteractionAt"]
+__all__ = [
+    "Task",
+    "TASKS",
+    "Servo",
+    "ServoConfig",
+    "ServoStatus",
+    "ServoStep",
+    "InteractionAt",
+    "GainNorm",
+    "VANISHING_GAIN_RATIO",
+]
 
-_FEATURES = ("ild", "energy")
 _DOFS = ("u", "omega")
+
+#: A gain below this fraction of its value at zero error counts as vanished: the robot
+#: barely moves while the error is large (status ``gain_vanished``, not ``ok``).
+VANISHING_GAIN_RATIO = 1e-3
 
 
 @dataclass(frozen=True)
 class Task:
-    """Which features are stacked (``"ild"``, ``"energy"``) and which inputs they drive."""
+    """A stack of features and the inputs (``"u"``, ``"omega"``) that the law drives.
 
-    features: tuple[str, ...]
+    With two inputs and two features the law inverts J-hat (eq. 40); with one feature and
+    two inputs it takes the minimum-norm pseudo-inverse; with one input it drives that
+    input alone (the orientation task of Fig. 3 turns only).
+    """
+
+    features: tuple[Feature, ...]
     dofs: tuple[str, ...]
+    name: str = ""
 
     def __post_init__(self) -> None:
-        if not self.features or any(f not in _FEATURES for f in self.features):
-            raise ValueError(
-                f"features must be a non-empty subset of {_FEATURES}, got {self.features}"
-            )
-        if len(set(self.features)) != len(self.features):
-            raise ValueError(f"features repeated: {self.features}")
-        if (
-            not self.dofs
-            or any(q not in _DOFS for q in self.dofs)
-            or len(set(self.dofs)) != len(self.dofs)
-        ):
+        features = tuple(self.features)
+        if not features or len(features) > 2:
+            raise ValueError(f"a task stacks one or two features, got {len(features)}")
+        for f in features:
+            if not isinstance(f, Feature):
+                raise TypeError(
+                    f"task features must follow the Feature protocol (value, error, "
+                    f"interaction, degenerate, learn, with_desired), got {f!r}"
+                )
+        names = [f.name for f in features]
+        if len(set(names)) != len(names):
+            raise ValueError(f"features repeated: {names}")
+        dofs = tuple(self.dofs)
+        if not dofs or any(q not in _DOFS for q in dofs) or len(set(dofs)) != len(dofs):
             raise ValueError(f"dofs must be a non-empty subset of {_DOFS}, got {self.dofs}")
+        object.__setattr__(self, "features", features)
+        object.__setattr__(self, "dofs", dofs)
 
     @classmethod
-    def preset(cls, name: str) -> Task:
-        """A task by name; see :data:`TASKS`."""
+    def preset(cls, name: str, ild: str = "ratio") -> Task:
+        """A task by name (see :data:`TASKS`), its ILD feature chosen by ``ild``."""
         try:
-            return TASKS[name]
-        except KeyError:
+            task = TASKS[name]
+        except (KeyError, TypeError):
             raise ValueError(f"unknown task {name!r}; choose one of {sorted(TASKS)}") from None
+        return task.with_ild(ild)
+
+    def with_ild(self, ild: str) -> Task:
+        """This task with its ILD feature as the paper's ratio or the log-ILD."""
+        if ild not in ILD_FEATURES:
+            raise ValueError(f"ild must be one of {', '.join(ILD_FEATURES)}, got {ild!r}")
+        kind = ILD_FEATURES[ild]
+        swapped = tuple(
+            kind(f.desired) if isinstance(f, ILDFeature | LogILDFeature) else f
+            for f in self.features
+        )
+        return dataclasses.replace(self, features=swapped)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The features' names, in stack order."""
+        return tuple(f.name for f in self.features)
 
     @property
     def uses_energy(self) -> bool:
-        return "energy" in self.features
+        """Whether a feature of the task is taught from the energy (it fixes a distance)."""
+        return any(f.key == "energy" for f in self.features)
 
 
 #: Named tasks: ILD-only orientation (rotation only, Fig. 3) and its 1x2 pseudo-inverse
 #: variant, energy-only distance (translation only) and its pseudo-inverse variant, and the
-#: combined positioning task of eqs. (40)-(41).
+#: combined positioning task of eqs. (40)-(41). The ILD is the paper's ratio; choose the
+#: log-ILD with ``Task.preset(name, ild="log")`` or ``Servo(..., ild="log")``.
 TASKS: dict[str, Task] = {
-    "ild": Task(("ild",), ("omega",)),
-    "ild-pinv": Task(("ild",), ("u", "omega")),
-    "energy": Task(("energy",), ("u",)),
-    "energy-pinv": Task(("energy",), ("u", "omega")),
-    "ild+energy": Task(("ild", "energy"), ("u", "omega")),
+    "ild": Task((ILDFeature(),), ("omega",), "ild"),
+    "ild-pinv": Task((ILDFeature(),), ("u", "omega"), "ild-pinv"),
+    "energy": Task((EnergyFeature(),), ("u",), "energy"),
+    "energy-pinv": Task((EnergyFeature(),), ("u", "omega"), "energy-pinv"),
+    "ild+energy": Task((ILDFeature(), EnergyFeature()), ("u", "omega"), "ild+energy"),
 }
 
 
@@ -79,11 +137,19 @@ class InteractionAt(enum.Enum):
     MEAN = "mean"
 
 
+class GainNorm(enum.Enum):
+    """What the gain reads: ||e||_inf (the paper, Sec. VI-A) or ||J^+ e||_inf (ViSP)."""
+
+    ERROR = "error"
+    VELOCITY = "velocity"
+
+
 class ServoStatus(enum.Enum):
     OK = "ok"
     SATURATED = "saturated"
-    SINGULAR = "singular"  # damped least squares was used (det of eq. 42 near 0)
-    DEGENERATE = "degenerate"  # l-hat^2 + d^2/4 - d x-hat <= 0: stop
+    SINGULAR = "singular"  # damped least squares was used (det J-hat near 0)
+    GAIN_VANISHED = "gain_vanished"  # lambda < VANISHING_GAIN_RATIO lambda(0): barely moves
+    DEGENERATE = "degenerate"  # a feature's interaction row is undefined at the estimate
     NO_SIGNAL = "no_signal"  # both channels silent: stop
     SILENT_CHANNEL = "silent_channel"  # one channel silent: stop
     NUMERICAL = "numerical"  # a non-finite intermediate: stop
@@ -100,6 +166,7 @@ class ServoStep(NamedTuple):
     determinant: float = 0.0
     gain: float = 0.0
     estimate: SourceEstimate | None = None
+    names: tuple[str, ...] = ()
 
     @property
     def stopped(self) -> bool:
@@ -119,6 +186,54 @@ _ZERO = Command(0.0, 0.0)
 
 
 @dataclass(frozen=True)
+class ServoConfig:
+    """The servo's immutable configuration; see :class:`Servo` for the meaning of each field.
+
+    ``task`` is the task's template: its features' desired values are those a new servo
+    starts with (rho* = 1, E* unknown).
+    """
+
+    mics: MicPair
+    task: Task
+    gain: Gain = field(default_factory=paper_gain)
+    estimate: EstimateStrategy = field(default_factory=FixedEstimate)
+    limits: VelocityLimits = field(default_factory=VelocityLimits)
+    interaction: InteractionAt = InteractionAt.CURRENT
+    min_energy: float = 0.0
+    ild: str = "ratio"
+    gain_norm: GainNorm = GainNorm.ERROR
+
+    def __post_init__(self) -> None:
+        init = object.__setattr__
+        if not isinstance(self.mics, MicPair):
+            raise TypeError(f"mics must be a MicPair, got {self.mics!r}")
+        task = self.task
+        if isinstance(task, str):
+            task = Task.preset(task, self.ild)
+        elif isinstance(task, Task):
+            task = task.with_ild(self.ild) if self.ild != "ratio" else task
+        else:
+            raise TypeError(f"task must be a Task or a preset name, got {task!r}")
+        init(self, "task", task)
+        init(self, "interaction", _enum(InteractionAt, "interaction", self.interaction))
+        init(self, "gain_norm", _enum(GainNorm, "gain_norm", self.gain_norm))
+        init(self, "min_energy", check_energy("min_energy", self.min_energy))
+        if not callable(self.gain):
+            raise TypeError(f"gain must be callable as gain(norm), got {self.gain!r}")
+        if not callable(getattr(self.estimate, "estimate", None)):
+            raise TypeError(f"estimate must have estimate(rho, spacing), got {self.estimate!r}")
+        if not isinstance(self.limits, VelocityLimits):
+            raise TypeError(f"limits must be VelocityLimits, got {self.limits!r}")
+
+
+def _enum(kind: type[enum.Enum], name: str, value: Any) -> Any:
+    try:
+        return kind(value)
+    except ValueError:
+        choices = ", ".join(repr(k.value) for k in kind)  # type: ignore[attr-defined]
+        raise ValueError(f"{name} must be one of {choices}, got {value!r}") from None
+
+
 class Servo:
     """The aural servo: energies in, (u, omega) out, by q_dot = -lambda J-hat^+ e.
 
@@ -130,7 +245,7 @@ class Servo:
         A :class:`Task` or a preset name: ``"ild"``, ``"ild-pinv"``, ``"energy"``,
         ``"energy-pinv"``, ``"ild+energy"``.
     gain:
-        lambda(||e||_inf). Default: the paper's 0.45 exp(-1.5 x).
+        lambda(x). Default: the paper's 0.45 exp(-1.5 x).
     estimate:
         How x-hat, y-hat are chosen. Default: the paper's fixed strategy (Fig. 6).
     limits:
@@ -139,37 +254,139 @@ class Servo:
         Evaluate L-hat at the current features (the paper), the desired ones, or the mean.
     min_energy:
         A channel whose energy is at or below this is silent; the servo then stops.
+    ild:
+        ``"ratio"``: the paper's s = rho (the default); ``"log"``: s = ln rho, whose
+        commands are mirror-symmetric (:class:`~auralservo.core.features.LogILDFeature`).
+    gain_norm:
+        ``"error"``: lambda reads ||e||_inf, as the paper does (the default);
+        ``"velocity"``: it reads ||J^+ e||_inf, as ViSP's vpServo does.
     """
 
-    mics: MicPair
-    task: Task | str = "ild+energy"
-    gain: Gain = field(default_factory=paper_gain)
-    estimate: EstimateStrategy = field(default_factory=FixedEstimate)
-    limits: VelocityLimits = field(default_factory=VelocityLimits)
-    interaction: InteractionAt | str = InteractionAt.CURRENT
-    min_energy: float = 0.0
+    __hash__ = None  # type: ignore[assignment]  # the desired features change
 
-    def __post_init__(self) -> None:
-        # The configuration is frozen; only the desired features change, through
-        # set_desired() and teach(), which rebuild the feature stack.
-        init = object.__setattr__
-        if isinstance(self.task, str):
-            init(self, "task", Task.preset(self.task))
-        init(self, "interaction", InteractionAt(self.interaction))
-        init(self, "min_energy", check_energy("min_energy", self.min_energy))
-        init(self, "_energy", None)
+    def __init__(
+        self,
+        mics: MicPair,
+        task: Task | str = "ild+energy",
+        gain: Gain | None = None,
+        estimate: EstimateStrategy | None = None,
+        limits: VelocityLimits | None = None,
+        interaction: InteractionAt | str = InteractionAt.CURRENT,
+        min_energy: float = 0.0,
+        ild: str = "ratio",
+        gain_norm: GainNorm | str = GainNorm.ERROR,
+    ) -> None:
+        config = ServoConfig(
+            mics,
+            task,  # type: ignore[arg-type]
+            gain=paper_gain() if gain is None else gain,
+            estimate=FixedEstimate() if estimate is None else estimate,
+            limits=VelocityLimits() if limits is None else limits,
+            interaction=interaction,  # type: ignore[arg-type]
+            min_energy=min_energy,
+            ild=ild,
+            gain_norm=gain_norm,  # type: ignore[arg-type]
+        )
+        self._set_config(config)
         self.set_desired(rho=1.0)
 
-    # -- desired features -------------------------------------------------------------
-    def set_desired(self, rho: float = 1.0, energy: float | None = None) -> None:
-        """Set rho* and the desired mean energy E* = (E_left + E_right) / 2."""
-        init = object.__setattr__
-        init(self, "_ild", ILDFeature(rho))
+    @classmethod
+    def from_config(cls, config: ServoConfig) -> Servo:
+        """A servo with this configuration and the template's desired features."""
+        servo = cls.__new__(cls)
+        servo._set_config(config)
+        servo.set_desired(rho=1.0)
+        return servo
+
+    def _set_config(self, config: ServoConfig) -> None:
+        self._config = config
+        self._features: tuple[Feature, ...] = config.task.features
+        self._desired: dict[str, float | None] = {"rho": 1.0, "energy": None}
+        self._untaught = [f.key for f in self._features if f.desired is None]
+        # The law's hot path reads these plain attributes (the config is immutable).
+        self._names = config.task.names
+        self._dofs = config.task.dofs
+        self._gain = config.gain
+        self._gain_at_zero = float(config.gain(0.0))
+        self._on_error = config.gain_norm is GainNorm.ERROR
+        self._estimate_fn = config.estimate.estimate
+        self._spacing = config.mics.spacing
+        self._offset = config.mics.offset
+
+    # -- configuration, read-only -------------------------------------------------------
+    @property
+    def config(self) -> ServoConfig:
+        return self._config
+
+    @property
+    def mics(self) -> MicPair:
+        return self._config.mics
+
+    @property
+    def task(self) -> Task:
+        """The task with the current desired features."""
+        return dataclasses.replace(self._config.task, features=self._features)
+
+    @property
+    def gain(self) -> Gain:
+        return self._config.gain
+
+    @property
+    def estimate(self) -> EstimateStrategy:
+        return self._config.estimate
+
+    @property
+    def limits(self) -> VelocityLimits:
+        return self._config.limits
+
+    @property
+    def interaction(self) -> InteractionAt:
+        return self._config.interaction
+
+    @property
+    def min_energy(self) -> float:
+        return self._config.min_energy
+
+    @property
+    def ild(self) -> str:
+        return self._config.ild
+
+    @property
+    def gain_norm(self) -> GainNorm:
+        return self._config.gain_norm
+
+    def replace(self, **changes: Any) -> Servo:
+        """A new servo with some configuration fields changed and the same desired features."""
+        if "ild" in changes and "task" not in changes:
+            changes["task"] = self._config.task.with_ild(changes["ild"])
+        servo = Servo.from_config(dataclasses.replace(self._config, **changes))
+        servo.set_desired(**self._desired_for(servo))
+        return servo
+
+    def _desired_for(self, other: Servo) -> dict[str, float]:
+        keys = {f.key for f in other._features} | {"rho", "energy"}
+        return {k: v for k, v in self._desired.items() if k in keys and v is not None}
+
+    # -- desired features, the servo's state -------------------------------------------
+    def set_desired(self, rho: float = 1.0, energy: float | None = None, **values: float) -> None:
+        """Set rho* and the desired mean energy E* = (E_left + E_right) / 2.
+
+        Features with other keys take theirs as keyword arguments. Everything is checked
+        before anything changes: a rejected call leaves the servo exactly as it was.
+        """
+        given: dict[str, float] = {"rho": positive("desired rho", rho)}
         if energy is not None:
-            init(self, "_energy", EnergyFeature(energy))
-        task: Task = self.task  # type: ignore[assignment]
-        stack = tuple(self._ild if name == "ild" else self._energy for name in task.features)
-        init(self, "_features", None if None in stack else stack)
+            given["energy"] = positive("desired energy", energy)
+        keys = {f.key for f in self._features}
+        for key, value in values.items():
+            if key not in keys:
+                raise ValueError(f"no feature of this task takes a desired {key!r}")
+            given[key] = positive(f"desired {key}", value)
+        features = tuple(f.with_desired(given[f.key]) if f.key in given else f
+                         for f in self._features)  # fmt: skip
+        desired = {**self._desired, **given}
+        self._features, self._desired = features, desired
+        self._untaught = [f.key for f in features if f.desired is None]
 
     def teach(self, left: float, right: float, rho: float | None = None) -> None:
         """Learn the desired features from energies measured at the desired pose.
@@ -181,14 +398,35 @@ class Servo:
             raise ValueError(
                 "cannot teach from silence: both channels need energy above min_energy"
             )
-        self.set_desired(rho=m.rho if rho is None else rho, energy=m.mean_energy)
+        learned = {f.key: f.learn(m) for f in self._features}
+        learned["rho"] = m.rho if rho is None else rho
+        learned.setdefault("energy", m.mean_energy)
+        self.set_desired(**learned)
 
     @property
     def desired(self) -> dict[str, float | None]:
-        return {
-            "rho": self._ild.desired,
-            "energy": None if self._energy is None else self._energy.desired,
-        }
+        """The desired values by key: rho*, E* (None until taught), and any others."""
+        return dict(self._desired)
+
+    # -- dunders: the desired features are part of what a servo is ---------------------
+    def __repr__(self) -> str:
+        c = self._config
+        task = c.task.name or repr(c.task)
+        return (
+            f"Servo(mics={c.mics!r}, task={task!r}, gain={c.gain!r}, estimate={c.estimate!r}, "
+            f"limits={c.limits!r}, interaction={c.interaction.value!r}, "
+            f"min_energy={c.min_energy!r}, ild={c.ild!r}, gain_norm={c.gain_norm.value!r}, "
+            f"desired={self._desired!r})"
+        )
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Servo):
+            return NotImplemented
+        return (
+            self._config == other._config
+            and self._desired == other._desired
+            and self._features == other._features
+        )
 
     # -- the law ----------------------------------------------------------------------
     def command(self, left: float, right: float) -> Command:
@@ -197,27 +435,28 @@ class Servo:
 
     def step(self, left: float, right: float) -> ServoStep:
         """One control step with its diagnostics (features, error, J, det, gain, status)."""
+        if self._untaught:
+            key = self._untaught[0]
+            raise RuntimeError(f"desired {key} not set: call set_desired({key}=...) or teach()")
         features = self._features
-        if features is None:
-            raise RuntimeError("desired energy not set: call set_desired(energy=...) or teach()")
+        config = self._config
         m = Measurement(check_energy("left", left), check_energy("right", right))
-        floor = self.min_energy
+        floor = config.min_energy
         if m.e_left <= floor and m.e_right <= floor:
             return ServoStep(_ZERO, ServoStatus.NO_SIGNAL)
         if m.e_left <= floor or m.e_right <= floor:
             return ServoStep(_ZERO, ServoStatus.SILENT_CHANNEL)
-
+        names = self._names
         values = tuple([f.value(m) for f in features])
-        errors = tuple([v - f.desired_value for f, v in zip(features, values)])
-        at = self.interaction
-        rho = values[0] if features[0] is self._ild else m.rho
+        errors = tuple([f.error(v) for f, v in zip(features, values)])
+        at = config.interaction
         if at is InteractionAt.CURRENT:
-            est, rows = self._rows(rho, features, values)
+            est, rows = self._rows(m.rho, values)
         else:
-            desired_values = tuple(f.desired_value for f in features)
-            est, rows = self._rows(self._ild.desired, features, desired_values)
+            desired_values = tuple([f.desired_value for f in features])
+            est, rows = self._rows(self._desired["rho"], desired_values)  # type: ignore[arg-type]
             if at is InteractionAt.MEAN and rows is not None:
-                est, rows_now = self._rows(rho, features, values)
+                est, rows_now = self._rows(m.rho, values)
                 rows = (
                     None
                     if rows_now is None
@@ -226,16 +465,24 @@ class Servo:
                     ]
                 )
         if rows is None:
-            return ServoStep(_ZERO, ServoStatus.DEGENERATE, values, errors, estimate=est)
+            return ServoStep(_ZERO, ServoStatus.DEGENERATE, values, errors, estimate=est,
+                             names=names)  # fmt: skip
 
-        dofs = self.task.dofs  # type: ignore[union-attr]
+        dofs = self._dofs
+        scale = 0.0
+        for row in rows:
+            scale += row[0] * row[0] + row[1] * row[1]
         if len(dofs) == 2:
             jac = tuple(rows)
         else:
             c = _DOFS.index(dofs[0])
             jac = tuple((row[c],) for row in rows)
-        sol = solve(jac, errors)
-        lam = self.gain(max([abs(e) for e in errors]))
+        sol = solve(jac, errors, scale)
+        if self._on_error:
+            norm = max([abs(e) for e in errors])
+        else:
+            norm = max([abs(q) for q in sol.q])
+        lam = self._gain(norm)
         if len(dofs) == 2:
             u, omega = -lam * sol.q[0], -lam * sol.q[1]
         elif dofs[0] == "u":
@@ -243,28 +490,32 @@ class Servo:
         else:
             u, omega = 0.0, -lam * sol.q[0]
         if not (math.isfinite(u) and math.isfinite(omega)):
-            return ServoStep(
-                _ZERO, ServoStatus.NUMERICAL, values, errors, jac, sol.determinant, lam, est
-            )
-        cmd, saturated = saturate(u, omega, self.limits)
-        status = (
-            ServoStatus.SINGULAR
-            if sol.damped
-            else (ServoStatus.SATURATED if saturated else ServoStatus.OK)
-        )
-        return ServoStep(cmd, status, values, errors, jac, sol.determinant, lam, est)
+            return ServoStep(_ZERO, ServoStatus.NUMERICAL, values, errors, jac, sol.determinant,
+                             lam, est, names)  # fmt: skip
+        cmd, saturated = saturate(u, omega, config.limits)
+        if sol.damped:
+            status = ServoStatus.SINGULAR
+        elif lam < VANISHING_GAIN_RATIO * self._gain_at_zero and norm > 0.0:
+            status = ServoStatus.GAIN_VANISHED
+        elif saturated:
+            status = ServoStatus.SATURATED
+        else:
+            status = ServoStatus.OK
+        return ServoStep(cmd, status, values, errors, jac, sol.determinant, lam, est, names)
 
     def _rows(
-        self, rho: float, features: tuple, values: tuple[float, ...]
+        self, rho: float, values: tuple[float, ...]
     ) -> tuple[SourceEstimate, list[tuple[float, float]] | None]:
         """Rows of J-hat = L-hat J_r (eq. 41) at the estimate for ``rho``; None if degenerate."""
-        spacing = self.mics.spacing
-        est = self.estimate.estimate(rho, spacing)
-        den = est.x * est.x + est.y * est.y + 0.25 * spacing * spacing - spacing * est.x
-        if not (den > 0.0 and est.distance_sq > 0.0):
-            return est, None
-        offset = self.mics.offset
+        spacing = self._spacing
+        est = self._estimate_fn(rho, spacing)
+        x, y = est.x, est.y
+        features = self._features
+        for f in features:
+            if f.degenerate(x, y, spacing):
+                return est, None
+        offset = self._offset
         return est, [
-            apply_robot_jacobian(f.interaction(v, est, spacing), offset)
+            apply_robot_jacobian(f.interaction(v, x, y, spacing), offset)
             for f, v in zip(features, values)
         ]
