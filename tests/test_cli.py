@@ -6,7 +6,7 @@ import json
 import pytest
 
 from auralservo.cli import DEFAULT_SCENARIO, main
-from auralservo.simulation.results import CSV_COLUMNS
+from auralservo.simulation.results import CSV_COLUMNS, csv_columns
 
 
 def test_simulate_writes_the_three_outputs_and_prints_a_summary(tmp_path, capsys):
@@ -20,7 +20,8 @@ def test_simulate_writes_the_three_outputs_and_prints_a_summary(tmp_path, capsys
     assert summary["converged"] is True
     with (out / "trajectory.csv").open() as fh:
         rows = list(csv.reader(fh))
-    assert tuple(rows[0]) == CSV_COLUMNS
+    assert tuple(rows[0]) == csv_columns(("rho", "energy"))
+    assert tuple(rows[0][: len(CSV_COLUMNS)]) == CSV_COLUMNS
     assert len(rows) - 1 == summary["steps"]
     assert (out / "trajectory.png").stat().st_size > 10_000
     assert (out / "features.png").stat().st_size > 10_000

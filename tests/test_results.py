@@ -34,10 +34,12 @@ def test_to_csv_matches_the_streamed_log(mics, tmp_path):
     log_path = tmp_path / "log.csv"
     with TrajectoryLog(log_path) as log:
         r = short_run(mics, on_step=log)
-    streamed = np.loadtxt(log_path, delimiter=",", skiprows=1)
     r.to_csv(tmp_path / "after.csv")
-    after = np.loadtxt(tmp_path / "after.csv", delimiter=",", skiprows=1)
-    assert np.array_equal(streamed, after)
+    with log_path.open() as a, (tmp_path / "after.csv").open() as b:
+        streamed, after = list(csv.reader(a)), list(csv.reader(b))
+    assert streamed == after  # same header, same rows, every value written exactly
+    assert len(after) == len(r) + 1
+    assert streamed[0][-4:] == ["s_rho", "e_rho", "s_energy", "e_energy"]
 
 
 def test_log_rows_are_on_disk_while_the_run_goes(mics, tmp_path):

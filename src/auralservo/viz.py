@@ -8,9 +8,15 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
-    from .simulation.results import RunResult
+    from .simulation.results import RunList, RunResult
 
-__all__ = ["plot_trajectory", "plot_features", "save_figure"]
+__all__ = [
+    "plot_trajectory",
+    "plot_features",
+    "plot_diagnostics",
+    "plot_runs",
+    "save_figure",
+]
 
 
 def _pyplot():
@@ -26,14 +32,9 @@ def _pyplot():
     return plt
 
 
-def plot_trajectory(
-    result: RunResult, ax: Any = None, rooms: Any = None, arrows: int = 12, title: str | None = None
-) -> Any:
-    """Top view: rooms (rectangles with x0, y0, width, depth, or objects with ``origin``
-    and ``size``), the source path, the robot path with its heading. Returns the axes."""
-    plt = _pyplot()
-    if ax is None:
-        _, ax = plt.subplots(figsize=(6.4, 5.2))
+def _draw_rooms(ax: Any, rooms: Any) -> None:
+    """Rooms as rectangles (x0, y0, width, depth), or objects with ``origin`` and ``size``,
+    labelled with their name and RT60."""
     from matplotlib.patches import Rectangle
 
     for room in rooms or ():
@@ -50,6 +51,17 @@ def plot_trajectory(
         ax.add_patch(Rectangle((x0, y0), w, h, fill=False, lw=1.2, ec="0.4"))
         if label:
             ax.text(x0 + 0.05, y0 + h - 0.05, label, va="top", fontsize=8, color="0.4")
+
+
+def plot_trajectory(
+    result: RunResult, ax: Any = None, rooms: Any = None, arrows: int = 12, title: str | None = None
+) -> Any:
+    """Top view: rooms (rectangles with x0, y0, width, depth, or objects with ``origin``
+    and ``size``), the source path, the robot path with its heading. Returns the axes."""
+    plt = _pyplot()
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6.4, 5.2))
+    _draw_rooms(ax, rooms)
     mids = np.array(
         [[p[0] + result.mics.offset * math.cos(p[2]), p[1] + result.mics.offset * math.sin(p[2])]
          for p in result.pose]
@@ -99,6 +111,75 @@ def plot_features(result: RunResult, fig: Any = None) -> Any:
         ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
     return fig
+
+
+def plot_diagnostics(result: RunResult, fig: Any = None) -> Any:
+    """Feature errors, the gain lambda, |det J-hat| and the estimate (x-hat, y-hat) over
+    time, with the steps whose status was not ``ok`` marked. Returns the figure."""
+    plt = _pyplot()
+    if fig is None:
+        fig = plt.figure(figsize=(7.5, 7.0))
+    axes = fig.subplots(4, 1, sharex=True)
+    t = result.t
+    if result.errors is not None:
+        for k, name in enumerate(result.feature_names):
+            axes[0].plot(t, result.errors[:, k], label=f"e_{name}")
+    axes[0].axhline(0.0, color="0.5", lw=0.8)
+    axes[0].set_ylabel("error")
+    if result.gain is not None:
+        axes[1].plot(t, result.gain, color="tab:orange", label="lambda")
+    axes[1].set_ylabel("gain")
+    if result.determinant is not None:
+        axes[2].semilogy(t, np.abs(result.determinant), color="tab:brown", label="|det J-hat|")
+    axes[2].set_ylabel("|det J|")
+    if result.estimate is not None:
+        axes[3].plot(t, result.estimate[:, 0], label="x-hat")
+        axes[3].plot(t, result.estimate[:, 1], label="y-hat")
+    axes[3].set_ylabel("estimate [m]")
+    axes[3].set_xlabel("t [s]")
+    flagged = np.array([s != "ok" for s in result.status], dtype=bool)
+    for ax in axes:
+        if flagged.any():
+            lo, hi = ax.get_ylim()
+            ax.fill_between(t, lo, hi, where=flagged, color="0.85", step="mid", zorder=0)
+            ax.set_ylim(lo, hi)
+        ax.grid(True, alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+_OUTCOME_COLOURS = {"converged": "tab:green", "collision": "tab:red", "timeout": "tab:orange"}
+
+
+def plot_runs(runs: RunList, ax: Any = None, rooms: Any = None, title: str | None = None) -> Any:
+    """Top view of many runs: each robot path coloured by its outcome, the sources, the
+    rooms. Returns the axes."""
+    plt = _pyplot()
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6.4, 5.2))
+    _draw_rooms(ax, rooms)
+    seen: set[str] = set()
+    for run in runs:
+        kind = run.outcome.kind
+        label = kind if kind not in seen else None
+        seen.add(kind)
+        mid = run.mic_midpoint
+        ax.plot(mid[:, 0], mid[:, 1], "-", lw=1.0, color=_OUTCOME_COLOURS.get(kind, "0.4"),
+                label=label)  # fmt: skip
+        ax.plot(mid[0, 0], mid[0, 1], "o", ms=3, color="0.3")
+        ax.plot(run.source[:, 0], run.source[:, 1], "-", color="tab:purple", lw=0.8)
+        ax.plot(run.source[-1, 0], run.source[-1, 1], "*", color="tab:purple", ms=10)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(True, alpha=0.3)
+    if seen:
+        ax.legend(loc="best", fontsize=8)
+    if title:
+        ax.set_title(title)
+    return ax
 
 
 def save_figure(obj: Any, path: Any, dpi: int = 120) -> None:

@@ -442,11 +442,11 @@ class Servo:
         config = self._config
         m = Measurement(check_energy("left", left), check_energy("right", right))
         floor = config.min_energy
-        if m.e_left <= floor and m.e_right <= floor:
-            return ServoStep(_ZERO, ServoStatus.NO_SIGNAL)
-        if m.e_left <= floor or m.e_right <= floor:
-            return ServoStep(_ZERO, ServoStatus.SILENT_CHANNEL)
         names = self._names
+        if m.e_left <= floor and m.e_right <= floor:
+            return ServoStep(_ZERO, ServoStatus.NO_SIGNAL, names=names)
+        if m.e_left <= floor or m.e_right <= floor:
+            return ServoStep(_ZERO, ServoStatus.SILENT_CHANNEL, names=names)
         values = tuple([f.value(m) for f in features])
         errors = tuple([f.error(v) for f, v in zip(features, values)])
         at = config.interaction

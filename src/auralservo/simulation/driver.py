@@ -8,17 +8,16 @@ from collections.abc import Callable
 import numpy as np
 
 from ..core.geometry import MicPair, Pose
-from ..core.servo import Servo, ServoStep
+from ..core.servo import Servo
+from ..loop import StepCallback, drive
 from ..rng import as_rng
 from .listeners import Listener
 from .results import RunResult
 from .robot import Unicycle
 from .trajectories import Trajectory
+from .world import SimulatedWorld
 
 __all__ = ["simulate", "teach_pose", "teach_servo"]
-
-StepCallback = Callable[[float, np.ndarray, np.ndarray, tuple[float, float], ServoStep], None]
-
 
 def _source_xyz(source: Trajectory, t: float, height: float) -> tuple[np.ndarray, float]:
     xy = np.asarray(source.position(t), dtype=float)
@@ -82,58 +81,17 @@ def simulate(
 ) -> RunResult:
     """Run the servo in closed loop for ``duration`` seconds at control period ``dt``.
 
-    At each step the robot hears a window at its current pose, the servo computes a command,
-    and the robot moves under it for ``dt``. ``on_step(t, pose, source_xy, energies, step)``
-    is called as each step completes (a logger can write and flush there).
+    A :class:`~auralservo.simulation.world.SimulatedWorld` driven by
+    :func:`~auralservo.loop.drive`: at each step the robot hears a window at its current
+    pose, the servo computes a command, and the robot moves under it for ``dt``.
+    ``on_step(observation, step)`` is called as each step completes (a logger can write
+    and flush there).
 
     ``inside(pose)`` bounds the workspace: when it turns False (the robot would hit a wall)
-    the run stops there and ``metadata["collision_time"]`` records when.
+    the run stops there, its outcome is a collision, and ``metadata["collision_time"]``
+    records when.
     """
-    if not (math.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration must be finite and > 0, got {duration}")
-    if not (math.isfinite(dt) and dt > 0):
-        raise ValueError(f"dt must be finite and > 0, got {dt}")
-    robot = Unicycle(servo.mics)
-    pose = (start if isinstance(start, Pose) else Pose(*start)).as_array()
-    if inside is not None and not inside(pose):
-        raise ValueError(f"start pose {tuple(pose)} is not inside the workspace (walls)")
-    listener.reset(as_rng(rng))
-    n = int(round(duration / dt))
-    if n < 1:
-        raise ValueError(f"duration ({duration} s) must cover at least one step of dt = {dt} s")
-    t_out = np.arange(n) * dt
-    poses, sources = np.empty((n, 3)), np.empty((n, 2))
-    energies, commands = np.empty((n, 2)), np.empty((n, 2))
-    status: list[str] = []
-    collision: float | None = None
-    k = -1
-    for k, t in enumerate(t_out):
-        if inside is not None and not inside(pose):
-            collision, k = float(t), k - 1
-            break
-        src, facing = _source_xyz(source, float(t), source_height)
-        heard = listener.hear(float(t), robot.microphones_xyz(pose), src, facing)
-        step = servo.step(left=heard[0], right=heard[1])
-        poses[k], sources[k], energies[k], commands[k] = pose, src[:2], heard, step.command
-        status.append(step.status.value)
-        if on_step is not None:
-            on_step(float(t), pose, src[:2], heard, step)
-        pose = robot.integrate(pose, step.command, dt)
-    m = k + 1
-    meta = dict(metadata or {})
-    if collision is not None:
-        meta["collision_time"] = collision
-    return RunResult(
-        t=t_out[:m],
-        pose=poses[:m],
-        source=sources[:m],
-        e_left=energies[:m, 0],
-        e_right=energies[:m, 1],
-        u=commands[:m, 0],
-        omega=commands[:m, 1],
-        status=tuple(status),
-        mics=servo.mics,
-        desired=servo.desired,
-        desired_distance=desired_distance,
-        metadata=meta,
-    )
+    world = SimulatedWorld(listener, source, start, servo.mics, duration=duration, dt=dt,
+                           source_height=source_height, inside=inside)  # fmt: skip
+    return drive(servo, world, seed=rng, on_step=on_step, desired_distance=desired_distance,
+                 metadata=metadata)  # fmt: skip

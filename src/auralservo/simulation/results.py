@@ -1,4 +1,5 @@
-"""Results of closed-loop runs, as data: arrays, a summary, ``to_csv`` and ``plot``.
+"""Results of closed-loop runs, as data: arrays, every step's diagnostics, the outcome,
+a summary, ``to_csv`` and ``plot``; and :class:`RunList` for many runs.
 
 In the manner of python-control's TimeResponseData: a run returns a :class:`RunResult`;
 nothing is printed or written unless asked.
@@ -8,33 +9,86 @@ from __future__ import annotations
 
 import csv
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
-from ..core.geometry import MicPair, mic_midpoint, source_in_mic_frame
+from ..core.geometry import MicPair
 
-__all__ = ["RunResult", "CSV_COLUMNS", "csv_row", "step_values"]
+if TYPE_CHECKING:
+    from ..core.servo import Servo, ServoStep
+    from ..loop import Observation, Transition
 
-#: Columns of ``trajectory.csv``; poses are of the wheel-axis centre, energies are window
-#: mean squares, rho = E_right / E_left, energy = (E_left + E_right) / 2.
+__all__ = [
+    "RunResult",
+    "RunList",
+    "RunRecorder",
+    "Outcome",
+    "CSV_COLUMNS",
+    "DIAGNOSTIC_COLUMNS",
+    "csv_columns",
+    "csv_row",
+    "step_row",
+]
+
+#: The first columns of ``trajectory.csv``; poses are of the wheel-axis centre, energies
+#: are window mean squares, rho = E_right / E_left, energy = (E_left + E_right) / 2.
 CSV_COLUMNS = (
     "t", "x", "y", "theta", "source_x", "source_y",
     "e_left", "e_right", "rho", "energy", "u", "omega",
 )  # fmt: skip
+#: Then the servo's diagnostics: its status, the gain lambda, det J-hat (eq. 42), the
+#: estimate (x-hat, y-hat), and for each feature NAME its value ``s_NAME`` and error ``e_NAME``.
+DIAGNOSTIC_COLUMNS = ("status", "gain", "det_j", "x_hat", "y_hat")
+
+_NAN = float("nan")
 
 
-def csv_row(values) -> list[str]:
-    """One CSV row, every value written exactly (``repr`` of the float)."""
-    return [repr(float(v)) for v in values]
+def csv_columns(feature_names: Sequence[str]) -> tuple[str, ...]:
+    """All columns of a run's CSV for a task with these features."""
+    per_feature = [c for name in feature_names for c in (f"s_{name}", f"e_{name}")]
+    return (*CSV_COLUMNS, *DIAGNOSTIC_COLUMNS, *per_feature)
 
 
-def step_values(t, pose, source_xy, e_left, e_right, u, omega) -> tuple[float, ...]:
-    """One step in the order of :data:`CSV_COLUMNS` (rho and energy derived here)."""
-    rho = e_right / e_left if e_left > 0 else float("nan")
-    return (t, *pose, *source_xy, e_left, e_right, rho, 0.5 * e_left + 0.5 * e_right, u, omega)
+def csv_row(values: Iterable[Any]) -> list[str]:
+    """One CSV row: floats written exactly (``repr``), strings as they are."""
+    return [v if isinstance(v, str) else repr(float(v)) for v in values]
+
+
+class Outcome(NamedTuple):
+    """How a run ended: ``"converged"`` (``time`` is when it settled for good),
+    ``"collision"`` (when it hit a wall) or ``"timeout"`` (when the duration ran out)."""
+
+    kind: str
+    time: float
+
+    @property
+    def success(self) -> bool:
+        return self.kind == "converged"
+
+
+def step_row(observation: Observation, step: ServoStep) -> tuple[Any, ...]:
+    """One step in the order of :func:`csv_columns` for the step's features."""
+    truth = observation.truth
+    if truth is None:
+        pose, source = (_NAN, _NAN, _NAN), (_NAN, _NAN)
+    else:
+        pose, source = tuple(truth.pose), tuple(truth.source)
+    e_left, e_right = observation.left, observation.right
+    rho = e_right / e_left if e_left > 0 else _NAN
+    est = step.estimate
+    x_hat, y_hat = (est.x, est.y) if est is not None else (_NAN, _NAN)
+    n = len(step.names)
+    values = step.features or (_NAN,) * n
+    errors = step.error or (_NAN,) * n
+    per_feature = [v for pair in zip(values, errors) for v in pair]
+    det = step.determinant if step.jacobian else _NAN
+    return (observation.t, *pose, *source, e_left, e_right, rho, 0.5 * e_left + 0.5 * e_right,
+            step.command[0], step.command[1], step.status.value, step.gain, det, x_hat, y_hat,
+            *per_feature)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -42,7 +96,12 @@ class RunResult:
     """A closed-loop run: one row per control step.
 
     ``pose`` is (n, 3) of (x, y, theta) of the wheel-axis centre *when the energies were
-    measured*; ``u``, ``omega`` are the commands computed from them and applied next.
+    measured*; ``u``, ``omega`` are the commands computed from them and applied next. Pose
+    and source are NaN where the world had no ground truth (a live robot). ``features``
+    and ``errors`` are (n, k) in the order of ``feature_names``, NaN on steps where the
+    servo stopped before computing them; ``gain``, ``determinant`` and ``estimate``
+    (n, 2) likewise. ``end_reason`` is why the world ended the run ("timeout",
+    "collision", ...) at ``end_time``.
     """
 
     t: np.ndarray
@@ -57,10 +116,19 @@ class RunResult:
     desired: dict[str, float | None]
     desired_distance: float | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
+    feature_names: tuple[str, ...] = ()
+    features: np.ndarray | None = None
+    errors: np.ndarray | None = None
+    gain: np.ndarray | None = None
+    determinant: np.ndarray | None = None
+    estimate: np.ndarray | None = None
+    end_reason: str = "timeout"
+    end_time: float | None = None
 
     def __len__(self) -> int:
         return len(self.t)
 
+    # -- measured -----------------------------------------------------------------------
     @property
     def rho(self) -> np.ndarray:
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -72,43 +140,101 @@ class RunResult:
     def energy(self) -> np.ndarray:
         return 0.5 * self.e_left + 0.5 * self.e_right
 
+    def feature(self, name: str) -> np.ndarray:
+        """The values of feature ``name`` at every step."""
+        return self._column(self.features, name)
+
+    def error(self, name: str) -> np.ndarray:
+        """The errors of feature ``name`` at every step."""
+        return self._column(self.errors, name)
+
+    def _column(self, table: np.ndarray | None, name: str) -> np.ndarray:
+        if name not in self.feature_names or table is None:
+            raise KeyError(f"no feature {name!r}; this run has {list(self.feature_names)}")
+        return table[:, self.feature_names.index(name)]
+
+    # -- ground truth -------------------------------------------------------------------
+    @property
+    def mic_midpoint(self) -> np.ndarray:
+        """(n, 2) world positions of the microphone midpoint M."""
+        off = self.mics.offset
+        th = self.pose[:, 2]
+        return np.column_stack(
+            [self.pose[:, 0] + off * np.cos(th), self.pose[:, 1] + off * np.sin(th)]
+        )
+
     @property
     def distance(self) -> np.ndarray:
         """Distance from the microphone midpoint M to the source at each step."""
-        mids = np.array([mic_midpoint(p, self.mics) for p in self.pose])
-        return np.hypot(*(self.source - mids).T)
+        return np.hypot(*(self.source - self.mic_midpoint).T)
 
     @property
     def bearing_deg(self) -> np.ndarray:
         """Bearing of the source from M, degrees, counter-clockwise from forward."""
-        out = np.empty(len(self))
-        for k, (p, s) in enumerate(zip(self.pose, self.source)):
-            x_s, y_s = source_in_mic_frame(p, s, self.mics)
-            out[k] = math.degrees(math.atan2(-x_s, y_s))
-        return out
+        d = self.source - self.mic_midpoint
+        th = self.pose[:, 2]
+        c, s = np.cos(th), np.sin(th)
+        x_s, y_s = d[:, 0] * s - d[:, 1] * c, d[:, 0] * c + d[:, 1] * s
+        return np.degrees(np.arctan2(-x_s, y_s))
+
+    @property
+    def has_truth(self) -> bool:
+        return bool(len(self) and np.isfinite(self.pose).all())
 
     @property
     def final_distance(self) -> float:
-        return float(self.distance[-1])
+        return float(self.distance[-1]) if len(self) else _NAN
 
     @property
     def final_bearing_deg(self) -> float:
-        return float(self.bearing_deg[-1])
+        return float(self.bearing_deg[-1]) if len(self) else _NAN
+
+    # -- success ------------------------------------------------------------------------
+    def _within(self, distance_tol: float, bearing_tol_deg: float) -> np.ndarray:
+        ok = np.abs(self.bearing_deg) <= bearing_tol_deg
+        if self.desired_distance is not None:
+            ok &= np.abs(self.distance - self.desired_distance) <= (
+                distance_tol * self.desired_distance
+            )
+        return ok
 
     def converged(self, distance_tol: float = 0.05, bearing_tol_deg: float = 3.0) -> bool:
         """Final distance within ``distance_tol`` (relative) of the desired one, and bearing
-        within ``bearing_tol_deg``. Without a desired distance only the bearing counts."""
-        ok = abs(self.final_bearing_deg) <= bearing_tol_deg
-        if self.desired_distance is not None:
-            ok = ok and abs(self.final_distance - self.desired_distance) <= (
-                distance_tol * self.desired_distance
-            )
-        return bool(ok)
+        within ``bearing_tol_deg``. Without a desired distance only the bearing counts.
+        Without ground truth (a live run), whether the features converged."""
+        if not self.has_truth:
+            return self.features_converged()
+        return bool(len(self) and self._within(distance_tol, bearing_tol_deg)[-1])
+
+    def settling_time(self, distance_tol: float = 0.05, bearing_tol_deg: float = 3.0) -> float:
+        """The time from which the run stays converged to its end; NaN if it never does."""
+        if not self.has_truth:
+            return _NAN
+        ok = self._within(distance_tol, bearing_tol_deg)
+        if not len(ok) or not ok[-1]:
+            return _NAN
+        bad = np.flatnonzero(~ok)
+        return float(self.t[bad[-1] + 1]) if len(bad) else float(self.t[0])
+
+    @property
+    def outcome(self) -> Outcome:
+        """Converged (and when it settled), collision (when), or timeout (when it ran out)."""
+        end = self.end_time if self.end_time is not None else (
+            float(self.t[-1]) if len(self) else 0.0
+        )  # fmt: skip
+        if self.end_reason == "collision":
+            return Outcome("collision", end)
+        if self.converged():
+            settled = self.settling_time()
+            return Outcome("converged", settled if math.isfinite(settled) else end)
+        return Outcome("timeout", end)
 
     def features_converged(self, tol: float = 0.05, window: float = 1.0) -> bool:
         """s -> s*: over the last ``window`` seconds the medians of |rho / rho* - 1| and of
         |E / E* - 1| are within ``tol``. With a directional source, or a biased
         reverberant ILD, this can hold at a pose that does not face the source."""
+        if not len(self):
+            return False
         last = self.t >= self.t[-1] - window
         ok = True
         rho_star, e_star = self.desired.get("rho"), self.desired.get("energy")
@@ -121,44 +247,223 @@ class RunResult:
     def summary(self) -> dict[str, Any]:
         """The figures of ``summary.json``. For a moving source the second-half means of the
         distance and of |bearing| say how well it was followed."""
-        half = self.t >= 0.5 * self.t[-1]
+        half = self.t >= 0.5 * self.t[-1] if len(self) else np.zeros(0, bool)
+        outcome = self.outcome
+        status, counts = np.unique(np.asarray(self.status, dtype=str), return_counts=True)
         return {
+            "outcome": outcome.kind,
+            "outcome_time_s": outcome.time,
             "final_distance_m": self.final_distance,
             "desired_distance_m": self.desired_distance,
             "final_bearing_deg": self.final_bearing_deg,
             "converged": self.converged(),
             "features_converged": self.features_converged(),
+            "settling_time_s": _none_if_nan(self.settling_time()),
             "steps": len(self),
-            "mean_distance_second_half_m": float(np.mean(self.distance[half])),
-            "mean_abs_bearing_second_half_deg": float(np.mean(np.abs(self.bearing_deg[half]))),
+            "mean_distance_second_half_m": _mean(self.distance[half]),
+            "mean_abs_bearing_second_half_deg": _mean(np.abs(self.bearing_deg[half])),
             "duration_s": float(self.t[-1]) if len(self) else 0.0,
             "desired_rho": self.desired.get("rho"),
             "desired_energy": self.desired.get("energy"),
+            "status_counts": {str(s): int(c) for s, c in zip(status, counts)},
             **{k: v for k, v in self.metadata.items() if isinstance(v, (int, float, str, bool))},
         }
 
+    # -- output -------------------------------------------------------------------------
+    @property
+    def columns(self) -> tuple[str, ...]:
+        return csv_columns(self.feature_names)
+
     def rows(self) -> np.ndarray:
-        """The run as an (n, 12) array in the order of :data:`CSV_COLUMNS`."""
+        """The run's measured columns as an (n, 12) array in the order of :data:`CSV_COLUMNS`."""
         return np.column_stack(
             [self.t, self.pose, self.source, self.e_left, self.e_right, self.rho, self.energy,
              self.u, self.omega]
         )  # fmt: skip
 
+    def _table(self) -> list[list[Any]]:
+        n, k = len(self), len(self.feature_names)
+        nan2 = np.full((n, 2), np.nan)
+        feats = self.features if self.features is not None else np.full((n, k), np.nan)
+        errs = self.errors if self.errors is not None else np.full((n, k), np.nan)
+        gain = self.gain if self.gain is not None else np.full(n, np.nan)
+        det = self.determinant if self.determinant is not None else np.full(n, np.nan)
+        est = self.estimate if self.estimate is not None else nan2
+        base = self.rows()
+        out = []
+        for i in range(n):
+            per_feature = [v for pair in zip(feats[i], errs[i]) for v in pair]
+            out.append([*base[i], self.status[i], gain[i], det[i], *est[i], *per_feature])
+        return out
+
     def to_csv(self, path: str | Path) -> Path:
-        """Write ``trajectory.csv`` with the columns of :data:`CSV_COLUMNS`."""
+        """Write the run with the columns of :func:`csv_columns`, diagnostics included."""
         path = Path(path)
         with path.open("w", newline="") as fh:
             writer = csv.writer(fh)
-            writer.writerow(CSV_COLUMNS)
-            writer.writerows(csv_row(row) for row in self.rows())
+            writer.writerow(self.columns)
+            writer.writerows(csv_row(row) for row in self._table())
         return path
 
     def plot(self, kind: str = "trajectory", ax: Any = None, **kwargs: Any) -> Any:
-        """Plot the run (``"trajectory"`` or ``"features"``); see :mod:`auralservo.viz`."""
+        """Plot the run: ``"trajectory"``, ``"features"`` or ``"diagnostics"``
+        (see :mod:`auralservo.viz`)."""
         from .. import viz
 
         if kind == "trajectory":
             return viz.plot_trajectory(self, ax=ax, **kwargs)
         if kind == "features":
             return viz.plot_features(self, **kwargs)
-        raise ValueError(f"unknown plot kind {kind!r}; choose 'trajectory' or 'features'")
+        if kind == "diagnostics":
+            return viz.plot_diagnostics(self, **kwargs)
+        raise ValueError(
+            f"unknown plot kind {kind!r}; choose 'trajectory', 'features' or 'diagnostics'"
+        )
+
+
+def _mean(values: np.ndarray) -> float | None:
+    return float(np.mean(values)) if len(values) else None
+
+
+def _none_if_nan(value: float) -> float | None:
+    return value if math.isfinite(value) else None
+
+
+class RunRecorder:
+    """Collects a run step by step for :func:`~auralservo.loop.drive`."""
+
+    def __init__(
+        self, servo: Servo, desired_distance: float | None = None, metadata: dict | None = None
+    ) -> None:
+        self._servo = servo
+        self._names = servo.task.names
+        self._desired_distance = desired_distance
+        self._metadata = dict(metadata or {})
+        self._steps: list[tuple] = []
+        self._end_reason = "timeout"
+        self._end_time: float | None = None
+
+    def record(self, observation: Observation, step: ServoStep) -> None:
+        truth = observation.truth
+        est = step.estimate
+        self._steps.append((
+            observation.t,
+            truth.pose if truth is not None else None,
+            truth.source if truth is not None else None,
+            observation.left, observation.right,
+            step.command[0], step.command[1], step.status.value,
+            step.features, step.error, step.gain,
+            step.determinant if step.jacobian else _NAN,
+            (est.x, est.y) if est is not None else (_NAN, _NAN),
+        ))  # fmt: skip
+
+    def end(self, transition: Transition) -> None:
+        self._end_reason = transition.reason or (
+            "timeout" if transition.truncated else "terminated"
+        )
+        self._end_time = float(transition.observation.t)
+        if self._end_reason == "collision":
+            self._metadata["collision_time"] = self._end_time
+
+    def result(self) -> RunResult:
+        steps, k = self._steps, len(self._names)
+        n = len(steps)
+        nan3, nan2 = np.full(3, np.nan), np.full(2, np.nan)
+
+        def table(index: int, width: int) -> np.ndarray:
+            out = np.full((n, width), np.nan)
+            for i, s in enumerate(steps):
+                if s[index]:
+                    out[i] = s[index]
+            return out
+
+        return RunResult(
+            t=np.array([s[0] for s in steps], dtype=float),
+            pose=np.array([nan3 if s[1] is None else s[1] for s in steps], float).reshape(n, 3),
+            source=np.array([nan2 if s[2] is None else s[2] for s in steps], float).reshape(n, 2),
+            e_left=np.array([s[3] for s in steps], dtype=float),
+            e_right=np.array([s[4] for s in steps], dtype=float),
+            u=np.array([s[5] for s in steps], dtype=float),
+            omega=np.array([s[6] for s in steps], dtype=float),
+            status=tuple(s[7] for s in steps),
+            mics=self._servo.mics,
+            desired=self._servo.desired,
+            desired_distance=self._desired_distance,
+            metadata=self._metadata,
+            feature_names=self._names,
+            features=table(8, k),
+            errors=table(9, k),
+            gain=np.array([s[10] if s[8] else np.nan for s in steps], dtype=float),
+            determinant=np.array([s[11] for s in steps], dtype=float),
+            estimate=np.array([s[12] for s in steps], dtype=float).reshape(n, 2),
+            end_reason=self._end_reason,
+            end_time=self._end_time,
+        )  # fmt: skip
+
+
+class RunList(Sequence[RunResult]):
+    """Many runs (a sweep, a grid of starts): a summary table, ``to_csv`` and a plot."""
+
+    def __init__(self, runs: Iterable[RunResult] = (), labels: Iterable[str] | None = None):
+        self._runs = list(runs)
+        self._labels = (
+            list(labels) if labels is not None else [str(i) for i in range(len(self._runs))]
+        )
+        if len(self._labels) != len(self._runs):
+            raise ValueError(f"{len(self._labels)} labels for {len(self._runs)} runs")
+
+    def __len__(self) -> int:
+        return len(self._runs)
+
+    def __getitem__(self, index):  # type: ignore[override]
+        if isinstance(index, slice):
+            return RunList(self._runs[index], self._labels[index])
+        return self._runs[index]
+
+    @property
+    def labels(self) -> list[str]:
+        return list(self._labels)
+
+    def append(self, run: RunResult, label: str | None = None) -> None:
+        self._runs.append(run)
+        self._labels.append(str(len(self._runs) - 1) if label is None else label)
+
+    def summary(self) -> list[dict[str, Any]]:
+        """One row per run: its label, outcome and the figures of :meth:`RunResult.summary`."""
+        rows = []
+        for label, run in zip(self._labels, self._runs):
+            s = run.summary()
+            s.pop("status_counts", None)
+            rows.append({"label": label, **s})
+        return rows
+
+    def success_rate(self) -> float:
+        """The fraction of runs whose outcome is ``converged``."""
+        if not self._runs:
+            return _NAN
+        return sum(run.outcome.success for run in self._runs) / len(self._runs)
+
+    def outcome_counts(self) -> dict[str, int]:
+        counts: dict[str, int] = {"converged": 0, "collision": 0, "timeout": 0}
+        for run in self._runs:
+            counts[run.outcome.kind] = counts.get(run.outcome.kind, 0) + 1
+        return counts
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Write :meth:`summary` as a CSV, one row per run."""
+        path = Path(path)
+        rows = self.summary()
+        columns: list[str] = []
+        for row in rows:
+            columns += [c for c in row if c not in columns]
+        with path.open("w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=columns, restval="")
+            writer.writeheader()
+            writer.writerows(rows)
+        return path
+
+    def plot(self, ax: Any = None, **kwargs: Any) -> Any:
+        """All trajectories on one top view, coloured by outcome (see :mod:`auralservo.viz`)."""
+        from .. import viz
+
+        return viz.plot_runs(self, ax=ax, **kwargs)
