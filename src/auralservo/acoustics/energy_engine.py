@@ -43,6 +43,7 @@ from __future__ import annotations
 import functools
 import logging
 import math
+from collections.abc import Sequence
 from types import ModuleType
 
 import numpy as np
@@ -65,7 +66,14 @@ from .rir import (
     parse_facing,
     reflection_offsets,
 )
-from .rooms import Environment, ShoeboxRoom, ZoneFader, as_environment, energy_weights
+from .rooms import (
+    Environment,
+    ShoeboxRoom,
+    ZoneFader,
+    as_environment,
+    energy_weights,
+    noise_per_zone,
+)
 
 __all__ = ["EnergyEngine", "EnergyStats"]
 
@@ -240,6 +248,9 @@ class EnergyEngine:
         Include the diffuse tail (match the signal engine's ``tail``).
     rng
         Generator (or seed) for the fluctuations.
+    zone_noise_power
+        Ambient noise power of each zone whose ``noise_db`` is None, one value per zone
+        (overrides ``noise_power``).
     """
 
     def __init__(
@@ -260,8 +271,10 @@ class EnergyEngine:
         c: float = 343.0,
         tail: bool = True,
         rng: np.random.Generator | int | None = None,
+        zone_noise_power: Sequence[float] | None = None,
     ):
         self.environment = as_environment(environment)
+        zone_noise = noise_per_zone(zone_noise_power, len(self.environment.zones), noise_power)
         for name, v in (
             ("signal_power", signal_power),
             ("noise_power", noise_power),
@@ -306,10 +319,10 @@ class EnergyEngine:
                 mic_spacing,
                 c,
                 self.directivity,
-                float(noise_power),
+                zone_noise[i],
                 bool(tail),
             )
-            for room in self.environment.zones
+            for i, room in enumerate(self.environment.zones)
         ]
         self._fader = ZoneFader(len(self._zones), self.environment.crossfade)
         self._clock = -self.period
@@ -352,6 +365,12 @@ class EnergyEngine:
         par[k.P_MICINSET] = MIC_INSET
         par[k.P_TOL] = MIC_TOLERANCE
         return par
+
+    def reseed(self, rng: np.random.Generator | int | None) -> None:
+        """Start afresh with a new random stream: the same as a new engine with this ``rng``,
+        without recomputing the image sources."""
+        self.reset()
+        self._rng = as_rng(rng)
 
     def reset(self) -> None:
         """Forget the zone fade and the clock."""

@@ -34,6 +34,7 @@ __all__ = [
     "free_field",
     "ZoneFader",
     "energy_weights",
+    "noise_per_zone",
 ]
 
 #: Wall names in pyroomacoustics' order: x = 0, x = Lx, y = 0, y = Ly, z = 0, z = Lz.
@@ -372,6 +373,24 @@ class Environment:
             w[primary] = 1.0
             return w
         return [v / total for v in w]
+
+
+def noise_per_zone(
+    zone_noise_power: Sequence[float] | None, n_zones: int, default: float
+) -> list[float]:
+    """Ambient noise power of each zone whose ``noise_db`` is None: one value per zone, or
+    ``default`` for all."""
+    if zone_noise_power is None:
+        return [float(default)] * n_zones
+    values = [float(v) for v in zone_noise_power]
+    if len(values) != n_zones:
+        raise ValueError(
+            f"zone_noise_power needs one value per zone ({n_zones}), got {len(values)}"
+        )
+    for v in values:
+        if not (math.isfinite(v) and v >= 0):
+            raise ValueError(f"zone_noise_power must be finite and >= 0, got {v!r}")
+    return values
 
 
 def as_environment(env: Environment | ShoeboxRoom | Sequence[ShoeboxRoom]) -> Environment:

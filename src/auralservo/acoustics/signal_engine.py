@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -44,7 +45,14 @@ from numpy.typing import ArrayLike
 from ..core.paper import SAMPLE_RATE
 from .directivity import Directivity, Omnidirectional
 from .rir import MIC_TOLERANCE, RIRModel, as_rng
-from .rooms import Environment, ShoeboxRoom, ZoneFader, as_environment, energy_weights
+from .rooms import (
+    Environment,
+    ShoeboxRoom,
+    ZoneFader,
+    as_environment,
+    energy_weights,
+    noise_per_zone,
+)
 
 __all__ = ["SignalEngine", "noise_power_for_snr", "diffuse_noise_filters"]
 
@@ -178,6 +186,9 @@ class SignalEngine:
         Speed of sound.
     rng
         Generator (or seed) for every random stream.
+    zone_noise_power
+        Ambient noise power of each zone whose ``noise_db`` is None, one value per zone
+        (overrides ``noise_power``).
     """
 
     def __init__(
@@ -197,8 +208,10 @@ class SignalEngine:
         tail: bool = True,
         c: float = 343.0,
         rng: np.random.Generator | int | None = None,
+        zone_noise_power: Sequence[float] | None = None,
     ):
         self.environment = as_environment(environment)
+        zone_noise = noise_per_zone(zone_noise_power, len(self.environment.zones), noise_power)
         sig = np.asarray(signal, dtype=np.float64)
         if sig.ndim != 1 or sig.size == 0:
             raise ValueError(f"signal must be a non-empty 1-D array, got shape {sig.shape}")
@@ -239,7 +252,7 @@ class SignalEngine:
                 directivity=self.directivity,
                 rng=streams[z],
             )
-            p = 10.0 ** (room.noise_db / 10.0) if room.noise_db is not None else self.noise_power
+            p = 10.0 ** (room.noise_db / 10.0) if room.noise_db is not None else zone_noise[z]
             self._zones.append(_ZoneState(model=model, power=p))
         self._noise = _Noise(streams[-2], noise_coherence, mic_spacing, self.fs, c)
         self._self_noise_rng = streams[-1]

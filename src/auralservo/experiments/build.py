@@ -1,4 +1,4 @@
-"""Build and run a scenario: servo, source, listener, teaching, closed loop."""
+"""Build and run a scenario: servo, source, zones, listener, world, teaching, closed loop."""
 
 from __future__ import annotations
 
@@ -17,14 +17,24 @@ from ..core.geometry import MicPair, Pose
 from ..core.law import VelocityLimits
 from ..core.paper import SAMPLE_RATE, WINDOW_LENGTH
 from ..core.servo import Servo
-from ..simulation.driver import simulate, teach_pose, teach_servo
+from ..loop import StepCallback, drive
+from ..simulation.driver import teach_pose, teach_servo
 from ..simulation.listeners import FreeFieldListener, Listener
 from ..simulation.results import RunResult
 from ..simulation.robot import Unicycle
 from ..simulation.trajectories import Trajectory, make_trajectory
+from ..simulation.world import SimulatedWorld
 from .schema import STATIONARY_SIGNALS, Scenario, ScenarioError
 
-__all__ = ["SourceSpec", "build_servo", "build_source", "build_listener", "run_scenario"]
+__all__ = [
+    "SourceSpec",
+    "ScenarioBuild",
+    "build_servo",
+    "build_source",
+    "build_listener",
+    "build_world",
+    "run_scenario",
+]
 
 
 def _factory(path: str, factory: Callable[..., Any], table: dict[str, Any]) -> Any:
@@ -95,32 +105,15 @@ WINDOW = WINDOW_LENGTH
 LOOP_SECONDS = 60.0
 #: A non-stationary one is synthesised for the whole run, up to this long.
 MAX_SIGNAL_SECONDS = 900.0
+#: The robot and its microphones must stay this far from every wall, in metres.
+WALL_MARGIN = 0.1
 
 
 def source_kind(scenario: Scenario) -> str:
     return str(scenario["source"]["signal"].get("kind"))
 
 
-def check_source_path(scenario: Scenario, source: SourceSpec) -> None:
-    """The source must stay inside the zones for the whole run (sampled every step)."""
-    env = build_environment(scenario)
-    if env is None:
-        return
-    t = np.arange(0.0, scenario["duration"], scenario["dt"])
-    xy = np.asarray(source.trajectory.position(t), dtype=float).reshape(-1, 2)
-    lo = np.array([z.origin for z in env.zones])
-    hi = lo + np.array([z.size[:2] for z in env.zones])
-    held = ((xy[:, None, :] >= lo) & (xy[:, None, :] <= hi)).all(axis=2).any(axis=1)
-    if not held.all():
-        k = int(np.argmin(held))
-        raise ScenarioError(
-            f"source.trajectory: the source is outside every zone at t = {t[k]:.2f} s, "
-            f"at ({xy[k, 0]:.2f}, {xy[k, 1]:.2f})"
-        )
-
-
-def build_environment(scenario: Scenario, noise_powers: list[float] | None = None):
-    """The scenario's zones as an :class:`~.acoustics.rooms.Environment`, or None."""
+def _environment(scenario: Scenario, noise_powers: list[float] | None = None):
     from ..acoustics.rooms import Environment, ShoeboxRoom
 
     zones = scenario["environment"]["zones"]
@@ -152,135 +145,271 @@ def build_environment(scenario: Scenario, noise_powers: list[float] | None = Non
         raise ScenarioError(f"environment: {exc}") from None
 
 
+def build_environment(scenario: Scenario, noise_powers: list[float] | None = None):
+    """The scenario's zones as an :class:`~.acoustics.rooms.Environment`, or None in free
+    field. With ``noise_powers``, each zone carries its ambient noise as ``noise_db``."""
+    return _environment(scenario, noise_powers)
+
+
 ExpectedFn = Callable[[np.ndarray, np.ndarray, float], np.ndarray]
 
 
-def _expected_fn(scenario: Scenario, source: SourceSpec) -> ExpectedFn:
-    """Noise-free expected energies per microphone (free field, or the energy-domain model)."""
-    power = _signal_power(source.signal)
-    if scenario["engine"] == "freefield":
-        return FreeFieldListener(power=power, directivity=source.directivity).expected
-    from ..acoustics.energy_engine import EnergyEngine
+class ScenarioBuild:
+    """Everything a scenario's run needs, each part built once: the source, the zones
+    (one :class:`~.acoustics.rooms.Environment`, noise-free; the ambient noise of each zone
+    goes to the engines), the noise-free reference energies, the noise floors, the
+    workspace, the listeners, the servo and the world.
 
-    ac = scenario["acoustics"]
-    engine = EnergyEngine(build_environment(scenario), signal_power=power, fs=FS, window=WINDOW,
-                          directivity=source.directivity, max_order=ac["max_order"],
-                          mic_spacing=mics_of(scenario).spacing, tail=ac["tail"],
-                          rng=0)  # fmt: skip
-    return lambda mics_xyz, source_xyz, facing: np.asarray(
-        engine.mean_energies(source_xyz, facing, mics_xyz), dtype=float
-    )
-
-
-def _teach_geometry(scenario: Scenario, source: SourceSpec):
-    src_xy = np.asarray(source.trajectory.position(0.0), dtype=float)
-    facing = float(source.trajectory.heading(0.0))
-    mics = mics_of(scenario)
-    pose = teach_pose(src_xy, facing, scenario["teach"]["distance"], mics)
-    mics_xyz = Unicycle(mics).microphones_xyz(pose.as_array())
-    return mics_xyz, np.array([src_xy[0], src_xy[1], source.height]), facing
-
-
-def reference_power(scenario: Scenario, source: SourceSpec) -> float:
-    """Expected signal power (mean of the two mics) at the desired pose: the SNR reference."""
-    return float(np.mean(_expected_fn(scenario, source)(*_teach_geometry(scenario, source))))
-
-
-def noise_powers(scenario: Scenario, source: SourceSpec) -> list[float]:
-    """Fixed ambient noise floor of each zone (one value in free field), from the SNR at the
-    desired pose; a zone's own ``snr_db`` overrides the scenario's ``acoustics.snr_db``."""
-    reference = reference_power(scenario, source)
-    default = scenario["acoustics"]["snr_db"]
-
-    def floor(snr: float) -> float:
-        return 0.0 if math.isinf(snr) else reference / 10 ** (snr / 10)
-
-    zones = scenario["environment"]["zones"]
-    if not zones:
-        return [floor(default)]
-    return [floor(default if math.isinf(z["snr_db"]) else z["snr_db"]) for z in zones]
-
-
-def build_listener(
-    scenario: Scenario,
-    source: SourceSpec,
-    noise: list[float] | None = None,
-    duration: float | None = None,
-) -> Listener:
-    """The scenario's acoustic engine behind the :class:`Listener` protocol.
-
-    ``noise`` holds the ambient noise power of each zone (see :func:`noise_powers`);
-    ``duration`` bounds the source signal that the signal-level engine synthesises.
+    Construction checks the scenario against its geometry (start pose, source path,
+    teaching pose), so a run that cannot start fails before anything is built.
     """
-    engine = scenario["engine"]
-    ac = scenario["acoustics"]
-    power = _signal_power(source.signal)
-    noise = noise if noise is not None else noise_powers(scenario, source)
-    if engine == "freefield":
-        dof = ac["fluctuation_dof"]
-        return FreeFieldListener(power=power, directivity=source.directivity,
-                                 dof=dof if dof > 0 else None, noise_power=max(noise))  # fmt: skip
-    env = build_environment(scenario, noise)
-    self_noise_db = ac["self_noise_db"]
-    self_noise = 0.0 if self_noise_db <= -150 else (
-        reference_power(scenario, source) * 10 ** (self_noise_db / 10)
-    )  # fmt: skip
-    common: dict[str, Any] = {
-        "directivity": source.directivity,
-        "max_order": ac["max_order"],
-        "self_noise_power": self_noise,
-        "gain_mismatch_db": ac["gain_mismatch_db"],
-        "tail": ac["tail"],
-    }
-    spacing = mics_of(scenario).spacing
-    if engine == "energy":
-        from ..acoustics.energy_engine import EnergyEngine
-        from ..simulation.listeners import EnergyListener
 
-        return EnergyListener(
-            lambda rng: EnergyEngine(
-                env,
-                signal_power=power,
-                fs=FS,
-                window=WINDOW,
-                mic_spacing=spacing,
-                period=scenario["dt"],
-                rng=rng,
-                **common,
-            )  # fmt: skip
+    def __init__(self, scenario: Scenario, source: SourceSpec | None = None) -> None:
+        self.scenario = scenario
+        self.mics = mics_of(scenario)
+        self.source = source if source is not None else build_source(scenario)
+        self.environment = _environment(scenario)
+        self.inside = self._workspace()
+        self._expected: ExpectedFn | None = None
+        self._noise: list[float] | None = None
+
+    # -- geometry checks ----------------------------------------------------------------
+    def check(self) -> None:
+        """Raise :class:`ScenarioError` if the run cannot start: the robot in a wall, the
+        source leaving the zones, or a teaching pose outside them."""
+        start = Pose(*self.scenario["robot"]["start"])
+        if self.inside is not None and not self.inside(start.as_array()):
+            raise ScenarioError(
+                "robot.start: the robot and its microphones must stand inside the zones, "
+                f"at least {WALL_MARGIN} m from the walls; got {start.as_array().tolist()}"
+            )
+        self._check_source_path()
+        if self.environment is not None:
+            mics_xyz, _, _ = self.teach_geometry()
+            zones = self.environment.zones
+            if not all(any(z.contains(m) for z in zones) for m in mics_xyz):
+                raise ScenarioError(
+                    "teach.distance: the teaching pose, this far in front of the source along "
+                    "its heading at t = 0, puts the microphones outside the zones; move the "
+                    "source or turn it"
+                )
+
+    def _check_source_path(self) -> None:
+        """The source must stay inside the zones for the whole run, at every step."""
+        env = self.environment
+        if env is None:
+            return
+        sc = self.scenario
+        n = int(round(sc["duration"] / sc["dt"]))
+        t = np.arange(n + 1) * sc["dt"]
+        xy = np.asarray(self.source.trajectory.position(t), dtype=float).reshape(-1, 2)
+        lo = np.array([z.origin for z in env.zones])
+        hi = lo + np.array([z.size[:2] for z in env.zones])
+        held = ((xy[:, None, :] >= lo) & (xy[:, None, :] <= hi)).all(axis=2).any(axis=1)
+        if not held.all():
+            k = int(np.argmin(held))
+            raise ScenarioError(
+                f"source.trajectory: the source is outside every zone at t = {t[k]:.2f} s, "
+                f"at ({xy[k, 0]:.2f}, {xy[k, 1]:.2f})"
+            )
+
+    def _workspace(self) -> Callable[[np.ndarray], bool] | None:
+        env = self.environment
+        if env is None:
+            return None
+        return _inside_zones(env, self.mics, WALL_MARGIN)
+
+    def teach_geometry(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """Microphone positions at the teaching pose, the source position and its facing."""
+        trajectory = self.source.trajectory
+        src_xy = np.asarray(trajectory.position(0.0), dtype=float)
+        facing = float(trajectory.heading(0.0))
+        pose = teach_pose(src_xy, facing, self.scenario["teach"]["distance"], self.mics)
+        mics_xyz = Unicycle(self.mics).microphones_xyz(pose.as_array())
+        return mics_xyz, np.array([src_xy[0], src_xy[1], self.source.height]), facing
+
+    # -- levels -------------------------------------------------------------------------
+    @property
+    def signal_power(self) -> float:
+        return _signal_power(self.source.signal)
+
+    @property
+    def expected(self) -> ExpectedFn:
+        """Noise-free expected energies per microphone (free field, or the energy model)."""
+        if self._expected is None:
+            power = self.signal_power
+            if self.scenario["engine"] == "freefield":
+                self._expected = FreeFieldListener(
+                    power=power, directivity=self.source.directivity
+                ).expected
+            else:
+                from ..acoustics.energy_engine import EnergyEngine
+
+                ac = self.scenario["acoustics"]
+                engine = EnergyEngine(self.environment, signal_power=power, fs=FS, window=WINDOW,
+                                      directivity=self.source.directivity,
+                                      max_order=ac["max_order"], mic_spacing=self.mics.spacing,
+                                      tail=ac["tail"], rng=0)  # fmt: skip
+                self._expected = lambda mics_xyz, source_xyz, facing: np.asarray(
+                    engine.mean_energies(source_xyz, facing, mics_xyz), dtype=float
+                )
+        return self._expected
+
+    @property
+    def reference_power(self) -> float:
+        """Expected signal power (mean of the two mics) at the desired pose: the SNR reference."""
+        return float(np.mean(self.expected(*self.teach_geometry())))
+
+    @property
+    def noise_powers(self) -> list[float]:
+        """Fixed ambient noise floor of each zone (one value in free field), from the SNR at
+        the desired pose; a zone's own ``snr_db`` overrides ``acoustics.snr_db``."""
+        if self._noise is None:
+            reference = self.reference_power
+            default = self.scenario["acoustics"]["snr_db"]
+
+            def floor(snr: float) -> float:
+                return 0.0 if math.isinf(snr) else reference / 10 ** (snr / 10)
+
+            zones = self.scenario["environment"]["zones"]
+            if not zones:
+                self._noise = [floor(default)]
+            else:
+                self._noise = [floor(default if math.isinf(z["snr_db"]) else z["snr_db"])
+                               for z in zones]  # fmt: skip
+        return self._noise
+
+    # -- parts of the run ---------------------------------------------------------------
+    def servo(self) -> Servo:
+        return build_servo(self.scenario)
+
+    def listener(self, noise: list[float] | None = None, duration: float | None = None) -> Listener:
+        """The scenario's acoustic engine behind the :class:`Listener` protocol.
+
+        ``noise`` holds the ambient noise power of each zone (default: :attr:`noise_powers`);
+        ``duration`` bounds the source signal that the signal-level engine synthesises.
+        """
+        sc = self.scenario
+        engine = sc["engine"]
+        ac = sc["acoustics"]
+        power = self.signal_power
+        noise = noise if noise is not None else self.noise_powers
+        source = self.source
+        if engine == "freefield":
+            dof = ac["fluctuation_dof"]
+            return FreeFieldListener(power=power, directivity=source.directivity,
+                                     dof=dof if dof > 0 else None,
+                                     noise_power=max(noise))  # fmt: skip
+        env = self.environment
+        self_noise_db = ac["self_noise_db"]
+        self_noise = 0.0 if self_noise_db <= -150 else (
+            self.reference_power * 10 ** (self_noise_db / 10)
+        )  # fmt: skip
+        common: dict[str, Any] = {
+            "directivity": source.directivity,
+            "max_order": ac["max_order"],
+            "self_noise_power": self_noise,
+            "gain_mismatch_db": ac["gain_mismatch_db"],
+            "tail": ac["tail"],
+            "zone_noise_power": [max(n, 0.0) for n in noise],
+        }
+        spacing = self.mics.spacing
+        if engine == "energy":
+            from ..acoustics.energy_engine import EnergyEngine
+            from ..simulation.listeners import EnergyListener
+
+            return EnergyListener(
+                lambda rng: EnergyEngine(
+                    env,
+                    signal_power=power,
+                    fs=FS,
+                    window=WINDOW,
+                    mic_spacing=spacing,
+                    period=sc["dt"],
+                    rng=rng,
+                    **common,
+                )  # fmt: skip
+            )
+        from ..acoustics.signal_engine import SignalEngine
+        from ..simulation.listeners import SignalListener
+
+        total = (duration if duration is not None else sc["duration"]) + 1.0
+        if source_kind(sc) in STATIONARY_SIGNALS:
+            total = min(total, LOOP_SECONDS)  # the engine loops it; memory stays bounded
+        elif total > MAX_SIGNAL_SECONDS:
+            raise ScenarioError(
+                f"duration: the signal engine synthesises a {source_kind(sc)!r} signal for the "
+                f"whole run; keep it under {MAX_SIGNAL_SECONDS:.0f} s"
+            )
+
+        def make(rng: np.random.Generator) -> SignalEngine:
+            signal_rng, engine_rng = rng.spawn(2)
+            signal = source.signal.generate(total, FS, signal_rng)
+            return SignalEngine(env, signal, fs=FS, mic_spacing=spacing, rng=engine_rng, **common)
+
+        return SignalListener(make, int(round(sc["dt"] * FS)), expected=self.expected)
+
+    def teach(self, servo: Servo, listener: Listener, rng: np.random.Generator) -> None:
+        """Teach ``servo`` its desired features as the scenario says."""
+        teach = self.scenario["teach"]
+        teach_servo(
+            servo,
+            listener,
+            self.source.trajectory,
+            teach["distance"],
+            source_height=self.source.height,
+            windows=teach["windows"],
+            rho=None if teach["rho"] == 0 else teach["rho"],
+            rng=rng,
         )
-    from ..acoustics.signal_engine import SignalEngine
-    from ..simulation.listeners import SignalListener
 
-    total = (duration if duration is not None else scenario["duration"]) + 1.0
-    if source_kind(scenario) in STATIONARY_SIGNALS:
-        total = min(total, LOOP_SECONDS)  # the engine loops it; memory stays bounded
-    elif total > MAX_SIGNAL_SECONDS:
-        raise ScenarioError(
-            f"duration: the signal engine synthesises a {source_kind(scenario)!r} signal for the "
-            f"whole run; keep it under {MAX_SIGNAL_SECONDS:.0f} s"
+    def world(self, listener: Listener | None = None) -> SimulatedWorld:
+        """The scenario's world, stepped from outside (see :mod:`auralservo.loop`)."""
+        sc = self.scenario
+        return SimulatedWorld(
+            listener if listener is not None else self.listener(),
+            self.source.trajectory,
+            Pose(*sc["robot"]["start"]),
+            self.mics,
+            duration=sc["duration"],
+            dt=sc["dt"],
+            source_height=self.source.height,
+            inside=self.inside,
         )
 
-    def make(rng: np.random.Generator) -> SignalEngine:
-        signal_rng, engine_rng = rng.spawn(2)
-        signal = source.signal.generate(total, FS, signal_rng)
-        return SignalEngine(env, signal, fs=FS, mic_spacing=spacing, rng=engine_rng, **common)
+    def metadata(self) -> dict[str, Any]:
+        sc = self.scenario
+        return {"scenario": sc.name, "engine": sc["engine"], "seed": sc["seed"],
+                "noise_power": max(self.noise_powers)}  # fmt: skip
 
-    return SignalListener(make, int(round(scenario["dt"] * FS)),
-                          expected=_expected_fn(scenario, source))  # fmt: skip
+    def run(self, on_step: StepCallback | None = None) -> RunResult:
+        """Teach, then drive the servo through the world (see :func:`run_scenario`)."""
+        self.check()
+        sc = self.scenario
+        teach_seed, run_seed = np.random.SeedSequence(sc["seed"]).spawn(2)
+        servo = self.servo()
+        if sc["engine"] == "signal":
+            teach_duration = sc["teach"]["windows"] * sc["dt"] + 1.0
+            teacher = self.listener(duration=teach_duration)
+            listener = self.listener()
+        else:  # one listener: the energy engine is reseeded, not rebuilt
+            teacher = listener = self.listener()
+        self.teach(servo, teacher, np.random.default_rng(teach_seed))
+        return drive(
+            servo,
+            self.world(listener),
+            seed=np.random.default_rng(run_seed),
+            on_step=on_step,
+            desired_distance=sc["teach"]["distance"] if servo.task.uses_energy else None,
+            metadata=self.metadata(),
+        )
 
 
-def workspace(scenario: Scenario, margin: float = 0.1) -> Callable[[np.ndarray], bool] | None:
-    """True while the robot's wheel axis and both microphones are inside the zones, at least
-    ``margin`` from any wall; None in free field (no walls).
-
-    A point is clear when a ring of radius ``margin`` around it lies in the union of the
-    zones, so zones that touch (a door between a room and a corridor) connect.
-    """
-    env = build_environment(scenario)
-    if env is None:
-        return None
-    robot = Unicycle(mics_of(scenario))
+def _inside_zones(env: Any, mics: MicPair, margin: float) -> Callable[[np.ndarray], bool]:
+    """``inside(pose)``: the wheel axis and both microphones at least ``margin`` inside the
+    union of the zones. A point is clear when a ring of radius ``margin`` around it lies in
+    the union, so zones that touch (a door between a room and a corridor) connect."""
+    robot = Unicycle(mics)
     lo = np.array([z.origin for z in env.zones])  # (Z, 2)
     hi = lo + np.array([z.size[:2] for z in env.zones])
     angles = np.linspace(0.0, 2.0 * math.pi, 8, endpoint=False)
@@ -296,71 +425,67 @@ def workspace(scenario: Scenario, margin: float = 0.1) -> Callable[[np.ndarray],
         return bool(((probes >= lo) & (probes <= hi)).all(axis=2).any(axis=1).all())
 
     def inside(pose: np.ndarray) -> bool:
-        mics = robot.microphones_xyz(pose)
+        m = robot.microphones_xyz(pose)
         return (
             clear_of_walls(float(pose[0]), float(pose[1]))
-            and clear_of_walls(float(mics[0, 0]), float(mics[0, 1]))
-            and clear_of_walls(float(mics[1, 0]), float(mics[1, 1]))
+            and clear_of_walls(float(m[0, 0]), float(m[0, 1]))
+            and clear_of_walls(float(m[1, 0]), float(m[1, 1]))
         )
 
     return inside
 
 
-def run_scenario(scenario: Scenario, on_step: Callable[..., None] | None = None) -> RunResult:
+# -- the functions of earlier releases, each a view of one ScenarioBuild ------------------
+def check_source_path(scenario: Scenario, source: SourceSpec) -> None:
+    """The source must stay inside the zones for the whole run (sampled every step)."""
+    ScenarioBuild(scenario, source)._check_source_path()
+
+
+def _teach_geometry(scenario: Scenario, source: SourceSpec):
+    return ScenarioBuild(scenario, source).teach_geometry()
+
+
+def reference_power(scenario: Scenario, source: SourceSpec) -> float:
+    """Expected signal power (mean of the two mics) at the desired pose: the SNR reference."""
+    return ScenarioBuild(scenario, source).reference_power
+
+
+def noise_powers(scenario: Scenario, source: SourceSpec) -> list[float]:
+    """Fixed ambient noise floor of each zone (one value in free field)."""
+    return ScenarioBuild(scenario, source).noise_powers
+
+
+def build_listener(
+    scenario: Scenario,
+    source: SourceSpec,
+    noise: list[float] | None = None,
+    duration: float | None = None,
+) -> Listener:
+    """The scenario's acoustic engine behind the :class:`Listener` protocol."""
+    return ScenarioBuild(scenario, source).listener(noise, duration)
+
+
+def workspace(
+    scenario: Scenario, margin: float = WALL_MARGIN
+) -> Callable[[np.ndarray], bool] | None:
+    """True while the robot's wheel axis and both microphones are inside the zones, at least
+    ``margin`` from any wall; None in free field (no walls)."""
+    env = _environment(scenario)
+    return None if env is None else _inside_zones(env, mics_of(scenario), margin)
+
+
+def build_world(scenario: Scenario) -> SimulatedWorld:
+    """The scenario's world with its listener, ready to be reset and stepped. The servo is
+    taught separately (:meth:`ScenarioBuild.teach`)."""
+    build = ScenarioBuild(scenario)
+    build.check()
+    return build.world()
+
+
+def run_scenario(scenario: Scenario, on_step: StepCallback | None = None) -> RunResult:
     """Teach the desired features as the scenario says, then run the closed loop.
 
-    Random streams (SPEC 7): one seed, spawned into teaching acoustics, teaching draws,
-    and the run, so the same seed gives the same run.
+    Random streams (SPEC 7): one seed, spawned into teaching and the run, so the same seed
+    gives the same run. ``on_step(observation, step)`` sees each step as it completes.
     """
-    teach_seed, run_seed = np.random.SeedSequence(scenario["seed"]).spawn(2)
-    inside = workspace(scenario)
-    start = Pose(*scenario["robot"]["start"])
-    if inside is not None and not inside(start.as_array()):
-        raise ScenarioError(
-            "robot.start: the robot and its microphones must stand inside the zones, "
-            f"at least 0.1 m from the walls; got {start.as_array().tolist()}"
-        )
-    source = build_source(scenario)
-    check_source_path(scenario, source)
-    if inside is not None:
-        mics_xyz, _, _ = _teach_geometry(scenario, source)
-        zones = build_environment(scenario).zones
-        if not all(any(z.contains(m) for z in zones) for m in mics_xyz):
-            raise ScenarioError(
-                "teach.distance: the teaching pose, this far in front of the source along its "
-                "heading at t = 0, puts the microphones outside the zones; move the source or "
-                "turn it"
-            )
-    noise = noise_powers(scenario, source)
-    servo = build_servo(scenario)
-    teach = scenario["teach"]
-    teach_duration = teach["windows"] * scenario["dt"] + 1.0
-    teach_servo(
-        servo,
-        build_listener(scenario, source, noise, duration=teach_duration),
-        source.trajectory,
-        teach["distance"],
-        source_height=source.height,
-        windows=teach["windows"],
-        rho=None if teach["rho"] == 0 else teach["rho"],
-        rng=np.random.default_rng(teach_seed),
-    )
-    return simulate(
-        servo,
-        build_listener(scenario, source, noise),
-        source.trajectory,
-        start,
-        duration=scenario["duration"],
-        dt=scenario["dt"],
-        source_height=source.height,
-        desired_distance=teach["distance"] if servo.task.uses_energy else None,
-        rng=np.random.default_rng(run_seed),
-        on_step=on_step,
-        inside=inside,
-        metadata={
-            "scenario": scenario.name,
-            "engine": scenario["engine"],
-            "seed": scenario["seed"],
-            "noise_power": max(noise),
-        },  # fmt: skip
-    )
+    return ScenarioBuild(scenario).run(on_step)

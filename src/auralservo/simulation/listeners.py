@@ -131,7 +131,11 @@ class SignalListener:
 
 
 class EnergyListener:
-    """The fast energy-domain engine behind the :class:`Listener` protocol (no waveforms)."""
+    """The fast energy-domain engine behind the :class:`Listener` protocol (no waveforms).
+
+    The engine is built at the first :meth:`reset` and reseeded at the next ones, which
+    gives the same draws as a new engine without recomputing the image sources.
+    """
 
     def __init__(self, make_engine: Callable[[np.random.Generator], EnergyEngine]) -> None:
         self._make_engine = make_engine
@@ -139,7 +143,10 @@ class EnergyListener:
         self._reference: EnergyEngine | None = None  # built on the first expected() call
 
     def reset(self, rng: np.random.Generator) -> None:
-        self.engine = self._make_engine(rng)
+        if self.engine is None:
+            self.engine = self._make_engine(rng)
+        else:
+            self.engine.reseed(rng)
 
     def hear(
         self, t: float, mics_xyz: np.ndarray, source_xyz: np.ndarray, facing: float
