@@ -68,6 +68,8 @@ def build_servo(scenario: Scenario) -> Servo:
         estimate=_estimate(s["estimate"]),
         limits=VelocityLimits(s["linear_limit"], s["angular_limit"]),
         interaction=s["interaction"],
+        ild=s["ild"],
+        gain_norm=s["gain_norm"],
     )
 
 

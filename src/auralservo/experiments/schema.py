@@ -127,6 +127,18 @@ SCHEMA: dict[str, Any] = {
         "interaction": _k(
             "str", "current", "where L-hat is evaluated", choices=("current", "desired", "mean")
         ),  # fmt: skip
+        "ild": _k(
+            "str",
+            "ratio",
+            "ILD feature: the paper's ratio rho, or its log ln rho (mirror-symmetric commands)",
+            choices=("ratio", "log"),
+        ),
+        "gain_norm": _k(
+            "str",
+            "error",
+            "what the gain reads: ||e||_inf (the paper) or ||J^+ e||_inf (ViSP)",
+            choices=("error", "velocity"),
+        ),
         "linear_limit": _k("number", 0.5, "max |u| in m/s", positive=True),
         "angular_limit": _k("number", 1.0, "max |omega| in rad/s", positive=True),
     },
