@@ -107,3 +107,51 @@ def test_unknown_feature_is_rejected():
 
 def test_kernel_of_a_generic_row_has_dimension_two():
     assert kernel(np.array([1.0, 2.0, math.pi])).shape == (3, 2)
+
+
+# -- the 2-DOF condition: eigenvalues of J J-hat^+ ---------------------------------------
+def _servo_for(task: str, estimate=None):
+    import auralservo as asv
+
+    s = asv.Servo(asv.MicPair(), task=task, estimate=estimate or asv.FixedEstimate())
+    s.set_desired(rho=1.0, energy=1.0)
+    return s
+
+
+def test_eigenvalue_condition_predicts_whether_the_orientation_error_shrinks():
+    # For the ILD-only rotation task J J-hat^+ is a scalar: the error decays iff it is > 0.
+    # Check it against the simulated robot: one short step of the law in free field.
+    import math
+
+    from auralservo.core.analysis import closed_loop_eigenvalues
+    from auralservo.simulation.listeners import FreeFieldListener
+    from auralservo.simulation.robot import Unicycle
+
+    s = _servo_for("ild")
+    robot, listener = Unicycle(s.mics), FreeFieldListener()
+    source = np.array([0.0, 0.0, s.mics.height])
+    checked = {True: 0, False: 0}
+    for x_s, y_s in [(0.5, 1.0), (-1.0, 0.8), (3.5, 0.3), (-3.8, 0.2), (2.0, 0.5), (-0.3, 2.5)]:
+        # Facing +y the robot's right is +x, so a source at (x_s, y_s) in F_m (x_M to the
+        # right, y_M forward) lies at M + (x_s, y_s): M = (-x_s, -y_s), the axis behind M.
+        pose = np.array([-x_s, -y_s - s.mics.offset, math.pi / 2])
+        step = s.step(*listener.expected(robot.microphones_xyz(pose), source, 0.0))
+        moved = robot.integrate(pose, step.command, 1e-3)
+        after = s.step(*listener.expected(robot.microphones_xyz(moved), source, 0.0))
+        shrinks = abs(after.error[0]) < abs(step.error[0])
+        stable = float(np.min(closed_loop_eigenvalues(s, x_s, y_s).real)) > 0
+        assert shrinks == stable, (x_s, y_s)
+        checked[stable] += 1
+    assert checked[True] and checked[False]  # both cases were seen
+
+
+def test_the_combined_task_is_locally_stable_ahead_and_unstable_behind():
+    from auralservo.core.analysis import stability_margin
+
+    xs, ys = np.linspace(-3, 3, 25), np.linspace(0.2, 3, 12)
+    import auralservo as asv
+
+    for estimate in (None, asv.CircleEstimate()):
+        s = _servo_for("ild+energy", estimate)
+        assert np.nanmin(stability_margin(s, xs, ys)) > 0
+        assert np.nanmax(stability_margin(s, xs, -ys)) < 0

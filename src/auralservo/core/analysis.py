@@ -6,7 +6,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import null_space
 
-from .interaction import energy_row, ild_from_geometry, ild_row
+from .features import Measurement
+from .interaction import apply_robot_jacobian, energy_row, ild_from_geometry, ild_row
+from .servo import Servo
 
 __all__ = [
     "exact_interaction_matrix",
@@ -17,6 +19,8 @@ __all__ = [
     "lyapunov_f",
     "determinant",
     "paper_determinant",
+    "closed_loop_eigenvalues",
+    "stability_margin",
 ]
 
 
@@ -63,8 +67,12 @@ def lyapunov_f(
 ) -> float | np.ndarray:
     """f(Z) of eq. (21) as printed, with Z = (rho - 1) / (rho + 1); stability needs f > 0.
 
-    The paper's last term reads d^2 (1 + y_s y-hat), which mixes units; it is kept as
-    printed (lengths in metres), so check conclusions drawn from it numerically.
+    It is L_rho L-hat_rho^T (eqs. 16-17) up to a positive factor, for the 3-D twist
+    (v_x, v_y, omega_z): the term d^2 (1 + y_s y-hat) adds the translational part d^2 to
+    the rotational part d^2 y_s y-hat, so its units mix m/s and rad/s as the twist does.
+    The paper's claim that f > 0 whenever the signs of x-hat and y-hat match those of x_s
+    and y_s does not hold for sources far to the side (tests/test_analysis.py). For the
+    2-DOF robot the condition that matters is :func:`closed_loop_eigenvalues`.
     """
     d = spacing
     return (
@@ -93,3 +101,61 @@ def paper_determinant(
     l_sq = x_hat**2 + y_hat**2
     den = l_sq + d * d / 4.0 - d * x_hat
     return 2.0 * energy * y_hat * d * (offset - y_hat) * (1.0 + rho) / (l_sq * den)
+
+
+def closed_loop_eigenvalues(
+    servo: Servo, x_s: float, y_s: float, desired_distance: float = 0.8
+) -> np.ndarray:
+    """Eigenvalues of J J-hat^+ for a static source at (x_s, y_s) in F_m (free field).
+
+    Near a pose, the error of the law q_dot = -lambda J-hat^+ e evolves as
+    e_dot = -lambda J J-hat^+ e, with J the true Jacobian (exact rows at the source,
+    eqs. 16 and 35, times J_r) and J-hat the servo's (rows at its estimate, eq. 41). The
+    error decays locally when every eigenvalue has a positive real part: the 2-DOF
+    condition that replaces eq. (21) for this robot. The energy feature's value is
+    (l* / l)^2, the free-field E / E* for E* taught at ``desired_distance``.
+    """
+    mics = servo.mics
+    d, offset = mics.spacing, mics.offset
+    rho = ild_from_geometry(x_s, y_s, d)
+    half = 0.5 * d
+    l1_sq, l2_sq = (x_s - half) ** 2 + y_s**2, (x_s + half) ** 2 + y_s**2
+    # E_M / E* = ((1/l1^2 + 1/l2^2) / 2) l*^2, with E* = 1 / l*^2 for a unit source
+    energy = 0.5 * (1.0 / l1_sq + 1.0 / l2_sq) * desired_distance**2
+    m = Measurement(1.0, rho)  # energies up to a factor: rho is what the estimate reads
+    features = servo.task.features
+    values = []
+    for f in features:
+        if f.key == "energy":
+            values.append(energy)
+        else:
+            values.append(f.value(m))
+    est = servo.estimate.estimate(rho, d)
+    dofs = servo.task.dofs
+    cols = [("u", "omega").index(q) for q in dofs]
+
+    def jac(x: float, y: float) -> np.ndarray:
+        rows = [apply_robot_jacobian(f.interaction(v, x, y, d), offset)
+                for f, v in zip(features, values)]  # fmt: skip
+        return np.array(rows)[:, cols]
+
+    j_true, j_hat = jac(x_s, y_s), jac(est.x, est.y)
+    return np.linalg.eigvals(j_true @ np.linalg.pinv(j_hat))
+
+
+def stability_margin(
+    servo: Servo, xs: np.ndarray, ys: np.ndarray, desired_distance: float = 0.8
+) -> np.ndarray:
+    """The smallest real part of :func:`closed_loop_eigenvalues` over a grid of source
+    positions (x_s, y_s) in F_m; positive where the law is locally stable. Shape
+    ``(len(ys), len(xs))``; NaN where the source sits on a microphone."""
+    out = np.full((len(ys), len(xs)), np.nan)
+    for i, y in enumerate(ys):
+        for j, x in enumerate(xs):
+            try:
+                ev = closed_loop_eigenvalues(servo, float(x), float(y), desired_distance)
+            except (ZeroDivisionError, np.linalg.LinAlgError):
+                continue
+            if np.all(np.isfinite(ev)):
+                out[i, j] = float(np.min(ev.real))
+    return out
