@@ -14,6 +14,10 @@ The episode is the paper's positioning task (built-in scenario ``paper-positioni
   second.
 
 Run: .venv/bin/python benchmarks/bench_closed_loop.py [--duration S] [--pra-steps N]
+     [--baseline REV]
+
+With ``--baseline REV`` it also times both engines' closed-loop steps with git revision
+REV against this checkout's, interleaved in the same run (see benchmarks/baseline.py).
 """
 
 from __future__ import annotations
@@ -26,15 +30,21 @@ if hasattr(os, "sched_setaffinity"):
     os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
 
 import argparse  # noqa: E402
+import json  # noqa: E402
 import statistics  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 import pyroomacoustics as pra  # noqa: E402
 from scipy.signal import oaconvolve  # noqa: E402
 
-from auralservo.experiments.build import run_scenario  # noqa: E402
-from auralservo.experiments.schema import load_scenario  # noqa: E402
+try:  # noqa: E402
+    from auralservo.experiments.build import run_scenario
+    from auralservo.experiments.schema import load_scenario
+except ImportError:  # a revision from before the subpackages, for --baseline
+    from auralservo.runner import run_scenario
+    from auralservo.scenario import load_scenario
 
 
 class StepClock:
@@ -84,7 +94,20 @@ def main() -> None:
     ap.add_argument("--energy-duration", type=float, default=300.0,
                     help="simulated seconds of the energy-engine episode")  # fmt: skip
     ap.add_argument("--pra-steps", type=int, default=3, help="full-order steps to time")
+    ap.add_argument("--baseline", metavar="REV", help="also time git revision REV, side by side")
+    ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.child:
+        _, _, sig = episode("signal", args.duration)
+        _, _, en = episode("energy", args.energy_duration)
+        print(json.dumps({"signal engine step [ms]": sig.per_step() * 1e3,
+                          "energy engine step [us]": en.per_step() * 1e6}))  # fmt: skip
+        return
+    if args.baseline:
+        from baseline import compare
+
+        passed = ["--duration", str(args.duration), "--energy-duration", str(args.energy_duration)]
+        compare(sys.argv[0], args.baseline, passed)
 
     signal, wall_signal, clock_signal = episode("signal", args.duration)
     energy, wall_energy, clock_energy = episode("energy", args.energy_duration)

@@ -5,13 +5,18 @@ last 2560 x 2 samples (10 frames of 256 at 48 kHz) and ``Servo.command``. The re
 is the localization step a classic pipeline pays for on the same block: the STFT
 (nfft 512, hop 256) and pyroomacoustics' SRP-PHAT over 2 microphones.
 
-Run: .venv/bin/python benchmarks/bench_control_step.py
-Prints medians over repeated batches measured in the same run, and their ratio.
+Run: .venv/bin/python benchmarks/bench_control_step.py [--baseline REV]
+Prints medians over repeated batches measured in the same run, and their ratio. With
+``--baseline REV`` it also times the control step of git revision REV against this
+checkout's, interleaved in the same run (see benchmarks/baseline.py).
 """
 
 from __future__ import annotations
 
+import argparse
+import json
 import statistics
+import sys
 import time
 
 import numpy as np
@@ -33,7 +38,7 @@ def median_seconds(fn, number: int, repeat: int) -> float:
     return statistics.median(samples)
 
 
-def main() -> None:
+def make_control_step():
     rng = np.random.default_rng(0)
     block = rng.standard_normal((2560, 2))
     mics = asv.MicPair(spacing=0.31, offset=0.30)
@@ -43,6 +48,30 @@ def main() -> None:
     def control_step():
         e_left, e_right = asv.frame_energies(block)
         return servo.command(left=e_left, right=e_right)
+
+    return block, mics, control_step
+
+
+def child() -> None:
+    """The control step alone, as one JSON line (for --baseline)."""
+    _, _, control_step = make_control_step()
+    control_step()
+    times = [median_seconds(control_step, 2000, 3) for _ in range(7)]
+    print(json.dumps({"control step [us]": statistics.median(times) * 1e6}))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--baseline", metavar="REV", help="also time git revision REV, side by side")
+    ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.child:
+        return child()
+    if args.baseline:
+        from baseline import compare
+
+        compare(sys.argv[0], args.baseline, [])
+    block, mics, control_step = make_control_step()
 
     d = mics.spacing
     array = np.array([[0.0, d / 2], [0.0, -d / 2]]).T  # left on +y, right on -y (REP-103)

@@ -40,7 +40,8 @@ def mirrored_orientation() -> None:
     src = np.asarray(base["source"]["trajectory"]["position"], dtype=float)
     print("\norientation task (ILD only, rotation only), final |bearing| in degrees, "
           "source to the left / to the right:")  # fmt: skip
-    print(f"{'distance':>8s} {'angle':>6s} {'ratio L':>8s} {'ratio R':>8s} {'log L':>7s} {'log R':>7s}")
+    heads = ("distance", "angle", "ratio L", "ratio R", "log L", "log R")
+    print(" ".join(f"{h:>8s}" for h in heads))
     for dist in (0.5, 1.0, 2.0):
         for angle in (30.0, 60.0, 75.0):
             row = []

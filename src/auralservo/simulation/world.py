@@ -115,10 +115,10 @@ class SimulatedWorld:
         """Apply (u, omega) for one period; terminated on a wall hit, truncated at the end."""
         if self._pose is None:
             raise RuntimeError("call reset() before step()")
-        u, omega = float(command[0]), float(command[1])
+        u, omega = command[0], command[1]
         if not (math.isfinite(u) and math.isfinite(omega)):
             raise ValueError(f"command must be finite, got ({u}, {omega})")
-        self._pose = self.robot.integrate(self._pose, (u, omega), self._dt)
+        self._pose = self.robot.integrate(self._pose, command, self._dt)
         self._k += 1
         if self.inside is not None and not self.inside(self._pose):
             # A pose in a wall is not heard: the energies are NaN.
@@ -129,13 +129,16 @@ class SimulatedWorld:
         return Transition(observation)
 
     def _observe(self, hear: bool = True) -> Observation:
+        # The pose array is never changed in place (integrate returns a new one), so the
+        # observation can hold it without a copy.
         t = self._k * self._dt
         xy = self.source.position(t)
-        src = np.array([float(xy[0]), float(xy[1]), self.source_height])
-        pose = self._pose.copy()  # type: ignore[union-attr]
-        truth = GroundTruth(pose, src[:2].copy())
+        src = np.array([xy[0], xy[1], self.source_height], dtype=float)
+        pose = self._pose
+        truth = GroundTruth(pose, src[:2])
         if not hear:
             return Observation(t, _NAN, _NAN, truth)
-        facing = float(self.source.heading(t))
-        e_left, e_right = self.listener.hear(t, self.robot.microphones_xyz(pose), src, facing)
+        e_left, e_right = self.listener.hear(
+            t, self.robot.microphones_xyz(pose), src, float(self.source.heading(t))
+        )
         return Observation(t, float(e_left), float(e_right), truth)
