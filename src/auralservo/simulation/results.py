@@ -344,18 +344,7 @@ class RunRecorder:
         self._end_time: float | None = None
 
     def record(self, observation: Observation, step: ServoStep) -> None:
-        truth = observation.truth
-        est = step.estimate
-        self._steps.append((
-            observation.t,
-            truth.pose if truth is not None else None,
-            truth.source if truth is not None else None,
-            observation.left, observation.right,
-            step.command[0], step.command[1], step.status.value,
-            step.features, step.error, step.gain,
-            step.determinant if step.jacobian else _NAN,
-            (est.x, est.y) if est is not None else (_NAN, _NAN),
-        ))  # fmt: skip
+        self._steps.append((observation, step))  # unpacked once, in result()
 
     def end(self, transition: Transition) -> None:
         self._end_reason = transition.reason or (
@@ -369,36 +358,47 @@ class RunRecorder:
         steps, k = self._steps, len(self._names)
         n = len(steps)
         nan3, nan2 = np.full(3, np.nan), np.full(2, np.nan)
-
-        def table(index: int, width: int) -> np.ndarray:
-            out = np.full((n, width), np.nan)
-            for i, s in enumerate(steps):
-                if s[index]:
-                    out[i] = s[index]
-            return out
-
+        pose = np.empty((n, 3))
+        source = np.empty((n, 2))
+        scalars = np.empty((n, 7))  # t, e_left, e_right, u, omega, gain, det J-hat
+        features, errors = np.full((n, k), np.nan), np.full((n, k), np.nan)
+        estimate = np.full((n, 2), np.nan)
+        status = []
+        for i, (obs, step) in enumerate(steps):
+            truth = obs.truth
+            pose[i] = nan3 if truth is None else truth.pose
+            source[i] = nan2 if truth is None else truth.source
+            computed = bool(step.features)
+            scalars[i] = (obs.t, obs.left, obs.right, step.command[0], step.command[1],
+                          step.gain if computed else np.nan,
+                          step.determinant if step.jacobian else np.nan)  # fmt: skip
+            if computed:
+                features[i], errors[i] = step.features, step.error
+            if step.estimate is not None:
+                estimate[i] = step.estimate
+            status.append(step.status.value)
         return RunResult(
-            t=np.array([s[0] for s in steps], dtype=float),
-            pose=np.array([nan3 if s[1] is None else s[1] for s in steps], float).reshape(n, 3),
-            source=np.array([nan2 if s[2] is None else s[2] for s in steps], float).reshape(n, 2),
-            e_left=np.array([s[3] for s in steps], dtype=float),
-            e_right=np.array([s[4] for s in steps], dtype=float),
-            u=np.array([s[5] for s in steps], dtype=float),
-            omega=np.array([s[6] for s in steps], dtype=float),
-            status=tuple(s[7] for s in steps),
+            t=scalars[:, 0].copy(),
+            pose=pose,
+            source=source,
+            e_left=scalars[:, 1].copy(),
+            e_right=scalars[:, 2].copy(),
+            u=scalars[:, 3].copy(),
+            omega=scalars[:, 4].copy(),
+            status=tuple(status),
             mics=self._servo.mics,
             desired=self._servo.desired,
             desired_distance=self._desired_distance,
             metadata=self._metadata,
             feature_names=self._names,
-            features=table(8, k),
-            errors=table(9, k),
-            gain=np.array([s[10] if s[8] else np.nan for s in steps], dtype=float),
-            determinant=np.array([s[11] for s in steps], dtype=float),
-            estimate=np.array([s[12] for s in steps], dtype=float).reshape(n, 2),
+            features=features,
+            errors=errors,
+            gain=scalars[:, 5].copy(),
+            determinant=scalars[:, 6].copy(),
+            estimate=estimate,
             end_reason=self._end_reason,
             end_time=self._end_time,
-        )  # fmt: skip
+        )
 
 
 class RunList(Sequence[RunResult]):
