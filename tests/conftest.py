@@ -8,6 +8,26 @@ from hypothesis import settings
 import auralservo as asv
 
 
+@pytest.fixture(scope="session")
+def pulse():
+    """A private PulseAudio server with a 48 kHz stereo null sink (see pulse_server.py).
+
+    A missing system package fails the test in CI and skips it elsewhere, saying how to
+    install it.
+    """
+    import pulse_server
+
+    missing = pulse_server.missing_parts()
+    if missing:
+        message = pulse_server.install_hint(missing)
+        if os.environ.get("CI"):
+            pytest.fail(message)
+        pytest.skip(message)
+    server = pulse_server.start_server()
+    yield server
+    server.stop()
+
+
 def pose_seeing_source(source_xy, distance, bearing, mics):
     """Robot pose whose mic midpoint is ``distance`` from the source at ``bearing`` (rad,
     counter-clockwise from the robot's forward axis)."""

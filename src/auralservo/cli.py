@@ -44,6 +44,9 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--no-plot", action="store_true", help="skip the figures")
     lst = sub.add_parser("scenarios", help="list the built-in scenarios")
     lst.add_argument("--schema", action="store_true", help="print the scenario file schema")
+    from .live.cli import register as register_live
+
+    register_live(sub)  # devices, teach, run, replay
     return parser
 
 
@@ -110,6 +113,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING)
     from .experiments.schema import ScenarioError
 
+    if getattr(args, "handler", None) is not None:
+        return args.handler(args)
     try:
         if args.command == "simulate":
             return _simulate(args)

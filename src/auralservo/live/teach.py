@@ -74,6 +74,12 @@ def teach_from_blocks(
             f"input is silent on the {' and '.join(quiet)} channel(s) ({level:.0f} dBFS); "
             "check the device, the channels and that the source is playing"
         )
+    silent = np.count_nonzero((left <= SILENCE_ENERGY) | (right <= SILENCE_ENERGY))
+    if silent > 0.1 * len(readings):
+        raise TeachError(
+            f"input is silent in {silent} of {len(readings)} windows: the source started or "
+            "stopped while teaching; keep it playing for the whole recording"
+        )
     ok = (left > 0) & (right > 0)
     rho_windows = right[ok] / left[ok]
     energy_windows = 0.5 * (left + right)

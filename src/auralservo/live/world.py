@@ -68,7 +68,8 @@ class LiveWorld:
     rate:
         The publishing rate in Hz (the source's window rate).
     duration:
-        Seconds after which the episode is truncated (None: until stopped).
+        Seconds after the first window at which the episode is truncated (None: until
+        stopped).
     reopen_interval:
         Seconds between attempts to reopen a failed device.
     """
@@ -95,12 +96,15 @@ class LiveWorld:
         self.latencies: list[float] = []  # seconds, block arrival -> publish, per window
         self.last_report: Report | None = None
         self._t0 = 0.0
+        self._t_first: float | None = None
         self._audio_t = 0.0
         self._window: Window | None = None
         self._step: ServoStep | None = None
         self._fresh = False
         self._open = False
         self._next_reopen = 0.0
+        self._last_publish = time.monotonic()
+        self._fresh_last = False
 
     # -- the World protocol -----------------------------------------------------------
     @property
@@ -113,7 +117,9 @@ class LiveWorld:
         self._t0 = time.monotonic()
         self._step = None
         self._try_open(force=True)
+        self._t_first = None
         window = self._wait_window()
+        self._t_first = self._now()
         if window is None:
             raise RuntimeError(f"no audio from the source ({self.safety.device_error or 'stop'})")
         return self._observe(window)
@@ -165,7 +171,8 @@ class LiveWorld:
         return time.monotonic() - self._t0 if self.source.live else self._audio_t
 
     def _elapsed(self) -> float:
-        return self._now()
+        """Seconds since the first window (the duration counts from there)."""
+        return 0.0 if self._t_first is None else self._now() - self._t_first
 
     def _try_open(self, force: bool = False) -> None:
         now = time.monotonic()
@@ -192,8 +199,11 @@ class LiveWorld:
                 if not self._open:
                     self._heartbeat_wait()
                     continue
+            # The next window is due one period after the last; a heartbeat goes out only
+            # when it is late by a quarter period, then every period while none comes.
+            wait = self._last_publish + (1.25 if self._fresh_last else 1.0) * self.dt
             try:
-                window = self.source.next(self.dt)
+                window = self.source.next(max(wait - time.monotonic(), 0.0))
             except DeviceError as exc:
                 self.source.close()
                 self._open = False
@@ -243,6 +253,7 @@ class LiveWorld:
         )  # fmt: skip
         for sink in self.sinks:
             sink.write(report)
+        self._last_publish, self._fresh_last = time.monotonic(), fresh
         if math.isfinite(loop_ms):
             self.latencies.append(time.monotonic() - window.arrival)
         self.last_report = report

@@ -31,6 +31,7 @@ __all__ = [
     "DeviceError",
     "InputDevice",
     "list_input_devices",
+    "rescan_devices",
     "resolve_device",
     "sounddevice_module",
 ]
@@ -68,9 +69,20 @@ class InputDevice(NamedTuple):
     hostapi: str
 
 
-def list_input_devices() -> list[InputDevice]:
-    """Every device with at least one input channel."""
+def rescan_devices() -> None:
+    """Make PortAudio list the devices afresh (a device plugged back in, a sound server
+    started later). PortAudio enumerates only when initialised, so this re-initialises it;
+    call it only while no stream is open."""
     sd = sounddevice_module()
+    sd._terminate()
+    sd._initialize()
+
+
+def list_input_devices(rescan: bool = False) -> list[InputDevice]:
+    """Every device with at least one input channel (``rescan``: see :func:`rescan_devices`)."""
+    sd = sounddevice_module()
+    if rescan:
+        rescan_devices()
     hostapis = sd.query_hostapis()
     return [
         InputDevice(k, d["name"], int(d["max_input_channels"]), float(d["default_samplerate"]),
@@ -80,13 +92,15 @@ def list_input_devices() -> list[InputDevice]:
     ]
 
 
-def resolve_device(device: int | str | None, channels: tuple[int, int]) -> InputDevice:
+def resolve_device(
+    device: int | str | None, channels: tuple[int, int], rescan: bool = True
+) -> InputDevice:
     """The input device by index, by (part of its) name, or the default one when None.
 
     Raises :class:`DeviceError` naming ``device`` or ``channels`` when there is no such
     device, the name is ambiguous, or the device has too few channels.
     """
-    devices = list_input_devices()
+    devices = list_input_devices(rescan=rescan)
     if not devices:
         raise DeviceError("device: no input device found (is a sound server running?)")
     if device is None:
@@ -191,6 +205,7 @@ class AudioCapture:
         queue_blocks: int = 512,
     ) -> None:
         self.channels = (int(channels[0]), int(channels[1]))
+        self._device_spec = device
         self.device = resolve_device(device, self.channels)
         self.samplerate = int(samplerate)
         self.blocksize = int(blocksize)
@@ -215,6 +230,7 @@ class AudioCapture:
         sd = sounddevice_module()
         self.close()
         self._failure = None
+        self.device = resolve_device(self._device_spec, self.channels)  # maybe re-plugged
         n_open = max(self.channels) + 1
         pick = list(self.channels)
 
