@@ -7,16 +7,27 @@ OUT ?= out/demo
 
 .PHONY: demo test lint bench clean system-deps
 
-# Debian packages the project needs at run time (none yet beyond Python itself).
+# Debian packages for live audio: PortAudio for sounddevice, and the PulseAudio server and
+# ALSA plugin that the live-audio tests play through. Installed only when missing.
+DEB_PACKAGES := pulseaudio pulseaudio-utils libasound2-plugins libportaudio2
+
 system-deps:
-	@true
+	@missing=""; for p in $(DEB_PACKAGES); do \
+	  dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q "install ok installed" \
+	    || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing Debian packages:$$missing"; \
+	  if [ "$$(id -u)" = 0 ]; then SUDO=""; else SUDO=sudo; fi; \
+	  $$SUDO apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq$$missing; \
+	fi
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
 $(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e ".[test]"
+	$(BIN)/python -m pip install --quiet -e ".[test,live,ros2]"
 	touch $(STAMP)
 
 demo: system-deps $(STAMP)
