@@ -100,7 +100,7 @@ def test_teaching_measures_rho_and_refuses_silence_and_clipping():
 
 
 def test_replay_of_a_file_writes_the_commands_and_a_plot(tmp_path):
-    audio = np.concatenate([_noise(2.0, seed=1), _noise(1.5, gains=(0.7, 1.3), seed=2)])
+    audio = np.concatenate([_noise(2.0, seed=1), _noise(1.5, gains=(0.85, 1.15), seed=2)])
     sf.write(tmp_path / "rec.wav", audio, 48000, subtype="FLOAT")
     out = tmp_path / "out"
     assert main(["replay", str(tmp_path / "rec.wav"), "--out", str(out)]) == 0
