@@ -5,7 +5,8 @@ Conventions of ros2_controllers' diff_drive_controller and Nav2 in Kilted:
 ``cmd_vel`` (remap it onto ``/diff_drive_controller/cmd_vel``), plain ``Twist`` when the
 ``stamped`` parameter is false, reliable QoS with keep-last depth 1, and a steady rate
 (parameter ``rate``, 20 Hz) well above the controller's 0.5 s ``cmd_vel_timeout``.
-Monitoring goes out as ``diagnostic_msgs/msg/DiagnosticArray`` key-values; odometry is
+Monitoring goes out as ``diagnostic_msgs/msg/DiagnosticArray`` key-values, from a timer at
+``diagnostics_rate`` so that it never delays a command; odometry is
 subscribed to for logging. rclpy is imported only when this output is built, so the
 package works without the ``ros2`` extra.
 """
@@ -98,9 +99,8 @@ class Ros2Output:
         self._diag_type = DiagnosticArray
         self._diag = self.node.create_publisher(DiagnosticArray,
                                                 self.params["diagnostics_topic"], 10)  # fmt: skip
-        self._diag_period = 1.0 / float(self.params["diagnostics_rate"])
-        self._last_diag = -math.inf
-        self._last_reason = None
+        self._latest: Report | None = None
+        self.node.create_timer(1.0 / float(self.params["diagnostics_rate"]), self._on_diag_timer)
         self._odom_lock = threading.Lock()
         self._odom: tuple[float, ...] | None = None
         self.odom_count = 0
@@ -139,9 +139,11 @@ class Ros2Output:
         twist.linear.x = float(report.command.u)
         twist.angular.z = float(report.command.omega)
         self._pub.publish(msg)
-        now = report.t
-        if now - self._last_diag >= self._diag_period or report.reason != self._last_reason:
-            self._last_diag, self._last_reason = now, report.reason
+        self._latest = report  # the diagnostics timer reads it, off the command's path
+
+    def _on_diag_timer(self) -> None:
+        report = self._latest
+        if report is not None:
             self._publish_diagnostics(report)
 
     def _publish_diagnostics(self, r: Report) -> None:

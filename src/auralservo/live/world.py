@@ -62,7 +62,8 @@ class LiveWorld:
         A :class:`~auralservo.live.sources.CaptureSource` or a
         :class:`~auralservo.live.sources.WavSource`.
     sinks:
-        Each gets every published :class:`~auralservo.live.report.Report`.
+        Each gets every published :class:`~auralservo.live.report.Report`, in order; the
+        first is the robot's output (latencies are measured to its return), then the logs.
     desired_energy:
         The taught E*, which scales the signal floor.
     rate:
@@ -251,11 +252,14 @@ class LiveWorld:
             gain=step.gain if step else math.nan, loop_ms=loop_ms, fresh=fresh,
             lost=stats.as_dict(),
         )  # fmt: skip
-        for sink in self.sinks:
+        published = math.nan
+        for k, sink in enumerate(self.sinks):
             sink.write(report)
+            if k == 0:  # the first sink is the robot's output: the command is out now
+                published = time.monotonic()
         self._last_publish, self._fresh_last = time.monotonic(), fresh
-        if math.isfinite(loop_ms):
-            self.latencies.append(time.monotonic() - window.arrival)
+        if math.isfinite(loop_ms) and math.isfinite(published):
+            self.latencies.append(published - window.arrival)
         self.last_report = report
 
     def latency_summary(self) -> dict[str, float]:
