@@ -95,9 +95,20 @@ def start_server() -> PulseServer:
             server.stop()
             raise RuntimeError(f"pulseaudio did not start: {(root / 'pulseaudio.log')}")
         time.sleep(0.05)
+    _set_defaults()
+    return server
+
+
+def _set_defaults() -> None:
     subprocess.run(["pactl", "set-default-source", f"{SINK}.monitor"], check=True)
     subprocess.run(["pactl", "set-default-sink", SINK], check=True)
-    return server
+
+
+def reload_sink() -> None:
+    """Load the null sink again (after a test unloaded it) and make it the default."""
+    subprocess.run(["pactl", "load-module", "module-null-sink", f"sink_name={SINK}",
+                    f"rate={RATE}", "channels=2"], check=True, capture_output=True)  # fmt: skip
+    _set_defaults()
 
 
 def noise(seconds: float, left_db: float = 0.0, right_db: float = 0.0, level: float = 0.05,

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import math
+import threading
 import time
 
 import numpy as np
@@ -13,6 +14,7 @@ import pytest
 
 from auralservo import loop
 from auralservo.cli import main
+from auralservo.core.geometry import MicPair
 from auralservo.core.servo import Servo
 from auralservo.live.desired import load_desired
 from auralservo.live.logs import CsvLog, McapLog, WavRecorder
@@ -164,3 +166,60 @@ def test_teach_then_run_turns_towards_the_louder_side_and_stops(pulse, tmp_path)
     assert len(replay) > 50
     omega_replay = np.array([float(r["omega"]) for r in replay])
     assert (omega_replay < -0.05).sum() >= 10 and (omega_replay > 0.05).sum() >= 10
+
+
+def test_a_vanished_device_stops_the_robot_with_the_reason_and_is_reopened(pulse):
+    import subprocess
+
+    from pulse_server import SINK, reload_sink
+
+    servo = Servo(MicPair())
+    servo.set_desired(rho=1.0, energy=0.05**2)
+    players = []
+
+    def play():
+        players.append(pulse.play(noise(6.0, left_db=-1.5, right_db=1.5, seed=9)))
+
+    def unplug():  # the sound card disappears: its PulseAudio source is unloaded
+        subprocess.run(["pactl", "unload-module", "module-null-sink"], check=True)
+
+    def replug():
+        reload_sink()
+        play()
+
+    timers = [threading.Timer(1.0, unplug), threading.Timer(2.0, replug)]
+
+    class Unplugger(Collect):  # once turning: unplug the card, then plug it back
+        def write(self, report):
+            super().write(report)
+            if report.fresh and report.command.omega < -0.05 and not timers[0].is_alive():
+                if not timers[0].ident:
+                    for timer in timers:
+                        timer.start()
+
+    collect = Unplugger(on_first=play)
+    source = CaptureSource(AudioCapture(pulse.device), 20.0, stall_timeout=0.5)
+    world = LiveWorld(source, [collect], 0.05**2, rate=20.0, duration=6.0, reopen_interval=0.3)
+    try:
+        loop.drive(servo, world, on_step=world.observe)
+        world.shutdown("end of test")
+    finally:
+        for timer in timers:
+            if timer.ident:
+                timer.join()
+        for p in players:
+            p.terminate()
+            p.wait()
+    assert SINK in subprocess.run(["pactl", "list", "short", "sinks"], capture_output=True,
+                                  text=True).stdout  # fmt: skip
+    reports = collect.reports
+    k_turn = next(k for k, r in enumerate(reports) if r.fresh and r.command.omega < -0.05)
+    k_stop = next(k for k in range(k_turn, len(reports)) if reports[k].reason)
+    assert reports[k_stop].t > reports[k_turn].t + 0.5  # it was turning until unplugged
+    # Stopped with the reason, and still publishing at least every few periods.
+    assert any(r.reason.startswith("device") for r in reports[k_stop:])
+    assert np.diff([r.t for r in reports[k_stop:]]).max() < 0.5
+    # Reopened: fresh windows and a turning command again after the stop.
+    after = [r for r in reports[k_stop:] if r.fresh and not r.reason]
+    assert any(r.command.omega < -0.05 for r in after)
+    assert reports[-1].command == (0.0, 0.0)

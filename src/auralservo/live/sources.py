@@ -9,6 +9,7 @@ card's clock at the publishing rate on average (20 Hz: every 9 or 10 frames).
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import NamedTuple
@@ -82,25 +83,36 @@ class CaptureSource:
         capture: AudioCapture,
         rate: float,
         on_audio: Callable[[np.ndarray], None] | None = None,
+        stall_timeout: float = 1.0,
+        start_timeout: float = 5.0,
     ) -> None:
         self.capture = capture
         self.scheduler = WindowScheduler(rate, capture.samplerate)
         self.on_audio = on_audio
+        self.stall_timeout = stall_timeout
+        self.start_timeout = start_timeout
+        self._last_block = math.inf
 
     def open(self) -> None:
         """Open (or reopen) the device; raises DeviceError."""
         self.scheduler.reset()
         self.capture.open()
+        self._last_block = time.monotonic() + self.start_timeout - self.stall_timeout
 
     def next(self, timeout: float) -> Window | None:
-        """The next window within ``timeout`` s, or None; raises DeviceError on failure."""
-        import time
-
+        """The next window within ``timeout`` s, or None; raises DeviceError on failure,
+        including a stream that delivers nothing for ``stall_timeout`` s (some hosts stall
+        silently when a device goes away)."""
         deadline = time.monotonic() + timeout
         while True:
             block = self.capture.read(deadline - time.monotonic())
             if block is None:
+                if time.monotonic() - self._last_block > self.stall_timeout:
+                    raise DeviceError(
+                        f"device: no audio for {self.stall_timeout:.1f} s (stalled or gone)"
+                    )
                 return None
+            self._last_block = block.arrival
             if self.on_audio is not None:
                 self.on_audio(block.data)
             window = self.scheduler.feed(block.data, block.arrival)
