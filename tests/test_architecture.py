@@ -28,6 +28,7 @@ ALLOWED = {
     "acoustics": {"core", "rng"},
     "simulation": {"core", "sensing", "acoustics", "rng", "loop", "viz"},
     "experiments": {"core", "sensing", "acoustics", "simulation", "rng", "loop"},
+    "live": {"core", "sensing", "simulation", "loop", "viz"},
 }
 
 
