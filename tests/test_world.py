@@ -217,3 +217,46 @@ def test_a_scenario_world_is_reset_and_stepped_from_outside():
             break
         obs = tr.observation
     assert steps == 20 and tr.truncated
+
+
+class DeafWorld:
+    """A world that hears nothing on some steps (NaN), as a device that drops out."""
+
+    dt = 0.05
+
+    def __init__(self, deaf_steps: set[int], n: int = 10) -> None:
+        self.deaf, self.n, self.k = deaf_steps, n, 0
+
+    def _obs(self) -> Observation:
+        nan = float("nan")
+        heard = (nan, nan) if self.k in self.deaf else (1.0, 1.2)
+        return Observation(self.k * self.dt, *heard)
+
+    def reset(self, seed=None) -> Observation:
+        self.k = 0
+        return self._obs()
+
+    def step(self, command) -> Transition:
+        self.k += 1
+        return Transition(self._obs(), truncated=self.k >= self.n)
+
+
+def test_the_driver_never_passes_an_unheard_window_to_the_servo():
+    servo = asv.Servo(asv.MicPair())
+    servo.set_desired(rho=1.0, energy=1.0)
+    r = drive(servo, DeafWorld({2, 3}), seed=0)
+    assert r.status[2] == r.status[3] == "no_signal"
+    assert r.u[2] == r.omega[2] == 0.0 and r.status[4] != "no_signal"
+    assert not r.has_truth and r.converged() == r.features_converged()
+
+
+def test_keep_last_bounds_what_a_long_run_keeps():
+    servo = asv.Servo(asv.MicPair())
+    servo.set_desired(rho=1.0, energy=1.0)
+    seen = []
+    r = drive(servo, DeafWorld(set(), n=50), seed=0, keep_last=5,
+              on_step=lambda obs, step: seen.append(obs.t))  # fmt: skip
+    assert len(seen) == 50 and len(r) == 5
+    np.testing.assert_allclose(r.t, seen[-5:])
+    with pytest.raises(ValueError, match="keep_last"):
+        drive(servo, DeafWorld(set()), keep_last=0)

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, NamedTuple, Protocol
 import numpy as np
 
 from .core.law import Command
-from .core.servo import Servo, ServoStep
+from .core.servo import Servo, ServoStatus, ServoStep
 
 if TYPE_CHECKING:
     from .simulation.results import RunResult
@@ -86,20 +86,31 @@ def drive(
     max_steps: int | None = None,
     desired_distance: float | None = None,
     metadata: dict | None = None,
+    keep_last: int | None = None,
 ) -> RunResult:
     """Close the loop of ``servo`` through ``world`` until the world ends the episode.
 
     Each iteration: the servo answers the last observation (eq. 6 / 40), ``on_step`` sees
-    both, and the world applies the command for one period. ``max_steps`` bounds the loop
-    for worlds without a duration. Returns the run with every step's diagnostics.
+    both, and the world applies the command for one period. An observation with non-finite
+    energies (nothing could be heard) is not passed to the servo: the command is zero,
+    with status ``no_signal``. ``max_steps`` bounds the loop for worlds without a duration;
+    ``keep_last`` bounds the memory of a long run (a live robot): the result then holds the
+    last ``keep_last`` steps, while ``on_step`` still sees every one. Returns the run with
+    every kept step's diagnostics.
     """
     from .simulation.results import RunRecorder
 
-    recorder = RunRecorder(servo, desired_distance=desired_distance, metadata=metadata)
+    recorder = RunRecorder(servo, desired_distance=desired_distance, metadata=metadata,
+                           keep_last=keep_last)  # fmt: skip
+    unheard = ServoStep(Command(0.0, 0.0), ServoStatus.NO_SIGNAL, names=servo.task.names)
     observation = world.reset(seed)
     k = 0
     while True:
-        step = servo.step(left=observation.left, right=observation.right)
+        left, right = observation.left, observation.right
+        if left - left == 0.0 and right - right == 0.0:  # both finite
+            step = servo.step(left=left, right=right)
+        else:
+            step = unheard
         recorder.record(observation, step)
         if on_step is not None:
             on_step(observation, step)

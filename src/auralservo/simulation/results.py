@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import math
+from collections import deque
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -333,13 +334,19 @@ class RunRecorder:
     """Collects a run step by step for :func:`~auralservo.loop.drive`."""
 
     def __init__(
-        self, servo: Servo, desired_distance: float | None = None, metadata: dict | None = None
+        self,
+        servo: Servo,
+        desired_distance: float | None = None,
+        metadata: dict | None = None,
+        keep_last: int | None = None,
     ) -> None:
+        if keep_last is not None and (isinstance(keep_last, bool) or int(keep_last) < 1):
+            raise ValueError(f"keep_last must be a positive number of steps, got {keep_last!r}")
         self._servo = servo
         self._names = servo.task.names
         self._desired_distance = desired_distance
         self._metadata = dict(metadata or {})
-        self._steps: list[tuple] = []
+        self._steps: deque[tuple] = deque(maxlen=keep_last)
         self._end_reason = "timeout"
         self._end_time: float | None = None
 
