@@ -151,9 +151,14 @@ class _Zone:
             self.p2 = 0.0
             self.g = np.zeros(self.model.n_early + 1)
         n_bins = int(math.ceil((self.model.n_early + 1) / _BIN)) + 1
-        centres = np.arange(n_bins) * _BIN
         self.n_bins = n_bins
-        self.wb = np.maximum(0.0, 1.0 - np.abs(centres[:, None] - centres[None, :]) / n)
+        # lag weight w(|b0 - b1|) of two arrival bins: a band of about 2 window / _BIN bins
+        # (the full (n_bins, n_bins) matrix would grow with the square of the room size)
+        self.wbv = np.ascontiguousarray(
+            np.maximum(0.0, 1.0 - np.arange(n_bins) * _BIN / n), dtype=np.float64
+        )
+        band = int(np.count_nonzero(self.wbv))
+        self.wband = np.concatenate([self.wbv[band - 1 : 0 : -1], self.wbv[:band]])
         self.bin_offsets = np.array([[0], [n_bins]])
         self.offset3 = np.array([room.origin[0], room.origin[1], 0.0])
         self.size_t = tuple(float(v) for v in room.size)
@@ -168,7 +173,6 @@ class _Zone:
             np.concatenate([st.signs, st.offsets, self.damping2[:, None]], axis=1),
             dtype=np.float64,
         )
-        self.wbv = np.ascontiguousarray(self.wb[0])
         self.g = np.ascontiguousarray(self.g, dtype=np.float64)
         self.par = np.zeros(0)
         # last statistics (mean_left, mean_right, var_left, cov, var_right), held for a
@@ -608,7 +612,10 @@ def _zone_stats_reference(
     bins = idx // _BIN
     h = np.bincount((bins + z.bin_offsets).ravel(), weights=e.ravel(), minlength=2 * nb)
     h = h.reshape(2, nb)
-    pairs = h @ (z.wb @ h.T)  # (2, 2): sum_jl e_j e_l w(tau_j - tau_l)
+    # (2, 2): sum_jl e_j e_l w(tau_j - tau_l), the banded lag weights as a convolution
+    half = (z.wband.size - 1) // 2
+    wh = np.stack([np.convolve(h[m], z.wband)[half : half + nb] for m in (0, 1)])
+    pairs = h @ wh.T
     e2 = np.einsum("mn,mn->m", e, e)
     # same image at both mics: exact lag weight instead of the binned one
     # (the binned weight of a pair in bins b0, b1 is 1 - |b0 - b1| _BIN / N)

@@ -34,7 +34,20 @@ __all__ = [
     "free_field",
     "ZoneFader",
     "energy_weights",
+    "MAX_ROOM_SIZE",
+    "MAX_ANECHOIC_SIZE",
+    "MAX_RT60",
 ]
+
+#: The longest side of a reverberant zone, m. The early RIR, and so the memory and time of
+#: a step, grow with the room's size; beyond a large hall the image-source model is not
+#: what one wants.
+MAX_ROOM_SIZE = 100.0
+#: The longest side of an anechoic zone (direct sound only), m.
+MAX_ANECHOIC_SIZE = 1000.0
+#: The longest reverberation time of a zone, s (a large cathedral); the diffuse tail, and so
+#: memory, grows with it.
+MAX_RT60 = 10.0
 
 #: Wall names in pyroomacoustics' order: x = 0, x = Lx, y = 0, y = Ly, z = 0, z = Lz.
 WALLS: tuple[str, ...] = ("west", "east", "south", "north", "floor", "ceiling")
@@ -108,6 +121,10 @@ class ShoeboxRoom:
         size = np.asarray(self.size, dtype=np.float64)
         if size.shape != (3,) or not np.all(np.isfinite(size)) or np.any(size <= 0):
             raise ValueError(f"size must be three positive finite lengths, got {self.size!r}")
+        if np.any(size > MAX_ANECHOIC_SIZE):
+            raise ValueError(
+                f"size: each side must be at most {MAX_ANECHOIC_SIZE:g} m, got {self.size!r}"
+            )
         object.__setattr__(self, "size", tuple(float(v) for v in size))
         origin = np.asarray(self.origin, dtype=np.float64)
         if origin.shape != (2,) or not np.all(np.isfinite(origin)):
@@ -120,8 +137,8 @@ class ShoeboxRoom:
         c = float(pra.constants.get("c"))
         if self.rt60 is not None:
             rt60 = float(self.rt60)
-            if not (math.isfinite(rt60) and rt60 > 0):
-                raise ValueError(f"rt60 must be finite and > 0, got {self.rt60!r}")
+            if not (math.isfinite(rt60) and 0 < rt60 <= MAX_RT60):
+                raise ValueError(f"rt60 must lie in (0, {MAX_RT60:g}] s, got {self.rt60!r}")
             try:
                 alpha, order = pra.inverse_sabine(rt60, list(self.size), c=c)
             except ValueError as exc:
@@ -143,7 +160,18 @@ class ShoeboxRoom:
                 object.__setattr__(self, "materials", tuple((w, mats[w]) for w in WALLS))
             else:
                 absorption = (_wall_absorption(mats, "all walls"),) * 6
+            rt = self._sabine(absorption, c) if not all(a >= 1.0 for a in absorption) else 0.0
+            if not rt <= MAX_RT60:
+                raise ValueError(
+                    f"materials: these walls absorb too little; their Sabine reverberation "
+                    f"time is {rt:.3g} s, above the {MAX_RT60:g} s a zone may have"
+                )
             order = self._order_for(absorption, c)
+        if np.any(size > MAX_ROOM_SIZE) and not all(a >= 1.0 for a in absorption):
+            raise ValueError(
+                f"size: each side of a reverberant zone must be at most {MAX_ROOM_SIZE:g} m "
+                f"(anechoic: {MAX_ANECHOIC_SIZE:g} m), got {self.size!r}"
+            )
         object.__setattr__(self, "wall_absorption", absorption)
         object.__setattr__(self, "full_order", int(order))
 
