@@ -224,9 +224,8 @@ def test_bad_values_are_rejected_when_parsed_naming_the_key(changes, fragment):
     ],
 )  # fmt: skip
 def test_bad_sources_are_rejected_before_the_run_naming_the_key(changes, fragment):
-    sc = parse_scenario(_with(IN_ROOM, **changes))
-    with pytest.raises(ScenarioError, match=re.escape(fragment)):
-        run_scenario(sc)
+    with pytest.raises(ScenarioError, match=re.escape(fragment)):  # when parsed, or built
+        run_scenario(parse_scenario(_with(IN_ROOM, **changes)))
 
 
 def test_negative_rt60_is_an_error_not_an_anechoic_room():

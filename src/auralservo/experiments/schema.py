@@ -16,7 +16,14 @@ from typing import Any
 
 import numpy as np
 
+from ..acoustics.directivity import DIRECTIVITY_KINDS
+from ..acoustics.rooms import MAX_ANECHOIC_SIZE, MAX_ROOM_SIZE, MAX_RT60
+from ..acoustics.signals import SIGNAL_KINDS
+from ..core.estimates import ESTIMATE_KINDS
+from ..core.gains import GAIN_KINDS
 from ..core.paper import FRAME_LENGTH, SAMPLE_RATE
+from ..core.servo import TASKS, InteractionAt
+from ..simulation.trajectories import TRAJECTORY_KINDS
 
 __all__ = [
     "ScenarioError",
@@ -29,10 +36,24 @@ __all__ = [
 ]
 
 
+#: The acoustic engines, cheapest first.
+ENGINES = ("freefield", "energy", "signal")
 #: Signals whose statistics do not change with time: the energy engine can model them.
 STATIONARY_SIGNALS = ("white", "pink")
 #: The longest run, in control steps.
 MAX_STEPS = 1_000_000
+#: The longest control period, s.
+MAX_DT = 1.0
+#: The highest image-source order of the early part (the work of a step grows as its cube).
+MAX_ORDER = 30
+#: The most windows averaged when teaching.
+MAX_TEACH_WINDOWS = 1000
+#: The most zones in one environment.
+MAX_ZONES = 16
+#: Coordinates (zone origins, the free-field workspace) lie within this distance of 0, m.
+WORLD_LIMIT = 10_000.0
+#: A run whose estimated computing time exceeds this many hours is refused up front.
+MAX_RUN_HOURS = 1.0
 
 
 class ScenarioError(ValueError):
@@ -49,6 +70,7 @@ class Key:
     choices: tuple[str, ...] = ()
     positive: bool = False
     allow_inf: bool = False
+    bounds: tuple[float, float] | None = None  # inclusive; inf passes when allow_inf
 
 
 REQUIRED = object()
@@ -59,19 +81,41 @@ def _k(type_: str, default: Any, help_: str, **kw: Any) -> Key:
     return Key(type_, default, help_, **kw)
 
 
+#: Physical bounds of the levels, dB (beyond them the arithmetic overflows, or the level
+#: means nothing).
+SNR_DB_BOUNDS = (-60.0, 200.0)
+SELF_NOISE_DB_BOUNDS = (-200.0, 60.0)
+GAIN_MISMATCH_DB_BOUNDS = (-40.0, 40.0)
+
 ZONE = {
     "name": _k("str", "", "label shown on plots"),
-    "size": _k("vec3", REQUIRED, "room size (Lx, Ly, Lz) in metres", positive=True),
-    "origin": _k("vec2", [0.0, 0.0], "world position of the room's corner (x, y)"),
+    "size": _k(
+        "vec3",
+        REQUIRED,
+        f"room size (Lx, Ly, Lz) in metres; a reverberant zone's sides at most "
+        f"{MAX_ROOM_SIZE:g} m",
+        positive=True,
+        bounds=(0.0, MAX_ANECHOIC_SIZE),
+    ),
+    "origin": _k(
+        "vec2",
+        [0.0, 0.0],
+        "world position of the room's corner (x, y)",
+        bounds=(-WORLD_LIMIT, WORLD_LIMIT),
+    ),
     "rt60": _k(
-        "number", 0.0, "reverberation time in s (absorption by inverse Sabine); 0 = anechoic"
+        "number",
+        0.0,
+        "reverberation time in s (absorption by inverse Sabine); 0 = anechoic",
+        bounds=(0.0, MAX_RT60),
     ),
     "materials": _k(
         "materials",
         "",
         "instead of rt60: one energy absorption coefficient in [0, 1], a pyroomacoustics "
         "material name, or a table of the six walls (west, east, south, north, floor, "
-        "ceiling) of coefficients or names; unset with rt60 = 0 = anechoic",
+        f"ceiling) of coefficients or names; unset with rt60 = 0 = anechoic; their Sabine "
+        f"RT60 must not exceed {MAX_RT60:g} s",
     ),
     "snr_db": _k(
         "number",
@@ -79,20 +123,46 @@ ZONE = {
         "ambient noise of this zone: SNR in dB against the signal power at the desired "
         "(teaching) pose; inf = the scenario's acoustics.snr_db",
         allow_inf=True,
+        bounds=SNR_DB_BOUNDS,
     ),
 }
 
 SCHEMA: dict[str, Any] = {
     "name": _k("str", "unnamed", "scenario name"),
     "description": _k("str", "", "what the scenario shows"),
-    "seed": _k("int", 0, "seed of every random draw of the run (SPEC 7)"),
-    "duration": _k("number", 40.0, "simulated time in s", positive=True),
-    "dt": _k("number", 0.05, "control period in s", positive=True),
-    "engine": _k("str", "freefield", "acoustic engine", choices=("freefield", "energy", "signal")),
+    "seed": _k("int", 0, "seed of every random draw of the run (SPEC 7)", bounds=(0, 2**63 - 1)),
+    "duration": _k(
+        "number",
+        40.0,
+        f"simulated time in s; at most {MAX_STEPS} control steps, and a run estimated to take "
+        f"more than {MAX_RUN_HOURS:g} h of computing is refused",
+        positive=True,
+    ),
+    "dt": _k(
+        "number",
+        0.05,
+        f"control period in s, at least one {FRAME_LENGTH}-sample frame",
+        positive=True,
+        bounds=(FRAME_LENGTH / SAMPLE_RATE, MAX_DT),
+    ),
+    "engine": _k("str", "freefield", "acoustic engine", choices=ENGINES),
     "environment": {
-        "crossfade": _k("number", 0.2, "s of crossfade when the active zone changes"),
-        "blend": _k("number", 0.6, "m over which touching zones blend across a doorway"),
-        "zones": _k("zones", [], "rooms and corridors; none = free field"),
+        "crossfade": _k(
+            "number", 0.2, "s of crossfade when the active zone changes", bounds=(0.0, 60.0)
+        ),
+        "blend": _k(
+            "number", 0.6, "m over which touching zones blend across a doorway", bounds=(0.0, 1.0)
+        ),
+        "workspace": _k(
+            "number",
+            50.0,
+            "free field: half-width in m of the square workspace around (0, 0) that holds the "
+            "robot's start, the teaching pose and the source's path (zones bound a room "
+            "scenario instead)",
+            positive=True,
+            bounds=(0.0, WORLD_LIMIT),
+        ),
+        "zones": _k("zones", [], f"rooms and corridors, at most {MAX_ZONES}; none = free field"),
     },
     "source": {
         "signal": _k(_OPEN, {"kind": "white", "power": 1.0}, "signal table: kind + parameters"),
@@ -100,24 +170,33 @@ SCHEMA: dict[str, Any] = {
         "trajectory": _k(
             _OPEN, {"kind": "static", "position": [0.0, 0.0], "heading": 0.0}, "trajectory table"
         ),
-        "height": _k("number", 0.4, "source height in m"),
+        "height": _k("number", 0.4, "source height in m", bounds=(0.0, MAX_ROOM_SIZE)),
     },
     "robot": {
-        "start": _k("vec3", [2.0, 0.0, 3.14159], "start pose (x, y, theta) of the wheel axis"),
+        "start": _k(
+            "vec3",
+            [2.0, 0.0, 3.14159],
+            "start pose (x, y, theta) of the wheel axis; inside a zone, or the free-field "
+            "workspace; |theta| <= 4 pi",
+        ),
         "mics": {
-            "spacing": _k("number", 0.31, "d, microphone spacing in m", positive=True),
-            "offset": _k("number", 0.30, "D_x, signed offset of the mic midpoint ahead of R"),
-            "left_channel": _k("int", 0, "audio channel of the left microphone (0 or 1)"),
-            "height": _k("number", 0.4, "microphone height in m"),
+            "spacing": _k(
+                "number", 0.31, "d, microphone spacing in m", positive=True, bounds=(0.0, 10.0)
+            ),
+            "offset": _k(
+                "number",
+                0.30,
+                "D_x, signed offset of the mic midpoint ahead of R",
+                bounds=(-10.0, 10.0),
+            ),
+            "left_channel": _k(
+                "int", 0, "audio channel of the left microphone (0 or 1)", bounds=(0, 1)
+            ),
+            "height": _k("number", 0.4, "microphone height in m", bounds=(0.0, MAX_ROOM_SIZE)),
         },
     },
     "servo": {
-        "task": _k(
-            "str",
-            "ild+energy",
-            "task preset",
-            choices=("ild", "ild-pinv", "energy", "energy-pinv", "ild+energy"),
-        ),  # fmt: skip
+        "task": _k("str", "ild+energy", "task preset", choices=tuple(TASKS)),
         "gain": _k(
             _OPEN,
             {"kind": "adaptive", "at_zero": 0.45, "at_infinity": 0.0, "slope_at_zero": 0.675},
@@ -125,10 +204,17 @@ SCHEMA: dict[str, Any] = {
         ),  # fmt: skip
         "estimate": _k(_OPEN, {"kind": "fixed", "depth": 1.0, "lateral": 1.0}, "estimate table"),
         "interaction": _k(
-            "str", "current", "where L-hat is evaluated", choices=("current", "desired", "mean")
+            "str",
+            "current",
+            "where L-hat is evaluated",
+            choices=tuple(m.value for m in InteractionAt),
         ),  # fmt: skip
-        "linear_limit": _k("number", 0.5, "max |u| in m/s", positive=True),
-        "angular_limit": _k("number", 1.0, "max |omega| in rad/s", positive=True),
+        "linear_limit": _k(
+            "number", 0.5, "max |u| in m/s", positive=True, bounds=(0.0, 20.0)
+        ),
+        "angular_limit": _k(
+            "number", 1.0, "max |omega| in rad/s", positive=True, bounds=(0.0, 20.0)
+        ),
     },
     "teach": {
         "distance": _k(
@@ -136,28 +222,41 @@ SCHEMA: dict[str, Any] = {
             0.8,
             "teach E* with the mic midpoint this far in front of the source, m",
             positive=True,
+            bounds=(0.0, 100.0),
         ),  # fmt: skip
-        "rho": _k("number", 1.0, "rho*; 0 = learn it at the teaching pose too"),
-        "windows": _k("int", 10, "windows averaged when teaching"),
+        "rho": _k(
+            "number",
+            1.0,
+            "rho*; 0 = learn it at the teaching pose too, else at least 1e-06",
+            bounds=(0.0, 1e6),
+        ),
+        "windows": _k("int", 10, "windows averaged when teaching", bounds=(1, MAX_TEACH_WINDOWS)),
     },
     "acoustics": {
-        "max_order": _k("int", 3, "image-source order of the early part"),
+        "max_order": _k(
+            "int", 3, "image-source order of the early part", bounds=(0, MAX_ORDER)
+        ),
         "snr_db": _k(
             "number",
             math.inf,
             "SNR in dB at the desired pose (zones may override); inf = no ambient noise",
             allow_inf=True,
+            bounds=SNR_DB_BOUNDS,
         ),
         "self_noise_db": _k(
             "number",
             -200.0,
             "microphone self-noise relative to the signal power at the desired pose, dB",
+            bounds=SELF_NOISE_DB_BOUNDS,
         ),  # fmt: skip
-        "gain_mismatch_db": _k("number", 0.0, "right minus left channel gain, dB"),
+        "gain_mismatch_db": _k(
+            "number", 0.0, "right minus left channel gain, dB", bounds=GAIN_MISMATCH_DB_BOUNDS
+        ),
         "fluctuation_dof": _k(
             "number",
             0.0,
             "free field: degrees of freedom of the window energy (about 2BT); 0 = exact energies",
+            bounds=(0.0, 1e12),
         ),  # fmt: skip
         "tail": _k("bool", True, "add the diffuse reverberant tail"),
     },
@@ -168,16 +267,31 @@ def _fail(path: str, why: str) -> ScenarioError:
     return ScenarioError(f"{path}: {why}" if path else why)
 
 
-def _number(path: str, value: Any, positive: bool = False, allow_inf: bool = False) -> float:
+def _bounded(path: str, value: float, key: Key) -> None:
+    """Raise unless ``value`` lies in ``key.bounds`` (inf passes when the key allows it)."""
+    if key.bounds is None or (key.allow_inf and value == math.inf):
+        return
+    lo, hi = key.bounds
+    if not lo <= value <= hi:
+        inf = " or be inf" if key.allow_inf else ""
+        raise _fail(path, f"must lie in [{lo:g}, {hi:g}]{inf}, got {value!r}")
+
+
+def _number(path: str, value: Any, key: Key) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or math.isnan(value):
         raise _fail(path, f"expected a finite number, got {value!r}")
-    if math.isinf(value) and not (allow_inf and value > 0):
+    if math.isinf(value) and not (key.allow_inf and value > 0):
         raise _fail(
-            path, f"expected a finite number{' or inf' if allow_inf else ''}, got {value!r}"
+            path, f"expected a finite number{' or inf' if key.allow_inf else ''}, got {value!r}"
         )
-    if positive and value <= 0:
+    if key.positive and value <= 0:
         raise _fail(path, f"must be > 0, got {value}")
-    return float(value)
+    try:
+        number = float(value)
+    except OverflowError:  # an integer beyond any float
+        raise _fail(path, f"expected a finite number, got {value!r}") from None
+    _bounded(path, number, key)
+    return number
 
 
 def _check(path: str, key: Key, value: Any) -> Any:
@@ -191,18 +305,19 @@ def _check(path: str, key: Key, value: Any) -> Any:
     if t == "int":
         if isinstance(value, bool) or not isinstance(value, int):
             raise _fail(path, f"expected an integer, got {value!r}")
+        _bounded(path, value, key)
         return value
     if t == "bool":
         if not isinstance(value, bool):
             raise _fail(path, f"expected true or false, got {value!r}")
         return value
     if t == "number":
-        return _number(path, value, key.positive, key.allow_inf)
+        return _number(path, value, key)
     if t in ("vec2", "vec3"):
         n = int(t[-1])
         if not isinstance(value, list | tuple) or len(value) != n:
             raise _fail(path, f"expected a list of {n} numbers, got {value!r}")
-        return [_number(f"{path}[{i}]", v, key.positive) for i, v in enumerate(value)]
+        return [_number(f"{path}[{i}]", v, key) for i, v in enumerate(value)]
     if t == _OPEN:
         if not isinstance(value, dict) or "kind" not in value:
             raise _fail(path, f"expected a table with a 'kind' entry, got {value!r}")
@@ -216,6 +331,8 @@ def _check(path: str, key: Key, value: Any) -> Any:
     if t == "zones":
         if not isinstance(value, list):
             raise _fail(path, "expected an array of tables [[environment.zones]]")
+        if len(value) > MAX_ZONES:
+            raise _fail(path, f"at most {MAX_ZONES} zones, got {len(value)}")
         return [_resolve(f"{path}[{i}]", ZONE, z) for i, z in enumerate(value)]
     raise AssertionError(t)  # pragma: no cover
 
@@ -243,10 +360,15 @@ def _resolve(path: str, schema: dict[str, Any], table: Any) -> dict[str, Any]:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A resolved scenario: ``data`` holds every key of :data:`SCHEMA` with its value."""
+    """A resolved scenario: ``data`` holds every key of :data:`SCHEMA` with its value.
+
+    ``derived`` names the dotted keys that parsing drew from others (a wobble's seed, from
+    the scenario's ``seed``); :meth:`with_overrides` draws them again.
+    """
 
     data: dict[str, Any]
     source_path: str = ""
+    derived: tuple[str, ...] = ()
 
     def __getitem__(self, key: str) -> Any:
         return self.data[key]
@@ -256,15 +378,127 @@ class Scenario:
         return self.data["name"]
 
     def with_overrides(self, **changes: Any) -> Scenario:
-        """A copy with top-level keys, or dotted ones (``"robot.start"``), replaced."""
+        """A copy with top-level keys, or dotted ones (``"robot.start"``), replaced.
+
+        The result is what parsing the file with those values would give: keys drawn from
+        the seed are drawn again from the new one.
+        """
         data = copy.deepcopy(self.data)
-        for dotted, value in changes.items():
-            parts = dotted.replace("__", ".").split(".")
-            table = data
-            for part in parts[:-1]:
-                table = table[part]
-            table[parts[-1]] = value
+        dotted_changes = {k.replace("__", "."): v for k, v in changes.items()}
+        for dotted in self.derived:
+            if dotted not in dotted_changes:
+                *parents, last = dotted.split(".")
+                _table_at(data, parents).pop(last, None)
+        for dotted, value in dotted_changes.items():
+            *parents, last = dotted.split(".")
+            _table_at(data, parents)[last] = value  # parsing rejects an unknown key
         return parse_scenario(data, self.source_path)  # paths are already absolute
+
+
+def _table_at(data: dict[str, Any], parts: list[str]) -> dict[str, Any]:
+    table = data
+    for part in parts:
+        table = table[part]
+    return table
+
+
+def _wobble_seed(seed: int) -> int:
+    return int(np.random.SeedSequence([seed, 1]).generate_state(1)[0])
+
+
+def _zone_rooms(data: dict[str, Any]) -> list[Any]:
+    """The zones as rooms: validates sizes, absorption and reverberation at parse time."""
+    from ..acoustics.rooms import ShoeboxRoom
+
+    rooms = []
+    for i, zone in enumerate(data["environment"]["zones"]):
+        if zone["rt60"] > 0:
+            acoustic: dict[str, Any] = {"rt60": zone["rt60"]}
+        else:
+            acoustic = {"materials": zone["materials"] if zone["materials"] != "" else 1.0}
+        try:
+            rooms.append(ShoeboxRoom(size=tuple(zone["size"]), origin=tuple(zone["origin"]),
+                                     name=zone["name"], **acoustic))  # fmt: skip
+        except ValueError as exc:
+            raise _fail(f"environment.zones[{i}]", str(exc)) from None
+    return rooms
+
+
+def _where(rooms: list[Any], workspace: float):
+    """A test of floor-plan points ``(n, 2)``: inside some zone, or the free-field workspace."""
+    if not rooms:
+        return lambda xy: np.all(np.abs(xy) <= workspace, axis=1)
+    lo = np.array([r.origin for r in rooms])
+    hi = lo + np.array([r.size[:2] for r in rooms])
+    return lambda xy: ((xy[:, None, :] >= lo) & (xy[:, None, :] <= hi)).all(axis=2).any(axis=1)
+
+
+def _outside_words(rooms: list[Any], workspace: float) -> str:
+    if rooms:
+        return "outside every zone"
+    return f"outside the free-field workspace |x|, |y| <= {workspace:g} m (environment.workspace)"
+
+
+def _check_positions(data: dict[str, Any], rooms: list[Any]) -> None:
+    """Start pose, source path and (free field) teaching pose inside the zones or workspace."""
+    from ..simulation.trajectories import make_trajectory
+
+    workspace = data["environment"]["workspace"]
+    inside = _where(rooms, workspace)
+    x, y, theta = data["robot"]["start"]
+    if abs(theta) > 4 * math.pi:
+        raise _fail("robot.start", f"theta must lie in [-4 pi, 4 pi] rad, got {theta!r}")
+    if not inside(np.array([[x, y]]))[0]:
+        raise _fail("robot.start", f"({x:g}, {y:g}) is {_outside_words(rooms, workspace)}")
+    params = dict(data["source"]["trajectory"])
+    kind = params.pop("kind")
+    try:
+        trajectory = make_trajectory(kind, **params)
+        t = np.arange(0.0, data["duration"], data["dt"])
+        xy = np.asarray(trajectory.position(t), dtype=float).reshape(-1, 2)
+        facing = float(trajectory.heading(0.0))
+    except (TypeError, ValueError) as exc:
+        raise _fail("source.trajectory", str(exc)) from None
+    held = np.isfinite(xy).all(axis=1) & inside(xy)
+    if not held.all():
+        k = int(np.argmin(held))
+        raise _fail(
+            "source.trajectory",
+            f"the source is {_outside_words(rooms, workspace)} at t = {t[k]:.2f} s, "
+            f"at ({xy[k, 0]:.4g}, {xy[k, 1]:.4g})",
+        )
+    if not rooms:
+        distance = data["teach"]["distance"]
+        teach = xy[0] + distance * np.array([math.cos(facing), math.sin(facing)])
+        if not inside(teach[None, :])[0]:
+            raise _fail(
+                "teach.distance",
+                f"the teaching pose ({teach[0]:.4g}, {teach[1]:.4g}) is "
+                f"{_outside_words(rooms, workspace)}",
+            )
+
+
+def n_images(max_order: int) -> int:
+    """Image sources of a shoebox up to ``max_order`` reflections, the direct path included."""
+    n = max_order
+    return 1 + 2 * n * (n + 1) * (2 * n + 1) // 3 + 2 * n
+
+
+#: Rough computing cost of one control step, s, as measured on a 2-core machine: a fixed
+#: part, and a part per image source and active zone (2 at most, in a doorway).
+_STEP_COST = {
+    "freefield": (1e-4, 0.0),
+    "energy": (1e-4, 1e-7),
+    "signal": (3e-3, 6e-6),
+}
+
+
+def estimated_seconds(data: dict[str, Any]) -> float:
+    """Rough computing time of a resolved scenario's run (teaching included), s."""
+    steps = data["duration"] / data["dt"] + data["teach"]["windows"]
+    fixed, per_image = _STEP_COST[data["engine"]]
+    zones = min(len(data["environment"]["zones"]), 2)
+    return steps * (fixed + per_image * zones * n_images(data["acoustics"]["max_order"]))
 
 
 def parse_scenario(
@@ -274,6 +508,8 @@ def parse_scenario(
 
     A relative WAV ``path`` is made absolute against ``base_dir`` (the scenario file's
     folder), so that the resolved scenario written next to a run's outputs still finds it.
+    Every bound is checked here, before anything runs: the keys' ranges, the positions of
+    the robot and the source, and the run's estimated cost.
     """
     data = _resolve("", SCHEMA, table)
     signal = data["source"]["signal"]
@@ -281,25 +517,16 @@ def parse_scenario(
         path = Path(signal["path"]).expanduser()
         if not path.is_absolute():
             signal["path"] = str((Path(base_dir) / path).resolve())
-    if data["seed"] < 0:
-        raise _fail("seed", f"must be >= 0, got {data['seed']}")
-    if data["dt"] * SAMPLE_RATE < FRAME_LENGTH:
-        raise _fail(
-            "dt",
-            f"must cover at least one {FRAME_LENGTH}-sample frame at {SAMPLE_RATE} Hz "
-            f"({1000 * FRAME_LENGTH / SAMPLE_RATE:.1f} ms)",
-        )
+    power = signal.get("power")
+    if isinstance(power, int | float) and not isinstance(power, bool) and not power > 0:
+        raise _fail("source.signal.power", f"must be > 0 (a silent source), got {power!r}")
+    if data["dt"] * SAMPLE_RATE < FRAME_LENGTH:  # pragma: no cover - the bound says it too
+        raise _fail("dt", f"must cover at least one {FRAME_LENGTH}-sample frame")
     if data["duration"] < data["dt"]:
         raise _fail("duration", f"must cover at least one control step of dt = {data['dt']} s")
     if data["duration"] / data["dt"] > MAX_STEPS:
         raise _fail("duration", f"more than {MAX_STEPS} control steps; split the run")
     env = data["environment"]
-    if env["crossfade"] < 0:
-        raise _fail("environment.crossfade", f"must be >= 0 s, got {env['crossfade']}")
-    if not 0 <= env["blend"] <= 1.0:
-        raise _fail("environment.blend", f"must lie in [0, 1] m, got {env['blend']}")
-    if data["acoustics"]["fluctuation_dof"] < 0:
-        raise _fail("acoustics.fluctuation_dof", "must be >= 0 (0 = exact energies)")
     kind = data["source"]["signal"].get("kind")
     if data["engine"] == "energy" and kind not in STATIONARY_SIGNALS:
         raise _fail(
@@ -307,31 +534,35 @@ def parse_scenario(
             f"the energy engine models stationary sources ({', '.join(STATIONARY_SIGNALS)}); "
             f'a {kind!r} signal needs engine = "signal"',
         )
+    derived: list[str] = []
     trajectory = data["source"]["trajectory"]
     if trajectory.get("kind") == "wobble" and "seed" not in trajectory:
         # pinned in the resolved scenario, so that it reproduces the run
-        trajectory["seed"] = int(np.random.SeedSequence([data["seed"], 1]).generate_state(1)[0])
+        trajectory["seed"] = _wobble_seed(data["seed"])
+        derived.append("source.trajectory.seed")
     for i, zone in enumerate(env["zones"]):
-        if zone["rt60"] < 0:
-            raise _fail(f"environment.zones[{i}].rt60", f"must be >= 0 s, got {zone['rt60']}")
         for key, height in (("robot.mics.height", data["robot"]["mics"]["height"]),
                             ("source.height", data["source"]["height"])):  # fmt: skip
             if not 0 < height < zone["size"][2]:
                 raise _fail(key, f"{height} m is not inside zone {i} (height {zone['size'][2]} m)")
-    if data["robot"]["mics"]["left_channel"] not in (0, 1):
-        raise _fail("robot.mics.left_channel", "must be 0 or 1")
-    for i, zone in enumerate(data["environment"]["zones"]):
         if zone["rt60"] > 0 and zone["materials"] != "":
             raise _fail(f"environment.zones[{i}]", "give rt60 or materials, not both")
-    if data["engine"] != "freefield" and not data["environment"]["zones"]:
+    if data["engine"] != "freefield" and not env["zones"]:
         raise _fail("engine", f"engine {data['engine']!r} needs [[environment.zones]]")
-    if data["acoustics"]["max_order"] < 0:
-        raise _fail("acoustics.max_order", "must be >= 0")
-    if data["teach"]["windows"] < 1:
-        raise _fail("teach.windows", "must be >= 1")
-    if data["teach"]["rho"] < 0:
-        raise _fail("teach.rho", "must be > 0, or 0 to learn it")
-    return Scenario(data, source_path)
+    rho = data["teach"]["rho"]
+    if 0 < rho < 1e-6:
+        raise _fail("teach.rho", f"must be 0 (learn it) or lie in [1e-06, 1e+06], got {rho!r}")
+    _check_positions(data, _zone_rooms(data))
+    hours = estimated_seconds(data) / 3600.0
+    if hours > MAX_RUN_HOURS:
+        raise _fail(
+            "duration",
+            f"this run would take about {hours:.1f} h of computing (the {data['engine']} "
+            f"engine, image-source order {data['acoustics']['max_order']}, "
+            f"{data['duration'] / data['dt']:.0f} steps); the limit is {MAX_RUN_HOURS:g} h: "
+            "shorten the run, lower acoustics.max_order or use a cheaper engine",
+        )
+    return Scenario(data, source_path, tuple(derived))
 
 
 def _builtin_dir():
@@ -383,7 +614,14 @@ def dump_scenario(scenario: Scenario, path: str | Path) -> Path:
 
 
 def schema_markdown() -> str:
-    """The schema as a Markdown reference (``docs/scenarios.md`` is generated from it)."""
+    """The schema as a Markdown reference (``docs/scenarios.md`` is generated from it).
+
+    The kind names come from the registries, so a new kind needs no second edit.
+    """
+
+    def kinds(registry: dict[str, Any]) -> str:
+        return ", ".join(f"`{name}`" for name in registry)
+
     lines = [
         "# Scenario files",
         "",
@@ -393,9 +631,13 @@ def schema_markdown() -> str:
         "scenario (all defaults filled in) as `scenario.toml` next to its outputs.",
         "",
         "Tables marked *kind table* take a `kind` and that kind's parameters: signals "
-        "(`white`, `pink`, `speech_shaped`, `wav`, `intermittent`, `quadrotor`), directivities "
-        "(`omni`, `cardioid`, `loudspeaker`), trajectories (`static`, `waypoints`, `line`, "
-        "`circle`, `wobble`), gains (`adaptive`, `constant`) and estimates (`fixed`, `circle`).",
+        f"({kinds(SIGNAL_KINDS)}), directivities ({kinds(DIRECTIVITY_KINDS)}), trajectories "
+        f"({kinds(TRAJECTORY_KINDS)}), gains ({kinds(GAIN_KINDS)}) and estimates "
+        f"({kinds(ESTIMATE_KINDS)}).",
+        "",
+        "Every key that scales the work of a run is bounded (the ranges below), and a run whose "
+        f"estimated computing time exceeds {MAX_RUN_HOURS:g} h is refused up front, naming the "
+        "keys to change.",
         "",
         "Generated by `auralservo scenarios --schema`.",
         "",
@@ -406,6 +648,14 @@ def schema_markdown() -> str:
             return "required"
         return f"`{key.default!r}`".replace("'", '"')
 
+    def meaning(key: Key) -> str:
+        text = key.help + (f" (one of {', '.join(key.choices)})" if key.choices else "")
+        if key.bounds is not None:
+            lo, hi = (str(v) if isinstance(v, int) else f"{v:g}" for v in key.bounds)
+            text += f"; in {'(' if key.positive else '['}{lo}, {hi}]"
+            text += " or inf" if key.allow_inf else ""
+        return text
+
     def walk(prefix: str, schema: dict[str, Any]) -> None:
         rows = [(n, s) for n, s in schema.items() if isinstance(s, Key)]
         if rows:
@@ -415,8 +665,7 @@ def schema_markdown() -> str:
             lines.append("|---|---|---|---|")
             for name, key in rows:
                 kind = "kind table" if key.type == _OPEN else key.type
-                help_ = key.help + (f" (one of {', '.join(key.choices)})" if key.choices else "")
-                lines.append(f"| `{name}` | {kind} | {fmt_default(key)} | {help_} |")
+                lines.append(f"| `{name}` | {kind} | {fmt_default(key)} | {meaning(key)} |")
             lines.append("")
             if prefix == "environment":
                 lines.append("Each `[[environment.zones]]` entry:")
@@ -424,7 +673,9 @@ def schema_markdown() -> str:
                 lines.append("| key | type | default | meaning |")
                 lines.append("|---|---|---|---|")
                 for name, key in ZONE.items():
-                    lines.append(f"| `{name}` | {key.type} | {fmt_default(key)} | {key.help} |")
+                    lines.append(
+                        f"| `{name}` | {key.type} | {fmt_default(key)} | {meaning(key)} |"
+                    )
                 lines.append("")
         for name, sub in schema.items():
             if isinstance(sub, dict):
