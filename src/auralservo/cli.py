@@ -9,6 +9,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from .experiments.schema import ENGINES
+
 __all__ = ["main", "DEFAULT_SCENARIO"]
 
 #: What ``auralservo simulate`` runs without a scenario argument.
@@ -39,7 +41,7 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", type=Path, default=Path("out"), help="output directory")
     sim.add_argument("--seed", type=int, help="override the scenario's seed")
     sim.add_argument("--duration", type=float, help="override the duration in s")
-    sim.add_argument("--engine", choices=("freefield", "energy", "signal"), help="override")
+    sim.add_argument("--engine", choices=ENGINES, help="override")
     sim.add_argument("--start", type=_parse_pose, help="override the start pose: x,y,theta")
     sim.add_argument("--no-plot", action="store_true", help="skip the figures")
     lst = sub.add_parser("scenarios", help="list the built-in scenarios")
