@@ -3,15 +3,20 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
+import os
+import shutil
+import signal
 import sys
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
 from .experiments.schema import ENGINES
 
-__all__ = ["main", "DEFAULT_SCENARIO"]
+__all__ = ["main", "DEFAULT_SCENARIO", "check_out_dir", "RunOutputs", "UsageError"]
 
 #: What ``auralservo simulate`` runs without a scenario argument.
 DEFAULT_SCENARIO = "paper-positioning"
@@ -38,7 +43,7 @@ def _parser() -> argparse.ArgumentParser:
         "scenario", nargs="?", default=DEFAULT_SCENARIO,
         help=f"a TOML file or a built-in name (default: {DEFAULT_SCENARIO})",
     )  # fmt: skip
-    sim.add_argument("--out", type=Path, default=Path("out"), help="output directory")
+    sim.add_argument("--out", default="out", help="output directory (default: out)")
     sim.add_argument("--seed", type=int, help="override the scenario's seed")
     sim.add_argument("--duration", type=float, help="override the duration in s")
     sim.add_argument("--engine", choices=ENGINES, help="override")
@@ -49,11 +54,194 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+class UsageError(Exception):
+    """A command-line argument that cannot be used; the message names it."""
+
+
+class Interrupted(Exception):
+    """SIGINT or SIGTERM arrived during a run."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+#: The files of a run in ``--out``; a new run removes all of them once it starts.
+OUTPUTS = ("scenario.toml", "trajectory.csv", "summary.json", "trajectory.png", "features.png")
+#: Prefix of the folder inside ``--out`` where a running run writes its files.
+STAGING_PREFIX = ".run-"
+
+
+def check_out_dir(text: str | os.PathLike[str]) -> Path:
+    """``--out`` as a path; :class:`UsageError` unless it is, or can be made, a writable
+    directory. Nothing is created: the nearest existing folder is probed with an anonymous
+    file."""
+    if not os.fspath(text).strip():
+        raise UsageError("--out: empty path; give a directory")
+    out = Path(text).expanduser()
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out: {out} exists and is not a directory")
+    existing = out
+    while not existing.exists():
+        if existing.parent == existing:
+            break
+        existing = existing.parent
+    if not existing.is_dir():
+        raise UsageError(f"--out: {out} lies under {existing}, which is a file")
+    try:
+        with tempfile.TemporaryFile(dir=existing):
+            pass
+    except OSError as exc:
+        why = exc.strerror or type(exc).__name__
+        raise UsageError(f"--out: cannot write in {existing} ({why})") from None
+    return out
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path``: complete or absent, never torn."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+class RunOutputs:
+    """The files of one run in ``out``, written so that a failed run destroys nothing.
+
+    Nothing in ``out`` changes until the run's first step (everything before it,
+    validating and building the run, may still fail). Then the run's files go to a
+    staging folder ``out/.run-XXXX``; the older run's files are removed, the scenario and an
+    incomplete ``summary.json`` are moved in, and the trajectory is streamed row by row.
+    When the run ends, or is interrupted, the trajectory moves in and ``summary.json``
+    says whether the run is complete. Every file is written whole, then renamed.
+    """
+
+    def __init__(self, out: Path, scenario) -> None:
+        self.out = out
+        self.scenario = scenario
+        self.staging: Path | None = None
+        self.log = None
+        self.steps = 0
+        self.time_reached: float | None = None
+        self.complete = False
+
+    @property
+    def started(self) -> bool:
+        return self.staging is not None
+
+    def __call__(self, *args, **kwargs) -> None:
+        """``on_step`` of the run: starts the outputs at the first step, logs each row."""
+        if not self.started:
+            self.start()
+        self.log(*args, **kwargs)
+        self.steps += 1
+        t = args[0] if args else None
+        if isinstance(t, int | float) and not isinstance(t, bool):
+            self.time_reached = float(t)
+        else:
+            self.time_reached = (self.steps - 1) * self.scenario["dt"]
+
+    def start(self) -> None:
+        from .experiments.schema import dump_scenario
+        from .simulation.runlog import TrajectoryLog
+
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.staging = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=self.out))
+        dump_scenario(self.scenario, self.staging / "scenario.toml")
+        self.log = TrajectoryLog(self.staging / "trajectory.csv")
+        for name in OUTPUTS:  # the older run's files
+            (self.out / name).unlink(missing_ok=True)
+        for old in self.out.glob(f"{STAGING_PREFIX}*"):  # a killed run's partial files
+            if old != self.staging and old.is_dir():
+                shutil.rmtree(old, ignore_errors=True)
+        os.replace(self.staging / "scenario.toml", self.out / "scenario.toml")
+        self._summary({"complete": False, "running": True,
+                       "partial_trajectory": f"{self.staging.name}/trajectory.csv"})  # fmt: skip
+
+    def _summary(self, fields: dict) -> None:
+        data = {"scenario": self.scenario.name, **fields}
+        _write_atomic(self.out / "summary.json", json.dumps(data, indent=2) + "\n")
+
+    def _move_trajectory(self) -> None:
+        self.log.close()
+        os.replace(self.staging / "trajectory.csv", self.out / "trajectory.csv")
+
+    def finish(self, summary: dict) -> None:
+        """The run completed: its trajectory, then ``summary.json`` with complete = true."""
+        if not self.started:  # a run that never called on_step
+            self.start()
+        with _signals_held():
+            self._move_trajectory()
+            self._summary({"complete": True, **summary})
+            self.complete = True
+
+    def stop(self, reason: str) -> None:
+        """The run stopped early: keep what it wrote, marked incomplete with the time reached."""
+        if not self.started or self.complete:
+            return
+        with _signals_held():
+            self._move_trajectory()
+            self._summary({"complete": False, "stopped_by": reason, "steps": self.steps,
+                           "time_reached_s": self.time_reached})  # fmt: skip
+            self.clean()
+
+    def save_figure(self, fig, name: str) -> None:
+        from .viz import save_figure
+
+        save_figure(fig, self.staging / name)
+        os.replace(self.staging / name, self.out / name)
+
+    def clean(self) -> None:
+        if self.staging is not None:
+            shutil.rmtree(self.staging, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """Defer SIGINT and SIGTERM while files are moved into place."""
+    held: list[int] = []
+    try:
+        previous = {s: signal.signal(s, lambda n, _f: held.append(n)) for s in _SIGNALS}
+    except ValueError:  # not the main thread: nothing to hold
+        yield
+        return
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        if held:
+            raise Interrupted(held[0])
+
+
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: Exit statuses of an interrupted run: 128 + the signal's number.
+EXIT_STATUS = {signal.SIGINT: 130, signal.SIGTERM: 143}
+
+
+@contextlib.contextmanager
+def _interruptible():
+    """Turn SIGINT and SIGTERM into :class:`Interrupted` for the duration of a run."""
+
+    def handler(signum: int, _frame) -> None:
+        raise Interrupted(signum)
+
+    try:
+        previous = {s: signal.signal(s, handler) for s in _SIGNALS}
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        for s, old in previous.items():
+            signal.signal(s, old)
+
+
 def _simulate(args: argparse.Namespace) -> int:
     from .experiments.build import build_environment, run_scenario
-    from .experiments.schema import dump_scenario, load_scenario
-    from .simulation.runlog import TrajectoryLog
+    from .experiments.schema import load_scenario
 
+    out = check_out_dir(args.out)
     scenario = load_scenario(args.scenario)
     overrides = {
         key: value
@@ -63,23 +251,42 @@ def _simulate(args: argparse.Namespace) -> int:
     }  # fmt: skip
     if overrides:
         scenario = scenario.with_overrides(**overrides)
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    for stale in ("summary.json", "trajectory.png", "features.png"):  # from an earlier run
-        (out / stale).unlink(missing_ok=True)
-    dump_scenario(scenario, out / "scenario.toml")
-    with TrajectoryLog(out / "trajectory.csv") as log:
-        result = run_scenario(scenario, on_step=log)
-    summary = result.summary()
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    if not args.no_plot:
-        from .viz import save_figure
-
-        env = build_environment(scenario)
-        rooms = env.zones if env is not None else ()
-        save_figure(result.plot("trajectory", rooms=rooms, title=scenario.name),
-                    out / "trajectory.png")  # fmt: skip
-        save_figure(result.plot("features"), out / "features.png")
+    outputs = RunOutputs(out, scenario)
+    try:
+        with _interruptible():
+            try:
+                result = run_scenario(scenario, on_step=outputs)
+                summary = result.summary()
+                outputs.finish(summary)
+            except Interrupted as exc:
+                outputs.stop(str(exc))
+                if outputs.complete:
+                    where = f"as the run completed; its outputs are complete in {out}/"
+                elif outputs.started:
+                    where = (f"at t = {outputs.time_reached:.2f} s; the outputs in {out}/ are "
+                             "marked incomplete (summary.json)")  # fmt: skip
+                else:
+                    where = f"before the run started; {out}/ is untouched"
+                print(f"auralservo: interrupted by {exc} {where}", file=sys.stderr)
+                return EXIT_STATUS[exc.signum]
+            except BaseException as exc:
+                outputs.stop(type(exc).__name__)
+                raise
+            try:
+                if not args.no_plot:
+                    env = build_environment(scenario)
+                    rooms = env.zones if env is not None else ()
+                    outputs.save_figure(
+                        result.plot("trajectory", rooms=rooms, title=scenario.name),
+                        "trajectory.png",
+                    )
+                    outputs.save_figure(result.plot("features"), "features.png")
+            except Interrupted as exc:
+                print(f"auralservo: interrupted by {exc} while drawing the figures; the run "
+                      f"is complete in {out}/", file=sys.stderr)  # fmt: skip
+                return EXIT_STATUS[exc.signum]
+    finally:
+        outputs.clean()
     verdict = "converged" if summary["converged"] else "did NOT converge"
     if "collision_time" in summary:
         verdict += f" (hit a wall at t = {summary['collision_time']:.2f} s)"
@@ -116,9 +323,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "simulate":
             return _simulate(args)
         return _scenarios(args.schema)
-    except ScenarioError as exc:
+    except (ScenarioError, UsageError) as exc:
         print(f"auralservo: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # before the run's own handlers were installed
+        print("auralservo: interrupted", file=sys.stderr)
+        return EXIT_STATUS[signal.SIGINT]
 
 
 if __name__ == "__main__":  # pragma: no cover

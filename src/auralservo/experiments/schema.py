@@ -579,13 +579,28 @@ def builtin_scenarios() -> dict[str, str]:
     return out
 
 
+def _read_text(path: Path) -> str:
+    """A scenario file's text: UTF-8, with or without a byte-order mark."""
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read the scenario file ({exc.strerror})") from None
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(
+            f"{path}: a scenario file must be UTF-8 text; byte {exc.start} is not "
+            f"({raw[exc.start:exc.start + 1]!r})"
+        ) from None
+
+
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """Load a scenario from a TOML file, or a built-in one by name."""
     path = Path(name_or_path)
     if path.suffix == ".toml" or path.is_file():
         if not path.is_file():
             raise ScenarioError(f"scenario file not found: {path}")
-        text, source = path.read_text(), str(path)
+        text, source = _read_text(path), str(path)
     else:
         entry = _builtin_dir() / f"{name_or_path}.toml"
         if not entry.is_file():
