@@ -94,9 +94,9 @@ def test_wrong_shapes_raise(shape, words):
         asv.frame_energies(np.zeros(shape))
 
 
-@pytest.mark.parametrize("dtype", [np.int16, np.int32, np.int64, np.uint8, bool, complex])
+@pytest.mark.parametrize("dtype", [np.int8, np.int64, np.uint8, np.uint16, bool, complex])
 def test_non_float_dtype_raises(dtype):
-    with pytest.raises(AudioInputError, match="floating point"):
+    with pytest.raises(AudioInputError, match="real floating point or int16/int32 PCM"):
         asv.frame_energies(np.ones((64, 2), dtype=dtype))
 
 
@@ -110,10 +110,10 @@ def test_nonfinite_or_overflowing_samples_raise(bad, channel):
     assert issubclass(AudioInputError, ValueError)
 
 
-def test_float32_overflow_raises():
-    block = np.full((10, 2), 1e30, dtype=np.float32)  # squares overflow float32
-    with pytest.raises(AudioInputError):
-        asv.frame_energies(block)
+def test_finite_float32_whose_squares_overflow_float32_is_summed_in_float64():
+    block = np.full((10, 2), 1e30, dtype=np.float32)  # squares overflow float32, not float64
+    e_left, e_right = asv.frame_energies(block)
+    assert e_left == pytest.approx(float(np.float32(1e30)) ** 2, rel=1e-12) == e_right
 
 
 # -- StreamingEnergyEstimator ----------------------------------------------------------------------
@@ -237,9 +237,9 @@ def test_reset_forgets_everything():
         np.ones((100, 3)),
         np.ones(100),
         np.ones((0, 2)),
-        np.ones((100, 2), dtype=np.int16),
+        np.ones((100, 2), dtype=np.int64),
     ],
-    ids=["nan", "overflow", "three-channels", "mono", "empty", "int16"],
+    ids=["nan", "overflow", "three-channels", "mono", "empty", "int64"],
 )
 def test_rejected_block_leaves_state_untouched(bad):
     data = _noise(12, 3 * WINDOW + 50)

@@ -22,6 +22,7 @@ __all__ = [
     "EnergyReading",
     "StreamingEnergyEstimator",
     "frame_energies",
+    "PCM_SCALE",
 ]
 
 _DEFAULT_MICS = MicPair()
@@ -31,22 +32,34 @@ class AudioInputError(ValueError):
     """Audio that cannot give energies: wrong shape, dtype or rate, or non-finite samples."""
 
 
+#: Integer PCM dtypes and their full scale: samples are scaled to [-1, 1).
+PCM_SCALE = {np.dtype(np.int16): 1.0 / 32768.0, np.dtype(np.int32): 1.0 / 2.0**31}
+
+
 def _check_block(block: np.ndarray) -> np.ndarray:
+    """The block as float64 samples of shape (n, 2): real floats as they are, int16 and
+    int32 PCM scaled to [-1, 1). Energies are summed in float64 whatever the input dtype, so
+    that finite float16/float32 blocks neither overflow nor vanish."""
     b = np.asarray(block)
     if b.ndim != 2 or b.shape[1] != 2:
         raise AudioInputError(f"audio block must have shape (n_samples, 2), got {b.shape}")
     if b.shape[0] == 0:
         raise AudioInputError("audio block is empty (0 samples)")
-    if b.dtype.kind != "f":
+    if b.dtype == np.float64:
+        return b
+    if b.dtype.kind == "f":
+        return b.astype(np.float64)
+    scale = PCM_SCALE.get(b.dtype)
+    if scale is None:
         raise AudioInputError(
-            f"audio block must be floating point, got dtype {b.dtype}; "
-            "convert integer PCM first, e.g. int16 / 32768.0"
+            f"audio block must be real floating point or int16/int32 PCM, got dtype {b.dtype}"
         )
-    return b
+    return b.astype(np.float64) * scale
 
 
 def _channel_sums(b: np.ndarray) -> tuple[float, float]:
-    """Sum of squares per channel; raises on NaN, inf or overflow (an O(1) check on the sums)."""
+    """Sum of squares per channel of a float64 block; raises on NaN, inf or overflow (an
+    O(1) check on the sums)."""
     c0, c1 = b[:, 0], b[:, 1]
     # No np.errstate here: it costs a microsecond on the hot path. NumPy may warn about
     # the overflow just before the AudioInputError below.
@@ -63,7 +76,8 @@ def frame_energies(block: np.ndarray, mics: MicPair | None = None) -> tuple[floa
     """Energies (E_left, E_right) of a block of shape (n_samples, 2), eq. (8).
 
     Channel order comes from ``mics.left_channel`` (channel 0 is left by default). Silence
-    gives (0.0, 0.0), a defined result that the servo turns into a stop. Raises
+    gives (0.0, 0.0), a defined result that the servo turns into a stop. Any real float
+    dtype is summed in float64; int16 and int32 PCM are scaled to [-1, 1). Raises
     :class:`AudioInputError` for a wrong shape or dtype and for non-finite samples.
     """
     b = _check_block(block)
