@@ -174,3 +174,36 @@ def test_summary_of_a_finished_run_says_complete(tmp_path, capsys):
     assert code == 0
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert summary["complete"] is True
+
+
+def _wavs(folder):
+    import soundfile
+
+    noise = 0.1 * np.random.default_rng(0).standard_normal(16000)
+    soundfile.write(folder / "empty.wav", np.zeros(0), 16000)
+    soundfile.write(folder / "silent.wav", np.zeros(16000), 16000)
+    nan = noise.copy()
+    nan[100] = np.nan
+    soundfile.write(folder / "nan.wav", nan, 16000, subtype="FLOAT")
+    (folder / "text.wav").write_text("not audio")
+    soundfile.write(folder / "mono.wav", noise, 16000)
+
+
+@pytest.mark.parametrize(
+    ("signal", "fragment"),
+    [
+        ('path = "empty.wav"', "empty.wav' is empty"),
+        ('path = "silent.wav"', "silent.wav' is silent"),
+        ('path = "silent.wav", power = 1.0', "silent.wav' is silent"),
+        ('path = "nan.wav"', "nan.wav' contains non-finite samples"),
+        ('path = "text.wav"', "cannot read audio file"),
+        ('path = "mono.wav", channel = 3', "channel 3 out of range"),
+    ],
+)
+def test_bad_wav_sources_give_one_line_naming_the_key(tmp_path, capsys, signal, fragment):
+    _wavs(tmp_path)
+    toml = ROOM + f'signal = {{ kind = "wav", {signal} }}\n'
+    code, err = run_cli(tmp_path, capsys, toml)
+    assert code == 2
+    line = one_error_line(err)
+    assert line.startswith("source.signal: ") and fragment in line

@@ -242,33 +242,35 @@ def test_wav_file_channel_selection_and_power_normalisation(tmp_path) -> None:
 
 
 def test_wav_file_errors_name_the_path(tmp_path) -> None:
+    """Every bad file is refused when the signal is built, before anything runs."""
     missing = tmp_path / "nope.wav"
     with pytest.raises(FileNotFoundError, match="nope.wav"):
         WavFile(missing)
     mono = tmp_path / "mono.wav"
     write_wav(mono, np.zeros(100) + 0.1, FS)
     with pytest.raises(ValueError, match=r"channel 1 .*mono\.wav.*1 channel"):
-        WavFile(mono, channel=1).generate(0.01, FS, None)
+        WavFile(mono, channel=1)
     with pytest.raises(ValueError, match="channel"):
         WavFile(mono, channel=-1)
     empty = tmp_path / "empty.wav"
     write_wav(empty, np.zeros(0), FS)
     with pytest.raises(ValueError, match=r"empty\.wav.*empty"):
-        WavFile(empty).generate(0.01, FS, None)
+        WavFile(empty)
     bad = tmp_path / "nan.wav"
-    data = np.zeros(100)
+    data = np.full(100, 0.1)
     data[50] = np.nan
     write_wav(bad, data, FS)
     with pytest.raises(ValueError, match=r"nan\.wav.*non-finite"):
-        WavFile(bad).generate(0.01, FS, None)
+        WavFile(bad)
     text = tmp_path / "text.wav"
     text.write_text("this is not audio")
     with pytest.raises(ValueError, match="text.wav"):
-        WavFile(text).generate(0.01, FS, None)
+        WavFile(text)
     silent = tmp_path / "silent.wav"
     write_wav(silent, np.zeros(100), FS)
-    with pytest.raises(ValueError, match="silent"):
-        WavFile(silent, power=1.0).generate(0.01, FS, None)
+    for power in (None, 1.0):
+        with pytest.raises(ValueError, match=r"silent\.wav.*is silent"):
+            WavFile(silent, power=power)
 
 
 # --- intermittent source ---------------------------------------------------------

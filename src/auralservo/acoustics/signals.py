@@ -272,6 +272,35 @@ class WavFile:
             _check_power(self.power)
         if not Path(self.path).is_file():
             raise FileNotFoundError(f"audio file not found: {os.fspath(self.path)!r}")
+        self._check_content()
+
+    def _check_content(self) -> None:
+        """Read the file once, block by block (memory stays bounded): it must be audio,
+        have the channel, and hold finite samples that are not all zero."""
+        path = os.fspath(self.path)
+        try:
+            info = soundfile.info(path)
+            if info.frames == 0:
+                raise ValueError(f"audio file {path!r} is empty")
+            if self.channel >= info.channels:
+                raise ValueError(
+                    f"channel {self.channel} out of range for {path!r}, "
+                    f"which has {info.channels} channel(s)"
+                )
+            heard = False
+            for block in soundfile.blocks(path, blocksize=1 << 16, dtype="float64",
+                                          always_2d=True):  # fmt: skip
+                x = block[:, self.channel]
+                if not np.all(np.isfinite(x)):
+                    raise ValueError(f"audio file {path!r} contains non-finite samples")
+                heard = heard or bool(np.any(x))
+        except (RuntimeError, soundfile.SoundFileError) as exc:
+            raise ValueError(f"cannot read audio file {path!r}: {exc}") from exc
+        if not heard:
+            raise ValueError(
+                f"audio file {path!r} is silent (channel {self.channel} is all zeros): "
+                "a source must be heard"
+            )
 
     def read(self) -> tuple[np.ndarray, int]:
         """Return the selected channel (float64) and the file's sample rate."""
