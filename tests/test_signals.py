@@ -124,6 +124,9 @@ def test_bad_fs_is_rejected(fs: float) -> None:
         (lambda: IntermittentSource(power=-2.0), "power"),
         (lambda: IntermittentSource(carrier=3.0), "carrier"),  # type: ignore[arg-type]
         (lambda: QuadrotorNoise(harmonics=0), "harmonics"),
+        (lambda: QuadrotorNoise(harmonics=10**9), r"harmonics must lie in \[1, 100\]"),
+        (lambda: QuadrotorNoise(blade_pass_hz=(100.0,) * 17), "at most 16 rotors"),
+        (lambda: IntermittentSource(burst=(1e-9, 1e-9)), "burst: min must be at least 0.001 s"),
         (lambda: QuadrotorNoise(blade_pass_hz=(100.0, -5.0)), "blade_pass_hz"),
         (lambda: QuadrotorNoise(am_depth=1.2), "am_depth"),
         (lambda: QuadrotorNoise(jitter=-0.1), "jitter"),

@@ -58,8 +58,9 @@ class UsageError(Exception):
     """A command-line argument that cannot be used; the message names it."""
 
 
-class Interrupted(Exception):
-    """SIGINT or SIGTERM arrived during a run."""
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM arrived during a run; like KeyboardInterrupt, no ``except
+    Exception`` on the way (NumPy has some) can turn it into another error."""
 
     def __init__(self, signum: int) -> None:
         super().__init__(signal.Signals(signum).name)
@@ -123,6 +124,8 @@ class RunOutputs:
         self.steps = 0
         self.time_reached: float | None = None
         self.complete = False
+        self.in_step = False
+        self.pending: int | None = None
 
     @property
     def started(self) -> bool:
@@ -130,15 +133,21 @@ class RunOutputs:
 
     def __call__(self, *args, **kwargs) -> None:
         """``on_step`` of the run: starts the outputs at the first step, logs each row."""
-        if not self.started:
-            self.start()
-        self.log(*args, **kwargs)
-        self.steps += 1
-        t = args[0] if args else None
-        if isinstance(t, int | float) and not isinstance(t, bool):
-            self.time_reached = float(t)
-        else:
-            self.time_reached = (self.steps - 1) * self.scenario["dt"]
+        self.in_step = True  # a signal now waits until the row and its count are written
+        try:
+            if not self.started:
+                self.start()
+            self.log(*args, **kwargs)
+            self.steps += 1
+            t = args[0] if args else None
+            if isinstance(t, int | float) and not isinstance(t, bool):
+                self.time_reached = float(t)
+            else:
+                self.time_reached = (self.steps - 1) * self.scenario["dt"]
+        finally:
+            self.in_step = False
+        if self.pending is not None:
+            raise Interrupted(self.pending)
 
     def start(self) -> None:
         from .experiments.schema import dump_scenario
@@ -219,11 +228,15 @@ EXIT_STATUS = {signal.SIGINT: 130, signal.SIGTERM: 143}
 
 
 @contextlib.contextmanager
-def _interruptible():
-    """Turn SIGINT and SIGTERM into :class:`Interrupted` for the duration of a run."""
+def _interruptible(outputs: RunOutputs):
+    """Turn SIGINT and SIGTERM into :class:`Interrupted` for the duration of a run (at the
+    end of the step being logged, if any, so that the log and its count agree)."""
 
     def handler(signum: int, _frame) -> None:
-        raise Interrupted(signum)
+        if outputs.in_step:
+            outputs.pending = signum
+        else:
+            raise Interrupted(signum)
 
     try:
         previous = {s: signal.signal(s, handler) for s in _SIGNALS}
@@ -253,7 +266,7 @@ def _simulate(args: argparse.Namespace) -> int:
         scenario = scenario.with_overrides(**overrides)
     outputs = RunOutputs(out, scenario)
     try:
-        with _interruptible():
+        with _interruptible(outputs):
             try:
                 result = run_scenario(scenario, on_step=outputs)
                 summary = result.summary()

@@ -91,6 +91,15 @@ def _check_positive(value: Any, name: str, allow_zero: bool = False) -> None:
         raise ValueError(f"{name} must be finite and {bound}, got {value!r}")
 
 
+#: The shortest burst or silence of an intermittent source, s (the schedule is drawn one
+#: segment at a time: shorter ones would make it a loop over samples).
+MIN_SEGMENT = 1e-3
+#: The most rotors and harmonics per rotor of a quadrotor noise (each costs a pass over the
+#: whole signal).
+MAX_ROTORS = 16
+MAX_HARMONICS = 100
+
+
 def _as_range(value: Any, name: str) -> tuple[float, float]:
     try:
         lo, hi = (float(v) for v in value)
@@ -98,6 +107,8 @@ def _as_range(value: Any, name: str) -> tuple[float, float]:
         raise ValueError(f"{name} must be a (min, max) pair of seconds, got {value!r}") from exc
     if not (math.isfinite(lo) and math.isfinite(hi)) or lo <= 0 or hi < lo:
         raise ValueError(f"{name} must satisfy 0 < min <= max (finite), got {value!r}")
+    if lo < MIN_SEGMENT:
+        raise ValueError(f"{name}: min must be at least {MIN_SEGMENT:g} s, got {lo!r}")
     return lo, hi
 
 
@@ -490,8 +501,10 @@ class QuadrotorNoise:
         object.__setattr__(self, "blade_pass_hz", bp)
         if isinstance(self.harmonics, bool) or not isinstance(self.harmonics, int | np.integer):
             raise ValueError(f"harmonics must be a positive integer, got {self.harmonics!r}")
-        if self.harmonics < 1:
-            raise ValueError(f"harmonics must be >= 1, got {self.harmonics}")
+        if not 1 <= self.harmonics <= MAX_HARMONICS:
+            raise ValueError(f"harmonics must lie in [1, {MAX_HARMONICS}], got {self.harmonics}")
+        if len(bp) > MAX_ROTORS:
+            raise ValueError(f"blade_pass_hz: at most {MAX_ROTORS} rotors, got {len(bp)}")
         if self.broadband_db is not None and not (
             isinstance(self.broadband_db, int | float | np.number)
             and math.isfinite(self.broadband_db)
