@@ -25,6 +25,7 @@ def test_simulate_writes_the_three_outputs_and_prints_a_summary(tmp_path, capsys
     assert len(rows) - 1 == summary["steps"]
     assert (out / "trajectory.png").stat().st_size > 10_000
     assert (out / "features.png").stat().st_size > 10_000
+    assert (out / "diagnostics.png").stat().st_size > 10_000
     assert "seed" in (out / "scenario.toml").read_text()
 
 

@@ -71,7 +71,14 @@ class Interrupted(BaseException):
 
 
 #: The files of a run in ``--out``; a new run removes all of them once it starts.
-OUTPUTS = ("scenario.toml", "trajectory.csv", "summary.json", "trajectory.png", "features.png")
+OUTPUTS = (
+    "scenario.toml",
+    "trajectory.csv",
+    "summary.json",
+    "trajectory.png",
+    "features.png",
+    "diagnostics.png",
+)
 #: Prefix of the folder inside ``--out`` where a running run writes its files.
 STAGING_PREFIX = ".run-"
 
@@ -297,6 +304,7 @@ def _simulate(args: argparse.Namespace) -> int:
                         "trajectory.png",
                     )
                     outputs.save_figure(result.plot("features"), "features.png")
+                    outputs.save_figure(result.plot("diagnostics"), "diagnostics.png")
             except Interrupted as exc:
                 print(f"auralservo: interrupted by {exc} while drawing the figures; the run "
                       f"is complete in {out}/", file=sys.stderr)  # fmt: skip
