@@ -10,6 +10,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from auralservo.cli import main
@@ -65,3 +66,77 @@ def test_run_errors_are_one_line_naming_the_argument(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["run", "--desired", str(bad), "--channels", "1,1"])
     assert exc.value.code == 2
+
+
+def _mcap_up_to_the_last_chunk(path):
+    """Decoded messages of a (maybe killed) MCAP file, read as a stream up to where it ends:
+    no summary or footer is needed."""
+    from mcap.exceptions import McapError
+    from mcap.reader import NonSeekingReader
+    from mcap_ros2.decoder import DecoderFactory
+
+    got = []
+    with path.open("rb") as fh:
+        reader = NonSeekingReader(fh, decoder_factories=[DecoderFactory()])
+        try:
+            for schema, channel, _, msg in reader.iter_decoded_messages(log_time_order=False):
+                got.append((schema.name, channel.topic, msg))
+        except McapError:  # the record cut off by the kill, after the last chunk
+            pass
+    return got
+
+
+def test_a_killed_run_leaves_readable_logs(pulse, tmp_path):
+    import csv
+
+    import soundfile as sf
+
+    from auralservo.live.logs import CSV_COLUMNS
+
+    desired = save_desired(DesiredFeatures(rho=1.0, energy=0.05**2), tmp_path / "d.toml")
+    player = pulse.play(noise(8.0, left_db=-1.5, right_db=1.5, seed=10))
+    logs, wav = tmp_path / "logs", tmp_path / "raw.wav"
+    proc = _run(pulse, desired, "--log-dir", str(logs), "--record", str(wav))
+    lines, first = [], None
+    try:
+        while True:  # about 2 s of published commands, then a kill without any clean-up
+            line = proc.stdout.readline()
+            assert line, proc.stderr.read()
+            lines.append(json.loads(line))
+            first = first or time.monotonic()
+            if time.monotonic() - first > 2.0:
+                break
+        proc.send_signal(signal.SIGKILL)
+        out, _ = proc.communicate(timeout=10)
+    finally:
+        player.terminate()
+        player.wait()
+    assert proc.returncode == -signal.SIGKILL
+    lines += [json.loads(x) for x in out.splitlines() if x.endswith("}")]
+    assert len(lines) > 30
+
+    with (logs / "run.csv").open(newline="") as fh:
+        rows = list(csv.reader(fh))
+    assert tuple(rows[0]) == CSV_COLUMNS
+    assert all(len(row) == len(CSV_COLUMNS) for row in rows[1:])  # no torn row
+    csv_t = {float(row[0]) for row in rows[1:]}
+    missing = [k for k, r in enumerate(lines) if r["t"] not in csv_t]
+    assert all(k >= len(lines) - 2 for k in missing), missing  # at most the last two
+    assert any(float(row[CSV_COLUMNS.index("omega")]) < -0.05 for row in rows[1:])
+
+    msgs = _mcap_up_to_the_last_chunk(logs / "run.mcap")
+    cmds = [m for name, topic, m in msgs if topic == "/cmd_vel"]
+    states = [m for name, topic, m in msgs if topic == "/auralservo/state"]
+    assert len(cmds) == len(states) >= 0.7 * len(lines)  # all but the chunk in progress
+    omega = [r["command"]["omega"] for r in lines]
+    assert [c.twist.angular.z for c in cmds] == omega[: len(cmds)]
+
+    info = sf.info(str(wav))  # the header as last rewritten
+    audio, rate = sf.read(str(wav))
+    assert audio.shape == (info.frames, 2) and rate == 48000
+    # Audio flows from a window before the first heard one (the first callback may come
+    # late, while zero commands go out) to the kill.
+    heard = next(r["t"] for r in lines if r["energies"][0] is not None)
+    ran = lines[-1]["t"] - heard + 2560 / 48000
+    assert ran > 0.5 and abs(info.frames / rate - ran) < 1.0, (info.frames / rate, ran)
+    assert np.abs(audio).max() > 0.01  # the noise, not silence
