@@ -150,5 +150,73 @@ def test_plain_twist_parameter_diagnostics_and_odometry(rclpy):
     assert isinstance(msg, Twist) and msg.linear.x == 0.1 and msg.angular.z == -0.2
     keys = {kv.key: kv.value for kv in diag.messages[-1][1].status[0].values}
     assert float(keys["feature_0"]) == 1.2 and keys["status"] == "ok"
-    x, _, yaw, _, _ = output.odometry()
-    assert x == 1.5 and yaw == pytest.approx(0.5)
+    odom = output.odometry()
+    assert odom.position[0] == 1.5 and odom.yaw == pytest.approx(0.5)
+    assert float(keys["odom_x"]) == 1.5
+
+
+def test_the_nodes_run_logs_the_odometry_to_csv_and_mcap(rclpy, pulse, tmp_path):
+    import csv
+
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from nav_msgs.msg import Odometry
+
+    from auralservo.cli import main
+    from auralservo.live.desired import DesiredFeatures, save_desired
+
+    desired = save_desired(DesiredFeatures(rho=1.0, energy=0.05**2), tmp_path / "d.toml")
+    node = rclpy.create_node("odometry_source")
+    pub = node.create_publisher(Odometry, "odom", 10)
+    sent = []
+    done = threading.Event()
+
+    def publish_odometry():  # a robot's odometry at 20 Hz: driving forward, turning
+        k = 0
+        while not done.wait(0.05):
+            msg = Odometry()
+            msg.header.stamp = node.get_clock().now().to_msg()
+            msg.header.frame_id, msg.child_frame_id = "odom", "base_link"
+            msg.pose.pose.position.x = 0.01 * k
+            yaw = 0.02 * k
+            msg.pose.pose.orientation.z = math.sin(yaw / 2)
+            msg.pose.pose.orientation.w = math.cos(yaw / 2)
+            msg.twist.twist.linear.x, msg.twist.twist.angular.z = 0.2, 0.4
+            pub.publish(msg)
+            sent.append((msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec, 0.01 * k, yaw))
+            k += 1
+
+    thread = threading.Thread(target=publish_odometry, daemon=True)
+    thread.start()
+    player = pulse.play(noise(6.0, seed=11))
+    try:
+        code = main(["run", "--desired", str(desired), "--device", pulse.device,
+                     "--output", "ros2", "--duration", "1.5", "--log-dir", str(tmp_path)])
+    finally:
+        done.set()
+        thread.join()
+        node.destroy_node()
+        player.terminate()
+        player.wait()
+    assert code == 0
+    by_stamp = {round(t, 6): (x, yaw) for t, x, yaw in sent}
+    with (tmp_path / "run.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    with_odom = [r for r in rows if not math.isnan(float(r["odom_stamp"]))]
+    assert len(with_odom) >= 0.5 * len(rows) > 10
+    for r in with_odom:  # each row holds a message that was sent, as it was sent
+        x, yaw = by_stamp[round(float(r["odom_stamp"]), 6)]
+        assert float(r["odom_x"]) == pytest.approx(x) and float(r["odom_yaw"]) == pytest.approx(yaw)
+        assert float(r["odom_v"]) == 0.2 and float(r["odom_omega"]) == 0.4
+    stamps = [float(r["odom_stamp"]) for r in with_odom]
+    assert stamps == sorted(stamps) and len(set(stamps)) > 10
+    with (tmp_path / "run.mcap").open("rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        odom = [(s, c, m) for s, c, _, m in reader.iter_decoded_messages(topics=["/odom"])]
+    assert odom and all(s.name == "nav_msgs/msg/Odometry" for s, _, _ in odom)
+    logged = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for _, _, m in odom]
+    assert len(logged) >= 20 and set(round(t, 6) for t in logged) <= set(by_stamp)
+    last = odom[-1][2]
+    x, yaw = by_stamp[round(logged[-1], 6)]
+    assert last.pose.pose.position.x == pytest.approx(x) and last.child_frame_id == "base_link"
+    assert last.twist.twist.angular.z == 0.4 and len(last.pose.covariance) == 36

@@ -233,7 +233,9 @@ def _run(args: argparse.Namespace) -> int:
         if recorder is not None:
             sinks.append(recorder)
         if args.log_dir is not None:
-            sinks += [CsvLog(args.log_dir / "run.csv"), McapLog(args.log_dir / "run.mcap")]
+            odom = getattr(output, "odom", None)  # the ROS 2 output's odometry, if any
+            sinks += [CsvLog(args.log_dir / "run.csv", odometry=odom),
+                      McapLog(args.log_dir / "run.mcap", odometry=odom)]  # fmt: skip
         if not args.no_status and sys.stderr.isatty():
             sinks.append(StatusLine())
     except BaseException:

@@ -14,10 +14,10 @@ package works without the ``ros2`` extra.
 from __future__ import annotations
 
 import logging
-import math
 import threading
 from typing import Any
 
+from .odometry import ODOM_COLUMNS, OdometryBuffer, OdometrySample
 from .report import Report
 
 __all__ = ["Ros2Output", "PARAMETERS", "import_rclpy"]
@@ -54,10 +54,6 @@ def import_rclpy() -> Any:
             f"the ros2 output needs rclpy ({exc}); install it with `pip install auralservo[ros2]`"
         ) from None
     return rclpy
-
-
-def _yaw(q: Any) -> float:
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
 
 
 class Ros2Output:
@@ -101,9 +97,7 @@ class Ros2Output:
                                                 self.params["diagnostics_topic"], 10)  # fmt: skip
         self._latest: Report | None = None
         self.node.create_timer(1.0 / float(self.params["diagnostics_rate"]), self._on_diag_timer)
-        self._odom_lock = threading.Lock()
-        self._odom: tuple[float, ...] | None = None
-        self.odom_count = 0
+        self.odom = OdometryBuffer()  # the logs read it (see auralservo.live.logs)
         self.node.create_subscription(Odometry, self.params["odom_topic"], self._on_odom, 10)
         self._executor = SingleThreadedExecutor()
         self._executor.add_node(self.node)
@@ -118,16 +112,22 @@ class Ros2Output:
             log.debug("ROS 2 executor stopped: %s", exc)
 
     def _on_odom(self, msg: Any) -> None:
-        p, t = msg.pose.pose, msg.twist.twist
-        with self._odom_lock:
-            self._odom = (p.position.x, p.position.y, _yaw(p.orientation), t.linear.x,
-                          t.angular.z)  # fmt: skip
-            self.odom_count += 1
+        p, t = msg.pose, msg.twist
+        pos, q, lin, ang = p.pose.position, p.pose.orientation, t.twist.linear, t.twist.angular
+        self.odom.push(OdometrySample(
+            msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id,
+            msg.child_frame_id, (pos.x, pos.y, pos.z), (q.x, q.y, q.z, q.w),
+            (lin.x, lin.y, lin.z), (ang.x, ang.y, ang.z), tuple(p.covariance),
+            tuple(t.covariance),
+        ))  # fmt: skip
 
-    def odometry(self) -> tuple[float, ...] | None:
-        """The last odometry (x, y, yaw, v, omega), or None before any."""
-        with self._odom_lock:
-            return self._odom
+    @property
+    def odom_count(self) -> int:
+        return self.odom.count
+
+    def odometry(self) -> OdometrySample | None:
+        """The last odometry received, or None before any."""
+        return self.odom.latest()
 
     def write(self, report: Report) -> None:
         msg = self._msg_type()
@@ -163,7 +163,7 @@ class Ros2Output:
             values[f"error_{k}"] = v
         odom = self.odometry()
         if odom is not None:
-            values.update(zip(("odom_x", "odom_y", "odom_yaw", "odom_v", "odom_omega"), odom))
+            values.update(zip(ODOM_COLUMNS, odom.columns()))
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         arr = self._diag_type()
         arr.header.stamp = self.node.get_clock().now().to_msg()
