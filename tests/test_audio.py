@@ -28,6 +28,24 @@ def _hand_energies(block: np.ndarray) -> tuple[float, float]:
 
 
 # -- frame_energies -------------------------------------------------------------------------------
+@pytest.mark.parametrize("left_channel", [0, 1])
+def test_frame_sized_float32_blocks_give_the_readings_of_the_whole(left_channel):
+    # A sound card's blocks are one frame each: the estimator's copy-free path must agree
+    # with the general one, channel order included, after an odd block too.
+    mics = asv.MicPair(left_channel=left_channel)
+    data = _noise(6, 4 * WINDOW, gains=(1.0, 2.0)).astype(np.float32)
+    whole = StreamingEnergyEstimator(hop=1, mics=mics).update(data)
+    est = StreamingEnergyEstimator(hop=1, mics=mics)
+    sizes = [256] * 20 + [100, 156] + [256] * (4 * WINDOW // 256 - 21)
+    framed = _feed(est, data, sizes)
+    assert [r.sample for r in framed] == [r.sample for r in whole]
+    for a, b in zip(framed, whole):
+        assert a.e_left == pytest.approx(b.e_left, rel=1e-12)
+        assert a.e_right == pytest.approx(b.e_right, rel=1e-12)
+    assert framed[-1].e_right / framed[-1].e_left == pytest.approx(
+        4.0 if left_channel == 0 else 0.25, rel=0.2)
+
+
 @pytest.mark.parametrize("n", [1, 2, 3, 256, 2560, 1001])
 def test_frame_energies_equals_hand_computation(n):
     block = _noise(n, n, gains=(2.0, 0.3))

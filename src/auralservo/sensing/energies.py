@@ -129,16 +129,41 @@ class StreamingEnergyEstimator:
         self._frames_since_reading = 0
         self._latest = None
 
+    def _push_frame(self, left: float, right: float, end: int,
+                    readings: list[EnergyReading]) -> None:  # fmt: skip
+        """Append one frame's sums; a reading when the window is full and a hop has passed.
+        The window's sum is taken afresh over its frames (a running sum would keep the
+        rounding error of a loud past and could go negative in the silence after it)."""
+        self._frames.append((left, right))
+        self._frames_since_reading += 1
+        if len(self._frames) == self.n_frames and self._frames_since_reading >= self.hop:
+            self._frames_since_reading = 0
+            norm = 1.0 / self.window_length
+            e_left = sum(f[0] for f in self._frames) * norm
+            e_right = sum(f[1] for f in self._frames) * norm
+            readings.append(EnergyReading(end, e_left, e_right))
+
     def update(self, block: np.ndarray, fs: int | None = None) -> list[EnergyReading]:
         """Feed a block of shape (n, 2); returns the readings completed by it (maybe none)."""
         if fs is not None and fs != self.fs:
             raise AudioInputError(f"audio block sampled at {fs} Hz, estimator expects {self.fs} Hz")
         b = _check_block(block)
         _channel_sums(b)  # validate the whole block before any state changes
-        data = np.concatenate([self._pending, b]) if self._pending.size else b
-        n_complete = data.shape[0] // self.frame_length
         left = self.mics.left_channel
         readings: list[EnergyReading] = []
+        if not self._pending.size and b.shape[0] == self.frame_length:
+            # The live case: one block is one frame, and its sums are the frame's energies;
+            # no copy, no concatenation (summed in float64, as the general path does).
+            sl, sr = np.einsum("ij,ij->j", b, b, dtype=np.float64).tolist()
+            if left:
+                sl, sr = sr, sl
+            self._push_frame(sl, sr, self._samples_seen + self.frame_length, readings)
+            self._samples_seen += self.frame_length
+            if readings:
+                self._latest = readings[-1]
+            return readings
+        data = np.concatenate([self._pending, b]) if self._pending.size else b
+        n_complete = data.shape[0] // self.frame_length
         if n_complete:
             frames = data[: n_complete * self.frame_length].reshape(
                 n_complete, self.frame_length, 2
@@ -146,15 +171,8 @@ class StreamingEnergyEstimator:
             sums = np.einsum("fij,fij->fj", frames, frames, dtype=np.float64)
             start = self._samples_seen - self._pending.shape[0]
             for k in range(n_complete):
-                self._frames.append((float(sums[k, left]), float(sums[k, 1 - left])))
-                self._frames_since_reading += 1
-                if len(self._frames) == self.n_frames and self._frames_since_reading >= self.hop:
-                    self._frames_since_reading = 0
-                    norm = 1.0 / self.window_length
-                    e_left = sum(f[0] for f in self._frames) * norm
-                    e_right = sum(f[1] for f in self._frames) * norm
-                    end = start + (k + 1) * self.frame_length
-                    readings.append(EnergyReading(end, e_left, e_right))
+                self._push_frame(float(sums[k, left]), float(sums[k, 1 - left]),
+                                 start + (k + 1) * self.frame_length, readings)  # fmt: skip
         self._pending = np.array(data[n_complete * self.frame_length :], dtype=np.float64)
         self._samples_seen += b.shape[0]
         if readings:
