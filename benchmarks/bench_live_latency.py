@@ -42,7 +42,8 @@ def measure(server, output, seconds: float) -> dict:
         def close(self):
             pass
 
-    world = LiveWorld(CaptureSource(AudioCapture(server.device), 20.0), [output, Start()],
+    extra = [output.diagnostics] if hasattr(output, "diagnostics") else []
+    world = LiveWorld(CaptureSource(AudioCapture(server.device), 20.0), [output, Start(), *extra],
                       level**2, rate=20.0, duration=seconds)  # fmt: skip
     loop.drive(servo, world, on_step=world.observe)
     world.shutdown("end of benchmark")

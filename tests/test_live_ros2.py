@@ -136,9 +136,14 @@ def test_plain_twist_parameter_diagnostics_and_odometry(rclpy):
                     features=(1.2, 0.9), errors=(0.2, -0.1))  # fmt: skip
     deadline = time.monotonic() + 5.0
     k = 0
-    while time.monotonic() < deadline and not (listener.messages and diag.messages
-                                               and output.odometry() is not None):
+
+    def diag_with_odometry():
+        last = diag.messages[-1][1].status[0].values if diag.messages else []
+        return any(kv.key == "odom_x" for kv in last)
+
+    while time.monotonic() < deadline and not (listener.messages and diag_with_odometry()):
         output.write(dataclasses.replace(report, t=k * 0.25))
+        output.diagnostics.write(report)
         odom_pub.publish(odom)
         k += 1
         time.sleep(0.05)

@@ -121,3 +121,34 @@ def test_replay_of_a_missing_or_mono_file_is_a_one_line_error(tmp_path, capsys):
     sf.write(tmp_path / "mono.wav", np.zeros(4800, np.float32), 48000)
     assert main(["replay", str(tmp_path / "mono.wav")]) == 2
     assert "1 channel" in capsys.readouterr().err
+
+
+def test_hot_loop_collects_only_at_safe_points_and_restores_the_interpreter():
+    import gc
+    import sys
+
+    from auralservo.live.realtime import HotLoop
+
+    before = sys.getswitchinterval(), gc.isenabled()
+    hot = HotLoop(switch_interval=0.0005, full_every=3)
+    collections = []
+
+    def count(phase, info):
+        if phase == "start":
+            collections.append(info["generation"])
+
+    hot.start()
+    gc.callbacks.append(count)
+    try:
+        assert sys.getswitchinterval() == 0.0005 and not gc.isenabled()
+        garbage = [[[] for _ in range(50)] for _ in range(200)]  # would trigger gen-0 runs
+        del garbage
+        assert collections == []  # nothing on the command's path
+        for _ in range(3):
+            hot.safe_point()
+        assert collections == [0, 0, 2]
+    finally:
+        gc.callbacks.remove(count)
+        hot.stop()
+    assert (sys.getswitchinterval(), gc.isenabled()) == before
+    assert gc.get_freeze_count() == 0

@@ -236,6 +236,8 @@ def _run(args: argparse.Namespace) -> int:
             odom = getattr(output, "odom", None)  # the ROS 2 output's odometry, if any
             sinks += [CsvLog(args.log_dir / "run.csv", odometry=odom),
                       McapLog(args.log_dir / "run.mcap", odometry=odom)]  # fmt: skip
+        if args.output == "ros2":
+            sinks.append(output.diagnostics)  # after the logs, off the command's path
         if not args.no_status and sys.stderr.isatty():
             sinks.append(StatusLine())
     except BaseException:

@@ -5,16 +5,20 @@ Conventions of ros2_controllers' diff_drive_controller and Nav2 in Kilted:
 ``cmd_vel`` (remap it onto ``/diff_drive_controller/cmd_vel``), plain ``Twist`` when the
 ``stamped`` parameter is false, reliable QoS with keep-last depth 1, and a steady rate
 (parameter ``rate``, 20 Hz) well above the controller's 0.5 s ``cmd_vel_timeout``.
-Monitoring goes out as ``diagnostic_msgs/msg/DiagnosticArray`` key-values, from a timer at
-``diagnostics_rate`` so that it never delays a command; odometry is
-subscribed to for logging. rclpy is imported only when this output is built, so the
-package works without the ``ros2`` extra.
+Monitoring goes out as ``diagnostic_msgs/msg/DiagnosticArray`` key-values at
+``diagnostics_rate``, from :attr:`Ros2Output.diagnostics`, a sink placed after the logs: it
+publishes from the loop's thread once the command is out, so it never delays a command and
+the executor's thread does not wake for a timer. Odometry is subscribed to for logging.
+rclpy is imported only when this output is built, so the package works without the
+``ros2`` extra.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import threading
+import time
 from typing import Any
 
 from .odometry import ODOM_COLUMNS, OdometryBuffer, OdometrySample
@@ -95,8 +99,8 @@ class Ros2Output:
         self._diag_type = DiagnosticArray
         self._diag = self.node.create_publisher(DiagnosticArray,
                                                 self.params["diagnostics_topic"], 10)  # fmt: skip
-        self._latest: Report | None = None
-        self.node.create_timer(1.0 / float(self.params["diagnostics_rate"]), self._on_diag_timer)
+        #: The monitoring sink: put it after the logs (see the module docstring).
+        self.diagnostics = _DiagnosticsSink(self, float(self.params["diagnostics_rate"]))
         self.odom = OdometryBuffer()  # the logs read it (see auralservo.live.logs)
         self.node.create_subscription(Odometry, self.params["odom_topic"], self._on_odom, 10)
         self._executor = SingleThreadedExecutor()
@@ -139,12 +143,6 @@ class Ros2Output:
         twist.linear.x = float(report.command.u)
         twist.angular.z = float(report.command.omega)
         self._pub.publish(msg)
-        self._latest = report  # the diagnostics timer reads it, off the command's path
-
-    def _on_diag_timer(self) -> None:
-        report = self._latest
-        if report is not None:
-            self._publish_diagnostics(report)
 
     def _publish_diagnostics(self, r: Report) -> None:
         from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -179,3 +177,27 @@ class Ros2Output:
         if self._owns_context and self._rclpy.ok():
             self._rclpy.shutdown()
         self._spin.join(timeout=2.0)
+
+
+class _DiagnosticsSink:
+    """Publishes the latest report as diagnostics, at most ``rate`` times a second and
+    whenever the stop reason changes."""
+
+    def __init__(self, output: Ros2Output, rate: float) -> None:
+        if not rate > 0:
+            raise ValueError(f"diagnostics_rate must be > 0 Hz, got {rate}")
+        self.output = output
+        self.period = 1.0 / rate
+        self._last = -math.inf
+        self._reason: str | None = None
+
+    def write(self, report: Report) -> None:
+        now = time.monotonic()
+        if now - self._last < self.period and report.reason == self._reason:
+            return
+        self._last, self._reason = now, report.reason
+        if not self.output._closed:
+            self.output._publish_diagnostics(report)
+
+    def close(self) -> None:
+        pass

@@ -23,6 +23,7 @@ from ..core.law import Command
 from ..core.servo import ServoStep
 from ..loop import Observation, Transition
 from ..sensing.capture import DeviceError
+from .realtime import HotLoop
 from .report import Report
 from .safety import MotionLimiter, MotionLimits, SafetyConfig, SafetyMonitor
 from .sources import Window
@@ -73,6 +74,10 @@ class LiveWorld:
         stopped).
     reopen_interval:
         Seconds between attempts to reopen a failed device.
+    hot_loop:
+        Interpreter settings while a live source runs (see
+        :mod:`~auralservo.live.realtime`): True for the defaults, False to leave the
+        interpreter alone. A file's source (replay) never changes them.
     """
 
     def __init__(
@@ -85,6 +90,7 @@ class LiveWorld:
         limits: MotionLimits | None = None,
         duration: float | None = None,
         reopen_interval: float = 1.0,
+        hot_loop: HotLoop | bool = True,
     ) -> None:
         self.source = source
         self.sinks = list(sinks)
@@ -93,6 +99,9 @@ class LiveWorld:
         self.limiter = MotionLimiter(limits or MotionLimits())
         self.duration = duration
         self.reopen_interval = reopen_interval
+        if hot_loop is True:
+            hot_loop = HotLoop()
+        self.hot_loop = hot_loop if hot_loop and source.live else None
         self.stop_requested = threading.Event()
         self.latencies: list[float] = []  # seconds, block arrival -> publish, per window
         self.last_report: Report | None = None
@@ -115,6 +124,8 @@ class LiveWorld:
     def reset(self, seed: object = None) -> Observation:
         """Open the source and wait for its first window (publishing stops meanwhile)."""
         self.limiter.reset()
+        if self.hot_loop is not None:
+            self.hot_loop.start()  # start-up is over; its collection before any audio
         self._t0 = time.monotonic()
         self._step = None
         self._try_open(force=True)
@@ -159,6 +170,8 @@ class LiveWorld:
             self.close()
 
     def close(self) -> None:
+        if self.hot_loop is not None:
+            self.hot_loop.stop()
         self.source.close()
         self._open = False
         for sink in self.sinks:
@@ -261,6 +274,8 @@ class LiveWorld:
         if math.isfinite(loop_ms) and math.isfinite(published):
             self.latencies.append(published - window.arrival)
         self.last_report = report
+        if self.hot_loop is not None:
+            self.hot_loop.safe_point()  # the command is out; the next is ~one period away
 
     def latency_summary(self) -> dict[str, float]:
         """Median and 99th percentile (ms) of block arrival -> published command."""
