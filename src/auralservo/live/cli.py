@@ -21,6 +21,9 @@ __all__ = ["register", "CliError"]
 
 log = logging.getLogger(__name__)
 
+#: Steps a live run keeps in memory (about a minute at 20 Hz); the logs hold them all.
+KEEP_LAST = 1200
+
 
 class CliError(Exception):
     """A user error: printed as one line, exit status 2."""
@@ -254,8 +257,10 @@ def _run(args: argparse.Namespace) -> int:
     code, reason = 0, "end of run"
     try:
         try:
-            result = loop.drive(servo, world, on_step=world.observe)
-            log.info("run ended after %d steps", len(result))
+            # The logs hold every step; the run's result keeps the last minute or so, so
+            # memory stays bounded however long the robot runs.
+            result = loop.drive(servo, world, on_step=world.observe, keep_last=KEEP_LAST)
+            log.info("run ended; %d steps kept", len(result))
         except KeyboardInterrupt:
             code, reason = 130, "interrupted (SIGINT)"
         except _Terminated:
