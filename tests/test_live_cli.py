@@ -99,12 +99,16 @@ def test_a_killed_run_leaves_readable_logs(pulse, tmp_path):
     proc = _run(pulse, desired, "--log-dir", str(logs), "--record", str(wav))
     lines, first = [], None
     try:
-        while True:  # about 2 s of published commands, then a kill without any clean-up
+        # About 2 s of commands computed from heard windows (the first callback can come
+        # late on a loaded machine), then a kill without any clean-up.
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline:
             line = proc.stdout.readline()
             assert line, proc.stderr.read()
             lines.append(json.loads(line))
-            first = first or time.monotonic()
-            if time.monotonic() - first > 2.0:
+            if first is None and lines[-1]["energies"][0] is not None:
+                first = time.monotonic()
+            if first is not None and time.monotonic() - first > 2.0:
                 break
         proc.send_signal(signal.SIGKILL)
         out, _ = proc.communicate(timeout=10)
