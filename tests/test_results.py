@@ -63,3 +63,27 @@ def test_plots_return_axes_and_figures(mics):
     assert ax.get_xlabel() == "x [m]"
     fig = r.plot("features")
     assert len(fig.axes) == 3
+
+
+def test_the_success_metric_is_ten_percent_and_five_degrees_and_names_what_failed(mics):
+    """One metric everywhere: within 10 % of the desired distance and 5 degrees of bearing,
+    both configurable; the summary says which condition failed."""
+    import dataclasses
+
+    from auralservo.simulation.results import BEARING_TOL_DEG, DISTANCE_TOL
+
+    assert (DISTANCE_TOL, BEARING_TOL_DEG) == (0.10, 5.0)
+    r = short_run(mics, duration=40.0)
+    assert r.converged() and r.summary()["failed"] == ""
+    d0 = r.final_distance
+    # Move the goal so that the final distance is 8 % off: inside 10 %, outside 5 %.
+    off = dataclasses.replace(r, desired_distance=d0 / 1.08)
+    assert off.converged() and not off.converged(distance_tol=0.05)
+    assert off.failed_conditions(distance_tol=0.05) == ("distance",)
+    assert off.judge(distance_tol=0.05).kind == "timeout"
+    far = dataclasses.replace(r, desired_distance=d0 / 1.5)
+    assert far.failed_conditions() == ("distance",) and far.summary()["failed"] == "distance"
+    assert not far.converged() and far.outcome.kind == "timeout"
+    # A bearing of b degrees fails at a tolerance below b only.
+    b = abs(r.final_bearing_deg)
+    assert r.failed_conditions(bearing_tol_deg=b / 2) == ("bearing",) or b == 0.0

@@ -15,7 +15,7 @@ from auralservo.experiments.schema import load_scenario
 from auralservo.loop import Observation, Transition, drive
 from auralservo.simulation.driver import simulate, teach_servo
 from auralservo.simulation.listeners import FreeFieldListener
-from auralservo.simulation.results import RunList, csv_columns
+from auralservo.simulation.results import BEARING_TOL_DEG, DISTANCE_TOL, RunList, csv_columns
 from auralservo.simulation.trajectories import Static
 from auralservo.simulation.world import SimulatedWorld
 
@@ -148,10 +148,11 @@ def test_outcomes_are_first_class():
     out = r.outcome
     assert out.kind == "converged" and out.success and 0 < out.time < 25.0
     assert r.summary()["outcome"] == "converged"
-    # It stays converged from the settling time on.
+    # It stays converged from the settling time on, by the one success metric.
     after = r.t >= out.time
-    assert np.all(np.abs(r.bearing_deg[after]) <= 3.0)
-    assert np.all(np.abs(r.distance[after] - 0.8) <= 0.04)
+    assert np.all(np.abs(r.bearing_deg[after]) <= BEARING_TOL_DEG)
+    assert np.all(np.abs(r.distance[after] - 0.8) <= DISTANCE_TOL * 0.8)
+    assert not r.failed_conditions() and r.summary()["failed"] == ""
     short = run_scenario(sc.with_overrides(duration=2.0))
     assert short.outcome.kind == "timeout" and short.outcome.time == pytest.approx(2.0)
 

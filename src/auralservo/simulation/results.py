@@ -33,7 +33,15 @@ __all__ = [
     "csv_columns",
     "csv_row",
     "step_row",
+    "DISTANCE_TOL",
+    "BEARING_TOL_DEG",
 ]
+
+#: The one success metric of every run, sweep and experiment: an episode converged when it
+#: ends within this fraction of the desired distance ...
+DISTANCE_TOL = 0.10
+#: ... and within this many degrees of bearing (the source straight ahead of M).
+BEARING_TOL_DEG = 5.0
 
 #: The first columns of ``trajectory.csv``; poses are of the wheel-axis centre, energies
 #: are window mean squares, rho = E_right / E_left, energy = (E_left + E_right) / 2.
@@ -199,7 +207,9 @@ class RunResult:
             )
         return ok
 
-    def converged(self, distance_tol: float = 0.05, bearing_tol_deg: float = 3.0) -> bool:
+    def converged(
+        self, distance_tol: float = DISTANCE_TOL, bearing_tol_deg: float = BEARING_TOL_DEG
+    ) -> bool:
         """Final distance within ``distance_tol`` (relative) of the desired one, and bearing
         within ``bearing_tol_deg``. Without a desired distance only the bearing counts.
         Without ground truth (a live run), whether the features converged."""
@@ -207,7 +217,26 @@ class RunResult:
             return self.features_converged()
         return bool(len(self) and self._within(distance_tol, bearing_tol_deg)[-1])
 
-    def settling_time(self, distance_tol: float = 0.05, bearing_tol_deg: float = 3.0) -> float:
+    def failed_conditions(
+        self, distance_tol: float = DISTANCE_TOL, bearing_tol_deg: float = BEARING_TOL_DEG
+    ) -> tuple[str, ...]:
+        """Which conditions of :meth:`converged` the final step misses: ``"distance"``,
+        ``"bearing"``, both, or none (also none without ground truth)."""
+        if not self.has_truth:
+            return ()
+        failed = []
+        if self.desired_distance is not None and not (
+            abs(self.final_distance - self.desired_distance)
+            <= distance_tol * self.desired_distance
+        ):
+            failed.append("distance")
+        if not abs(self.final_bearing_deg) <= bearing_tol_deg:
+            failed.append("bearing")
+        return tuple(failed)
+
+    def settling_time(
+        self, distance_tol: float = DISTANCE_TOL, bearing_tol_deg: float = BEARING_TOL_DEG
+    ) -> float:
         """The time from which the run stays converged to its end; NaN if it never does."""
         if not self.has_truth:
             return _NAN
@@ -219,14 +248,21 @@ class RunResult:
 
     @property
     def outcome(self) -> Outcome:
-        """Converged (and when it settled), collision (when), or timeout (when it ran out)."""
+        """Converged (and when it settled), collision (when), or timeout (when it ran out),
+        with the default tolerances (:data:`DISTANCE_TOL`, :data:`BEARING_TOL_DEG`)."""
+        return self.judge()
+
+    def judge(
+        self, distance_tol: float = DISTANCE_TOL, bearing_tol_deg: float = BEARING_TOL_DEG
+    ) -> Outcome:
+        """The :attr:`outcome` with other tolerances."""
         end = self.end_time if self.end_time is not None else (
             float(self.t[-1]) if len(self) else 0.0
         )  # fmt: skip
         if self.end_reason == "collision":
             return Outcome("collision", end)
-        if self.converged():
-            settled = self.settling_time()
+        if self.converged(distance_tol, bearing_tol_deg):
+            settled = self.settling_time(distance_tol, bearing_tol_deg)
             return Outcome("converged", settled if math.isfinite(settled) else end)
         return Outcome("timeout", end)
 
@@ -258,6 +294,9 @@ class RunResult:
             "desired_distance_m": self.desired_distance,
             "final_bearing_deg": self.final_bearing_deg,
             "converged": self.converged(),
+            "failed": "+".join(self.failed_conditions()),
+            "distance_tol": DISTANCE_TOL,
+            "bearing_tol_deg": BEARING_TOL_DEG,
             "features_converged": self.features_converged(),
             "settling_time_s": _none_if_nan(self.settling_time()),
             "steps": len(self),
