@@ -47,6 +47,9 @@ def _parser() -> argparse.ArgumentParser:
     from .live.cli import register as register_live
 
     register_live(sub)  # devices, teach, run, replay
+    from .experiments.cli import register as register_experiments
+
+    register_experiments(sub)  # sweep, experiment
     return parser
 
 
