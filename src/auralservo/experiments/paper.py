@@ -59,7 +59,7 @@ class Report:
         if self.headline:
             lines += [self.headline, ""]
         lines += ["| | the paper reports | this simulation shows |", "|---|---|---|"]
-        lines += [f"| {a} | {b} | {c} |" for a, b, c in self.comparison]
+        lines += [f"| {_esc(a)} | {_esc(b)} | {_esc(c)} |" for a, b, c in self.comparison]
         lines.append("")
         for note in self.notes:
             lines += [note, ""]
@@ -506,9 +506,10 @@ def kernels(out: Path, engine: str, quick: bool, workers: int) -> Report:
     energy = 0.5 * (1 / ((x_s - d / 2) ** 2 + y_s**2) + 1 / ((x_s + d / 2) ** 2 + y_s**2))
     # desired: rho* of the source 0.3 m right, 0.8 m ahead (Fig. 2); rho* = 1, E* at 0.8 m
     rho2 = ild_from_geometry(0.3, 0.8, d)
-    ild_set = np.abs(np.log(rho / rho2)) < 0.01
+    tol = 0.05 if quick else 0.02  # on ln rho and ln E: the grid is coarse
+    ild_set = np.abs(np.log(rho / rho2)) < tol
     e_star = 0.5 * 2 / (d * d / 4 + 0.64)
-    both = (np.abs(np.log(rho)) < 0.01) & (np.abs(energy / e_star - 1) < 0.01)
+    both = (np.abs(np.log(rho)) < tol) & (np.abs(np.log(energy / e_star)) < tol)
     plt = _pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.8))
     for ax, sel, title in ((axes[0], ild_set, f"Fig. 2: rho = rho({0.3}, {0.8})"),
@@ -542,7 +543,11 @@ def kernels(out: Path, engine: str, quick: bool, workers: int) -> Report:
         "both_set_poses": int(both.sum()),
         "both_radius_min_m": float(radius.min()),
         "both_radius_max_m": float(radius.max()),
-        "both_facing_max_abs_deg": float(np.abs(facing).max()),
+        "both_ahead_poses": int((np.abs(facing) < 90).sum()),
+        "both_behind_poses": int((np.abs(facing) >= 90).sum()),
+        "both_facing_max_abs_deg": float(np.abs(facing[np.abs(facing) < 90]).max()),
+        "both_behind_off_max_deg": float((180 - np.abs(facing[np.abs(facing) >= 90])).max())
+        if (np.abs(facing) >= 90).any() else math.nan,
         "residual_ild": residual_ild,
         "residual_combined": residual_both,
         "desired_in_set": desired_in_set,
@@ -551,16 +556,26 @@ def kernels(out: Path, engine: str, quick: bool, workers: int) -> Report:
     report = Report("kernels", "", 0, seconds, figures)
     report.comparison = [
         ("Fig. 2: fixed rho", "concentric circles around the source",
-         f"{figures['ild_set_poses']} grid poses keep rho (within 1 %); max |L_rho S*| = "
-         f"{residual_ild:.1e}"),
+         f"{figures['ild_set_poses']} grid poses keep rho (ln rho within {tol:g}); "
+         f"max |L_rho S*| = {residual_ild:.1e}"),
         ("Fig. 4: rho and E", "one circle around the source, fixed orientation",
          f"radius {figures['both_radius_min_m']:.3f}-{figures['both_radius_max_m']:.3f} m, "
-         f"source within {figures['both_facing_max_abs_deg']:.1f} deg of straight ahead; "
-         f"max |L S*| = {residual_both:.1e}; the desired pose is in the set: {desired_in_set}"),
+         f"{figures['both_ahead_poses']} poses with the source within "
+         f"{figures['both_facing_max_abs_deg']:.1f} deg of straight ahead, and as many "
+         f"({figures['both_behind_poses']}) with it within "
+         f"{figures['both_behind_off_max_deg']:.1f} deg of straight BEHIND: rho and E cannot "
+         f"tell front from back; max |L S*| = {residual_both:.1e}; the desired pose is in the "
+         f"set: {desired_in_set}"),
     ]  # fmt: skip
+    report.notes.append(
+        "The paper draws Fig. 4 for sources in front (y_s > 0). Over all headings the set "
+        "{rho = 1, E = E*} is two circles of poses on the same circle of positions: facing the "
+        "source and facing away from it, the front/back ambiguity (see `frontback`)."
+    )
     report.headline = (f"kernels: Fig. 4's set is a circle of radius "
                        f"{figures['both_radius_min_m']:.2f}-{figures['both_radius_max_m']:.2f} m"
-                       f" facing the source within {figures['both_facing_max_abs_deg']:.1f} deg")
+                       f" facing the source within {figures['both_facing_max_abs_deg']:.1f} deg"
+                       " (or facing away)")
     return report
 
 
@@ -596,3 +611,7 @@ def run_experiment(name: str, out: str | Path, engine: str = "energy", quick: bo
     report.command = _command(name, engine, quick, out)
     (out / "report.md").write_text(report.markdown())
     return report
+
+
+def _esc(text: str) -> str:
+    return text.replace("|", "\\|")

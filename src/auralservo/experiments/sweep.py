@@ -259,21 +259,12 @@ def check_key(scenario: Scenario, key: str) -> None:
     if key.startswith("start."):
         raise SweepError(f"{key}: unknown start key; valid: {', '.join(START_KEYS)}")
     data = copy.deepcopy(scenario.data)
-    parts = key.split(".")
-    probe: Any = data
-    for part in parts[:-1]:
-        probe = probe[int(part)] if isinstance(probe, list) and part.isdigit() else (
-            probe.get(part) if isinstance(probe, dict) else None
-        )  # fmt: skip
-        if probe is None:
-            break
-    if isinstance(probe, dict | list):
-        current = probe[int(parts[-1])] if isinstance(probe, list) and parts[-1].isdigit() and (
-            int(parts[-1]) < len(probe)) else (probe.get(parts[-1]) if isinstance(probe, dict)
-                                               else None)  # fmt: skip
-        if isinstance(current, dict) and "kind" not in current:
-            raise SweepError(f"{key}: is a table; vary one of its keys: {', '.join(current)}")
     set_dotted(data, key, None)  # raises for an unknown key
+    current: Any = scenario.data
+    for part in key.split("."):
+        current = current[int(part)] if isinstance(current, list) else current.get(part)
+    if isinstance(current, dict) and "kind" not in current:
+        raise SweepError(f"{key}: is a table; vary one of its keys: {', '.join(current)}")
 
 
 def _range(key: str, value: Any, positive: bool = False) -> tuple[float, float]:
@@ -538,7 +529,9 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
     denom = 1 + z * z / n
     centre = (p + z * z / (2 * n)) / denom
     half = z / denom * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
-    return max(0.0, centre - half), min(1.0, centre + half)
+    lo = 0.0 if successes == 0 else max(0.0, centre - half)
+    hi = 1.0 if successes == n else min(1.0, centre + half)
+    return lo, hi
 
 
 def _float(text: str) -> float:
