@@ -401,7 +401,7 @@ def fig9(out: Path, engine: str, quick: bool, workers: int) -> Report:
     # The energy engine models stationary sources only: rotor noise needs the signal engine.
     sc = load_scenario("paper-quadrotor").with_overrides(engine="signal")
     if quick:
-        sc = sc.with_overrides(duration=30.0)
+        sc = sc.with_overrides(duration=25.0)
     t0 = time.perf_counter()
     _, sc, result = _one(sc)
     seconds = time.perf_counter() - t0
