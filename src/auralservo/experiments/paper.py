@@ -150,8 +150,7 @@ WALL_BINS = (0.0, 0.5, 1.0, 1.5, 2.0, 3.0)
 
 
 def fig3(out: Path, engine: str, quick: bool, workers: int) -> Report:
-    from ..viz import save_figure
-    from .figures import curves, heatmap
+    from .figures import curves, heatmap, save_figure
 
     sweep = load_experiment_sweep("fig3", quick, engine)
     t0 = time.perf_counter()
@@ -235,8 +234,7 @@ def fig3(out: Path, engine: str, quick: bool, workers: int) -> Report:
 
 # -- fig5 ------------------------------------------------------------------------------------
 def fig5(out: Path, engine: str, quick: bool, workers: int) -> Report:
-    from ..viz import save_figure
-    from .figures import time_series, trajectories
+    from .figures import save_figure, time_series, trajectories
 
     sweep = load_experiment_sweep("fig5", quick, engine)
     t0 = time.perf_counter()
@@ -286,8 +284,7 @@ def _one(scenario: Scenario) -> tuple[Sweep, Scenario, RunResult]:
 
 
 def _follow_figures(out: Path, name: str, sc: Scenario, result: RunResult, title: str) -> None:
-    from ..viz import save_figure
-    from .figures import time_series, trajectories
+    from .figures import save_figure, time_series, trajectories
 
     save_figure(trajectories([result], _rooms(sc), title=title), out / f"{name}_trajectory.png")
     save_figure(time_series([result], desired_distance=sc["teach"]["distance"], title=title),
@@ -340,8 +337,7 @@ LOST_DISTANCE = 4.0
 
 
 def fig8(out: Path, engine: str, quick: bool, workers: int) -> Report:
-    from ..viz import save_figure
-    from .figures import trajectories
+    from .figures import save_figure, trajectories
 
     sc = load_scenario("paper-navigation").with_overrides(engine=engine)
     if engine == "signal" and quick:
@@ -424,8 +420,7 @@ def fig9(out: Path, engine: str, quick: bool, workers: int) -> Report:
 
 # -- frontback ---------------------------------------------------------------------------------
 def frontback(out: Path, engine: str, quick: bool, workers: int) -> Report:
-    from ..viz import save_figure
-    from .figures import curves
+    from .figures import curves, save_figure
 
     room = load_experiment_sweep("frontback", quick, engine)
     data = copy.deepcopy(room.scenario.data)
@@ -489,7 +484,7 @@ def kernels(out: Path, engine: str, quick: bool, workers: int) -> Report:
     from ..core.analysis import combined_kernel, exact_interaction_matrix, ild_kernel
     from ..core.interaction import ild_from_geometry
     from ..core.paper import SPACING
-    from ..viz import _pyplot, save_figure
+    from .figures import _pyplot, save_figure
 
     t0 = time.perf_counter()
     d = SPACING
