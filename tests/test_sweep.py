@@ -162,3 +162,12 @@ def test_a_sweep_names_a_value_the_schema_rejects_with_its_cell():
     sc = load_scenario("paper-orientation").with_overrides(engine="energy")
     with pytest.raises(SweepError, match=r"rt60: must be >= 0 s.*environment.zones.0.rt60=-1"):
         Sweep(sc, (Axis("environment.zones.0.rt60", (0.2, -1.0)),)).checked()
+
+
+def test_the_sweep_command_writes_its_figures_for_any_kind_of_value(tmp_path, capsys):
+    out = tmp_path / "o"
+    code = main(["sweep", "paper-positioning", "--engine", "energy", "--vary", "duration=2",
+                 "--vary", "robot.start=[5.0,1.8,2.5],[3.6,3.0,3.1]", "--out", str(out)])
+    assert code == 0, capsys.readouterr().err
+    assert {p.name for p in out.glob("*.png")} == {"success.png", "bearing.png"}
+    assert load_sweep(out / "sweep.toml").axes[1].values == ([5.0, 1.8, 2.5], [3.6, 3.0, 3.1])

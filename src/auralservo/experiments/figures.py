@@ -45,9 +45,22 @@ def _draw_rooms(ax: Any, rooms: Any) -> None:
             ax.text(x0 + 0.05, y0 + h - 0.05, room.name, va="top", fontsize=7, color="0.4")
 
 
+def _levels(values: Sequence[Any]) -> list[Any]:
+    """The distinct values, sorted when they can be (numbers, strings), else as they come
+    (start poses, tables)."""
+    out: list[Any] = []
+    for v in values:
+        if v not in out:
+            out.append(v)
+    try:
+        return sorted(out)
+    except TypeError:
+        return out
+
+
 def _grid(summary: Sequence[dict[str, Any]], row_key: str, col_key: str, value: str):
-    rows = sorted({r[row_key] for r in summary})
-    cols = sorted({r[col_key] for r in summary})
+    rows = _levels([r[row_key] for r in summary])
+    cols = _levels([r[col_key] for r in summary])
     grid = np.full((len(rows), len(cols)), np.nan)
     for r in summary:
         grid[rows.index(r[row_key]), cols.index(r[col_key])] = float(r[value])
@@ -86,11 +99,13 @@ def curves(summary: Sequence[dict[str, Any]], x_key: str, value: str, group_key:
     plt = _pyplot()
     if ax is None:
         _, ax = plt.subplots(figsize=(5.6, 3.6))
-    groups = sorted({r[group_key] for r in summary}) if group_key else [None]
+    groups = _levels([r[group_key] for r in summary]) if group_key else [None]
     for g in groups:
-        rs = sorted((r for r in summary if group_key is None or r[group_key] == g),
-                    key=lambda r: r[x_key])  # fmt: skip
-        x = [r[x_key] for r in rs]
+        rs = [r for r in summary if group_key is None or r[group_key] == g]
+        levels = _levels([r[x_key] for r in rs])
+        rs.sort(key=lambda r: levels.index(r[x_key]))
+        numeric = all(isinstance(v, int | float) for v in levels)
+        x = [r[x_key] if numeric else str(r[x_key]) for r in rs]
         y = np.array([float(r[value]) for r in rs])
         label = None if g is None else f"{group_key} = {g}"
         if spread:
@@ -128,8 +143,10 @@ def sweep_figures(result: Any, out: str | Path) -> list[Path]:
     elif len(keys) == 1:
         plt = _pyplot()
         fig, (a, b) = plt.subplots(1, 2, figsize=(9.5, 3.4))
-        rs = sorted(summary, key=lambda r: r[keys[0]])
-        x = [r[keys[0]] for r in rs]
+        levels = _levels([r[keys[0]] for r in summary])
+        rs = sorted(summary, key=lambda r: levels.index(r[keys[0]]))
+        numeric = all(isinstance(v, int | float) for v in levels)
+        x = [r[keys[0]] if numeric else str(r[keys[0]]) for r in rs]
         rate = np.array([r["success_rate"] for r in rs])
         lo = rate - np.array([r["success_lo95"] for r in rs])
         hi = np.array([r["success_hi95"] for r in rs]) - rate
