@@ -124,7 +124,7 @@ def test_a_killed_sweep_resumes_without_redoing_any_episode(tmp_path):
     (["--vary", "acoustics.snrdb=10,20"], "acoustics.snrdb: unknown key"),
     (["--vary", "environment.zones.3.rt60=0.2"], "environment.zones.3: no item 3"),
     (["--vary", "servo.task=ild,spin"], "servo.task: 'spin' is not one of"),
-    (["--vary", "acoustics.max_order=-1"], "acoustics.max_order: must be >= 0"),
+    (["--vary", "acoustics.max_order=-1"], "acoustics.max_order: must lie in [0, 30], got -1"),
     (["--vary", "start.heading=1"], "start.heading: unknown start key"),
     (["--starts", "-2"], "--starts: must be >= 0"),
     (["--starts", "2", "--distance", "3,1"], "start.distance: expected finite low <= high"),
@@ -160,7 +160,8 @@ def test_wilson_interval():
 
 def test_a_sweep_names_a_value_the_schema_rejects_with_its_cell():
     sc = load_scenario("paper-orientation").with_overrides(engine="energy")
-    with pytest.raises(SweepError, match=r"rt60: must be >= 0 s.*environment.zones.0.rt60=-1"):
+    pattern = r"zones\[0\]\.rt60: must lie in \[0, 10\].*environment\.zones\.0\.rt60=-1"
+    with pytest.raises(SweepError, match=pattern):
         Sweep(sc, (Axis("environment.zones.0.rt60", (0.2, -1.0)),)).checked()
 
 
