@@ -27,7 +27,7 @@ ALLOWED = {
     "sensing": {"core"},
     "acoustics": {"core", "rng"},
     "simulation": {"core", "sensing", "acoustics", "rng", "loop", "viz"},
-    "experiments": {"core", "sensing", "acoustics", "simulation", "rng", "loop"},
+    "experiments": {"core", "sensing", "acoustics", "simulation", "rng", "loop", "viz"},
     "live": {"core", "sensing", "simulation", "loop", "viz"},
 }
 

@@ -10,39 +10,9 @@ from typing import Any
 
 import numpy as np
 
+from ..viz import _draw_rooms, _pyplot, save_figure
+
 __all__ = ["heatmap", "curves", "sweep_figures", "trajectories", "time_series", "save_figure"]
-
-
-def _pyplot():
-    import matplotlib
-
-    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
-        try:
-            matplotlib.use("Agg")
-        except Exception:  # pragma: no cover - a GUI backend already in use
-            pass
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def save_figure(obj: Any, path: Any, dpi: int = 120) -> None:
-    """Save an axes' or a figure's figure to ``path`` and close it."""
-    plt = _pyplot()
-    fig = obj.figure if hasattr(obj, "figure") and not hasattr(obj, "savefig") else obj
-    fig.savefig(path, dpi=dpi, bbox_inches="tight")
-    plt.close(fig)
-
-
-def _draw_rooms(ax: Any, rooms: Any) -> None:
-    """Zones (objects with ``origin``, ``size`` and ``name``) as labelled rectangles."""
-    from matplotlib.patches import Rectangle
-
-    for room in rooms or ():
-        (x0, y0), (w, h) = room.origin[:2], room.size[:2]
-        ax.add_patch(Rectangle((x0, y0), w, h, fill=False, lw=1.2, ec="0.4"))
-        if getattr(room, "name", ""):
-            ax.text(x0 + 0.05, y0 + h - 0.05, room.name, va="top", fontsize=7, color="0.4")
 
 
 def _levels(values: Sequence[Any]) -> list[Any]:
