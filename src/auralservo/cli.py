@@ -218,19 +218,29 @@ class RunOutputs:
 
 
 @contextlib.contextmanager
-def _signals_held():
-    """Defer SIGINT and SIGTERM while files are moved into place."""
-    held: list[int] = []
+def _signal_handler(handler):
+    """``handler`` for SIGINT and SIGTERM while the block runs, the previous ones after it.
+    Off the main thread, where signals cannot be handled, nothing changes."""
     try:
-        previous = {s: signal.signal(s, lambda n, _f: held.append(n)) for s in _SIGNALS}
-    except ValueError:  # not the main thread: nothing to hold
+        previous = {s: signal.signal(s, handler) for s in _SIGNALS}
+    except ValueError:  # not the main thread
         yield
         return
     try:
         yield
     finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+        for s, old in previous.items():
+            signal.signal(s, old)
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """Defer SIGINT and SIGTERM while files are moved into place."""
+    held: list[int] = []
+    try:
+        with _signal_handler(lambda n, _f: held.append(n)):
+            yield
+    finally:
         if held:
             raise Interrupted(held[0])
 
@@ -251,16 +261,8 @@ def _interruptible(outputs: RunOutputs):
         else:
             raise Interrupted(signum)
 
-    try:
-        previous = {s: signal.signal(s, handler) for s in _SIGNALS}
-    except ValueError:  # not the main thread
+    with _signal_handler(handler):
         yield
-        return
-    try:
-        yield
-    finally:
-        for s, old in previous.items():
-            signal.signal(s, old)
 
 
 def _simulate(args: argparse.Namespace) -> int:

@@ -16,6 +16,7 @@ Every run (simulated or live) goes through it and returns a
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING, NamedTuple, Protocol
 
@@ -107,7 +108,7 @@ def drive(
     k = 0
     while True:
         left, right = observation.left, observation.right
-        if left - left == 0.0 and right - right == 0.0:  # both finite
+        if math.isfinite(left) and math.isfinite(right):
             step = servo.step(left=left, right=right)
         else:
             step = unheard

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -153,29 +154,38 @@ def plot_diagnostics(result: RunResult, fig: Any = None) -> Any:
 _OUTCOME_COLOURS = {"converged": "tab:green", "collision": "tab:red", "timeout": "tab:orange"}
 
 
-def plot_runs(runs: RunList, ax: Any = None, rooms: Any = None, title: str | None = None) -> Any:
-    """Top view of many runs: each robot path coloured by its outcome, the sources, the
-    rooms. Returns the axes."""
+def plot_runs(
+    runs: RunList | Sequence[RunResult],
+    ax: Any = None,
+    rooms: Any = None,
+    title: str | None = None,
+    labels: Sequence[str] | None = None,
+) -> Any:
+    """Top view of many runs: each robot path (the microphone midpoint) with its start,
+    the sources, the rooms. Paths are coloured by outcome, or one colour per run with
+    ``labels`` in the legend. Returns the axes."""
     plt = _pyplot()
     if ax is None:
         _, ax = plt.subplots(figsize=(6.4, 5.2))
     _draw_rooms(ax, rooms)
     seen: set[str] = set()
-    for run in runs:
-        kind = run.outcome.kind
-        label = kind if kind not in seen else None
-        seen.add(kind)
+    for i, run in enumerate(runs):
+        if labels is None:
+            kind = run.outcome.kind
+            label, colour = (kind if kind not in seen else None), _OUTCOME_COLOURS.get(kind, "0.4")
+            seen.add(kind)
+        else:
+            label, colour = (labels[i] if i < len(labels) else None), None
         mid = run.mic_midpoint
-        ax.plot(mid[:, 0], mid[:, 1], "-", lw=1.0, color=_OUTCOME_COLOURS.get(kind, "0.4"),
-                label=label)  # fmt: skip
-        ax.plot(mid[0, 0], mid[0, 1], "o", ms=3, color="0.3")
+        (line,) = ax.plot(mid[:, 0], mid[:, 1], "-", lw=1.0, color=colour, label=label)
+        ax.plot(mid[0, 0], mid[0, 1], "o", ms=3, color=line.get_color())
         ax.plot(run.source[:, 0], run.source[:, 1], "-", color="tab:purple", lw=0.8)
         ax.plot(run.source[-1, 0], run.source[-1, 1], "*", color="tab:purple", ms=10)
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.grid(True, alpha=0.3)
-    if seen:
+    if seen or labels:
         ax.legend(loc="best", fontsize=8)
     if title:
         ax.set_title(title)

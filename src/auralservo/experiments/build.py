@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -115,7 +116,9 @@ def source_kind(scenario: Scenario) -> str:
     return str(scenario["source"]["signal"].get("kind"))
 
 
-def _environment(scenario: Scenario, noise_powers: list[float] | None = None):
+def build_environment(scenario: Scenario, noise_powers: list[float] | None = None):
+    """The scenario's zones as an :class:`~.acoustics.rooms.Environment`, or None in free
+    field. With ``noise_powers``, each zone carries its ambient noise as ``noise_db``."""
     from ..acoustics.rooms import Environment, ShoeboxRoom
 
     zones = scenario["environment"]["zones"]
@@ -147,12 +150,6 @@ def _environment(scenario: Scenario, noise_powers: list[float] | None = None):
         raise ScenarioError(f"environment: {exc}") from None
 
 
-def build_environment(scenario: Scenario, noise_powers: list[float] | None = None):
-    """The scenario's zones as an :class:`~.acoustics.rooms.Environment`, or None in free
-    field. With ``noise_powers``, each zone carries its ambient noise as ``noise_db``."""
-    return _environment(scenario, noise_powers)
-
-
 ExpectedFn = Callable[[np.ndarray, np.ndarray, float], np.ndarray]
 
 
@@ -170,10 +167,8 @@ class ScenarioBuild:
         self.scenario = scenario
         self.mics = mics_of(scenario)
         self.source = source if source is not None else build_source(scenario)
-        self.environment = _environment(scenario)
+        self.environment = build_environment(scenario)
         self.inside = self._workspace()
-        self._expected: ExpectedFn | None = None
-        self._noise: list[float] | None = None
 
     # -- geometry checks ----------------------------------------------------------------
     def check(self) -> None:
@@ -231,55 +226,45 @@ class ScenarioBuild:
         return mics_xyz, np.array([src_xy[0], src_xy[1], self.source.height]), facing
 
     # -- levels -------------------------------------------------------------------------
-    @property
+    @cached_property
     def signal_power(self) -> float:
         return _signal_power(self.source.signal)
 
-    @property
+    @cached_property
     def expected(self) -> ExpectedFn:
         """Noise-free expected energies per microphone (free field, or the energy model)."""
-        if self._expected is None:
-            power = self.signal_power
-            if self.scenario["engine"] == "freefield":
-                self._expected = FreeFieldListener(
-                    power=power, directivity=self.source.directivity
-                ).expected
-            else:
-                from ..acoustics.energy_engine import EnergyEngine
+        power = self.signal_power
+        if self.scenario["engine"] == "freefield":
+            return FreeFieldListener(power=power, directivity=self.source.directivity).expected
+        from ..acoustics.energy_engine import EnergyEngine
 
-                ac = self.scenario["acoustics"]
-                engine = EnergyEngine(self.environment, signal_power=power, fs=FS, window=WINDOW,
-                                      directivity=self.source.directivity,
-                                      max_order=ac["max_order"], mic_spacing=self.mics.spacing,
-                                      tail=ac["tail"], rng=0)  # fmt: skip
-                self._expected = lambda mics_xyz, source_xyz, facing: np.asarray(
-                    engine.mean_energies(source_xyz, facing, mics_xyz), dtype=float
-                )
-        return self._expected
+        ac = self.scenario["acoustics"]
+        engine = EnergyEngine(self.environment, signal_power=power, fs=FS, window=WINDOW,
+                              directivity=self.source.directivity, max_order=ac["max_order"],
+                              mic_spacing=self.mics.spacing, tail=ac["tail"], rng=0)  # fmt: skip
+        return lambda mics_xyz, source_xyz, facing: np.asarray(
+            engine.mean_energies(source_xyz, facing, mics_xyz), dtype=float
+        )
 
-    @property
+    @cached_property
     def reference_power(self) -> float:
         """Expected signal power (mean of the two mics) at the desired pose: the SNR reference."""
         return float(np.mean(self.expected(*self.teach_geometry())))
 
-    @property
+    @cached_property
     def noise_powers(self) -> list[float]:
         """Fixed ambient noise floor of each zone (one value in free field), from the SNR at
         the desired pose; a zone's own ``snr_db`` overrides ``acoustics.snr_db``."""
-        if self._noise is None:
-            reference = self.reference_power
-            default = self.scenario["acoustics"]["snr_db"]
+        reference = self.reference_power
+        default = self.scenario["acoustics"]["snr_db"]
 
-            def floor(snr: float) -> float:
-                return 0.0 if math.isinf(snr) else reference / 10 ** (snr / 10)
+        def floor(snr: float) -> float:
+            return 0.0 if math.isinf(snr) else reference / 10 ** (snr / 10)
 
-            zones = self.scenario["environment"]["zones"]
-            if not zones:
-                self._noise = [floor(default)]
-            else:
-                self._noise = [floor(default if math.isinf(z["snr_db"]) else z["snr_db"])
-                               for z in zones]  # fmt: skip
-        return self._noise
+        zones = self.scenario["environment"]["zones"]
+        if not zones:
+            return [floor(default)]
+        return [floor(default if math.isinf(z["snr_db"]) else z["snr_db"]) for z in zones]
 
     # -- parts of the run ---------------------------------------------------------------
     def servo(self) -> Servo:
@@ -472,7 +457,7 @@ def workspace(
 ) -> Callable[[np.ndarray], bool] | None:
     """True while the robot's wheel axis and both microphones are inside the zones, at least
     ``margin`` from any wall; None in free field (no walls)."""
-    env = _environment(scenario)
+    env = build_environment(scenario)
     return None if env is None else _inside_zones(env, mics_of(scenario), margin)
 
 

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from ..viz import _draw_rooms, _pyplot, save_figure
+from ..viz import _pyplot, plot_runs, save_figure
 
 __all__ = ["heatmap", "curves", "sweep_figures", "trajectories", "time_series", "save_figure"]
 
@@ -134,27 +134,8 @@ def sweep_figures(result: Any, out: str | Path) -> list[Path]:
 
 def trajectories(runs: Sequence[Any], rooms: Any = None, labels: Sequence[str] = (),
                  title: str = "", ax: Any = None) -> Any:  # fmt: skip
-    """Top view of runs: the microphone midpoint's path of each, its start, the source."""
-    plt = _pyplot()
-    if ax is None:
-        _, ax = plt.subplots(figsize=(6.4, 5.0))
-    _draw_rooms(ax, rooms)
-    for i, run in enumerate(runs):
-        mid = run.mic_midpoint
-        label = labels[i] if i < len(labels) else None
-        (line,) = ax.plot(mid[:, 0], mid[:, 1], "-", lw=1.2, label=label)
-        ax.plot(mid[0, 0], mid[0, 1], "o", ms=4, color=line.get_color())
-        ax.plot(run.source[:, 0], run.source[:, 1], ":", color="tab:purple", lw=1.0)
-        ax.plot(run.source[-1, 0], run.source[-1, 1], "*", color="tab:purple", ms=10)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.grid(True, alpha=0.3)
-    if labels:
-        ax.legend(fontsize=7, loc="best")
-    if title:
-        ax.set_title(title, fontsize=10)
-    return ax
+    """Top view of runs, one colour per run (see :func:`auralservo.viz.plot_runs`)."""
+    return plot_runs(runs, ax=ax, rooms=rooms, title=title or None, labels=list(labels))
 
 
 def time_series(runs: Sequence[Any], labels: Sequence[str] = (), desired_distance: float | None

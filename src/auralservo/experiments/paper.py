@@ -283,6 +283,18 @@ def _one(scenario: Scenario) -> tuple[Sweep, Scenario, RunResult]:
     return sweep, sc, result
 
 
+def _follow_run(
+    out: Path, name: str, scenario: Scenario, title: str
+) -> tuple[Scenario, RunResult, float, dict[str, Any]]:
+    """Run one following episode (timed), write its figures and CSV; its figures as data."""
+    t0 = time.perf_counter()
+    _, sc, result = _one(scenario)
+    seconds = time.perf_counter() - t0
+    _follow_figures(out, name, sc, result, title)
+    result.to_csv(out / f"{name}_run.csv")
+    return sc, result, seconds, _follow_figures_dict(result)
+
+
 def _follow_figures(out: Path, name: str, sc: Scenario, result: RunResult, title: str) -> None:
     from .figures import save_figure, time_series, trajectories
 
@@ -307,12 +319,7 @@ def _follow_figures_dict(result: RunResult) -> dict[str, Any]:
 
 def fig7(out: Path, engine: str, quick: bool, workers: int) -> Report:
     sc = load_scenario("paper-following").with_overrides(engine=engine)
-    t0 = time.perf_counter()
-    _, sc, result = _one(sc)
-    seconds = time.perf_counter() - t0
-    _follow_figures(out, "fig7", sc, result, "Fig. 7: following a moving source")
-    result.to_csv(out / "fig7_run.csv")
-    f = _follow_figures_dict(result)
+    sc, result, seconds, f = _follow_run(out, "fig7", sc, "Fig. 7: following a moving source")
     e_rho = result.error("rho")
     far = result.distance > 1.2
     f["ild_error_spread_far"] = float(np.std(e_rho[far])) if far.any() else math.nan
@@ -342,15 +349,10 @@ def fig8(out: Path, engine: str, quick: bool, workers: int) -> Report:
     sc = load_scenario("paper-navigation").with_overrides(engine=engine)
     if engine == "signal" and quick:
         sc = sc.with_overrides(duration=120.0)
-    t0 = time.perf_counter()
-    _, sc, result = _one(sc)
-    seconds = time.perf_counter() - t0
+    sc, result, seconds, f = _follow_run(out, "fig8", sc, "Fig. 8: navigation")
     rooms = _rooms(sc)
     ax = trajectories([result], rooms, title="Fig. 8: odometry through six zones")
     save_figure(ax, out / "fig8_odometry.png")
-    _follow_figures(out, "fig8", sc, result, "Fig. 8: navigation")
-    result.to_csv(out / "fig8_run.csv")
-    f = _follow_figures_dict(result)
     lost = np.flatnonzero(result.distance > LOST_DISTANCE)
     where = ""
     if result.end_reason == "collision":
@@ -398,12 +400,7 @@ def fig9(out: Path, engine: str, quick: bool, workers: int) -> Report:
     sc = load_scenario("paper-quadrotor").with_overrides(engine="signal")
     if quick:
         sc = sc.with_overrides(duration=25.0)
-    t0 = time.perf_counter()
-    _, sc, result = _one(sc)
-    seconds = time.perf_counter() - t0
-    _follow_figures(out, "fig9", sc, result, "Fig. 9: led by a quadrotor")
-    result.to_csv(out / "fig9_run.csv")
-    f = _follow_figures_dict(result)
+    sc, result, seconds, f = _follow_run(out, "fig9", sc, "Fig. 9: led by a quadrotor")
     report = Report("fig9", "", 1, seconds, f)
     report.notes.append("The signal engine is used whatever `--engine` says: the energy engine "
                         "models stationary sources, and rotor noise is not stationary.")

@@ -54,10 +54,8 @@ STATE_TOPIC = "/auralservo/state"
 ODOM_TOPIC = "/odom"
 
 _SEP = "=" * 80
-#: geometry_msgs/msg/TwistStamped with its dependencies, in the rosbag2 MCAP layout.
-TWIST_STAMPED_DEFINITION = f"""\
-std_msgs/Header header
-geometry_msgs/Twist twist
+# The dependencies that the message definitions below share, in the rosbag2 MCAP layout.
+_HEADER = f"""\
 {_SEP}
 MSG: std_msgs/Header
 builtin_interfaces/Time stamp
@@ -66,6 +64,8 @@ string frame_id
 MSG: builtin_interfaces/Time
 int32 sec
 uint32 nanosec
+"""
+_TWIST = f"""\
 {_SEP}
 MSG: geometry_msgs/Twist
 geometry_msgs/Vector3 linear
@@ -76,6 +76,12 @@ float64 x
 float64 y
 float64 z
 """
+
+#: geometry_msgs/msg/TwistStamped with its dependencies, in the rosbag2 MCAP layout.
+TWIST_STAMPED_DEFINITION = f"""\
+std_msgs/Header header
+geometry_msgs/Twist twist
+{_HEADER}{_TWIST}"""
 
 #: The servo's state per published command; a plain definition, no package to build.
 SERVO_STATE_DEFINITION = f"""\
@@ -94,24 +100,7 @@ float64 loop_ms
 int64 overflow_flags
 int64 dropped_frames
 int64 missing_frames
-{_SEP}
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-{_SEP}
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-"""
-
-
-_VECTOR3 = f"""\
-{_SEP}
-MSG: geometry_msgs/Vector3
-float64 x
-float64 y
-float64 z
-"""
+{_HEADER}"""
 
 #: nav_msgs/msg/Odometry with its dependencies, in the rosbag2 MCAP layout.
 ODOMETRY_DEFINITION = f"""\
@@ -119,15 +108,7 @@ std_msgs/Header header
 string child_frame_id
 geometry_msgs/PoseWithCovariance pose
 geometry_msgs/TwistWithCovariance twist
-{_SEP}
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-{_SEP}
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-{_SEP}
+{_HEADER}{_SEP}
 MSG: geometry_msgs/PoseWithCovariance
 geometry_msgs/Pose pose
 float64[36] covariance
@@ -150,11 +131,7 @@ float64 w
 MSG: geometry_msgs/TwistWithCovariance
 geometry_msgs/Twist twist
 float64[36] covariance
-{_SEP}
-MSG: geometry_msgs/Twist
-geometry_msgs/Vector3 linear
-geometry_msgs/Vector3 angular
-{_VECTOR3}"""
+{_TWIST}"""
 
 
 def _rho_energy(r: Report) -> tuple[float, float]:
