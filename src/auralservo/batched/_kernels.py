@@ -1,0 +1,321 @@
+"""Compiled kernels of the batched world (numba, parallel over robots).
+
+The full model calls the energy engine's own per-pose kernel
+(:func:`auralservo.acoustics._energy_kernels.zone_stats`) once per robot, inside a
+``prange`` loop, on the engine's packed arrays of the robot's room: the image table, the
+tail's lag-weighted density and the bin lag weights are shared by every robot in a room
+(one copy per room, indexed through offsets), only the 27 scalar parameters are per robot
+(its noise floor). So the physics has one source of truth: the engine's kernel.
+
+Around it, the per-robot scalar code is written once here and runs over all robots in the
+same loop: the unicycle's exact arc (:class:`~auralservo.simulation.robot.Unicycle`), the
+microphone positions, the wall check of the scenario's workspace, and the engine's draw
+(gamma marginals by Wilson-Hilferty, joined by a Gaussian copula:
+``EnergyEngine._draw``), fed with each robot's own normal deviates.
+
+The fast mode replaces the per-pose covariance by a per-episode relative covariance and
+evaluates only the mean energies (:func:`zone_means`, the mean part of ``zone_stats``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from ..acoustics import _energy_kernels as ek
+
+# status codes of a robot after a step
+RUNNING = 0
+COLLISION = 1
+TIMEOUT = 2
+
+_P_OX, _P_OY, _P_LX, _P_LY, _P_LZ = ek.P_OX, ek.P_OY, ek.P_LX, ek.P_LY, ek.P_LZ
+_P_SPM, _P_DELAY, _P_NEARLY, _P_MIND2 = ek.P_SPM, ek.P_DELAY, ek.P_NEARLY, ek.P_MIND2
+_P_ETAIL, _P_NOISE, _P_INSET, _P_OUTREF = ek.P_ETAIL, ek.P_NOISE, ek.P_INSET, ek.P_OUTREF
+_P_SIGNAL, _P_TAILSCALE, _P_MODE, _P_P = ek.P_SIGNAL, ek.P_TAILSCALE, ek.P_MODE, ek.P_P
+_P_SELF, _P_GAIN, _P_MICINSET = ek.P_SELF, ek.P_GAIN, ek.P_MICINSET
+_BIN = ek.BIN
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def zone_means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, img, kern, out):
+    """The mean energies of ``zone_stats`` alone (``out[0:2]``): no bins, no tail lookups.
+
+    The same operations as the mean part of ``_energy_kernels.zone_stats`` (tested equal
+    to it); returns its status codes. Used by the fast mode only.
+    """  # pragma: no cover - compiled
+    ox = par[_P_OX]
+    oy = par[_P_OY]
+    lx = par[_P_LX]
+    ly = par[_P_LY]
+    lz = par[_P_LZ]
+    tol = par[ek.P_TOL]
+    x0 = m0x - ox
+    y0 = m0y - oy
+    z0 = m0z - 0.0
+    x1 = m1x - ox
+    y1 = m1y - oy
+    z1 = m1z - 0.0
+    if not (
+        -tol <= x0 <= lx + tol
+        and -tol <= x1 <= lx + tol
+        and -tol <= y0 <= ly + tol
+        and -tol <= y1 <= ly + tol
+        and -tol <= z0 <= lz + tol
+        and -tol <= z1 <= lz + tol
+    ):
+        return ek.MIC_OUTSIDE
+    mi = par[_P_MICINSET]
+    ix = min(mi, 0.5 * lx)
+    iy = min(mi, 0.5 * ly)
+    iz = min(mi, 0.5 * lz)
+    near = not (
+        ix <= x0 <= lx - ix
+        and ix <= x1 <= lx - ix
+        and iy <= y0 <= ly - iy
+        and iy <= y1 <= ly - iy
+        and iz <= z0 <= lz - iz
+        and iz <= z1 <= lz - iz
+    )
+    if near:
+        r0x = min(max(x0, ix), lx - ix)
+        r0y = min(max(y0, iy), ly - iy)
+        r0z = min(max(z0, iz), lz - iz)
+        r1x = min(max(x1, ix), lx - ix)
+        r1y = min(max(y1, iy), ly - iy)
+        r1z = min(max(z1, iz), lz - iz)
+    else:
+        r0x, r0y, r0z, r1x, r1y, r1z = x0, y0, z0, x1, y1, z1
+    px = sx - ox
+    py = sy - oy
+    pz = sz - 0.0
+    if 0.0 <= px <= lx and 0.0 <= py <= ly and 0.0 <= pz <= lz:
+        cx, cy, cz = px, py, pz
+        extra = 0.0
+    else:
+        inset = par[_P_INSET]
+        cx = min(max(px, inset), lx - inset)
+        cy = min(max(py, inset), ly - inset)
+        cz = min(max(pz, inset), lz - inset)
+        dx = px - cx
+        dy = py - cy
+        dz = pz - cz
+        extra = math.sqrt(dx * dx + dy * dy + dz * dz)
+    has_extra = extra > 0.0
+    spm = par[_P_SPM]
+    min_d2 = par[_P_MIND2]
+    power = par[_P_SIGNAL]
+    cardioid = par[_P_MODE] == 1.0
+    p = par[_P_P]
+    q = 1.0 - p
+    kx = kern[0]
+    ky = kern[1]
+    nk = kx.size
+    e_img0 = 0.0
+    e_img1 = 0.0
+    for j in range(img.shape[0]):
+        if j == 0:
+            jx, jy, jz = px, py, pz
+        else:
+            jx = img[j, 0] * cx + img[j, 3]
+            jy = img[j, 1] * cy + img[j, 4]
+            jz = img[j, 2] * cz + img[j, 5]
+        damp2 = img[j, 6]
+        for m in range(2):
+            if m == 0:
+                if j == 0:
+                    ax, ay, az = x0, y0, z0
+                else:
+                    ax, ay, az = r0x, r0y, r0z
+            else:
+                if j == 0:
+                    ax, ay, az = x1, y1, z1
+                else:
+                    ax, ay, az = r1x, r1y, r1z
+            dx = ax - jx
+            dy = ay - jy
+            dz = az - jz
+            d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
+            geo = math.sqrt(d2)
+            if has_extra:
+                dist = geo + extra if j > 0 else geo
+                d2 = dist * dist
+            else:
+                dist = geo
+            amp2 = damp2 / d2
+            if cardioid:
+                cos = (dx * (img[j, 0] * fx) + dy * (img[j, 1] * fy) + dz * (img[j, 2] * fz)) / geo
+                cos = min(max(cos, -1.0), 1.0)
+                gain = abs(p + q * cos)
+                amp2 = amp2 * (gain * gain)
+            t = dist * spm
+            frac = t - math.floor(t)
+            k = int(frac * (nk - 1))
+            if k > nk - 2:
+                k = nk - 2
+            while k > 0 and kx[k] > frac:
+                k -= 1
+            while k < nk - 2 and kx[k + 1] <= frac:
+                k += 1
+            if frac == kx[k]:
+                ke = ky[k]
+            else:
+                slope = (ky[k + 1] - ky[k]) / (kx[k + 1] - kx[k])
+                ke = slope * (frac - kx[k]) + ky[k]
+            e = (power * ke) * amp2
+            if m == 0:
+                e_img0 += e
+            else:
+                e_img1 += e
+    if has_extra:
+        r = par[_P_OUTREF] / (par[_P_OUTREF] + extra)
+        tail_scale = par[_P_TAILSCALE] * (r * r)
+    else:
+        tail_scale = par[_P_TAILSCALE] * 1.0
+    e_tail = par[_P_ETAIL] * tail_scale
+    noise = par[_P_NOISE] + par[_P_SELF]
+    g1 = par[_P_GAIN]
+    out[0] = (e_img0 + e_tail) + noise
+    out[1] = g1 * ((e_img1 + e_tail) + noise)
+    return ek.OK
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _draw(m0, m1, c00, c01, c11, g0, g1, out):  # pragma: no cover - compiled
+    """``EnergyEngine._draw`` with the deviates given: gamma-like marginals, correlated."""
+    v0 = max(c00, 1e-300)
+    v1 = max(c11, 1e-300)
+    rho = min(max(c01 / math.sqrt(v0 * v1), -0.999), 0.999)
+    a0 = 1.0 / (9.0 * max(m0 * m0 / v0, 1.0))
+    a1 = 1.0 / (9.0 * max(m1 * m1 / v1, 1.0))
+    z1 = rho * g0 + math.sqrt(1.0 - rho * rho) * g1
+    b0 = max(1.0 - a0 + g0 * math.sqrt(a0), 0.0)
+    b1 = max(1.0 - a1 + z1 * math.sqrt(a1), 0.0)
+    out[0] = m0 * b0**3.0
+    out[1] = m1 * b1**3.0
+
+
+@njit(cache=True, nogil=True)
+def _clear(x, y, box, ring):  # pragma: no cover - compiled
+    """The workspace test of ``experiments.build._inside_zones`` for one zone."""
+    if box[0] <= x <= box[2] and box[1] <= y <= box[3]:
+        return True
+    lo_x, lo_y, hi_x, hi_y = box[4], box[5], box[6], box[7]
+    for k in range(ring.shape[0]):
+        px = x + ring[k, 0]
+        py = y + ring[k, 1]
+        if not (px >= lo_x and py >= lo_y and px <= hi_x and py <= hi_y):
+            return False
+    return True
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _mics(x, y, theta, offset, spacing, height, m):  # pragma: no cover - compiled
+    """``Unicycle.microphones_xyz``: ``m`` gets (left xyz, right xyz)."""
+    c = math.cos(theta)
+    s = math.sin(theta)
+    mx = x + offset * c
+    my = y + offset * s
+    hx = -0.5 * spacing * s
+    hy = 0.5 * spacing * c
+    m[0] = mx + hx
+    m[1] = my + hy
+    m[2] = height
+    m[3] = mx - hx
+    m[4] = my - hy
+    m[5] = height
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _hear(
+    i, pose, source, facing, geom, room, par, img_all, img_off, g_all, g_off, wbv_all,
+    wbv_off, kern, rel_cov, fast, normals, cursor, stats, energies,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Robot ``i`` hears one window at its pose: statistics, then one draw."""
+    m = np.empty(6)
+    _mics(pose[i, 0], pose[i, 1], pose[i, 2], geom[0], geom[1], geom[2], m)
+    r = room[i]
+    fx = math.cos(facing[i])
+    fy = math.sin(facing[i])
+    if fast:
+        status = zone_means(source[i, 0], source[i, 1], source[i, 2], m[0], m[1], m[2],
+                            m[3], m[4], m[5], fx, fy, 0.0, par[i],
+                            img_all[img_off[r]:img_off[r + 1]], kern, stats[i])  # fmt: skip
+        m0 = stats[i, 0]
+        m1 = stats[i, 1]
+        stats[i, 2] = rel_cov[i, 0] * m0 * m0
+        stats[i, 3] = rel_cov[i, 1] * m0 * m1
+        stats[i, 4] = rel_cov[i, 2] * m1 * m1
+    else:
+        status = ek.zone_stats(source[i, 0], source[i, 1], source[i, 2], m[0], m[1], m[2],
+                               m[3], m[4], m[5], fx, fy, 0.0, par[i],
+                               img_all[img_off[r]:img_off[r + 1]],
+                               g_all[g_off[r]:g_off[r + 1]],
+                               wbv_all[wbv_off[r]:wbv_off[r + 1]], kern, stats[i])  # fmt: skip
+    if status != ek.OK:
+        energies[i, 0] = np.nan
+        energies[i, 1] = np.nan
+        return
+    c = cursor[i]
+    st = stats[i]
+    _draw(st[0], st[1], st[2], st[3], st[4], normals[i, c], normals[i, c + 1], energies[i])
+    cursor[i] = c + 2
+
+
+@njit(cache=True, parallel=True, nogil=True, error_model="numpy")
+def observe(
+    which, pose, source, facing, geom, room, par, img_all, img_off, g_all, g_off, wbv_all,
+    wbv_off, kern, rel_cov, fast, normals, cursor, stats, energies,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Robots ``which`` hear one window at their current poses (after a reset)."""
+    for k in prange(which.size):
+        _hear(which[k], pose, source, facing, geom, room, par, img_all, img_off, g_all, g_off,
+              wbv_all, wbv_off, kern, rel_cov, fast, normals, cursor, stats, energies)  # fmt: skip
+
+
+@njit(cache=True, parallel=True, nogil=True, error_model="numpy")
+def step(
+    command, dt, limit, steps, pose, source, facing, geom, box, ring, room, par, img_all, img_off,
+    g_all, g_off, wbv_all, wbv_off, kern, rel_cov, fast, normals, cursor, stats, energies,
+    status,
+):  # fmt: skip  # pragma: no cover - compiled
+    """One control period for every robot: move along the arc, check the walls, hear.
+
+    ``status`` gets RUNNING, COLLISION (the pose left the workspace: energies NaN, no draw)
+    or TIMEOUT (``steps`` reached ``limit``); ``steps`` counts each robot's steps. ``geom``
+    is (offset D_x, spacing d, microphone height); ``box[room]`` the workspace of a room.
+    """
+    mics = geom
+    for i in prange(pose.shape[0]):
+        u = command[i, 0]
+        omega = command[i, 1]
+        x = pose[i, 0]
+        y = pose[i, 1]
+        theta = pose[i, 2]
+        if abs(omega) < 1e-9:
+            mid = theta + 0.5 * omega * dt
+            x += u * dt * math.cos(mid)
+            y += u * dt * math.sin(mid)
+        else:
+            rr = u / omega
+            x += rr * (math.sin(theta + omega * dt) - math.sin(theta))
+            y -= rr * (math.cos(theta + omega * dt) - math.cos(theta))
+        theta = math.atan2(math.sin(theta + omega * dt), math.cos(theta + omega * dt))
+        pose[i, 0] = x
+        pose[i, 1] = y
+        pose[i, 2] = theta
+        steps[i] += 1
+        m = np.empty(6)
+        _mics(x, y, theta, mics[0], mics[1], mics[2], m)
+        b = box[room[i]]
+        if not (_clear(x, y, b, ring) and _clear(m[0], m[1], b, ring)
+                and _clear(m[3], m[4], b, ring)):  # fmt: skip
+            energies[i, 0] = np.nan
+            energies[i, 1] = np.nan
+            status[i] = COLLISION
+            continue
+        _hear(i, pose, source, facing, geom, room, par, img_all, img_off, g_all, g_off,
+              wbv_all, wbv_off, kern, rel_cov, fast, normals, cursor, stats, energies)  # fmt: skip
+        status[i] = TIMEOUT if steps[i] >= limit else RUNNING

@@ -1,0 +1,178 @@
+"""The paper's law over N robots in one compiled call (numba, parallel over robots).
+
+A transcription of :meth:`auralservo.core.servo.Servo.step` for the two-feature task
+(ILD + energy, eqs. 40-41) and the ILD-only rotation task (Fig. 3), with the fixed
+estimate (Fig. 6), the adaptive gain and the current interaction matrix; the same
+operations in the same order, so one robot gets the scalar servo's command (tested).
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit, prange
+
+# ILD feature kinds
+RATIO = 0
+LOG = 1
+# tasks
+ILD_ENERGY = 0
+ILD_ONLY = 1
+
+# indices into the law's parameter vector
+L_SPACING = 0
+L_OFFSET = 1
+L_DEPTH = 2
+L_LATERAL = 3
+L_G0 = 4  # gain at zero
+L_GINF = 5  # gain at infinity
+L_GSLOPE = 6  # slope at zero
+L_LIN = 7  # |u| limit
+L_ANG = 8  # |omega| limit
+L_FLOOR = 9  # min_energy
+L_ILD = 10  # RATIO or LOG
+L_TASK = 11  # ILD_ENERGY or ILD_ONLY
+N_LAW = 12
+
+SINGULAR_RATIO = 1e-9
+DAMPING_RATIO = 1e-3
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _saturate(u, omega, lin, ang, out):  # pragma: no cover - compiled
+    scale = max(abs(u) / lin, abs(omega) / ang)
+    if scale <= 1.0:
+        out[0] = u
+        out[1] = omega
+        return
+    if math.isinf(scale):
+        big = max(abs(u), abs(omega))
+        u = u / big
+        omega = omega / big
+        scale = max(abs(u) / lin, abs(omega) / ang)
+    out[0] = u / scale
+    out[1] = omega / scale
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def law_one(e_left, e_right, rho_star, e_star, law, out):  # pragma: no cover - compiled
+    """(u, omega) into ``out`` for one robot; a zero command wherever the servo stops."""
+    out[0] = 0.0
+    out[1] = 0.0
+    if not (math.isfinite(e_left) and math.isfinite(e_right)):
+        return  # unheard (a wall hit): the driver's zero command
+    floor = law[L_FLOOR]
+    if e_left <= floor or e_right <= floor:
+        return  # no signal, or a silent channel
+    if e_left <= 0.0:
+        rho = 1e12 if e_right > 0.0 else 1.0
+    else:
+        rho = min(max(e_right / e_left, 1e-12), 1e12)
+    d = law[L_SPACING]
+    if law[L_ILD] == LOG:
+        s_ild = math.log(rho)
+        err0 = s_ild - math.log(rho_star)
+    else:
+        err0 = rho - rho_star
+    v = rho - 1.0
+    sgn = 1.0 if v > 0 else (-1.0 if v < 0 else 0.0)
+    x = sgn * law[L_LATERAL]
+    y = law[L_DEPTH]
+    l1_sq = x * x + y * y + 0.25 * d * d - d * x
+    if not l1_sq > 0.0:
+        return  # degenerate
+    offset = law[L_OFFSET]
+    if law[L_ILD] == LOG:
+        half = 0.5 * d
+        m1 = (x - half) ** 2 + y * y
+        m2 = (x + half) ** 2 + y * y
+        if not m2 > 0.0:
+            return
+        inv1 = 1.0 / m1
+        inv2 = 1.0 / m2
+        r0 = 2.0 * (x - half) * inv1 - 2.0 * (x + half) * inv2
+        r1 = 2.0 * y * (inv1 - inv2)
+        r2 = d * y * (inv1 + inv2)
+    else:
+        den = x * x + y * y + 0.25 * d * d - d * x
+        r0 = (2.0 * x * (rho - 1.0) - d * (rho + 1.0)) / den
+        r1 = 2.0 * y * (rho - 1.0) / den
+        r2 = y * d * (rho + 1.0) / den
+    a = r1
+    b = r2 - offset * r0
+    g0 = law[L_G0]
+    ginf = law[L_GINF]
+    span = g0 - ginf
+    if law[L_TASK] == ILD_ONLY:
+        # one feature, rotation only: the 1x1 system on dJ/domega
+        scale = a * a + b * b
+        frob = b * b
+        if not math.isfinite(frob) or frob == 0.0:
+            q = 0.0
+        else:
+            if not (math.isfinite(scale) and scale >= frob):
+                scale = frob
+            mu2 = DAMPING_RATIO * scale
+            if b * b > SINGULAR_RATIO * scale:
+                q = err0 / b
+            else:
+                q = b * err0 / (b * b + mu2)
+        norm = abs(err0)
+        lam = span * math.exp(-law[L_GSLOPE] * norm / span) + ginf
+        omega = -lam * q
+        if not math.isfinite(omega):
+            return
+        _saturate(0.0, omega, law[L_LIN], law[L_ANG], out)
+        return
+    if not x * x + y * y > 0.0:
+        return  # the energy row is degenerate
+    mean = 0.5 * e_left + 0.5 * e_right
+    s_e = min(mean / e_star, 1e12)
+    err1 = s_e - 1.0
+    l_sq = x * x + y * y
+    q0 = 2.0 * s_e * x / l_sq
+    q1 = 2.0 * s_e * y / l_sq
+    c = q1
+    dd = 0.0 - offset * q0
+    scale = 0.0
+    scale += a * a + b * b
+    scale += c * c + dd * dd
+    frob = 0.0
+    frob += a * a
+    frob += b * b
+    frob += c * c
+    frob += dd * dd
+    if not math.isfinite(frob) or frob == 0.0:
+        s0 = 0.0
+        s1 = 0.0
+    else:
+        if not (math.isfinite(scale) and scale >= frob):
+            scale = frob
+        mu2 = DAMPING_RATIO * scale
+        det = a * dd - b * c
+        if abs(det) > SINGULAR_RATIO * scale:
+            s0 = (dd * err0 - b * err1) / det
+            s1 = (a * err1 - c * err0) / det
+        else:
+            p = a * a + b * b + mu2
+            qq = a * c + b * dd
+            r = c * c + dd * dd + mu2
+            inv_det = 1.0 / (p * r - qq * qq)
+            w0 = (r * err0 - qq * err1) * inv_det
+            w1 = (p * err1 - qq * err0) * inv_det
+            s0 = a * w0 + c * w1
+            s1 = b * w0 + dd * w1
+    norm = max(abs(err0), abs(err1))
+    lam = span * math.exp(-law[L_GSLOPE] * norm / span) + ginf
+    u = -lam * s0
+    omega = -lam * s1
+    if not (math.isfinite(u) and math.isfinite(omega)):
+        return
+    _saturate(u, omega, law[L_LIN], law[L_ANG], out)
+
+
+@njit(cache=True, parallel=True, nogil=True, error_model="numpy")
+def law_batch(energies, rho_star, e_star, law, out):  # pragma: no cover - compiled
+    """``out[i] = (u, omega)`` of robot ``i`` for its energies ``(n, 2)`` (left, right)."""
+    for i in prange(energies.shape[0]):
+        law_one(energies[i, 0], energies[i, 1], rho_star[i], e_star[i], law, out[i])

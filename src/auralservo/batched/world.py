@@ -1,0 +1,309 @@
+"""N robots stepped at once in the energy engine's rooms: the batched world.
+
+Each robot has its own episode (start pose, source position and heading, RT60, SNR: see
+:mod:`.episodes`), its own random streams and its own step count. One call of
+:meth:`BatchedWorld.step` moves every robot along the arc of its command for one period,
+checks the walls and hears the next window, in one compiled loop parallel over robots
+(:mod:`._kernels`). One robot follows exactly the trajectory of the scalar
+:class:`~auralservo.simulation.world.SimulatedWorld` from the same seed (tested).
+
+Modes:
+
+- ``"full"`` (the default): each window's mean and covariance come from the energy
+  engine's own kernel at the robot's pose, on the engine's tables of its room, shared by
+  all robots in that room.
+- ``"fast"``: the mean energies are computed per pose as in the full model, but the
+  window fluctuation's covariance relative to the mean is taken once per episode, at the
+  desired (teaching) pose, instead of per pose. It skips the arrival bins and the tail
+  lookups; its bias against the full model is reported by ``benchmarks/bench_batched.py``.
+
+Rooms: RT60 draws are rounded to a grid (``EpisodeRanges.rt60_step``) and one engine is
+built per grid value, on the first episode that needs it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from ..acoustics import _energy_kernels as ek
+from ..experiments.build import WALL_MARGIN, ScenarioBuild
+from ..experiments.schema import Scenario, load_scenario
+from ..simulation.driver import teach_pose
+from . import _kernels as bk
+from ._packed import packed_zone
+from .episodes import Episode, EpisodeRanges, base_episode, scenario_for, validity
+
+__all__ = ["BatchedWorld", "BatchStatus", "MODES", "RUNNING", "COLLISION", "TIMEOUT"]
+
+MODES = ("full", "fast")
+RUNNING, COLLISION, TIMEOUT = bk.RUNNING, bk.COLLISION, bk.TIMEOUT
+#: Normal deviates buffered per robot (drawn from its own stream, as the scalar engine
+#: draws them two at a time: the same sequence).
+BUFFER = 256
+
+
+class BatchStatus(NamedTuple):
+    """The outcome of one batched step: status per robot (RUNNING, COLLISION, TIMEOUT)."""
+
+    status: np.ndarray
+    terminated: np.ndarray  # a wall hit
+    truncated: np.ndarray  # the duration is over
+
+
+class _Room(NamedTuple):
+    par: np.ndarray
+    img: np.ndarray
+    g: np.ndarray
+    wbv: np.ndarray
+    box: np.ndarray
+
+
+class BatchedWorld:
+    """``n`` robots in a scenario's room, each in its own episode (see the module doc).
+
+    Parameters
+    ----------
+    scenario:
+        A :class:`~auralservo.experiments.schema.Scenario` or a scenario name or file:
+        one zone (a room), a static source. Its engine is replaced by the energy engine.
+    n:
+        Number of robots.
+    ranges:
+        What is drawn per episode (:class:`~.episodes.EpisodeRanges`, or its mapping).
+    mode:
+        ``"full"`` or ``"fast"`` (module doc).
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario | str,
+        n: int,
+        *,
+        ranges: EpisodeRanges | dict | None = None,
+        mode: str = "full",
+    ) -> None:
+        if isinstance(scenario, str):
+            scenario = load_scenario(scenario)
+        if not isinstance(scenario, Scenario):
+            raise TypeError(f"scenario must be a Scenario or a name, got {scenario!r}")
+        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+            raise ValueError(f"n must be an integer >= 1, got {n!r}")
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        if len(scenario["environment"]["zones"]) != 1:
+            raise ValueError(
+                f"the batched world needs a scenario with exactly one zone (a room); "
+                f"{scenario.name!r} has {len(scenario['environment']['zones'])}"
+            )
+        if scenario["engine"] != "energy":
+            scenario = scenario.with_overrides(engine="energy")
+        self.scenario = scenario
+        self.base = base_episode(scenario)
+        self.ranges = ranges if isinstance(ranges, EpisodeRanges) else EpisodeRanges(ranges)
+        self._valid = validity(scenario, self.ranges.min_distance)
+        build = ScenarioBuild(scenario)
+        self.mics = build.mics
+        self.n = int(n)
+        self.mode = mode
+        self.dt = float(scenario["dt"])
+        self.limit = int(round(scenario["duration"] / self.dt))
+        self.height = float(scenario["source"]["height"])
+        self.teach_distance = float(scenario["teach"]["distance"])
+        ac = scenario["acoustics"]
+        self._self_noise_db = float(ac["self_noise_db"])
+        self._geom = np.array([self.mics.offset, self.mics.spacing, self.mics.height])
+        angles = np.linspace(0.0, 2.0 * math.pi, 8, endpoint=False)
+        self._ring = np.ascontiguousarray(np.vstack(
+            [[0.0, 0.0], WALL_MARGIN * np.column_stack([np.cos(angles), np.sin(angles)])]))
+        self._rooms: list[_Room] = []
+        self._room_of: dict[float, int] = {}
+        self._kern = None
+        n = self.n
+        self.pose = np.zeros((n, 3))
+        self.source = np.zeros((n, 3))
+        self.facing = np.zeros(n)
+        self.room = np.zeros(n, dtype=np.int64)
+        self.par = np.zeros((n, ek.N_PAR))
+        self.rel_cov = np.zeros((n, 3))
+        self.normals = np.zeros((n, BUFFER))
+        self.cursor = np.zeros(n, dtype=np.int64)
+        self.stats = np.zeros((n, 5))
+        self.energies = np.full((n, 2), np.nan)
+        self.status = np.zeros(n, dtype=np.int64)
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.desired_energy = np.ones(n)
+        self.episodes: list[Episode | None] = [None] * n
+        self.acoustic_seeds: list[np.random.SeedSequence | None] = [None] * n
+        self._streams: list[np.random.SeedSequence] = []
+        self._rngs: list[np.random.Generator | None] = [None] * n
+        self._packed: tuple | None = None
+
+    # -- rooms ------------------------------------------------------------------------
+    def _room_index(self, rt60: float) -> int:
+        if rt60 in self._room_of:
+            return self._room_of[rt60]
+        ep = Episode(self.base.start, self.base.source, self.base.heading, rt60, math.inf)
+        sc = scenario_for(self.scenario, ep)
+        listener = ScenarioBuild(sc).listener(noise=[0.0])
+        listener.reset(np.random.default_rng(0))
+        par, img, g, wbv, kern = packed_zone(listener.engine)
+        zone = sc["environment"]["zones"][0]
+        x0, y0 = (float(v) for v in zone["origin"])
+        x1, y1 = x0 + float(zone["size"][0]), y0 + float(zone["size"][1])
+        m = WALL_MARGIN
+        box = np.array([x0 + m, y0 + m, x1 - m, y1 - m, x0, y0, x1, y1])
+        self._rooms.append(_Room(par, img, g, wbv, box))
+        self._kern = kern
+        self._room_of[rt60] = len(self._rooms) - 1
+        self._packed = None
+        return self._room_of[rt60]
+
+    def _tables(self) -> tuple:
+        """The rooms' tables concatenated, with offsets: one copy per room, not per robot."""
+        if self._packed is None:
+            def cat(arrays):
+                off = np.zeros(len(arrays) + 1, dtype=np.int64)
+                off[1:] = np.cumsum([a.shape[0] for a in arrays])
+                return np.ascontiguousarray(np.concatenate(arrays)), off
+
+            img, img_off = cat([r.img for r in self._rooms])
+            g, g_off = cat([r.g for r in self._rooms])
+            wbv, wbv_off = cat([r.wbv for r in self._rooms])
+            box = np.ascontiguousarray(np.stack([r.box for r in self._rooms]))
+            self._packed = (img, img_off, g, g_off, wbv, wbv_off, box)
+        return self._packed
+
+    @property
+    def n_rooms(self) -> int:
+        """Rooms built so far (one per RT60 grid value drawn)."""
+        return len(self._rooms)
+
+    # -- episodes ---------------------------------------------------------------------
+    def reset(self, seed: int | np.random.SeedSequence | None = None) -> np.ndarray:
+        """Start a new episode for every robot; returns the first energies ``(n, 2)``.
+
+        Robot ``i``'s episodes come from child ``i`` of ``SeedSequence(seed)``: each
+        episode spawns one grandchild, split into the scene draw and the acoustic stream.
+        """
+        root = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+        self._streams = root.spawn(self.n)
+        return self.reset_robots(np.arange(self.n))
+
+    def reset_robots(self, which: np.ndarray, episodes: list[Episode] | None = None
+                     ) -> np.ndarray:  # fmt: skip
+        """New episodes for the robots ``which`` (drawn, or given), heard at their start."""
+        if not self._streams:
+            raise RuntimeError("call reset() first")
+        which = np.asarray(which, dtype=np.int64).ravel()
+        for k, i in enumerate(which.tolist()):
+            scene_ss, acoustic_ss = self._streams[i].spawn(1)[0].spawn(2)
+            if episodes is None:
+                ep = self.ranges.draw(np.random.default_rng(scene_ss), self.base, self._valid)
+            else:
+                ep = episodes[k]
+            self._start(i, ep, acoustic_ss)
+        if which.size:
+            self._observe(which)
+        return self.energies
+
+    def _start(self, i: int, ep: Episode, acoustic_ss: np.random.SeedSequence) -> None:
+        r = self._room_index(ep.rt60)
+        room = self._rooms[r]
+        self.room[i] = r
+        self.pose[i] = ep.start
+        self.source[i] = (ep.source[0], ep.source[1], self.height)
+        self.facing[i] = ep.heading
+        tp = teach_pose(np.array(ep.source), ep.heading, self.teach_distance, self.mics)
+        m = np.empty(6)
+        bk._mics(tp.x, tp.y, tp.theta, *self._geom.tolist(), m)
+        src = self.source[i]
+        fx, fy = math.cos(ep.heading), math.sin(ep.heading)
+        out = np.zeros(5)
+        ref_par = room.par.copy()
+        ref_par[ek.P_NOISE] = 0.0
+        ref_par[ek.P_SELF] = 0.0
+        ref_par[ek.P_GAIN] = 1.0
+        ek.zone_stats(*src.tolist(), *m.tolist(), fx, fy, 0.0, ref_par, room.img, room.g,
+                      room.wbv, self._kern, out)  # fmt: skip
+        reference = float(np.mean(out[:2]))  # ScenarioBuild.reference_power
+        snr = ep.snr_db
+        noise = 0.0 if math.isinf(snr) else reference / 10 ** (snr / 10)
+        sn_db = self._self_noise_db
+        self_noise = 0.0 if sn_db <= -150 else reference * 10 ** (sn_db / 10)
+        par = self.par[i]
+        par[:] = room.par
+        par[ek.P_NOISE] = max(noise, 0.0)
+        par[ek.P_SELF] = self_noise
+        ek.zone_stats(*src.tolist(), *m.tolist(), fx, fy, 0.0, par, room.img, room.g,
+                      room.wbv, self._kern, out)  # fmt: skip
+        m0, m1, v0, c, v1 = out.tolist()
+        self.desired_energy[i] = 0.5 * m0 + 0.5 * m1  # E* taught at the mean, rho* = 1
+        self.rel_cov[i] = (v0 / (m0 * m0), c / (m0 * m1), v1 / (m1 * m1))
+        rng = np.random.default_rng(acoustic_ss)
+        self._rngs[i] = rng
+        self.normals[i] = rng.standard_normal(BUFFER)
+        self.cursor[i] = 0
+        self.steps[i] = 0
+        self.status[i] = RUNNING
+        self.episodes[i] = ep
+        self.acoustic_seeds[i] = acoustic_ss
+
+    def _refill(self) -> None:
+        for i in np.flatnonzero(self.cursor > BUFFER - 2).tolist():
+            self.normals[i] = self._rngs[i].standard_normal(BUFFER)
+            self.cursor[i] = 0
+
+    def _observe(self, which: np.ndarray) -> None:
+        self._refill()
+        img, img_off, g, g_off, wbv, wbv_off, _ = self._tables()
+        bk.observe(which, self.pose, self.source, self.facing, self._geom, self.room, self.par,
+                   img, img_off, g, g_off, wbv, wbv_off, self._kern, self.rel_cov,
+                   self.mode == "fast", self.normals, self.cursor, self.stats,
+                   self.energies)  # fmt: skip
+
+    # -- stepping ---------------------------------------------------------------------
+    def step(self, commands: np.ndarray) -> BatchStatus:
+        """Apply ``commands`` (n, 2) = (u, omega) for one period; hear the next windows.
+
+        :attr:`energies` then holds each robot's window (NaN after a wall hit). Robots that
+        ended stay where they are until :meth:`reset_robots`; stepping them again is an
+        error.
+        """
+        if not self._streams:
+            raise RuntimeError("call reset() before step()")
+        cmd = np.ascontiguousarray(commands, dtype=np.float64)
+        if cmd.shape != (self.n, 2):
+            raise ValueError(f"commands must have shape ({self.n}, 2), got {cmd.shape}")
+        if not np.isfinite(cmd).all():
+            raise ValueError("commands must be finite")
+        if (self.status != RUNNING).any():
+            raise RuntimeError("some robots' episodes are over: reset_robots() them first")
+        self._refill()
+        img, img_off, g, g_off, wbv, wbv_off, box = self._tables()
+        bk.step(cmd, self.dt, self.limit, self.steps, self.pose, self.source, self.facing,
+                self._geom, box, self._ring, self.room, self.par, img, img_off, g, g_off, wbv,
+                wbv_off, self._kern, self.rel_cov, self.mode == "fast", self.normals,
+                self.cursor, self.stats, self.energies, self.status)  # fmt: skip
+        st = self.status
+        return BatchStatus(st, st == COLLISION, st == TIMEOUT)
+
+    # -- ground truth -----------------------------------------------------------------
+    @property
+    def time(self) -> np.ndarray:
+        """Each robot's time in its episode (s)."""
+        return self.steps * self.dt
+
+    def truth(self) -> dict[str, np.ndarray]:
+        """Distance from the microphone midpoint to the source, bearing (rad, counter-
+        clockwise from forward) and pose, per robot."""
+        off = self.mics.offset
+        th = self.pose[:, 2]
+        mx = self.pose[:, 0] + off * np.cos(th)
+        my = self.pose[:, 1] + off * np.sin(th)
+        dx, dy = self.source[:, 0] - mx, self.source[:, 1] - my
+        bearing = np.arctan2(dy, dx) - th
+        bearing = np.arctan2(np.sin(bearing), np.cos(bearing))
+        return {"distance": np.hypot(dx, dy), "bearing": bearing, "pose": self.pose.copy()}
