@@ -29,6 +29,8 @@ ALLOWED = {
     "simulation": {"core", "sensing", "acoustics", "rng", "loop", "viz"},
     "experiments": {"core", "sensing", "acoustics", "simulation", "rng", "loop", "viz"},
     "live": {"core", "sensing", "simulation", "loop", "viz"},
+    "batched": {"core", "acoustics", "simulation", "experiments"},
+    "gym": {"batched", "simulation", "experiments"},
 }
 
 

@@ -39,12 +39,64 @@ _P_SELF, _P_GAIN, _P_MICINSET = ek.P_SELF, ek.P_GAIN, ek.P_MICINSET
 _BIN = ek.BIN
 
 
+@njit(cache=True, nogil=True, error_model="numpy", fastmath={"reassoc", "contract"})
+def _image_sum(cx, cy, cz, ax, ay, az, img, extra, has_extra, min_d2, spm, p, q, fx, fy, fz,
+               kx, ky):  # fmt: skip  # pragma: no cover - compiled
+    """Sum over the reflections (images 1..n-1) of one microphone's energies, without the
+    source power: a branch-free loop the compiler vectorizes (sums reassociated)."""
+    nk = kx.size
+    acc = 0.0
+    for j in range(1, img.shape[0]):
+        jx = img[j, 0] * cx + img[j, 3]
+        jy = img[j, 1] * cy + img[j, 4]
+        jz = img[j, 2] * cz + img[j, 5]
+        dx = ax - jx
+        dy = ay - jy
+        dz = az - jz
+        d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
+        geo = math.sqrt(d2)
+        dist = geo + extra
+        d2e = dist * dist if has_extra else d2
+        cos = (dx * (img[j, 0] * fx) + dy * (img[j, 1] * fy) + dz * (img[j, 2] * fz)) / geo
+        cos = min(max(cos, -1.0), 1.0)
+        gain = abs(p + q * cos)
+        amp2 = (img[j, 6] / d2e) * (gain * gain)
+        t = dist * spm
+        frac = t - math.floor(t)
+        k = min(int(frac * (nk - 1)), nk - 2)
+        ke = (ky[k + 1] - ky[k]) / (kx[k + 1] - kx[k]) * (frac - kx[k]) + ky[k]
+        acc += ke * amp2
+    return acc
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _direct(ax, ay, az, px, py, pz, img, min_d2, spm, p, q, fx, fy, fz, kx, ky
+            ):  # fmt: skip  # pragma: no cover - compiled
+    """The direct path's energy at one microphone, without the source power."""
+    nk = kx.size
+    dx = ax - px
+    dy = ay - py
+    dz = az - pz
+    d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
+    geo = math.sqrt(d2)
+    cos = (dx * (img[0, 0] * fx) + dy * (img[0, 1] * fy) + dz * (img[0, 2] * fz)) / geo
+    cos = min(max(cos, -1.0), 1.0)
+    gain = abs(p + q * cos)
+    amp2 = (img[0, 6] / d2) * (gain * gain)
+    t = geo * spm
+    frac = t - math.floor(t)
+    k = min(int(frac * (nk - 1)), nk - 2)
+    ke = (ky[k + 1] - ky[k]) / (kx[k + 1] - kx[k]) * (frac - kx[k]) + ky[k]
+    return ke * amp2
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def zone_means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, img, kern, out):
     """The mean energies of ``zone_stats`` alone (``out[0:2]``): no bins, no tail lookups.
 
-    The same operations as the mean part of ``_energy_kernels.zone_stats`` (tested equal
-    to it); returns its status codes. Used by the fast mode only.
+    The same model as the mean part of ``_energy_kernels.zone_stats`` (tested equal to it
+    to rounding: its sums are reassociated so that they vectorize, and the kernel-energy
+    table is read as the uniform grid it is); returns its status codes. Fast mode only.
     """  # pragma: no cover - compiled
     ox = par[_P_OX]
     oy = par[_P_OY]
@@ -107,68 +159,23 @@ def zone_means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, img, k
     spm = par[_P_SPM]
     min_d2 = par[_P_MIND2]
     power = par[_P_SIGNAL]
-    cardioid = par[_P_MODE] == 1.0
-    p = par[_P_P]
+    if par[_P_MODE] == 1.0:
+        p = par[_P_P]
+    else:
+        p = 1.0  # omnidirectional: gain |1 + 0 cos| = 1
     q = 1.0 - p
     kx = kern[0]
     ky = kern[1]
-    nk = kx.size
-    e_img0 = 0.0
-    e_img1 = 0.0
-    for j in range(img.shape[0]):
-        if j == 0:
-            jx, jy, jz = px, py, pz
-        else:
-            jx = img[j, 0] * cx + img[j, 3]
-            jy = img[j, 1] * cy + img[j, 4]
-            jz = img[j, 2] * cz + img[j, 5]
-        damp2 = img[j, 6]
-        for m in range(2):
-            if m == 0:
-                if j == 0:
-                    ax, ay, az = x0, y0, z0
-                else:
-                    ax, ay, az = r0x, r0y, r0z
-            else:
-                if j == 0:
-                    ax, ay, az = x1, y1, z1
-                else:
-                    ax, ay, az = r1x, r1y, r1z
-            dx = ax - jx
-            dy = ay - jy
-            dz = az - jz
-            d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
-            geo = math.sqrt(d2)
-            if has_extra:
-                dist = geo + extra if j > 0 else geo
-                d2 = dist * dist
-            else:
-                dist = geo
-            amp2 = damp2 / d2
-            if cardioid:
-                cos = (dx * (img[j, 0] * fx) + dy * (img[j, 1] * fy) + dz * (img[j, 2] * fz)) / geo
-                cos = min(max(cos, -1.0), 1.0)
-                gain = abs(p + q * cos)
-                amp2 = amp2 * (gain * gain)
-            t = dist * spm
-            frac = t - math.floor(t)
-            k = int(frac * (nk - 1))
-            if k > nk - 2:
-                k = nk - 2
-            while k > 0 and kx[k] > frac:
-                k -= 1
-            while k < nk - 2 and kx[k + 1] <= frac:
-                k += 1
-            if frac == kx[k]:
-                ke = ky[k]
-            else:
-                slope = (ky[k + 1] - ky[k]) / (kx[k + 1] - kx[k])
-                ke = slope * (frac - kx[k]) + ky[k]
-            e = (power * ke) * amp2
-            if m == 0:
-                e_img0 += e
-            else:
-                e_img1 += e
+    e_img0 = power * (
+        _direct(x0, y0, z0, px, py, pz, img, min_d2, spm, p, q, fx, fy, fz, kx, ky)
+        + _image_sum(cx, cy, cz, r0x, r0y, r0z, img, extra, has_extra, min_d2, spm, p, q,
+                     fx, fy, fz, kx, ky)  # fmt: skip
+    )
+    e_img1 = power * (
+        _direct(x1, y1, z1, px, py, pz, img, min_d2, spm, p, q, fx, fy, fz, kx, ky)
+        + _image_sum(cx, cy, cz, r1x, r1y, r1z, img, extra, has_extra, min_d2, spm, p, q,
+                     fx, fy, fz, kx, ky)  # fmt: skip
+    )
     if has_extra:
         r = par[_P_OUTREF] / (par[_P_OUTREF] + extra)
         tail_scale = par[_P_TAILSCALE] * (r * r)
@@ -283,12 +290,14 @@ def step(
 ):  # fmt: skip  # pragma: no cover - compiled
     """One control period for every robot: move along the arc, check the walls, hear.
 
-    ``status`` gets RUNNING, COLLISION (the pose left the workspace: energies NaN, no draw)
-    or TIMEOUT (``steps`` reached ``limit``); ``steps`` counts each robot's steps. ``geom``
+    Robots whose ``status`` is not RUNNING are skipped. ``status`` gets RUNNING,
+    COLLISION (the pose left the workspace: energies NaN, no draw) or TIMEOUT (``steps`` reached ``limit``); ``steps`` counts each robot's steps. ``geom``
     is (offset D_x, spacing d, microphone height); ``box[room]`` the workspace of a room.
     """
     mics = geom
     for i in prange(pose.shape[0]):
+        if status[i] != RUNNING:
+            continue  # an episode that ended: left as it is until it is reset
         u = command[i, 0]
         omega = command[i, 1]
         x = pose[i, 0]

@@ -19,7 +19,7 @@ from ..experiments.schema import Scenario
 from ..simulation.driver import teach_pose
 from ..simulation.robot import Unicycle
 
-__all__ = ["Episode", "EpisodeRanges", "RANGE_KEYS", "base_episode", "scenario_for"]
+__all__ = ["Episode", "EpisodeRanges", "RANGE_KEYS", "base_episode", "scenario_for", "validity"]
 
 #: What a range may be declared for (bounds in m, rad, s and dB).
 RANGE_KEYS = (

@@ -268,9 +268,8 @@ class BatchedWorld:
     def step(self, commands: np.ndarray) -> BatchStatus:
         """Apply ``commands`` (n, 2) = (u, omega) for one period; hear the next windows.
 
-        :attr:`energies` then holds each robot's window (NaN after a wall hit). Robots that
-        ended stay where they are until :meth:`reset_robots`; stepping them again is an
-        error.
+        :attr:`energies` then holds each robot's window (NaN after a wall hit). Robots whose
+        episode ended are not stepped (their command is ignored) until :meth:`reset_robots`.
         """
         if not self._streams:
             raise RuntimeError("call reset() before step()")
@@ -279,8 +278,6 @@ class BatchedWorld:
             raise ValueError(f"commands must have shape ({self.n}, 2), got {cmd.shape}")
         if not np.isfinite(cmd).all():
             raise ValueError("commands must be finite")
-        if (self.status != RUNNING).any():
-            raise RuntimeError("some robots' episodes are over: reset_robots() them first")
         self._refill()
         img, img_off, g, g_off, wbv, wbv_off, box = self._tables()
         bk.step(cmd, self.dt, self.limit, self.steps, self.pose, self.source, self.facing,
