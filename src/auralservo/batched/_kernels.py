@@ -291,8 +291,9 @@ def step(
     """One control period for every robot: move along the arc, check the walls, hear.
 
     Robots whose ``status`` is not RUNNING are skipped. ``status`` gets RUNNING,
-    COLLISION (the pose left the workspace: energies NaN, no draw) or TIMEOUT (``steps`` reached ``limit``); ``steps`` counts each robot's steps. ``geom``
-    is (offset D_x, spacing d, microphone height); ``box[room]`` the workspace of a room.
+    COLLISION (the pose left the workspace: energies NaN, no draw) or TIMEOUT (``steps``
+    reached ``limit``); ``steps`` counts each robot's steps. ``geom`` is (offset D_x,
+    spacing d, microphone height); ``box[room]`` the workspace of a room.
     """
     mics = geom
     for i in prange(pose.shape[0]):
