@@ -1,0 +1,237 @@
+"""The batched world and law: one robot is the scalar world and servo, exactly; the fast
+mode's means are the full model's; rooms are shared; bad input is refused."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from auralservo.acoustics import _energy_kernels as ek
+from auralservo.batched import (
+    COLLISION,
+    RUNNING,
+    TIMEOUT,
+    BatchedServo,
+    BatchedWorld,
+    Episode,
+    EpisodeRanges,
+)
+from auralservo.batched import _kernels as bk
+from auralservo.core.estimates import CircleEstimate
+from auralservo.core.geometry import MicPair
+from auralservo.core.servo import Servo
+from auralservo.experiments.build import ScenarioBuild
+from auralservo.experiments.schema import load_scenario
+from auralservo.loop import drive
+
+ROOMY = {"start_x": (1.0, 7.0), "start_y": (1.0, 5.0), "start_theta": (-math.pi, math.pi),
+         "source_x": (1.0, 7.0), "source_y": (1.0, 5.0),
+         "source_heading": (-math.pi, math.pi), "rt60": (0.3, 0.9), "snr_db": (10.0, 30.0)}  # fmt: skip
+
+
+def _batched_run(world: BatchedWorld, law: BatchedServo):
+    poses, energies = [world.pose[0].copy()], [world.energies[0].copy()]
+    while True:
+        st = world.step(law.commands(world.energies, world.desired_energy))
+        poses.append(world.pose[0].copy())
+        energies.append(world.energies[0].copy())
+        if st.status[0] != RUNNING:
+            return np.array(poses), np.array(energies), int(st.status[0])
+
+
+def _scalar_run(scenario, world: BatchedWorld, ild: str):
+    """The real scalar SimulatedWorld and Servo through drive, on the same episode."""
+    ep = world.episodes[0]
+    sc = scenario.with_overrides(**{"servo.ild": ild, "engine": "energy",
+                                    "robot.start": list(ep.start)})  # fmt: skip
+    build = ScenarioBuild(sc)
+    servo = build.servo()
+    servo.set_desired(rho=1.0, energy=float(world.desired_energy[0]))
+    run = drive(servo, build.world(), seed=np.random.default_rng(world.acoustic_seeds[0]))
+    return run, servo
+
+
+@pytest.mark.parametrize("ild", ["ratio", "log"])
+def test_one_batched_robot_follows_the_scalar_worlds_trajectory_from_the_same_seed(ild):
+    scenario = load_scenario("paper-positioning")
+    world = BatchedWorld(scenario.with_overrides(**{"servo.ild": ild}), 1)
+    world.reset(11)
+    law = BatchedServo(ScenarioBuild(world.scenario).servo())
+    poses, energies, status = _batched_run(world, law)
+    run, _ = _scalar_run(scenario, world, ild)
+    k = len(run.t)
+    assert status == TIMEOUT and run.outcome.kind == "converged"
+    assert poses.shape[0] == k + 1  # the scalar run records every step but the last
+    np.testing.assert_allclose(poses[:k], run.pose, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(energies[:k, 0], run.e_left, rtol=1e-12)
+    np.testing.assert_allclose(energies[:k, 1], run.e_right, rtol=1e-12)
+
+
+def test_one_batched_robot_hits_the_wall_where_the_scalar_world_does():
+    scenario = load_scenario("paper-positioning")
+    # facing away from the source, towards the near wall: the law drives into it
+    start = (6.8, 1.0, -0.3)
+    world = BatchedWorld(scenario, 1)
+    world.reset(3)
+    ep = world.episodes[0]
+    world.reset_robots([0], [Episode(start, ep.source, ep.heading, ep.rt60, ep.snr_db)])
+    law = BatchedServo(ScenarioBuild(world.scenario).servo())
+    poses, _, status = _batched_run(world, law)
+    run, _ = _scalar_run(scenario, world, "ratio")
+    assert status == COLLISION and run.outcome.kind == "collision"
+    k = len(run.t)
+    assert poses.shape[0] == k + 1
+    np.testing.assert_allclose(poses[:k], run.pose, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize(("task", "ild"), [("ild+energy", "ratio"), ("ild+energy", "log"),
+                                           ("ild", "ratio"), ("ild", "log")])  # fmt: skip
+def test_the_batched_law_gives_the_scalar_servos_commands(task, ild):
+    servo = Servo(MicPair(), task=task, ild=ild)
+    servo.set_desired(rho=1.0, energy=2.0)
+    rng = np.random.default_rng(0)
+    e = np.exp(rng.normal(0.5, 1.5, size=(400, 2)))
+    e[0] = (1.0, 1.0)  # rho = 1: x-hat = 0, the bisector
+    e[1] = (1e-30, 5.0)  # a huge ILD on the right: the gain vanishes
+    e[2] = (0.0, 0.0)  # silence
+    e[3] = (0.0, 1.0)  # a silent channel
+    e[4] = (np.nan, np.nan)  # a wall hit
+    e[5] = (2.0, 2.0)  # at the desired pose: zero error
+    got = BatchedServo(servo).commands(e, np.full(400, 2.0))
+    want = []
+    for left, right in e.tolist():
+        if not (math.isfinite(left) and math.isfinite(right)):
+            want.append((0.0, 0.0))
+        else:
+            want.append(tuple(servo.command(left, right)))
+    np.testing.assert_allclose(got, np.array(want), rtol=1e-13, atol=1e-300)
+    assert np.isfinite(got).all()
+
+
+def test_the_batched_law_refuses_what_it_does_not_run():
+    with pytest.raises(ValueError, match="fixed estimate"):
+        BatchedServo(Servo(MicPair(), estimate=CircleEstimate()))
+    with pytest.raises(ValueError, match="tasks"):
+        BatchedServo(Servo(MicPair(), task="energy"))
+    with pytest.raises(TypeError, match="Servo"):
+        BatchedServo("ild")  # type: ignore[arg-type]
+    law = BatchedServo(Servo(MicPair()))
+    with pytest.raises(ValueError, match="shape"):
+        law.commands(np.ones(4), 1.0)
+    with pytest.raises(ValueError, match="desired_energy"):
+        law.commands(np.ones((2, 2)), 0.0)
+
+
+@pytest.mark.parametrize("name", ["paper-positioning", "paper-orientation", "paper-following",
+                                  "paper-quadrotor"])  # fmt: skip
+def test_the_fast_modes_mean_energies_are_the_full_models(name):
+    """The fast mode's own image sum must stay the engine's model: if the engine's physics
+    changes, this fails until ``batched._kernels.zone_means`` follows."""
+    sc = load_scenario(name)
+    traj = sc["source"]["trajectory"]
+    if traj["kind"] != "static":  # the room is what matters: a static white source in it
+        sc = sc.with_overrides(**{"source.trajectory": {"kind": "static", "position": [1.5, 3.0]},
+                                  "source.signal": {"kind": "white", "power": 1.0}})  # fmt: skip
+    world = BatchedWorld(sc, 64, ranges={k: v for k, v in ROOMY.items() if k != "rt60"})
+    world.reset(5)
+    img, img_off, g, g_off, wbv, wbv_off, _ = world._tables()
+    rng = np.random.default_rng(1)
+    full, fast = np.zeros(5), np.zeros(5)
+    zone = sc["environment"]["zones"][0]
+    lx, ly = zone["size"][:2]
+    for i in range(world.n):
+        r = world.room[i]
+        mics = np.empty(6)
+        pose = (rng.uniform(0.05, lx - 0.05), rng.uniform(0.05, ly - 0.05), rng.uniform(-3, 3))
+        bk._mics(*pose, *world._geom.tolist(), mics)
+        args = (*world.source[i].tolist(), *mics.tolist(), math.cos(world.facing[i]),
+                math.sin(world.facing[i]), 0.0, world.par[i])  # fmt: skip
+        sl = slice(img_off[r], img_off[r + 1])
+        s_full = ek.zone_stats(*args, img[sl], g[g_off[r]:g_off[r + 1]],
+                               wbv[wbv_off[r]:wbv_off[r + 1]], world._kern, full)  # fmt: skip
+        s_fast = bk.zone_means(*args, img[sl], world._kern, fast)
+        assert s_full == s_fast
+        if s_full == ek.OK:
+            np.testing.assert_allclose(fast[:2], full[:2], rtol=1e-12)
+
+
+def test_the_fast_mode_holds_the_relative_covariance_of_the_desired_pose():
+    sc = load_scenario("paper-positioning")
+    full = BatchedWorld(sc, 8, ranges=ROOMY)
+    fast = BatchedWorld(sc, 8, ranges=ROOMY, mode="fast")
+    full.reset(2)
+    fast.reset(2)
+    np.testing.assert_array_equal(full.rel_cov, fast.rel_cov)
+    # the first windows: same means (to rounding), so the same draws nearly
+    np.testing.assert_allclose(fast.stats[:, :2], full.stats[:, :2], rtol=1e-12)
+    rel = fast.stats[:, 2] / fast.stats[:, 0] ** 2
+    np.testing.assert_allclose(rel, fast.rel_cov[:, 0], rtol=1e-12)
+
+
+def test_rooms_are_built_once_per_rt60_value_and_shared_between_robots():
+    sc = load_scenario("paper-positioning")
+    world = BatchedWorld(sc, 200, ranges=EpisodeRanges(ROOMY, rt60_step=0.1))
+    world.reset(0)
+    rt60s = {ep.rt60 for ep in world.episodes}
+    assert rt60s <= {0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9}
+    assert world.n_rooms == len(rt60s) >= 4
+    img, _, g, _, _, _, _ = world._tables()
+    assert g.shape[0] == sum(r.g.shape[0] for r in world._rooms)  # one table per room
+    assert img.shape[0] == 63 * world.n_rooms  # order 3: 63 images
+
+
+def test_the_same_seed_gives_the_same_batch_and_robots_differ():
+    sc = load_scenario("paper-positioning")
+    a, b = BatchedWorld(sc, 16, ranges=ROOMY), BatchedWorld(sc, 16, ranges=ROOMY)
+    ea, eb = a.reset(9).copy(), b.reset(9).copy()
+    np.testing.assert_array_equal(ea, eb)
+    np.testing.assert_array_equal(a.pose, b.pose)
+    assert len({tuple(p) for p in a.pose.tolist()}) == 16
+    cmd = np.tile([0.1, 0.2], (16, 2 // 2)).reshape(16, 2)
+    for _ in range(5):
+        a.step(cmd)
+        b.step(cmd)
+    np.testing.assert_array_equal(a.energies, b.energies)
+    c = BatchedWorld(sc, 16, ranges=ROOMY)
+    c.reset(10)
+    assert not np.array_equal(c.pose, a.pose)
+
+
+def test_drawn_episodes_lie_in_their_ranges_and_inside_the_room():
+    sc = load_scenario("paper-positioning")
+    world = BatchedWorld(sc, 100, ranges=ROOMY)
+    world.reset(4)
+    for ep in world.episodes:
+        assert 1.0 <= ep.start[0] <= 7.0 and 1.0 <= ep.start[1] <= 5.0
+        assert 0.3 <= ep.rt60 <= 0.9 and 10.0 <= ep.snr_db <= 30.0
+        assert abs(round(ep.rt60 / 0.05) * 0.05 - ep.rt60) < 1e-9
+    assert (world.truth()["distance"] >= 0.5).all()
+    assert np.isfinite(world.energies).all() and (world.desired_energy > 0).all()
+
+
+def test_bad_input_is_refused_with_a_clear_error():
+    sc = load_scenario("paper-positioning")
+    with pytest.raises(ValueError, match="n must be"):
+        BatchedWorld(sc, 0)
+    with pytest.raises(ValueError, match="mode"):
+        BatchedWorld(sc, 1, mode="quick")
+    with pytest.raises(ValueError, match="one zone"):
+        BatchedWorld("paper-navigation", 1)
+    with pytest.raises(ValueError, match="one zone"):
+        BatchedWorld("freefield", 1)
+    with pytest.raises(ValueError, match="static source"):
+        BatchedWorld("paper-following", 1)
+    with pytest.raises(ValueError, match="unknown key"):
+        EpisodeRanges({"start_z": (0, 1)})
+    with pytest.raises(ValueError, match="low <= high"):
+        EpisodeRanges({"start_x": (2, 1)})
+    world = BatchedWorld(sc, 2)
+    with pytest.raises(RuntimeError, match="reset"):
+        world.step(np.zeros((2, 2)))
+    world.reset(0)
+    with pytest.raises(ValueError, match="shape"):
+        world.step(np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="finite"):
+        world.step(np.full((2, 2), np.nan))
