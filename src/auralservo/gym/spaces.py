@@ -5,7 +5,7 @@ Observation (float32), in this order:
 
 - ``ln rho`` = ln(E_right / E_left), clipped to +-30 (the paper's ILD, eq. 10, in log);
 - ``E / E*``, the mean energy (eq. 30) over its value at the desired pose, clipped to 1e6;
-- optionally the raw energies ``(E_left, E_right)`` (``include_energies``);
+- optionally the raw energies ``(E_left, E_right)`` (``include_energies``), up to 1e30;
 - optionally the last command ``(u, omega)`` (``include_command``).
 
 After a wall hit nothing is heard: the last heard features are repeated.
@@ -33,6 +33,8 @@ __all__ = ["ObservationConfig", "RewardConfig", "observation_space", "action_spa
 
 LN_RHO_MAX = 30.0
 ENERGY_RATIO_MAX = 1e6
+#: Raw energies (arbitrary units) are clipped to this.
+ENERGY_MAX = 1e30
 
 
 @dataclass(frozen=True)
@@ -62,7 +64,7 @@ def observation_space(cfg: ObservationConfig, limits: tuple[float, float]) -> sp
     hi = [LN_RHO_MAX, ENERGY_RATIO_MAX]
     if cfg.include_energies:
         lo += [0.0, 0.0]
-        hi += [np.inf, np.inf]
+        hi += [ENERGY_MAX, ENERGY_MAX]
     if cfg.include_command:
         lo += [-limits[0], -limits[1]]
         hi += [limits[0], limits[1]]
@@ -90,7 +92,7 @@ def observe(
         ratio = np.clip((0.5 * left + 0.5 * right) / desired_energy, 0.0, ENERGY_RATIO_MAX)
     cols = [ln_rho, ratio]
     if cfg.include_energies:
-        cols += [left, right]
+        cols += [np.clip(left, 0.0, ENERGY_MAX), np.clip(right, 0.0, ENERGY_MAX)]
     if cfg.include_command:
         cols += [command[:, 0], command[:, 1]]
     obs = np.column_stack(cols).astype(np.float32)

@@ -1,0 +1,194 @@
+"""The Gymnasium environments: Gymnasium's checker, seeding, rendering, pickling, the
+vector entry point and its next-step autoreset, rewards and ground truth."""
+
+from __future__ import annotations
+
+import math
+import pickle
+import warnings
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import auralservo.gym as ag
+from auralservo.batched import Episode
+from auralservo.gym import AuralServoEnv, AuralServoVectorEnv
+
+RANGES = {"start_x": (1.0, 7.0), "start_y": (1.0, 5.0), "start_theta": (-math.pi, math.pi),
+          "source_x": (1.0, 7.0), "source_y": (1.0, 5.0),
+          "source_heading": (-math.pi, math.pi), "rt60": (0.3, 0.9), "snr_db": (10.0, 30.0)}  # fmt: skip
+ACTIONS = np.random.default_rng(0).uniform([-0.5, -1.0], [0.5, 1.0], size=(40, 2))
+
+
+def _rollout(env, seed, actions=ACTIONS):
+    obs, info = env.reset(seed=seed)
+    out = [obs]
+    rewards = []
+    for a in actions:
+        obs, r, terminated, truncated, info = env.step(a)
+        out.append(obs)
+        rewards.append(r)
+        if terminated or truncated:
+            break
+    return np.array(out), np.array(rewards), info
+
+
+def test_importing_registers_the_environment_and_its_vector_entry_point():
+    spec = gymnasium.spec(ag.ENV_ID)
+    assert spec.entry_point == "auralservo.gym.env:AuralServoEnv"
+    assert spec.vector_entry_point == "auralservo.gym.vector:AuralServoVectorEnv"
+    env = gymnasium.make(ag.ENV_ID)
+    assert isinstance(env.unwrapped, AuralServoEnv)
+    venv = gymnasium.make_vec(ag.ENV_ID, num_envs=3, vectorization_mode="vector_entry_point")
+    assert isinstance(venv, AuralServoVectorEnv) and venv.num_envs == 3
+    assert venv.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.NEXT_STEP
+
+
+@pytest.mark.parametrize("extra", [{}, {"include_energies": True, "include_command": True}])
+def test_the_environment_passes_gymnasiums_checker(extra):
+    env = gymnasium.make(ag.ENV_ID, ranges=RANGES, render_mode="rgb_array", **extra).unwrapped
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the checker's warnings too
+        check_env(env)
+    assert env.observation_space.shape == (2 + 2 * len(extra),)
+    assert env.action_space.shape == (2,)
+    np.testing.assert_allclose(env.action_space.high, [0.5, 1.0])
+
+
+def test_two_environments_with_the_same_seed_give_the_same_rollout_and_other_seeds_differ():
+    a, b = AuralServoEnv(ranges=RANGES), AuralServoEnv(ranges=RANGES)
+    oa, ra, ia = _rollout(a, 7)
+    ob, rb, ib = _rollout(b, 7)
+    np.testing.assert_array_equal(oa, ob)
+    np.testing.assert_array_equal(ra, rb)
+    np.testing.assert_array_equal(ia["pose"], ib["pose"])
+    oc, _, _ = _rollout(b, 8)
+    assert not np.array_equal(oa[0], oc[0])
+
+
+def test_a_seeded_rollout_repeats_on_the_same_environment():
+    env = AuralServoEnv(ranges=RANGES)
+    first = _rollout(env, 3)
+    _rollout(env, 4)  # something else in between
+    again = _rollout(env, 3)
+    np.testing.assert_array_equal(first[0], again[0])
+    np.testing.assert_array_equal(first[1], again[1])
+    # unseeded resets continue the stream: a new episode, not the same again
+    nxt, _ = env.reset()
+    assert not np.array_equal(nxt, first[0][0])
+
+
+def test_render_draws_the_room_the_source_and_the_path():
+    env = AuralServoEnv(ranges=RANGES, render_mode="rgb_array")
+    env.reset(seed=1)
+    for a in ACTIONS[:10]:
+        env.step(a)
+    img = env.render()
+    assert img.dtype == np.uint8 and img.ndim == 3 and img.shape[2] == 3
+    colours = {tuple(c) for c in img.reshape(-1, 3)[::7].tolist()}
+    assert len(colours) > 20  # walls, path, source and axes, not a blank canvas
+    red = (img[:, :, 0] > 180) & (img[:, :, 1] < 80) & (img[:, :, 2] < 80)
+    assert red.any()  # the source
+    assert AuralServoEnv().render() is None  # no render mode: nothing drawn
+
+
+def test_the_environment_round_trips_through_pickle_mid_episode():
+    env = AuralServoEnv(ranges=RANGES, include_command=True)
+    env.reset(seed=5)
+    for a in ACTIONS[:15]:
+        env.step(a)
+    twin = pickle.loads(pickle.dumps(env))
+    for a in ACTIONS[15:30]:
+        sa, sb = env.step(a), twin.step(a)
+        np.testing.assert_array_equal(sa[0], sb[0])
+        assert sa[1:4] == sb[1:4]
+    np.testing.assert_array_equal(env.reset()[0], twin.reset()[0])  # the same stream
+
+
+def test_ground_truth_and_reward_follow_their_definitions():
+    env = AuralServoEnv()  # the scenario's own episode: source at (1.5, 3), heading 0
+    obs, info = env.reset(seed=0)
+    x, y, th = info["pose"]
+    mx, my = x + 0.3 * math.cos(th), y + 0.3 * math.sin(th)
+    assert info["distance"] == pytest.approx(math.hypot(1.5 - mx, 3.0 - my))
+    b = math.atan2(3.0 - my, 1.5 - mx) - th
+    assert info["bearing"] == pytest.approx(math.atan2(math.sin(b), math.cos(b)))
+    assert 0.0 < obs[1] < 0.5  # 3.7 m from the source: well below E*
+    obs, r, terminated, truncated, info = env.step([0.0, 0.0])
+    want = -0.05 * (abs(info["distance"] - 0.8) / 0.8 + 0.5 * abs(info["bearing"]) / math.pi)
+    assert r == pytest.approx(want) and not terminated and not truncated
+
+
+def test_a_wall_hit_terminates_with_the_wall_penalty():
+    env = AuralServoEnv(wall_penalty=7.0)
+    ep = Episode((7.0, 3.0, 0.0), (1.5, 3.0), 0.0, 0.58, 20.0)  # facing the wall 1 m away
+    obs, _ = env.reset(seed=0, options={"episode": ep})
+    for _ in range(100):
+        obs, r, terminated, truncated, info = env.step([0.5, 0.0])
+        if terminated:
+            break
+    assert terminated and not truncated and info["reason"] == "collision"
+    assert r < -7.0
+    assert np.isfinite(obs).all() and env.observation_space.contains(obs)
+
+
+def test_episodes_are_truncated_at_the_scenarios_duration():
+    sc = ag.env._load("paper-positioning", "energy").with_overrides(duration=1.0)
+    env = AuralServoEnv(sc)
+    env.reset(seed=0)
+    ends = [env.step([0.0, 0.0])[3] for _ in range(20)]
+    assert ends == [False] * 19 + [True]
+
+
+def test_reset_options_choose_the_scenario_and_refuse_unknown_keys():
+    env = AuralServoEnv()
+    _, info = env.reset(seed=0, options={"scenario": "paper-orientation"})
+    assert env.scenario.name == "paper-orientation"
+    np.testing.assert_allclose(info["source"], [2.0, 3.0])
+    with pytest.raises(ValueError, match="unknown reset options"):
+        env.reset(options={"level": 2})
+    with pytest.raises(ValueError, match="render_mode"):
+        AuralServoEnv(render_mode="human")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="finite"):
+        env.step([math.nan, 0.0])
+
+
+def test_the_vector_environment_autoresets_at_the_next_step():
+    venv = AuralServoVectorEnv(4, ranges=RANGES)
+    obs, info = venv.reset(seed=2)
+    assert obs.shape == (4, 2) and venv.observation_space.contains(obs)
+    # robot 0 drives into a wall at full speed; the others stand still
+    ep = Episode((7.0, 3.0, 0.0), (1.5, 3.0), 0.0, 0.6, 20.0)
+    venv.world.reset_robots([0], [ep])
+    act = np.zeros((4, 2))
+    act[0] = (0.5, 0.0)
+    for k in range(100):
+        obs, r, terminated, truncated, info = venv.step(act)
+        if terminated[0]:
+            break
+    assert terminated[0] and not terminated[1:].any() and r[0] < -9.0
+    start_before = [venv.world.episodes[i] for i in range(4)]
+    obs, r, terminated, truncated, info = venv.step(act)  # the autoreset step
+    assert r[0] == 0.0 and not terminated[0] and not truncated[0]
+    assert venv.world.episodes[0] != start_before[0]
+    assert venv.world.episodes[1:] == start_before[1:]
+    assert venv.world.steps[0] == 0 and venv.world.steps[1] == k + 2
+    assert np.isfinite(obs).all() and venv.observation_space.contains(obs)
+
+
+def test_two_vector_environments_with_the_same_seed_agree():
+    a = gymnasium.make_vec(ag.ENV_ID, num_envs=8, vectorization_mode="vector_entry_point",
+                           ranges=RANGES, mode="fast")  # fmt: skip
+    b = gymnasium.make_vec(ag.ENV_ID, num_envs=8, vectorization_mode="vector_entry_point",
+                           ranges=RANGES, mode="fast")  # fmt: skip
+    oa, _ = a.reset(seed=4)
+    ob, _ = b.reset(seed=4)
+    np.testing.assert_array_equal(oa, ob)
+    for act in ACTIONS[:20]:
+        sa = a.step(np.tile(act, (8, 1)))
+        sb = b.step(np.tile(act, (8, 1)))
+        for x, y in zip(sa[:4], sb[:4]):
+            np.testing.assert_array_equal(x, y)
