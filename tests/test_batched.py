@@ -28,7 +28,8 @@ from auralservo.loop import drive
 
 ROOMY = {"start_x": (1.0, 7.0), "start_y": (1.0, 5.0), "start_theta": (-math.pi, math.pi),
          "source_x": (1.0, 7.0), "source_y": (1.0, 5.0),
-         "source_heading": (-math.pi, math.pi), "rt60": (0.3, 0.9), "snr_db": (10.0, 30.0)}  # fmt: skip
+         "source_heading": (-math.pi, math.pi), "rt60": (0.3, 0.9),
+         "snr_db": (10.0, 30.0)}  # fmt: skip
 
 
 def _batched_run(world: BatchedWorld, law: BatchedServo):

@@ -18,7 +18,8 @@ from auralservo.gym import AuralServoEnv, AuralServoVectorEnv
 
 RANGES = {"start_x": (1.0, 7.0), "start_y": (1.0, 5.0), "start_theta": (-math.pi, math.pi),
           "source_x": (1.0, 7.0), "source_y": (1.0, 5.0),
-          "source_heading": (-math.pi, math.pi), "rt60": (0.3, 0.9), "snr_db": (10.0, 30.0)}  # fmt: skip
+          "source_heading": (-math.pi, math.pi), "rt60": (0.3, 0.9),
+         "snr_db": (10.0, 30.0)}  # fmt: skip
 ACTIONS = np.random.default_rng(0).uniform([-0.5, -1.0], [0.5, 1.0], size=(40, 2))
 
 
@@ -165,8 +166,10 @@ def test_the_vector_environment_autoresets_at_the_next_step():
     venv.world.reset_robots([0], [ep])
     act = np.zeros((4, 2))
     act[0] = (0.5, 0.0)
-    for k in range(100):
+    steps = 0
+    while steps < 100:
         obs, r, terminated, truncated, info = venv.step(act)
+        steps += 1
         if terminated[0]:
             break
     assert terminated[0] and not terminated[1:].any() and r[0] < -9.0
@@ -175,7 +178,7 @@ def test_the_vector_environment_autoresets_at_the_next_step():
     assert r[0] == 0.0 and not terminated[0] and not truncated[0]
     assert venv.world.episodes[0] != start_before[0]
     assert venv.world.episodes[1:] == start_before[1:]
-    assert venv.world.steps[0] == 0 and venv.world.steps[1] == k + 2
+    assert venv.world.steps[0] == 0 and venv.world.steps[1] == steps + 1
     assert np.isfinite(obs).all() and venv.observation_space.contains(obs)
 
 
