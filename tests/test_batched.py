@@ -137,25 +137,24 @@ def test_the_fast_modes_mean_energies_are_the_full_models(name):
                                   "source.signal": {"kind": "white", "power": 1.0}})  # fmt: skip
     world = BatchedWorld(sc, 64, ranges={k: v for k, v in ROOMY.items() if k != "rt60"})
     world.reset(5)
-    img, img_off, g, g_off, wbv, wbv_off, _ = world._tables()
+    img, img_off, g, g_off, wbv, wbv_off, _, imt = world._tables()
     rng = np.random.default_rng(1)
     full, fast = np.zeros(5), np.zeros(5)
     zone = sc["environment"]["zones"][0]
     lx, ly = zone["size"][:2]
     for i in range(world.n):
         r = world.room[i]
-        mics = np.empty(6)
         pose = (rng.uniform(0.05, lx - 0.05), rng.uniform(0.05, ly - 0.05), rng.uniform(-3, 3))
-        bk._mics(*pose, *world._geom.tolist(), mics)
+        mics = np.array(bk._mics(*pose, *world._geom.tolist()))
         args = (*world.source[i].tolist(), *mics.tolist(), math.cos(world.facing[i]),
                 math.sin(world.facing[i]), 0.0, world.par[i])  # fmt: skip
         sl = slice(img_off[r], img_off[r + 1])
         s_full = ek.zone_stats(*args, img[sl], g[g_off[r]:g_off[r + 1]],
                                wbv[wbv_off[r]:wbv_off[r + 1]], world._kern, full)  # fmt: skip
-        s_fast = bk.zone_means(*args, img[sl], world._kern, fast)
+        s_fast = bk.zone_means(*args, imt[r], world._coef, fast)
         assert s_full == s_fast
         if s_full == ek.OK:
-            np.testing.assert_allclose(fast[:2], full[:2], rtol=1e-12)
+            np.testing.assert_allclose(fast[:2], full[:2], rtol=2e-5)
 
 
 def test_the_fast_mode_holds_the_relative_covariance_of_the_desired_pose():
@@ -166,7 +165,7 @@ def test_the_fast_mode_holds_the_relative_covariance_of_the_desired_pose():
     fast.reset(2)
     np.testing.assert_array_equal(full.rel_cov, fast.rel_cov)
     # the first windows: same means (to rounding), so the same draws nearly
-    np.testing.assert_allclose(fast.stats[:, :2], full.stats[:, :2], rtol=1e-12)
+    np.testing.assert_allclose(fast.stats[:, :2], full.stats[:, :2], rtol=2e-5)
     rel = fast.stats[:, 2] / fast.stats[:, 0] ** 2
     np.testing.assert_allclose(rel, fast.rel_cov[:, 0], rtol=1e-12)
 
@@ -178,7 +177,7 @@ def test_rooms_are_built_once_per_rt60_value_and_shared_between_robots():
     rt60s = {ep.rt60 for ep in world.episodes}
     assert rt60s <= {0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9}
     assert world.n_rooms == len(rt60s) >= 4
-    img, _, g, _, _, _, _ = world._tables()
+    img, _, g, _, _, _, _, _ = world._tables()
     assert g.shape[0] == sum(r.g.shape[0] for r in world._rooms)  # one table per room
     assert img.shape[0] == 63 * world.n_rooms  # order 3: 63 images
 

@@ -39,64 +39,116 @@ _P_SELF, _P_GAIN, _P_MICINSET = ek.P_SELF, ek.P_GAIN, ek.P_MICINSET
 _BIN = ek.BIN
 
 
+#: Degree of the polynomial that stands for the fractional-delay kernel-energy table in
+#: the fast mode (fitted to the engine's table: within 1e-5 of its linear interpolation).
+KERNEL_DEGREE = 8
+
+
+def kernel_polynomial(kern: np.ndarray) -> np.ndarray:
+    """Power-series coefficients in ``x = 2 frac - 1`` (highest first, for Horner) fitted
+    to the piecewise-linear kernel-energy table ``kern`` ((2, k): grid, values)."""
+    f = np.linspace(0.0, 1.0, 20001)
+    ref = np.interp(f, kern[0], kern[1])
+    cheb = np.polynomial.chebyshev.chebfit(2.0 * f - 1.0, ref, KERNEL_DEGREE)
+    return np.ascontiguousarray(np.polynomial.chebyshev.cheb2poly(cheb)[::-1])
+
+
 @njit(cache=True, nogil=True, error_model="numpy", fastmath={"reassoc", "contract"})
-def _image_sum(cx, cy, cz, ax, ay, az, img, extra, has_extra, min_d2, spm, p, q, fx, fy, fz,
-               kx, ky):  # fmt: skip  # pragma: no cover - compiled
+def _image_sum(cx, cy, cz, ax, ay, az, imt, extra, min_d2, spm, cardioid, p, q, fx, fy, fz,
+               coef):  # fmt: skip  # pragma: no cover - compiled
     """Sum over the reflections (images 1..n-1) of one microphone's energies, without the
-    source power: a branch-free loop the compiler vectorizes (sums reassociated)."""
-    nk = kx.size
+    source power: branch-free loops over the image table's rows ``imt`` ((7, n): signs,
+    offsets, squared damping), which the compiler vectorizes (sums reassociated)."""
+    sgx = imt[0]
+    sgy = imt[1]
+    sgz = imt[2]
+    ofx = imt[3]
+    ofy = imt[4]
+    ofz = imt[5]
+    dmp = imt[6]
+    # the polynomial's coefficients as scalars: Horner's rule unrolled (KERNEL_DEGREE = 8)
+    k0, k1, k2, k3, k4, k5, k6, k7, k8 = (coef[0], coef[1], coef[2], coef[3], coef[4],
+                                          coef[5], coef[6], coef[7], coef[8])  # fmt: skip
     acc = 0.0
-    for j in range(1, img.shape[0]):
-        jx = img[j, 0] * cx + img[j, 3]
-        jy = img[j, 1] * cy + img[j, 4]
-        jz = img[j, 2] * cz + img[j, 5]
-        dx = ax - jx
-        dy = ay - jy
-        dz = az - jz
-        d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
-        geo = math.sqrt(d2)
-        dist = geo + extra
-        d2e = dist * dist if has_extra else d2
-        cos = (dx * (img[j, 0] * fx) + dy * (img[j, 1] * fy) + dz * (img[j, 2] * fz)) / geo
-        cos = min(max(cos, -1.0), 1.0)
-        gain = abs(p + q * cos)
-        amp2 = (img[j, 6] / d2e) * (gain * gain)
-        t = dist * spm
-        frac = t - math.floor(t)
-        k = min(int(frac * (nk - 1)), nk - 2)
-        ke = (ky[k + 1] - ky[k]) / (kx[k + 1] - kx[k]) * (frac - kx[k]) + ky[k]
-        acc += ke * amp2
+    n = sgx.size
+    if cardioid and extra == 0.0:  # the common case: one division per image
+        for j in range(1, n):
+            dx = ax - (sgx[j] * cx + ofx[j])
+            dy = ay - (sgy[j] * cy + ofy[j])
+            dz = az - (sgz[j] * cz + ofz[j])
+            d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
+            dist = math.sqrt(d2)
+            inv = 1.0 / dist
+            cos = (dx * (sgx[j] * fx) + dy * (sgy[j] * fy) + dz * (sgz[j] * fz)) * inv
+            cos = min(max(cos, -1.0), 1.0)
+            gain = abs(p + q * cos)
+            t = dist * spm
+            x = 2.0 * (t - math.floor(t)) - 1.0
+            ke = (((((((k0 * x + k1) * x + k2) * x + k3) * x + k4) * x + k5) * x + k6) * x
+                  + k7) * x + k8
+            acc += ke * (dmp[j] * inv * inv) * (gain * gain)
+    elif cardioid:
+        for j in range(1, n):
+            dx = ax - (sgx[j] * cx + ofx[j])
+            dy = ay - (sgy[j] * cy + ofy[j])
+            dz = az - (sgz[j] * cz + ofz[j])
+            d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
+            geo = math.sqrt(d2)
+            dist = geo + extra
+            inv = 1.0 / dist
+            cos = (dx * (sgx[j] * fx) + dy * (sgy[j] * fy) + dz * (sgz[j] * fz)) / geo
+            cos = min(max(cos, -1.0), 1.0)
+            gain = abs(p + q * cos)
+            t = dist * spm
+            x = 2.0 * (t - math.floor(t)) - 1.0
+            ke = (((((((k0 * x + k1) * x + k2) * x + k3) * x + k4) * x + k5) * x + k6) * x
+                  + k7) * x + k8
+            acc += ke * (dmp[j] * inv * inv) * (gain * gain)
+    else:
+        for j in range(1, n):
+            dx = ax - (sgx[j] * cx + ofx[j])
+            dy = ay - (sgy[j] * cy + ofy[j])
+            dz = az - (sgz[j] * cz + ofz[j])
+            d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
+            dist = math.sqrt(d2) + extra
+            inv = 1.0 / dist
+            t = dist * spm
+            x = 2.0 * (t - math.floor(t)) - 1.0
+            ke = (((((((k0 * x + k1) * x + k2) * x + k3) * x + k4) * x + k5) * x + k6) * x
+                  + k7) * x + k8
+            acc += ke * (dmp[j] * inv * inv)
     return acc
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _direct(ax, ay, az, px, py, pz, img, min_d2, spm, p, q, fx, fy, fz, kx, ky
+def _direct(ax, ay, az, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef
             ):  # fmt: skip  # pragma: no cover - compiled
     """The direct path's energy at one microphone, without the source power."""
-    nk = kx.size
     dx = ax - px
     dy = ay - py
     dz = az - pz
     d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
     geo = math.sqrt(d2)
-    cos = (dx * (img[0, 0] * fx) + dy * (img[0, 1] * fy) + dz * (img[0, 2] * fz)) / geo
+    cos = (dx * (imt[0, 0] * fx) + dy * (imt[1, 0] * fy) + dz * (imt[2, 0] * fz)) / geo
     cos = min(max(cos, -1.0), 1.0)
     gain = abs(p + q * cos)
-    amp2 = (img[0, 6] / d2) * (gain * gain)
     t = geo * spm
-    frac = t - math.floor(t)
-    k = min(int(frac * (nk - 1)), nk - 2)
-    ke = (ky[k + 1] - ky[k]) / (kx[k + 1] - kx[k]) * (frac - kx[k]) + ky[k]
-    return ke * amp2
+    x = 2.0 * (t - math.floor(t)) - 1.0
+    ke = coef[0]
+    for c in range(1, coef.size):
+        ke = ke * x + coef[c]
+    return ke * (imt[6, 0] / d2) * (gain * gain)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def zone_means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, img, kern, out):
+def zone_means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, imt, coef, out):
     """The mean energies of ``zone_stats`` alone (``out[0:2]``): no bins, no tail lookups.
 
-    The same model as the mean part of ``_energy_kernels.zone_stats`` (tested equal to it
-    to rounding: its sums are reassociated so that they vectorize, and the kernel-energy
-    table is read as the uniform grid it is); returns its status codes. Fast mode only.
+    The same model as the mean part of ``_energy_kernels.zone_stats`` (tested against it),
+    with two approximations that let the image sum vectorize: the sums are reassociated,
+    and the kernel-energy table is replaced by the polynomial ``coef``
+    (:func:`kernel_polynomial`). ``imt`` is the image table transposed, (7, n). Returns
+    ``zone_stats``'s status codes. Fast mode only.
     """  # pragma: no cover - compiled
     ox = par[_P_OX]
     oy = par[_P_OY]
@@ -164,17 +216,16 @@ def zone_means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, img, k
     else:
         p = 1.0  # omnidirectional: gain |1 + 0 cos| = 1
     q = 1.0 - p
-    kx = kern[0]
-    ky = kern[1]
+    cardioid = par[_P_MODE] == 1.0
     e_img0 = power * (
-        _direct(x0, y0, z0, px, py, pz, img, min_d2, spm, p, q, fx, fy, fz, kx, ky)
-        + _image_sum(cx, cy, cz, r0x, r0y, r0z, img, extra, has_extra, min_d2, spm, p, q,
-                     fx, fy, fz, kx, ky)  # fmt: skip
+        _direct(x0, y0, z0, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef)
+        + _image_sum(cx, cy, cz, r0x, r0y, r0z, imt, extra, min_d2, spm, cardioid, p, q,
+                     fx, fy, fz, coef)  # fmt: skip
     )
     e_img1 = power * (
-        _direct(x1, y1, z1, px, py, pz, img, min_d2, spm, p, q, fx, fy, fz, kx, ky)
-        + _image_sum(cx, cy, cz, r1x, r1y, r1z, img, extra, has_extra, min_d2, spm, p, q,
-                     fx, fy, fz, kx, ky)  # fmt: skip
+        _direct(x1, y1, z1, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef)
+        + _image_sum(cx, cy, cz, r1x, r1y, r1z, imt, extra, min_d2, spm, cardioid, p, q,
+                     fx, fy, fz, coef)  # fmt: skip
     )
     if has_extra:
         r = par[_P_OUTREF] / (par[_P_OUTREF] + extra)
@@ -190,7 +241,7 @@ def zone_means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, img, k
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _draw(m0, m1, c00, c01, c11, g0, g1, out):  # pragma: no cover - compiled
+def _draw(m0, m1, c00, c01, c11, g0, g1):  # pragma: no cover - compiled
     """``EnergyEngine._draw`` with the deviates given: gamma-like marginals, correlated."""
     v0 = max(c00, 1e-300)
     v1 = max(c11, 1e-300)
@@ -200,8 +251,7 @@ def _draw(m0, m1, c00, c01, c11, g0, g1, out):  # pragma: no cover - compiled
     z1 = rho * g0 + math.sqrt(1.0 - rho * rho) * g1
     b0 = max(1.0 - a0 + g0 * math.sqrt(a0), 0.0)
     b1 = max(1.0 - a1 + z1 * math.sqrt(a1), 0.0)
-    out[0] = m0 * b0**3.0
-    out[1] = m1 * b1**3.0
+    return m0 * b0**3.0, m1 * b1**3.0
 
 
 @njit(cache=True, nogil=True)
@@ -219,37 +269,31 @@ def _clear(x, y, box, ring):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _mics(x, y, theta, offset, spacing, height, m):  # pragma: no cover - compiled
-    """``Unicycle.microphones_xyz``: ``m`` gets (left xyz, right xyz)."""
+def _mics(x, y, theta, offset, spacing, height):  # pragma: no cover - compiled
+    """``Unicycle.microphones_xyz``: (left x, y, z, right x, y, z)."""
     c = math.cos(theta)
     s = math.sin(theta)
     mx = x + offset * c
     my = y + offset * s
     hx = -0.5 * spacing * s
     hy = 0.5 * spacing * c
-    m[0] = mx + hx
-    m[1] = my + hy
-    m[2] = height
-    m[3] = mx - hx
-    m[4] = my - hy
-    m[5] = height
+    return mx + hx, my + hy, height, mx - hx, my - hy, height
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _hear(
     i, pose, source, facing, geom, room, par, img_all, img_off, g_all, g_off, wbv_all,
-    wbv_off, kern, rel_cov, fast, normals, cursor, stats, energies,
+    wbv_off, kern, imt_all, coef, rel_cov, fast, normals, cursor, stats, energies,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Robot ``i`` hears one window at its pose: statistics, then one draw."""
-    m = np.empty(6)
-    _mics(pose[i, 0], pose[i, 1], pose[i, 2], geom[0], geom[1], geom[2], m)
+    m = _mics(pose[i, 0], pose[i, 1], pose[i, 2], geom[0], geom[1], geom[2])
     r = room[i]
     fx = math.cos(facing[i])
     fy = math.sin(facing[i])
     if fast:
         status = zone_means(source[i, 0], source[i, 1], source[i, 2], m[0], m[1], m[2],
                             m[3], m[4], m[5], fx, fy, 0.0, par[i],
-                            img_all[img_off[r]:img_off[r + 1]], kern, stats[i])  # fmt: skip
+                            imt_all[r], coef, stats[i])  # fmt: skip
         m0 = stats[i, 0]
         m1 = stats[i, 1]
         stats[i, 2] = rel_cov[i, 0] * m0 * m0
@@ -267,25 +311,29 @@ def _hear(
         return
     c = cursor[i]
     st = stats[i]
-    _draw(st[0], st[1], st[2], st[3], st[4], normals[i, c], normals[i, c + 1], energies[i])
+    e0, e1 = _draw(st[0], st[1], st[2], st[3], st[4], normals[i, c], normals[i, c + 1])
+    energies[i, 0] = e0
+    energies[i, 1] = e1
     cursor[i] = c + 2
 
 
 @njit(cache=True, parallel=True, nogil=True, error_model="numpy")
 def observe(
     which, pose, source, facing, geom, room, par, img_all, img_off, g_all, g_off, wbv_all,
-    wbv_off, kern, rel_cov, fast, normals, cursor, stats, energies,
+    wbv_off, kern, imt_all, coef, rel_cov, fast, normals, cursor, stats, energies,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Robots ``which`` hear one window at their current poses (after a reset)."""
     for k in prange(which.size):
         _hear(which[k], pose, source, facing, geom, room, par, img_all, img_off, g_all, g_off,
-              wbv_all, wbv_off, kern, rel_cov, fast, normals, cursor, stats, energies)  # fmt: skip
+              wbv_all, wbv_off, kern, imt_all, coef, rel_cov, fast, normals, cursor, stats,
+              energies)  # fmt: skip
 
 
 @njit(cache=True, parallel=True, nogil=True, error_model="numpy")
 def step(
     command, dt, limit, steps, pose, source, facing, geom, box, ring, room, par, img_all, img_off,
-    g_all, g_off, wbv_all, wbv_off, kern, rel_cov, fast, normals, cursor, stats, energies,
+    g_all, g_off, wbv_all, wbv_off, kern, imt_all, coef, rel_cov, fast, normals, cursor, stats,
+    energies,
     status,
 ):  # fmt: skip  # pragma: no cover - compiled
     """One control period for every robot: move along the arc, check the walls, hear.
@@ -317,8 +365,7 @@ def step(
         pose[i, 1] = y
         pose[i, 2] = theta
         steps[i] += 1
-        m = np.empty(6)
-        _mics(x, y, theta, mics[0], mics[1], mics[2], m)
+        m = _mics(x, y, theta, mics[0], mics[1], mics[2])
         b = box[room[i]]
         if not (_clear(x, y, b, ring) and _clear(m[0], m[1], b, ring)
                 and _clear(m[3], m[4], b, ring)):  # fmt: skip
@@ -327,5 +374,6 @@ def step(
             status[i] = COLLISION
             continue
         _hear(i, pose, source, facing, geom, room, par, img_all, img_off, g_all, g_off,
-              wbv_all, wbv_off, kern, rel_cov, fast, normals, cursor, stats, energies)  # fmt: skip
+              wbv_all, wbv_off, kern, imt_all, coef, rel_cov, fast, normals, cursor, stats,
+              energies)  # fmt: skip
         status[i] = TIMEOUT if steps[i] >= limit else RUNNING

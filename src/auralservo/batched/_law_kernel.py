@@ -39,31 +39,27 @@ DAMPING_RATIO = 1e-3
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _saturate(u, omega, lin, ang, out):  # pragma: no cover - compiled
+def _saturate(u, omega, lin, ang):  # pragma: no cover - compiled
+    """``core.law.saturate``: one factor for both, the direction kept."""
     scale = max(abs(u) / lin, abs(omega) / ang)
     if scale <= 1.0:
-        out[0] = u
-        out[1] = omega
-        return
+        return u, omega
     if math.isinf(scale):
         big = max(abs(u), abs(omega))
         u = u / big
         omega = omega / big
         scale = max(abs(u) / lin, abs(omega) / ang)
-    out[0] = u / scale
-    out[1] = omega / scale
+    return u / scale, omega / scale
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def law_one(e_left, e_right, rho_star, e_star, law, out):  # pragma: no cover - compiled
-    """(u, omega) into ``out`` for one robot; a zero command wherever the servo stops."""
-    out[0] = 0.0
-    out[1] = 0.0
+def law_one(e_left, e_right, rho_star, e_star, law):  # pragma: no cover - compiled
+    """(u, omega) for one robot; a zero command wherever the servo stops."""
     if not (math.isfinite(e_left) and math.isfinite(e_right)):
-        return  # unheard (a wall hit): the driver's zero command
+        return 0.0, 0.0  # unheard (a wall hit): the driver's zero command
     floor = law[L_FLOOR]
     if e_left <= floor or e_right <= floor:
-        return  # no signal, or a silent channel
+        return 0.0, 0.0  # no signal, or a silent channel
     if e_left <= 0.0:
         rho = 1e12 if e_right > 0.0 else 1.0
     else:
@@ -80,14 +76,14 @@ def law_one(e_left, e_right, rho_star, e_star, law, out):  # pragma: no cover - 
     y = law[L_DEPTH]
     l1_sq = x * x + y * y + 0.25 * d * d - d * x
     if not l1_sq > 0.0:
-        return  # degenerate
+        return 0.0, 0.0  # degenerate
     offset = law[L_OFFSET]
     if law[L_ILD] == LOG:
         half = 0.5 * d
         m1 = (x - half) ** 2 + y * y
         m2 = (x + half) ** 2 + y * y
         if not m2 > 0.0:
-            return
+            return 0.0, 0.0
         inv1 = 1.0 / m1
         inv2 = 1.0 / m2
         r0 = 2.0 * (x - half) * inv1 - 2.0 * (x + half) * inv2
@@ -121,11 +117,10 @@ def law_one(e_left, e_right, rho_star, e_star, law, out):  # pragma: no cover - 
         lam = span * math.exp(-law[L_GSLOPE] * norm / span) + ginf
         omega = -lam * q
         if not math.isfinite(omega):
-            return
-        _saturate(0.0, omega, law[L_LIN], law[L_ANG], out)
-        return
+            return 0.0, 0.0
+        return _saturate(0.0, omega, law[L_LIN], law[L_ANG])
     if not x * x + y * y > 0.0:
-        return  # the energy row is degenerate
+        return 0.0, 0.0  # the energy row is degenerate
     mean = 0.5 * e_left + 0.5 * e_right
     s_e = min(mean / e_star, 1e12)
     err1 = s_e - 1.0
@@ -167,12 +162,14 @@ def law_one(e_left, e_right, rho_star, e_star, law, out):  # pragma: no cover - 
     u = -lam * s0
     omega = -lam * s1
     if not (math.isfinite(u) and math.isfinite(omega)):
-        return
-    _saturate(u, omega, law[L_LIN], law[L_ANG], out)
+        return 0.0, 0.0
+    return _saturate(u, omega, law[L_LIN], law[L_ANG])
 
 
 @njit(cache=True, parallel=True, nogil=True, error_model="numpy")
 def law_batch(energies, rho_star, e_star, law, out):  # pragma: no cover - compiled
     """``out[i] = (u, omega)`` of robot ``i`` for its energies ``(n, 2)`` (left, right)."""
     for i in prange(energies.shape[0]):
-        law_one(energies[i, 0], energies[i, 1], rho_star[i], e_star[i], law, out[i])
+        u, omega = law_one(energies[i, 0], energies[i, 1], rho_star[i], e_star[i], law)
+        out[i, 0] = u
+        out[i, 1] = omega

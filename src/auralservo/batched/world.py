@@ -157,6 +157,7 @@ class BatchedWorld:
         box = np.array([x0 + m, y0 + m, x1 - m, y1 - m, x0, y0, x1, y1])
         self._rooms.append(_Room(par, img, g, wbv, box))
         self._kern = kern
+        self._coef = bk.kernel_polynomial(kern)
         self._room_of[rt60] = len(self._rooms) - 1
         self._packed = None
         return self._room_of[rt60]
@@ -173,7 +174,10 @@ class BatchedWorld:
             g, g_off = cat([r.g for r in self._rooms])
             wbv, wbv_off = cat([r.wbv for r in self._rooms])
             box = np.ascontiguousarray(np.stack([r.box for r in self._rooms]))
-            self._packed = (img, img_off, g, g_off, wbv, wbv_off, box)
+            # the fast mode's image rows (signs, offsets, damping), (rooms, 7, images): every
+            # room has the scenario's image order, so the same number of images
+            imt = np.ascontiguousarray(np.stack([r.img.T for r in self._rooms]))
+            self._packed = (img, img_off, g, g_off, wbv, wbv_off, box, imt)
         return self._packed
 
     @property
@@ -217,8 +221,7 @@ class BatchedWorld:
         self.source[i] = (ep.source[0], ep.source[1], self.height)
         self.facing[i] = ep.heading
         tp = teach_pose(np.array(ep.source), ep.heading, self.teach_distance, self.mics)
-        m = np.empty(6)
-        bk._mics(tp.x, tp.y, tp.theta, *self._geom.tolist(), m)
+        m = np.array(bk._mics(tp.x, tp.y, tp.theta, *self._geom.tolist()))
         src = self.source[i]
         fx, fy = math.cos(ep.heading), math.sin(ep.heading)
         out = np.zeros(5)
@@ -258,9 +261,10 @@ class BatchedWorld:
 
     def _observe(self, which: np.ndarray) -> None:
         self._refill()
-        img, img_off, g, g_off, wbv, wbv_off, _ = self._tables()
+        img, img_off, g, g_off, wbv, wbv_off, _, imt = self._tables()
         bk.observe(which, self.pose, self.source, self.facing, self._geom, self.room, self.par,
-                   img, img_off, g, g_off, wbv, wbv_off, self._kern, self.rel_cov,
+                   img, img_off, g, g_off, wbv, wbv_off, self._kern, imt, self._coef,
+                   self.rel_cov,
                    self.mode == "fast", self.normals, self.cursor, self.stats,
                    self.energies)  # fmt: skip
 
@@ -279,11 +283,11 @@ class BatchedWorld:
         if not np.isfinite(cmd).all():
             raise ValueError("commands must be finite")
         self._refill()
-        img, img_off, g, g_off, wbv, wbv_off, box = self._tables()
+        img, img_off, g, g_off, wbv, wbv_off, box, imt = self._tables()
         bk.step(cmd, self.dt, self.limit, self.steps, self.pose, self.source, self.facing,
                 self._geom, box, self._ring, self.room, self.par, img, img_off, g, g_off, wbv,
-                wbv_off, self._kern, self.rel_cov, self.mode == "fast", self.normals,
-                self.cursor, self.stats, self.energies, self.status)  # fmt: skip
+                wbv_off, self._kern, imt, self._coef, self.rel_cov, self.mode == "fast",
+                self.normals, self.cursor, self.stats, self.energies, self.status)  # fmt: skip
         st = self.status
         return BatchStatus(st, st == COLLISION, st == TIMEOUT)
 
