@@ -1,15 +1,17 @@
 """The batched world's fast mode against its full model, in the built-in scenarios' rooms.
 
 For each one-room built-in scenario (its room; a static white source where the scenario's
-moves or is not stationary), at 512 random poses (robot anywhere in the room, the source
-anywhere, facing anywhere):
+moves or is not stationary), at 512 random poses (robot anywhere in the room facing
+anywhere, each with an episode's source, anywhere in the room and facing anywhere, and
+that episode's fast-mode table, built between its own start and desired pose):
 
 - the bias of the mean level (E_M, dB) and of the mean ILD (dB) of the fast mode's
   energies against the full model's (its mean energies: the fitted kernel-energy
   polynomial and reassociated sums);
 - the bias of the level and ILD of the draws (mean of the dB values over 4000 draws per
   pose, the same normal deviates for both modes), and the ratio of the ILD draws' spread
-  (the fast mode holds the relative covariance of the desired pose);
+  (the fast mode interpolates the relative covariance in the direct path's share of the
+  energy, from a table of 8 poses per episode between the desired pose and the start);
 
 then the analytic law's success rate under both modes on the same 256 episodes (same
 seeds: the same starts and the same deviates), with the scenario's task: final distance
@@ -79,16 +81,21 @@ def bias(sc) -> dict:
     img, img_off, g, g_off, wbv, wbv_off, _, imt = world._tables()
     full = np.zeros((POSES, 5))
     fast = np.zeros((POSES, 5))
+    zone = sc["environment"]["zones"][0]
+    (ox, oy), (lx, ly) = zone["origin"], zone["size"][:2]
+    rng = np.random.default_rng(3)  # poses of their own, not the episodes' table poses
     for i in range(POSES):
         r = world.room[i]
-        m = bk._mics(*world.pose[i].tolist(), *world._geom.tolist())
+        pose = (ox + rng.uniform(0.5, lx - 0.5), oy + rng.uniform(0.5, ly - 0.5),
+                rng.uniform(-math.pi, math.pi))  # fmt: skip
+        m = bk._mics(*pose, *world._geom.tolist())
         args = (*world.source[i].tolist(), *m, math.cos(world.facing[i]),
                 math.sin(world.facing[i]), 0.0, world.par[i])  # fmt: skip
         ek.zone_stats(*args, img[img_off[r]:img_off[r + 1]], g[g_off[r]:g_off[r + 1]],
                       wbv[wbv_off[r]:wbv_off[r + 1]], world._kern, full[i])  # fmt: skip
         bk.zone_means(*args, imt[r], world._coef, fast[i])
         f0, f1 = fast[i, 0], fast[i, 1]
-        rc = world.rel_cov[i]
+        rc = bk._relative(world.rel_cov[i], fast[i, 2])  # at this pose's direct share
         fast[i, 2:] = (rc[0] * f0 * f0, rc[1] * f0 * f1, rc[2] * f1 * f1)
     db = 10.0 / math.log(10.0)
     level = db * np.log((fast[:, 0] + fast[:, 1]) / (full[:, 0] + full[:, 1]))

@@ -157,17 +157,18 @@ def test_the_fast_modes_mean_energies_are_the_full_models(name):
             np.testing.assert_allclose(fast[:2], full[:2], rtol=2e-5)
 
 
-def test_the_fast_mode_holds_the_relative_covariance_of_the_desired_pose():
+def test_the_fast_modes_relative_covariance_is_the_full_models_at_its_table_poses():
     sc = load_scenario("paper-positioning")
     full = BatchedWorld(sc, 8, ranges=ROOMY)
     fast = BatchedWorld(sc, 8, ranges=ROOMY, mode="fast")
     full.reset(2)
     fast.reset(2)
-    np.testing.assert_array_equal(full.rel_cov, fast.rel_cov)
-    # the first windows: same means (to rounding), so the same draws nearly
+    tab = fast.rel_cov  # (robots, poses, 4): direct share, then the relative covariance
+    assert (np.diff(tab[:, :, 0], axis=1) >= 0).all() and (tab[:, :, 0] > 0).all()
+    assert (tab[:, :, 0] < 1).all() and (tab[:, :, 1] > 0).all()
+    # at the start (the table's far end), the fast stats are the full model's
     np.testing.assert_allclose(fast.stats[:, :2], full.stats[:, :2], rtol=2e-5)
-    rel = fast.stats[:, 2] / fast.stats[:, 0] ** 2
-    np.testing.assert_allclose(rel, fast.rel_cov[:, 0], rtol=1e-12)
+    np.testing.assert_allclose(fast.stats[:, 2:], full.stats[:, 2:], rtol=1e-4)
 
 
 def test_rooms_are_built_once_per_rt60_value_and_shared_between_robots():

@@ -131,7 +131,9 @@ def test_a_wall_hit_terminates_with_the_wall_penalty():
         if terminated:
             break
     assert terminated and not truncated and info["reason"] == "collision"
-    assert r < -7.0
+    cost = abs(info["distance"] - 0.8) / 0.8 + 0.5 * abs(info["bearing"]) / math.pi
+    left = 40.0 - env._world.time  # the time the crash cut off
+    assert r == pytest.approx(-0.05 * cost - 7.0 - left * cost)
     assert np.isfinite(obs).all() and env.observation_space.contains(obs)
 
 

@@ -13,8 +13,9 @@ microphone positions, the wall check of the scenario's workspace, and the engine
 (gamma marginals by Wilson-Hilferty, joined by a Gaussian copula:
 ``EnergyEngine._draw``), fed with each robot's own normal deviates.
 
-The fast mode replaces the per-pose covariance by a per-episode relative covariance and
-evaluates only the mean energies (:func:`zone_means`, the mean part of ``zone_stats``).
+The fast mode evaluates only the mean energies (:func:`zone_means`, the mean part of
+``zone_stats``) and takes the covariance relative to the mean from a per-episode table
+against the direct path's share of the energy (:func:`_relative`).
 """
 
 from __future__ import annotations
@@ -217,16 +218,12 @@ def zone_means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, imt, c
         p = 1.0  # omnidirectional: gain |1 + 0 cos| = 1
     q = 1.0 - p
     cardioid = par[_P_MODE] == 1.0
-    e_img0 = power * (
-        _direct(x0, y0, z0, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef)
-        + _image_sum(cx, cy, cz, r0x, r0y, r0z, imt, extra, min_d2, spm, cardioid, p, q,
-                     fx, fy, fz, coef)  # fmt: skip
-    )
-    e_img1 = power * (
-        _direct(x1, y1, z1, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef)
-        + _image_sum(cx, cy, cz, r1x, r1y, r1z, imt, extra, min_d2, spm, cardioid, p, q,
-                     fx, fy, fz, coef)  # fmt: skip
-    )
+    d0 = power * _direct(x0, y0, z0, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef)
+    d1 = power * _direct(x1, y1, z1, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef)
+    e_img0 = d0 + power * _image_sum(cx, cy, cz, r0x, r0y, r0z, imt, extra, min_d2, spm,
+                                     cardioid, p, q, fx, fy, fz, coef)  # fmt: skip
+    e_img1 = d1 + power * _image_sum(cx, cy, cz, r1x, r1y, r1z, imt, extra, min_d2, spm,
+                                     cardioid, p, q, fx, fy, fz, coef)  # fmt: skip
     if has_extra:
         r = par[_P_OUTREF] / (par[_P_OUTREF] + extra)
         tail_scale = par[_P_TAILSCALE] * (r * r)
@@ -237,7 +234,27 @@ def zone_means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, imt, c
     g1 = par[_P_GAIN]
     out[0] = (e_img0 + e_tail) + noise
     out[1] = g1 * ((e_img1 + e_tail) + noise)
+    out[2] = (d0 + d1) / (e_img0 + e_img1 + 2.0 * (e_tail + noise))  # the direct share
     return ek.OK
+
+
+@njit(cache=True, nogil=True)
+def _relative(tab, share):  # pragma: no cover - compiled
+    """The relative covariance (3 values) at this direct share, interpolated linearly in
+    the table ``tab`` ((K, 4): share ascending, then var_l/m_l^2, cov/(m_l m_r),
+    var_r/m_r^2), held at its ends."""
+    k = tab.shape[0]
+    if share <= tab[0, 0]:
+        return tab[0, 1], tab[0, 2], tab[0, 3]
+    if share >= tab[k - 1, 0]:
+        return tab[k - 1, 1], tab[k - 1, 2], tab[k - 1, 3]
+    j = 0
+    while tab[j + 1, 0] < share:
+        j += 1
+    span = tab[j + 1, 0] - tab[j, 0]
+    w = (share - tab[j, 0]) / span if span > 0.0 else 0.0
+    return ((1.0 - w) * tab[j, 1] + w * tab[j + 1, 1], (1.0 - w) * tab[j, 2] + w * tab[j + 1, 2],
+            (1.0 - w) * tab[j, 3] + w * tab[j + 1, 3])  # fmt: skip
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -296,9 +313,10 @@ def _hear(
                             imt_all[r], coef, stats[i])  # fmt: skip
         m0 = stats[i, 0]
         m1 = stats[i, 1]
-        stats[i, 2] = rel_cov[i, 0] * m0 * m0
-        stats[i, 3] = rel_cov[i, 1] * m0 * m1
-        stats[i, 4] = rel_cov[i, 2] * m1 * m1
+        r00, r01, r11 = _relative(rel_cov[i], stats[i, 2])
+        stats[i, 2] = r00 * m0 * m0
+        stats[i, 3] = r01 * m0 * m1
+        stats[i, 4] = r11 * m1 * m1
     else:
         status = ek.zone_stats(source[i, 0], source[i, 1], source[i, 2], m[0], m[1], m[2],
                                m[3], m[4], m[5], fx, fy, 0.0, par[i],

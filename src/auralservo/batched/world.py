@@ -12,10 +12,13 @@ Modes:
 - ``"full"`` (the default): each window's mean and covariance come from the energy
   engine's own kernel at the robot's pose, on the engine's tables of its room, shared by
   all robots in that room.
-- ``"fast"``: the mean energies are computed per pose as in the full model, but the
-  window fluctuation's covariance relative to the mean is taken once per episode, at the
-  desired (teaching) pose, instead of per pose. It skips the arrival bins and the tail
-  lookups; its bias against the full model is reported by ``benchmarks/bench_batched.py``.
+- ``"fast"``: the mean energies are computed per pose as in the full model (with the
+  kernel-energy table as a fitted polynomial, within 1e-5), but the window fluctuation's
+  covariance relative to the mean is not: it is tabulated once per episode, by the full
+  model at 8 poses from the desired pose to the start, against the direct path's share
+  of the energy, and interpolated in that share at each step. It skips the arrival bins
+  and the tail lookups; its bias against the full model is measured by
+  ``benchmarks/validate_fast_mode.py``.
 
 Rooms: RT60 draws are rounded to a grid (``EpisodeRanges.rt60_step``) and one engine is
 built per grid value, on the first episode that needs it.
@@ -43,6 +46,8 @@ RUNNING, COLLISION, TIMEOUT = bk.RUNNING, bk.COLLISION, bk.TIMEOUT
 #: Normal deviates buffered per robot (drawn from its own stream, as the scalar engine
 #: draws them two at a time: the same sequence).
 BUFFER = 256
+#: Poses per episode at which the fast mode tabulates the relative covariance.
+SHARES = 8
 
 
 class BatchStatus(NamedTuple):
@@ -127,7 +132,7 @@ class BatchedWorld:
         self.facing = np.zeros(n)
         self.room = np.zeros(n, dtype=np.int64)
         self.par = np.zeros((n, ek.N_PAR))
-        self.rel_cov = np.zeros((n, 3))
+        self.rel_cov = np.zeros((n, SHARES, 4))  # the fast mode's table per robot
         self.normals = np.zeros((n, BUFFER))
         self.cursor = np.zeros(n, dtype=np.int64)
         self.stats = np.zeros((n, 5))
@@ -242,9 +247,9 @@ class BatchedWorld:
         par[ek.P_SELF] = self_noise
         ek.zone_stats(*src.tolist(), *m.tolist(), fx, fy, 0.0, par, room.img, room.g,
                       room.wbv, self._kern, out)  # fmt: skip
-        m0, m1, v0, c, v1 = out.tolist()
+        m0, m1 = out[0], out[1]
         self.desired_energy[i] = 0.5 * m0 + 0.5 * m1  # E* taught at the mean, rho* = 1
-        self.rel_cov[i] = (v0 / (m0 * m0), c / (m0 * m1), v1 / (m1 * m1))
+        self.rel_cov[i] = self._share_table(ep, tp, par, room)
         rng = np.random.default_rng(acoustic_ss)
         self._rngs[i] = rng
         self.normals[i] = rng.standard_normal(BUFFER)
@@ -253,6 +258,37 @@ class BatchedWorld:
         self.status[i] = RUNNING
         self.episodes[i] = ep
         self.acoustic_seeds[i] = acoustic_ss
+
+    def _share_table(self, ep: Episode, teach, par: np.ndarray, room: _Room) -> np.ndarray:
+        """The fast mode's table: at SHARES poses from the desired pose to the start (facing
+        the source, then the start pose itself), the direct share of the energy and the
+        full model's covariance relative to the mean, sorted by share."""
+        src = np.array([ep.source[0], ep.source[1], self.height])
+        fx, fy = math.cos(ep.heading), math.sin(ep.heading)
+        a = np.array([teach.x, teach.y])
+        b = np.array(ep.start[:2])
+        off = self.mics.offset
+        tab = np.zeros((SHARES, 4))
+        full, means = np.zeros(5), np.zeros(5)
+        imt = np.ascontiguousarray(room.img.T)
+        near = a + off * np.array([math.cos(teach.theta), math.sin(teach.theta)])
+        far = b + off * np.array([math.cos(ep.start[2]), math.sin(ep.start[2])])
+        for k, w in enumerate(np.linspace(0.0, 1.0, SHARES).tolist()):
+            mx, my = (1.0 - w) * near + w * far  # microphone midpoints
+            th = math.atan2(ep.source[1] - my, ep.source[0] - mx)
+            x, y = mx - off * math.cos(th), my - off * math.sin(th)
+            if k == SHARES - 1:
+                x, y, th = ep.start  # the start pose itself, as the robot stands
+            m = bk._mics(x, y, th, *self._geom.tolist())
+            args = (*src.tolist(), *m, fx, fy, 0.0, par)
+            ok = ek.zone_stats(*args, room.img, room.g, room.wbv, self._kern, full) == ek.OK
+            ok = ok and bk.zone_means(*args, imt, self._coef, means) == ek.OK
+            if not ok:  # pragma: no cover - both ends are inside the workspace
+                tab[k] = tab[k - 1] if k else 0.0
+                continue
+            m0, m1, v0, c, v1 = full.tolist()
+            tab[k] = (means[2], v0 / (m0 * m0), c / (m0 * m1), v1 / (m1 * m1))
+        return tab[np.argsort(tab[:, 0], kind="stable")]
 
     def _refill(self) -> None:
         for i in np.flatnonzero(self.cursor > BUFFER - 2).tolist():

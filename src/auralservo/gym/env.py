@@ -157,9 +157,10 @@ class AuralServoEnv(gymnasium.Env):
         obs = self._observe(ob)
         info = self._info(ob, tr.reason)
         collided = tr.terminated and tr.reason == "collision"
+        left = (self._world.steps - len(self._actions)) * self.dt
         r = sp.reward(self.reward_config, np.array([info["distance"]]),
                       np.array([info["bearing"]]), np.array([collided]), self.desired_distance,
-                      self.dt)  # fmt: skip
+                      self.dt, left)  # fmt: skip
         return obs, float(r[0]), bool(tr.terminated), bool(tr.truncated), info
 
     def render(self):

@@ -13,11 +13,13 @@ After a wall hit nothing is heard: the last heard features are repeated.
 Reward of a step, with d the distance from the microphone midpoint to the source, d* the
 teaching distance and b the source's bearing (rad, 0 straight ahead)::
 
-    r = -dt * (|d - d*| / d* + bearing_weight * |b| / pi) - wall_penalty * [wall hit]
+    cost = |d - d*| / d* + bearing_weight * |b| / pi
+    r = -dt * cost - [wall hit] * (wall_penalty + T_left * cost)
 
 so an episode's return is minus the time-integrated relative distance error and bearing
-error, and a wall hit costs ``wall_penalty`` (default 10, about the cost of staying 1 m
-off for 10 s at d* = 1 m).
+error. A wall hit ends the episode, so it also pays the cost of its pose for the time
+``T_left`` that was left (crashing early is never cheaper than staying put), plus
+``wall_penalty`` (default 10, about the cost of staying 1 m off for 10 s at d* = 1 m).
 """
 
 from __future__ import annotations
@@ -109,8 +111,10 @@ def reward(
     collided: np.ndarray,
     desired_distance: float,
     dt: float,
+    time_left: np.ndarray | float,
 ) -> np.ndarray:
-    """The reward of the module doc, per robot."""
+    """The reward of the module doc, per robot; ``time_left`` (s) is T_left."""
     cost = np.abs(distance - desired_distance) / desired_distance
     cost = cost + cfg.bearing_weight * np.abs(bearing) / math.pi
-    return -dt * cost - cfg.wall_penalty * np.asarray(collided, dtype=np.float64)
+    hit = np.asarray(collided, dtype=np.float64)
+    return -dt * cost - hit * (cfg.wall_penalty + np.maximum(time_left, 0.0) * cost)

@@ -105,8 +105,9 @@ class AuralServoVectorEnv(VectorEnv):
         truncated = status == TIMEOUT
         obs = self._observe()
         info = self._info()
+        left = (self.world.limit - self.world.steps) * self.dt
         reward = sp.reward(self.reward_config, info["distance"], info["bearing"], terminated,
-                           self.desired_distance, self.dt)  # fmt: skip
+                           self.desired_distance, self.dt, left)  # fmt: skip
         reward[ended] = 0.0
         self._autoreset = terminated | truncated
         return obs, reward, terminated, truncated, info
