@@ -20,7 +20,9 @@ against the direct path's share of the energy (:func:`_relative`).
 
 from __future__ import annotations
 
+import hashlib
 import math
+from pathlib import Path
 
 import numpy as np
 from numba import njit, prange
@@ -395,3 +397,32 @@ def step(
               wbv_all, wbv_off, kern, imt_all, coef, rel_cov, fast, normals, cursor, stats,
               energies)  # fmt: skip
         status[i] = TIMEOUT if steps[i] >= limit else RUNNING
+
+
+def _drop_stale_cache(*dispatchers) -> None:
+    """Numba's disk cache checks the stamp of this file only, not that of the engine's
+    kernel which these functions compile in: when ``_energy_kernels.py`` changes, drop
+    their cached machine code, so that the batched world follows the engine's physics."""
+    digest = hashlib.sha256(Path(ek.__file__).read_bytes()).hexdigest()
+    for f in dispatchers:
+        try:
+            cf = f._cache._cache_file
+            index = Path(cf._index_path)
+            stem = cf._index_name[: -len(".nbi")]
+        except AttributeError:  # pragma: no cover - another numba's cache layout
+            return
+        stamp = index.with_suffix(".engine")
+        try:
+            if stamp.read_text() == digest:
+                continue
+        except OSError:
+            pass
+        for path in index.parent.glob(stem + ".*"):
+            path.unlink(missing_ok=True)
+        try:
+            stamp.write_text(digest)
+        except OSError:  # pragma: no cover - a read-only cache: numba then does not write
+            pass
+
+
+_drop_stale_cache(_hear, observe, step)
