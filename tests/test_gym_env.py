@@ -197,3 +197,20 @@ def test_two_vector_environments_with_the_same_seed_agree():
         sb = b.step(np.tile(act, (8, 1)))
         for x, y in zip(sa[:4], sb[:4]):
             np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.parametrize("name", ["paper-following", "paper-navigation", "freefield"])
+def test_any_scenario_file_defines_episodes_moving_sources_and_zones_included(name):
+    env = AuralServoEnv(name, ranges={"start_theta": (-0.2, 0.2)} if name == "freefield"
+                        else None, render_mode="rgb_array")  # fmt: skip
+    obs, info = env.reset(seed=0)
+    first = info["source"].copy()
+    for _ in range(120):  # 6 s: the moving sources start at 5 s
+        obs, r, terminated, truncated, info = env.step([0.0, 0.0])
+    assert env.observation_space.contains(obs) and math.isfinite(r)
+    moves = name != "freefield"
+    assert (not np.allclose(info["source"], first)) == moves  # the source walks on
+    assert env.render().shape == (400, 480, 3)
+    if moves:
+        with pytest.raises(ValueError, match="moving source"):
+            AuralServoEnv(name, ranges={"source_x": (1.0, 2.0)})

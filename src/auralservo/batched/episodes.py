@@ -19,7 +19,8 @@ from ..experiments.schema import Scenario
 from ..simulation.driver import teach_pose
 from ..simulation.robot import Unicycle
 
-__all__ = ["Episode", "EpisodeRanges", "RANGE_KEYS", "base_episode", "scenario_for", "validity"]
+__all__ = ["Episode", "EpisodeRanges", "RANGE_KEYS", "base_episode", "moving_source",
+           "scenario_for", "validity"]  # fmt: skip
 
 #: What a range may be declared for (bounds in m, rad, s and dB).
 RANGE_KEYS = (
@@ -116,13 +117,23 @@ class EpisodeRanges:
         return round(round(rt60 / self.rt60_step) * self.rt60_step, 6)
 
 
-def base_episode(scenario: Scenario) -> Episode:
-    """The episode a scenario file describes (its source must be static)."""
+def moving_source(scenario: Scenario) -> bool:
+    """Whether the scenario's source moves (any trajectory but ``static``)."""
+    return scenario["source"]["trajectory"].get("kind") != "static"
+
+
+def base_episode(scenario: Scenario, allow_moving: bool = False) -> Episode:
+    """The episode a scenario file describes. Its source must be static unless
+    ``allow_moving``; a moving source's episode holds its position and heading at t = 0."""
     traj = scenario["source"]["trajectory"]
-    if traj.get("kind") != "static":
-        raise ValueError(
-            f"episodes need a static source; scenario {scenario.name!r} has {traj.get('kind')!r}"
-        )
+    if moving_source(scenario):
+        if not allow_moving:
+            raise ValueError(f"episodes need a static source; scenario {scenario.name!r} has "
+                             f"{traj.get('kind')!r}")  # fmt: skip
+        build = ScenarioBuild(scenario)
+        xy = np.asarray(build.source.trajectory.position(0.0), dtype=float)
+        heading = float(build.source.trajectory.heading(0.0))
+        traj = {"position": [float(xy[0]), float(xy[1])], "heading": heading}
     zones = scenario["environment"]["zones"]
     snr = scenario["acoustics"]["snr_db"]
     rt60 = 0.0
@@ -137,13 +148,12 @@ def base_episode(scenario: Scenario) -> Episode:
 
 
 def scenario_for(scenario: Scenario, episode: Episode) -> Scenario:
-    """The scenario with this episode's start, source, RT60 and SNR."""
-    changes: dict = {
-        "robot.start": list(episode.start),
-        "source.trajectory": {"kind": "static", "position": list(episode.source),
-                              "heading": episode.heading},  # fmt: skip
-        "acoustics.snr_db": episode.snr_db,
-    }
+    """The scenario with this episode's start, source, RT60 and SNR. A moving source keeps
+    its trajectory (its episodes draw no source position)."""
+    changes: dict = {"robot.start": list(episode.start), "acoustics.snr_db": episode.snr_db}
+    if not moving_source(scenario):
+        changes["source.trajectory"] = {"kind": "static", "position": list(episode.source),
+                                        "heading": episode.heading}  # fmt: skip
     zones = scenario["environment"]["zones"]
     if len(zones) == 1:
         zone = dict(zones[0])

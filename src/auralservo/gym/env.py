@@ -17,7 +17,14 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from ..batched.episodes import Episode, EpisodeRanges, base_episode, scenario_for, validity
+from ..batched.episodes import (
+    Episode,
+    EpisodeRanges,
+    base_episode,
+    moving_source,
+    scenario_for,
+    validity,
+)
 from ..experiments.build import ScenarioBuild
 from ..experiments.schema import Scenario, load_scenario
 from ..simulation.world import SimulatedWorld
@@ -44,9 +51,10 @@ class AuralServoEnv(gymnasium.Env):
     Parameters
     ----------
     scenario:
-        A scenario (name, file or :class:`~auralservo.experiments.schema.Scenario`); its
-        source must be static. ``reset(options={"scenario": ...})`` switches it (the
-        velocity limits must stay the same, as the action space does).
+        A scenario (name, file or :class:`~auralservo.experiments.schema.Scenario`).
+        A moving source keeps its trajectory (no source ranges then); a scenario of several
+        zones keeps its rooms (no RT60 range then). ``reset(options={"scenario": ...})``
+        switches it (the velocity limits must stay the same, as the action space does).
     ranges:
         What is drawn per episode: :class:`~auralservo.batched.episodes.EpisodeRanges` or
         its mapping ``{"start_x": (lo, hi), ...}``; None keeps the scenario's episode.
@@ -102,9 +110,16 @@ class AuralServoEnv(gymnasium.Env):
                 f"scenario {scenario.name!r} has velocity limits {limits}, the environment's "
                 f"action space {self.limits}: make a new environment"
             )
+        bounds = self.ranges.bounds
+        if moving_source(scenario) and any(k.startswith("source") for k in bounds):
+            raise ValueError(f"scenario {scenario.name!r} has a moving source: its ranges "
+                             "cannot draw the source's position or heading")  # fmt: skip
+        if len(scenario["environment"]["zones"]) != 1 and "rt60" in bounds:
+            raise ValueError(f"scenario {scenario.name!r} has several zones (or none): its "
+                             "ranges cannot draw one RT60")  # fmt: skip
         self.limits = limits
         self.scenario = scenario
-        self.base = base_episode(scenario)
+        self.base = base_episode(scenario, allow_moving=True)
         self._valid = validity(scenario, self.ranges.min_distance)
         self.dt = float(scenario["dt"])
         self.desired_distance = float(scenario["teach"]["distance"])
@@ -170,7 +185,7 @@ class AuralServoEnv(gymnasium.Env):
             raise RuntimeError("call reset() before render()")
         env = self._build.environment
         rooms = [] if env is None else [(tuple(z.origin), tuple(z.size[:2])) for z in env.zones]
-        return top_view(rooms, np.array(self.episode.source), np.array(self._path),
+        return top_view(rooms, self._source, np.array(self._path),
                         self._build.mics.offset)  # fmt: skip
 
     # -- pickling: the constructor's arguments, the random state and the episode so far;
@@ -208,6 +223,7 @@ class AuralServoEnv(gymnasium.Env):
         off = self._build.mics.offset
         mx, my = pose[0] + off * math.cos(pose[2]), pose[1] + off * math.sin(pose[2])
         sx, sy = (float(v) for v in ob.truth.source)
+        self._source = np.array([sx, sy])
         b = math.atan2(sy - my, sx - mx) - pose[2]
         return {
             "distance": math.hypot(sx - mx, sy - my),
