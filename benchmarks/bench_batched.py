@@ -6,7 +6,8 @@ robots, in the full and the fast mode, with 1 and 2 numba threads, and the scala
 ``SimulatedWorld`` + ``Servo`` through ``drive`` in the same run. The scene is the
 positioning scenario's room (8 x 6 x 3 m, RT60 0.58 s, image order 3 and the diffuse
 tail, a loudspeaker source), starts drawn in front of the source so that most episodes
-run their 800 steps. Medians of 3 repeats; ended robots are reset outside the timing.
+run their 800 steps. Medians of 3 repeats; ended robots are reset outside the timing,
+and the cost of a new episode is printed apart.
 
 It also times two floors in the same run: a minimal kernel with the irreducible work of
 the image sums (63 images x 2 microphones: a square root and a division each, summed),
@@ -54,6 +55,15 @@ def scalar_steps_per_second(repeats: int) -> float:
         run = drive(servo, world, seed=r)
         rates.append(len(run.t) / (time.perf_counter() - t))
     return statistics.median(rates)
+
+
+def reset_cost(mode: str, n: int = 256) -> float:
+    """Seconds per robot of a new episode (its draw, noise floor, E*, fast-mode table)."""
+    world = BatchedWorld(load_scenario(SCENARIO), n, ranges=RANGES, mode=mode)
+    world.reset(0)
+    t = time.perf_counter()
+    world.reset_robots(np.arange(n))
+    return (time.perf_counter() - t) / n
 
 
 def batched_rate(world: BatchedWorld, law: BatchedServo, steps: int, repeats: int) -> float:
@@ -163,6 +173,10 @@ def main() -> None:
             if t_ == threads and n == 4096:
                 print(f"threads {threads}  {mode} at N = 4096: {1 / rate / floor_t:5.1f} x the "
                       f"floor kernel")  # fmt: skip
+    for mode in ("full", "fast"):
+        cost = reset_cost(mode)
+        print(f"a new episode ({mode}): {cost * 1e6:,.0f} us per robot, not in the rates above;"
+              f" over an 800-step episode {cost / 800 * 1e9:,.0f} ns per robot-step")  # fmt: skip
     print(f"threading layer used: {numba.threading_layer()}; "
           f"load average at the end {os.getloadavg()[0]:.2f}")
 

@@ -64,6 +64,7 @@ class _Room(NamedTuple):
     g: np.ndarray
     wbv: np.ndarray
     box: np.ndarray
+    imt: np.ndarray  # img transposed, (7, n): the fast mode's rows
 
 
 class BatchedWorld:
@@ -160,7 +161,7 @@ class BatchedWorld:
         x1, y1 = x0 + float(zone["size"][0]), y0 + float(zone["size"][1])
         m = WALL_MARGIN
         box = np.array([x0 + m, y0 + m, x1 - m, y1 - m, x0, y0, x1, y1])
-        self._rooms.append(_Room(par, img, g, wbv, box))
+        self._rooms.append(_Room(par, img, g, wbv, box, np.ascontiguousarray(img.T)))
         self._kern = kern
         self._coef = bk.kernel_polynomial(kern)
         self._room_of[rt60] = len(self._rooms) - 1
@@ -181,7 +182,7 @@ class BatchedWorld:
             box = np.ascontiguousarray(np.stack([r.box for r in self._rooms]))
             # the fast mode's image rows (signs, offsets, damping), (rooms, 7, images): every
             # room has the scenario's image order, so the same number of images
-            imt = np.ascontiguousarray(np.stack([r.img.T for r in self._rooms]))
+            imt = np.ascontiguousarray(np.stack([r.imt for r in self._rooms]))
             self._packed = (img, img_off, g, g_off, wbv, wbv_off, box, imt)
         return self._packed
 
@@ -260,35 +261,20 @@ class BatchedWorld:
         self.acoustic_seeds[i] = acoustic_ss
 
     def _share_table(self, ep: Episode, teach, par: np.ndarray, room: _Room) -> np.ndarray:
-        """The fast mode's table: at SHARES poses from the desired pose to the start (facing
-        the source, then the start pose itself), the direct share of the energy and the
-        full model's covariance relative to the mean, sorted by share."""
-        src = np.array([ep.source[0], ep.source[1], self.height])
-        fx, fy = math.cos(ep.heading), math.sin(ep.heading)
-        a = np.array([teach.x, teach.y])
-        b = np.array(ep.start[:2])
+        """The fast mode's table (:func:`._kernels.share_table`): from the desired pose to
+        the start, the direct share of the energy and the full model's relative
+        covariance, sorted by share."""
         off = self.mics.offset
+        near = np.array([teach.x + off * math.cos(teach.theta),
+                         teach.y + off * math.sin(teach.theta)])  # fmt: skip
+        x, y, th = ep.start
+        far = np.array([x + off * math.cos(th), y + off * math.sin(th)])
+        src = np.array([ep.source[0], ep.source[1], self.height])
         tab = np.zeros((SHARES, 4))
-        full, means = np.zeros(5), np.zeros(5)
-        imt = np.ascontiguousarray(room.img.T)
-        near = a + off * np.array([math.cos(teach.theta), math.sin(teach.theta)])
-        far = b + off * np.array([math.cos(ep.start[2]), math.sin(ep.start[2])])
-        for k, w in enumerate(np.linspace(0.0, 1.0, SHARES).tolist()):
-            mx, my = (1.0 - w) * near + w * far  # microphone midpoints
-            th = math.atan2(ep.source[1] - my, ep.source[0] - mx)
-            x, y = mx - off * math.cos(th), my - off * math.sin(th)
-            if k == SHARES - 1:
-                x, y, th = ep.start  # the start pose itself, as the robot stands
-            m = bk._mics(x, y, th, *self._geom.tolist())
-            args = (*src.tolist(), *m, fx, fy, 0.0, par)
-            ok = ek.zone_stats(*args, room.img, room.g, room.wbv, self._kern, full) == ek.OK
-            ok = ok and bk.zone_means(*args, imt, self._coef, means) == ek.OK
-            if not ok:  # pragma: no cover - both ends are inside the workspace
-                tab[k] = tab[k - 1] if k else 0.0
-                continue
-            m0, m1, v0, c, v1 = full.tolist()
-            tab[k] = (means[2], v0 / (m0 * m0), c / (m0 * m1), v1 / (m1 * m1))
-        return tab[np.argsort(tab[:, 0], kind="stable")]
+        bk.share_table(src, math.cos(ep.heading), math.sin(ep.heading), near, far,
+                       np.array(ep.start, dtype=float), self._geom, par, room.img, room.g,
+                       room.wbv, self._kern, room.imt, self._coef, tab)  # fmt: skip
+        return tab
 
     def _refill(self) -> None:
         for i in np.flatnonzero(self.cursor > BUFFER - 2).tolist():
