@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 from .checks import positive
 
-__all__ = ["Command", "VelocityLimits", "Solution", "solve", "saturate"]
+__all__ = ["Command", "VelocityLimits", "Solution", "solve", "saturate", "clip", "SATURATIONS"]
 
 #: A square J whose |det| falls below this fraction of ||J||_F^2 is treated as singular.
 SINGULAR_RATIO = 1e-9
@@ -114,3 +114,20 @@ def saturate(u: float, omega: float, limits: VelocityLimits) -> tuple[Command, b
         u, omega = u / big, omega / big
         scale = max(abs(u) / limits.linear, abs(omega) / limits.angular)
     return Command(u / scale, omega / scale), True
+
+
+def clip(u: float, omega: float, limits: VelocityLimits) -> tuple[Command, bool]:
+    """Clip u and omega each to its own limit; returns (command, saturated).
+
+    Unlike :func:`saturate`, a large forward speed does not scale the turn rate down: with
+    the source nearly behind, the robot still turns at up to the angular limit while it
+    drives, so the paper's passive front/back recovery works (DESIGN, front/back).
+    """
+    cu = min(limits.linear, max(-limits.linear, u))
+    co = min(limits.angular, max(-limits.angular, omega))
+    return Command(cu, co), (cu != u or co != omega)
+
+
+#: Saturations by name: ``"scale"`` keeps the command's direction (:func:`saturate`),
+#: ``"clip"`` clips each input to its limit (:func:`clip`).
+SATURATIONS = {"scale": saturate, "clip": clip}

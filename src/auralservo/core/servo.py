@@ -32,7 +32,8 @@ from .features import (
 from .gains import Gain, paper_gain
 from .geometry import MicPair
 from .interaction import apply_robot_jacobian
-from .law import Command, VelocityLimits, saturate, solve
+from .feedforward import FeedForward, FeedForwardState
+from .law import SATURATIONS, Command, VelocityLimits, solve
 
 __all__ = [
     "Task",
@@ -202,6 +203,8 @@ class ServoConfig:
     min_energy: float = 0.0
     ild: str = "ratio"
     gain_norm: GainNorm = GainNorm.ERROR
+    saturation: str = "scale"
+    feedforward: FeedForward | None = None
 
     def __post_init__(self) -> None:
         init = object.__setattr__
@@ -224,6 +227,12 @@ class ServoConfig:
             raise TypeError(f"estimate must have estimate(rho, spacing), got {self.estimate!r}")
         if not isinstance(self.limits, VelocityLimits):
             raise TypeError(f"limits must be VelocityLimits, got {self.limits!r}")
+        if self.saturation not in SATURATIONS:
+            raise ValueError(
+                f"saturation must be one of {', '.join(SATURATIONS)}, got {self.saturation!r}"
+            )
+        if self.feedforward is not None and not isinstance(self.feedforward, FeedForward):
+            raise TypeError(f"feedforward must be a FeedForward or None, got {self.feedforward!r}")
 
 
 def _enum(kind: type[enum.Enum], name: str, value: Any) -> Any:
@@ -260,6 +269,13 @@ class Servo:
     gain_norm:
         ``"error"``: lambda reads ||e||_inf, as the paper does (the default);
         ``"velocity"``: it reads ||J^+ e||_inf, as ViSP's vpServo does.
+    saturation:
+        ``"scale"``: one factor on (u, omega) keeps the command's direction (the default);
+        ``"clip"``: each input is clipped to its limit, so the robot still turns at speed.
+    feedforward:
+        A :class:`~auralservo.core.feedforward.FeedForward`: add -J-hat^-1 (de/dt)-hat, the
+        source's estimated part of the error rate, to the law. None (the default): the
+        paper's law. Its filter is the servo's state, cleared by :meth:`reset`.
     """
 
     __hash__ = None  # type: ignore[assignment]  # the desired features change
@@ -275,6 +291,8 @@ class Servo:
         min_energy: float = 0.0,
         ild: str = "ratio",
         gain_norm: GainNorm | str = GainNorm.ERROR,
+        saturation: str = "scale",
+        feedforward: FeedForward | None = None,
     ) -> None:
         config = ServoConfig(
             mics,
@@ -286,6 +304,8 @@ class Servo:
             min_energy=min_energy,
             ild=ild,
             gain_norm=gain_norm,  # type: ignore[arg-type]
+            saturation=saturation,
+            feedforward=feedforward,
         )
         self._set_config(config)
         self.set_desired(rho=1.0)
@@ -312,6 +332,22 @@ class Servo:
         self._estimate_fn = config.estimate.estimate
         self._spacing = config.mics.spacing
         self._offset = config.mics.offset
+        self._saturate = SATURATIONS[config.saturation]
+        self._ff: FeedForwardState | None = (
+            None if config.feedforward is None else config.feedforward.start()
+        )
+
+    def reset(self) -> None:
+        """Forget what was heard (filters, trackers) and keep the desired features."""
+        if self._ff is not None:
+            self._ff.reset()
+
+    def _state(self) -> dict[str, Any]:
+        """The servo's internal state beyond its desired features (empty for the paper's)."""
+        state: dict[str, Any] = {}
+        if self._ff is not None:
+            state["feedforward"] = self._ff
+        return state
 
     # -- configuration, read-only -------------------------------------------------------
     @property
@@ -416,7 +452,11 @@ class Servo:
             f"Servo(mics={c.mics!r}, task={task!r}, gain={c.gain!r}, estimate={c.estimate!r}, "
             f"limits={c.limits!r}, interaction={c.interaction.value!r}, "
             f"min_energy={c.min_energy!r}, ild={c.ild!r}, gain_norm={c.gain_norm.value!r}, "
-            f"desired={self._desired!r})"
+            f"desired={self._desired!r}"
+            + (f", saturation={c.saturation!r}" if c.saturation != "scale" else "")
+            + (f", feedforward={c.feedforward!r}" if c.feedforward is not None else "")
+            + "".join(f", {k}_state={v!r}" for k, v in self._state().items())
+            + ")"
         )
 
     def __eq__(self, other: object) -> bool:
@@ -426,6 +466,7 @@ class Servo:
             self._config == other._config
             and self._desired == other._desired
             and self._features == other._features
+            and self._state() == other._state()
         )
 
     # -- the law ----------------------------------------------------------------------
@@ -440,6 +481,8 @@ class Servo:
             raise RuntimeError(f"desired {key} not set: call set_desired({key}=...) or teach()")
         features = self._features
         config = self._config
+        ff = self._ff
+        robot_rate = ff.take() if ff is not None else ()
         m = Measurement(check_energy("left", left), check_energy("right", right))
         floor = config.min_energy
         names = self._names
@@ -492,7 +535,11 @@ class Servo:
         if not (math.isfinite(u) and math.isfinite(omega)):
             return ServoStep(_ZERO, ServoStatus.NUMERICAL, values, errors, jac, sol.determinant,
                              lam, est, names)  # fmt: skip
-        cmd, saturated = saturate(u, omega, config.limits)
+        if ff is not None:
+            u, omega = self._feed_forward(ff, jac, errors, robot_rate, scale, u, omega)
+        cmd, saturated = self._saturate(u, omega, config.limits)
+        if ff is not None:
+            ff.commanded(jac, tuple(cmd[_DOFS.index(q)] for q in dofs))
         if sol.damped:
             status = ServoStatus.SINGULAR
         elif lam < VANISHING_GAIN_RATIO * self._gain_at_zero and norm > 0.0:
@@ -502,6 +549,27 @@ class Servo:
         else:
             status = ServoStatus.OK
         return ServoStep(cmd, status, values, errors, jac, sol.determinant, lam, est, names)
+
+    def _feed_forward(
+        self,
+        ff: FeedForwardState,
+        jac: tuple[tuple[float, ...], ...],
+        errors: tuple[float, ...],
+        robot_rate: tuple[float, ...],
+        scale: float,
+        u: float,
+        omega: float,
+    ) -> tuple[float, float]:
+        """(u, omega) - J-hat^-1 w, w the filtered source part of de/dt (core.feedforward)."""
+        w = ff.update(self._config.feedforward, errors, robot_rate)  # type: ignore[arg-type]
+        q = solve(jac, w, scale).q
+        if self._dofs == _DOFS:
+            fu, fo = u - q[0], omega - q[1]
+        elif self._dofs[0] == "u":
+            fu, fo = u - q[0], omega
+        else:
+            fu, fo = u, omega - q[0]
+        return (fu, fo) if math.isfinite(fu) and math.isfinite(fo) else (u, omega)
 
     def _rows(
         self, rho: float, values: tuple[float, ...]

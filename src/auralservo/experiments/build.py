@@ -13,6 +13,7 @@ import numpy as np
 from ..acoustics.directivity import Directivity, make_directivity
 from ..acoustics.signals import Signal, make_signal
 from ..core.estimates import EstimateStrategy, make_estimate
+from ..core.feedforward import FeedForward
 from ..core.gains import Gain, make_gain
 from ..core.geometry import MicPair, Pose
 from ..core.law import VelocityLimits
@@ -71,7 +72,17 @@ def build_servo(scenario: Scenario) -> Servo:
         interaction=s["interaction"],
         ild=s["ild"],
         gain_norm=s["gain_norm"],
+        saturation=s["saturation"],
+        feedforward=_feedforward(scenario),
     )
+
+
+def _feedforward(scenario: Scenario) -> FeedForward | None:
+    ff = scenario["servo"]["feedforward"]
+    if not ff["enabled"]:
+        return None
+    return FeedForward(period=scenario["dt"], alpha=ff["alpha"], beta=ff["beta"],
+                       max_rate=ff["max_rate"])  # fmt: skip
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,7 @@ from ..core.estimates import ESTIMATE_KINDS
 from ..core.features import ILD_FEATURES
 from ..core.gains import GAIN_KINDS
 from ..core.paper import FRAME_LENGTH, SAMPLE_RATE
+from ..core.law import SATURATIONS
 from ..core.servo import TASKS, GainNorm, InteractionAt
 from ..simulation.trajectories import TRAJECTORY_KINDS
 
@@ -228,6 +229,26 @@ SCHEMA: dict[str, Any] = {
         "angular_limit": _k(
             "number", 1.0, "max |omega| in rad/s", positive=True, bounds=(0.0, 20.0)
         ),
+        "saturation": _k(
+            "str",
+            "scale",
+            "velocity saturation: scale (u, omega) by one factor (keeps the direction) or clip "
+            "each to its limit (the robot still turns at speed: a source behind is recovered)",
+            choices=tuple(SATURATIONS),
+        ),
+        "feedforward": {
+            "enabled": _k(
+                "bool", False, "feed the source's estimated part of de/dt forward (moving sources)"
+            ),
+            "alpha": _k("number", 0.5, "error gain of the alpha-beta filter", bounds=(1e-6, 1.0)),
+            "beta": _k(
+                "number", 0.05, "rate gain of the alpha-beta filter", bounds=(1e-6, 0.999)
+            ),
+            "max_rate": _k(
+                "number", 2.0, "bound on the source rate, error units per s", positive=True,
+                bounds=(0.0, 1e6),
+            ),  # fmt: skip
+        },
     },
     "teach": {
         "distance": _k(
