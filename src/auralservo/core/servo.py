@@ -12,6 +12,7 @@ and they are part of its repr, its equality and its copies.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import enum
 import math
@@ -29,10 +30,10 @@ from .features import (
     Measurement,
     check_energy,
 )
+from .feedforward import FeedForward, FeedForwardState
 from .gains import Gain, paper_gain
 from .geometry import MicPair
 from .interaction import apply_robot_jacobian
-from .feedforward import FeedForward, FeedForwardState
 from .law import SATURATIONS, Command, VelocityLimits, solve
 
 __all__ = [
@@ -184,6 +185,8 @@ _STOPS = frozenset(
     }
 )
 _ZERO = Command(0.0, 0.0)
+#: The servo's attributes that hold mutable state beyond the desired features.
+_STATE_ATTRS = ("_ff",)
 
 
 @dataclass(frozen=True)
@@ -341,6 +344,14 @@ class Servo:
         """Forget what was heard (filters, trackers) and keep the desired features."""
         if self._ff is not None:
             self._ff.reset()
+
+    def __copy__(self) -> Servo:
+        """A shallow copy with its own filters: stepping the copy leaves this one alone."""
+        twin = Servo.__new__(Servo)
+        twin.__dict__.update(self.__dict__)
+        for name in _STATE_ATTRS:
+            setattr(twin, name, copy.deepcopy(getattr(self, name)))
+        return twin
 
     def _state(self) -> dict[str, Any]:
         """The servo's internal state beyond its desired features (empty for the paper's)."""

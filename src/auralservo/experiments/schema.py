@@ -22,8 +22,8 @@ from ..acoustics.signals import SIGNAL_KINDS
 from ..core.estimates import ESTIMATE_KINDS
 from ..core.features import ILD_FEATURES
 from ..core.gains import GAIN_KINDS
-from ..core.paper import FRAME_LENGTH, SAMPLE_RATE
 from ..core.law import SATURATIONS
+from ..core.paper import FRAME_LENGTH, SAMPLE_RATE
 from ..core.servo import TASKS, GainNorm, InteractionAt
 from ..simulation.trajectories import TRAJECTORY_KINDS
 
