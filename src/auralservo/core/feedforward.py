@@ -70,14 +70,16 @@ class FeedForwardState:
     rate: tuple[float, ...] = ()
     robot_rate: tuple[float, ...] = ()
     steps: int = 0
+    pending: int = 0  # periods since the last update (steps that stopped, silences)
 
     def reset(self) -> None:
-        self.error, self.rate, self.robot_rate, self.steps = (), (), (), 0
+        self.error, self.rate, self.robot_rate, self.steps, self.pending = (), (), (), 0, 0
 
     def take(self) -> tuple[float, ...]:
         """The rate the last command should cause, forgotten once taken (a step that stops
         sends no command, so the next prediction counts no robot motion)."""
         rate, self.robot_rate = self.robot_rate, ()
+        self.pending += 1
         return rate
 
     def update(
@@ -87,9 +89,12 @@ class FeedForwardState:
         the last update (see :meth:`take`); return w, the source's estimated part of de/dt."""
         n = len(error)
         if len(self.error) != n:  # first window, or after a reset
-            self.error, self.rate, self.robot_rate, self.steps = tuple(error), (0.0,) * n, (), 1
+            self.error, self.rate, self.robot_rate = tuple(error), (0.0,) * n, ()
+            self.steps, self.pending = 1, 0
             return self.rate
-        dt, a, b, cap = config.period, config.alpha, config.beta, config.max_rate
+        gap = max(self.pending, 1)
+        self.pending = 0
+        dt, a, b, cap = config.period * gap, config.alpha, config.beta / gap, config.max_rate
         robot = robot if len(robot) == n else (0.0,) * n
         new_e, new_w = [], []
         for e, e_hat, w, jq in zip(error, self.error, self.rate, robot):

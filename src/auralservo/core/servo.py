@@ -155,6 +155,7 @@ class ServoStatus(enum.Enum):
     NO_SIGNAL = "no_signal"  # both channels silent: stop
     SILENT_CHANNEL = "silent_channel"  # one channel silent: stop
     NUMERICAL = "numerical"  # a non-finite intermediate: stop
+    INACTIVE = "inactive"  # the activity detector hears silence: hold still
 
 
 class ServoStep(NamedTuple):
@@ -182,11 +183,12 @@ _STOPS = frozenset(
         ServoStatus.NO_SIGNAL,
         ServoStatus.SILENT_CHANNEL,
         ServoStatus.NUMERICAL,
+        ServoStatus.INACTIVE,
     }
 )
 _ZERO = Command(0.0, 0.0)
 #: The servo's attributes that hold mutable state beyond the desired features.
-_STATE_ATTRS = ("_ff",)
+_STATE_ATTRS = ("_ff", "_act")
 
 
 @dataclass(frozen=True)
@@ -208,6 +210,7 @@ class ServoConfig:
     gain_norm: GainNorm = GainNorm.ERROR
     saturation: str = "scale"
     feedforward: FeedForward | None = None
+    activity: Any = None
 
     def __post_init__(self) -> None:
         init = object.__setattr__
@@ -236,6 +239,15 @@ class ServoConfig:
             )
         if self.feedforward is not None and not isinstance(self.feedforward, FeedForward):
             raise TypeError(f"feedforward must be a FeedForward or None, got {self.feedforward!r}")
+        act = self.activity
+        if act is not None and not (
+            callable(getattr(act, "start", None))
+            and all(hasattr(act, k) for k in ("hold", "subtract", "keep", "period", "tau"))
+        ):
+            raise TypeError(
+                "activity must be an activity detector (auralservo.sensing.activity."
+                f"ActivityDetector) or None, got {act!r}"
+            )
 
 
 def _enum(kind: type[enum.Enum], name: str, value: Any) -> Any:
@@ -279,6 +291,12 @@ class Servo:
         A :class:`~auralservo.core.feedforward.FeedForward`: add -J-hat^-1 (de/dt)-hat, the
         source's estimated part of the error rate, to the law. None (the default): the
         paper's law. Its filter is the servo's state, cleared by :meth:`reset`.
+    activity:
+        An activity detector (:class:`auralservo.sensing.activity.ActivityDetector`):
+        through silences the servo holds still (status ``inactive``) instead of servoing
+        on the noise, and with its ``subtract`` the noise floor it learns in silences is
+        subtracted from both channels before the features, at teaching (:meth:`teach`,
+        after :meth:`learn_noise`) and at run time. None (the default): the paper's law.
     """
 
     __hash__ = None  # type: ignore[assignment]  # the desired features change
@@ -296,6 +314,7 @@ class Servo:
         gain_norm: GainNorm | str = GainNorm.ERROR,
         saturation: str = "scale",
         feedforward: FeedForward | None = None,
+        activity: Any = None,
     ) -> None:
         config = ServoConfig(
             mics,
@@ -309,6 +328,7 @@ class Servo:
             gain_norm=gain_norm,  # type: ignore[arg-type]
             saturation=saturation,
             feedforward=feedforward,
+            activity=activity,
         )
         self._set_config(config)
         self.set_desired(rho=1.0)
@@ -339,11 +359,23 @@ class Servo:
         self._ff: FeedForwardState | None = (
             None if config.feedforward is None else config.feedforward.start()
         )
+        self._act: Any = None if config.activity is None else config.activity.start()
 
     def reset(self) -> None:
         """Forget what was heard (filters, trackers) and keep the desired features."""
         if self._ff is not None:
             self._ff.reset()
+        if self._act is not None:
+            self._act.reset()
+
+    def learn_noise(self, left: float, right: float) -> None:
+        """Average a window heard while the source is known to be silent into the noise
+        floor of the activity detector (before :meth:`teach`, at the teaching place)."""
+        if self._act is None:
+            raise RuntimeError("learn_noise needs an activity detector (activity=...)")
+        act = self._config.activity
+        self._act.floor.learn(check_energy("left", left), check_energy("right", right),
+                              act.period / act.tau)  # fmt: skip
 
     def __copy__(self) -> Servo:
         """A shallow copy with its own filters: stepping the copy leaves this one alone."""
@@ -358,6 +390,8 @@ class Servo:
         state: dict[str, Any] = {}
         if self._ff is not None:
             state["feedforward"] = self._ff
+        if self._act is not None:
+            state["activity"] = self._act
         return state
 
     # -- configuration, read-only -------------------------------------------------------
@@ -445,6 +479,9 @@ class Servo:
             raise ValueError(
                 "cannot teach from silence: both channels need energy above min_energy"
             )
+        act = self._config.activity
+        if act is not None and act.subtract:
+            m = Measurement(*self._act.floor.subtract(m.e_left, m.e_right, act.keep))
         learned = {f.key: f.learn(m) for f in self._features}
         learned["rho"] = m.rho if rho is None else rho
         learned.setdefault("energy", m.mean_energy)
@@ -466,6 +503,7 @@ class Servo:
             f"desired={self._desired!r}"
             + (f", saturation={c.saturation!r}" if c.saturation != "scale" else "")
             + (f", feedforward={c.feedforward!r}" if c.feedforward is not None else "")
+            + (f", activity={c.activity!r}" if c.activity is not None else "")
             + "".join(f", {k}_state={v!r}" for k, v in self._state().items())
             + ")"
         )
@@ -501,6 +539,13 @@ class Servo:
             return ServoStep(_ZERO, ServoStatus.NO_SIGNAL, names=names)
         if m.e_left <= floor or m.e_right <= floor:
             return ServoStep(_ZERO, ServoStatus.SILENT_CHANNEL, names=names)
+        if self._act is not None:
+            act = config.activity
+            active = self._act.update(act, m.e_left, m.e_right)
+            if act.subtract:
+                m = Measurement(*self._act.floor.subtract(m.e_left, m.e_right, act.keep))
+            if act.hold and not active:
+                return ServoStep(_ZERO, ServoStatus.INACTIVE, names=names)
         values = tuple([f.value(m) for f in features])
         errors = tuple([f.error(v) for f, v in zip(features, values)])
         at = config.interaction

@@ -74,7 +74,19 @@ def build_servo(scenario: Scenario) -> Servo:
         gain_norm=s["gain_norm"],
         saturation=s["saturation"],
         feedforward=_feedforward(scenario),
+        activity=_activity(scenario),
     )
+
+
+def _activity(scenario: Scenario):
+    act = scenario["servo"]["activity"]
+    if not act["enabled"]:
+        return None
+    from ..sensing.activity import ActivityDetector
+
+    return ActivityDetector(period=scenario["dt"], on_db=act["on_db"], off_db=act["off_db"],
+                            hangover=act["hangover"], attack=act["attack"], tau=act["tau"],
+                            subtract=act["subtract"])  # fmt: skip
 
 
 def _feedforward(scenario: Scenario) -> FeedForward | None:
@@ -281,16 +293,34 @@ class ScenarioBuild:
     def servo(self) -> Servo:
         return build_servo(self.scenario)
 
-    def listener(self, noise: list[float] | None = None, duration: float | None = None) -> Listener:
+    def listener(
+        self,
+        noise: list[float] | None = None,
+        duration: float | None = None,
+        silent: bool = False,
+        gated: bool = False,
+    ) -> Listener:
         """The scenario's acoustic engine behind the :class:`Listener` protocol.
 
         ``noise`` holds the ambient noise power of each zone (default: :attr:`noise_powers`);
         ``duration`` bounds the source signal that the signal-level engine synthesises.
+        ``silent``: the scene with the source silent (the ambient noise alone); ``gated``:
+        the source sounds as ``source.gate`` says (the run's listener).
         """
         sc = self.scenario
+        gate = sc["source"]["gate"]
+        gating = gated and (gate["onset"] > 0 or gate["off"] > 0)
+        if gating and sc["engine"] != "signal":
+            from ..simulation.listeners import GatedListener, source_gate
+
+            return GatedListener(self.listener(noise, duration),
+                                 self.listener(noise, duration, silent=True),
+                                 source_gate(gate["onset"], gate["on"], gate["off"]))  # fmt: skip
         engine = sc["engine"]
         ac = sc["acoustics"]
-        power = self.signal_power
+        power = self.signal_power * (1e-300 if silent and engine == "freefield" else 1.0)
+        if silent and engine == "energy":
+            power = 0.0
         noise = noise if noise is not None else self.noise_powers
         source = self.source
         if engine == "freefield":
@@ -340,12 +370,38 @@ class ScenarioBuild:
                 f"whole run; keep it under {MAX_SIGNAL_SECONDS:.0f} s"
             )
 
+        if gating and source_kind(sc) in STATIONARY_SIGNALS:
+            total = (duration if duration is not None else sc["duration"]) + 1.0
+        mask = None
+        if gating or silent:
+            n = int(round(total * FS))
+            mask = np.zeros(n) if silent else gate_mask(gate, n)
+
         def make(rng: np.random.Generator) -> SignalEngine:
             signal_rng, engine_rng = rng.spawn(2)
             signal = source.signal.generate(total, FS, signal_rng)
+            if mask is not None:
+                signal = signal * mask[: len(signal)]
             return SignalEngine(env, signal, fs=FS, mic_spacing=spacing, rng=engine_rng, **common)
 
         return SignalListener(make, int(round(sc["dt"] * FS)), expected=self.expected)
+
+    @cached_property
+    def teach_noise_powers(self) -> list[float]:
+        """The ambient noise power at teaching, in each zone: ``teach.snr_db`` when set,
+        else the run's own (:attr:`noise_powers`)."""
+        snr = self.scenario["teach"]["snr_db"]
+        if math.isinf(snr):
+            return self.noise_powers
+        return [self.reference_power / 10 ** (snr / 10)] * len(self.noise_powers)
+
+    def teach_noise(self, servo: Servo, silent: Listener, rng: np.random.Generator) -> None:
+        """Let ``servo`` learn the noise floor at the teaching pose, the source silent."""
+        mics_xyz, src, facing = self.teach_geometry()
+        silent.reset(rng)
+        for _ in range(self.scenario["teach"]["windows"]):
+            left, right = silent.hear(0.0, mics_xyz, src, facing)
+            servo.learn_noise(float(left), float(right))
 
     def teach(self, servo: Servo, listener: Listener, rng: np.random.Generator) -> None:
         """Teach ``servo`` its desired features as the scenario says."""
@@ -386,13 +442,24 @@ class ScenarioBuild:
         sc = self.scenario
         teach_seed, run_seed = np.random.SeedSequence(sc["seed"]).spawn(2)
         servo = self.servo()
-        if sc["engine"] == "signal":
+        gate = sc["source"]["gate"]
+        teach_noise = self.teach_noise_powers
+        separate = sc["engine"] == "signal" or gate["onset"] > 0 or gate["off"] > 0 or (
+            teach_noise != self.noise_powers
+        )  # fmt: skip
+        if separate:
             teach_duration = sc["teach"]["windows"] * sc["dt"] + 1.0
-            teacher = self.listener(duration=teach_duration)
-            listener = self.listener()
+            teacher = self.listener(teach_noise, duration=teach_duration)
+            listener = self.listener(gated=True)
         else:  # one listener: the energy engine is reseeded, not rebuilt
             teacher = listener = self.listener()
-        self.teach(servo, teacher, np.random.default_rng(teach_seed))
+        teach_rng = np.random.default_rng(teach_seed)
+        if servo.config.activity is not None and servo.config.activity.subtract:
+            self.teach_noise(servo, self.listener(teach_noise, duration=teach_duration
+                                                  if separate else None, silent=True),
+                             teach_rng)  # fmt: skip
+        self.teach(servo, teacher, teach_rng)
+        servo.reset()  # the run learns its own noise floor; the desired features stay
         return drive(
             servo,
             self.world(listener),
@@ -401,6 +468,16 @@ class ScenarioBuild:
             desired_distance=sc["teach"]["distance"] if servo.task.uses_energy else None,
             metadata=self.metadata(),
         )
+
+
+def gate_mask(gate: dict[str, float], n: int) -> np.ndarray:
+    """The source's on/off gain for ``n`` samples at FS (``source.gate``, as
+    :func:`~auralservo.simulation.listeners.source_gate` says for one instant)."""
+    t = np.arange(n) / FS
+    on = t >= gate["onset"]
+    if gate["on"] > 0 and gate["off"] > 0:
+        on &= np.mod(t - gate["onset"], gate["on"] + gate["off"]) < gate["on"]
+    return on.astype(float)
 
 
 def _inside_zones(env: Any, mics: MicPair, margin: float) -> Callable[[np.ndarray], bool]:

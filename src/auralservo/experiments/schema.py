@@ -173,6 +173,19 @@ SCHEMA: dict[str, Any] = {
             _OPEN, {"kind": "static", "position": [0.0, 0.0], "heading": 0.0}, "trajectory table"
         ),
         "height": _k("number", 0.4, "source height in m", bounds=(0.0, MAX_ROOM_SIZE)),
+        "gate": {
+            "onset": _k(
+                "number", 0.0, "the source is silent until this time, s (only the ambient "
+                "noise is heard; teaching hears it on)", bounds=(0.0, 1e6),
+            ),  # fmt: skip
+            "on": _k(
+                "number", 0.0, "then it sounds for this long, s; 0 = continuously",
+                bounds=(0.0, 1e6),
+            ),  # fmt: skip
+            "off": _k(
+                "number", 0.0, "and falls silent for this long, s, in turn", bounds=(0.0, 1e6)
+            ),
+        },
     },
     "robot": {
         "start": _k(
@@ -249,6 +262,22 @@ SCHEMA: dict[str, Any] = {
                 bounds=(0.0, 1e6),
             ),  # fmt: skip
         },
+        "activity": {
+            "enabled": _k(
+                "bool", False, "activity detection: hold still through the source's silences"
+            ),
+            "subtract": _k(
+                "bool", False, "subtract the noise floor learned in silences from both "
+                "channels, at teaching and at run time (needs enabled)",
+            ),  # fmt: skip
+            "on_db": _k("number", 2.0, "active above the floor by this much, dB",
+                        bounds=(0.0, 60.0)),  # fmt: skip
+            "off_db": _k("number", 1.0, "silent again below this, dB", bounds=(0.0, 60.0)),
+            "hangover": _k("number", 0.3, "s below off_db before silence", bounds=(0.0, 60.0)),
+            "attack": _k("int", 2, "windows above on_db before activity", bounds=(1, 1000)),
+            "tau": _k("number", 2.0, "time constant of the noise floor, s", positive=True,
+                      bounds=(0.0, 1e6)),  # fmt: skip
+        },
     },
     "teach": {
         "distance": _k(
@@ -265,6 +294,14 @@ SCHEMA: dict[str, Any] = {
             bounds=(0.0, 1e6),
         ),
         "windows": _k("int", 10, "windows averaged when teaching", bounds=(1, MAX_TEACH_WINDOWS)),
+        "snr_db": _k(
+            "number",
+            math.inf,
+            "SNR in dB of the ambient noise at teaching, against the signal power at the "
+            "desired pose; inf = the noise of the run's first zone",
+            allow_inf=True,
+            bounds=SNR_DB_BOUNDS,
+        ),
     },
     "acoustics": {
         "max_order": _k(
@@ -583,6 +620,14 @@ def parse_scenario(
             raise _fail(f"environment.zones[{i}]", "give rt60 or materials, not both")
     if data["engine"] != "freefield" and not env["zones"]:
         raise _fail("engine", f"engine {data['engine']!r} needs [[environment.zones]]")
+    act = data["servo"]["activity"]
+    if act["subtract"] and not act["enabled"]:
+        raise _fail("servo.activity.subtract", "needs servo.activity.enabled = true")
+    if act["off_db"] > act["on_db"]:
+        raise _fail("servo.activity.off_db", f"must not exceed on_db ({act['on_db']})")
+    gate = data["source"]["gate"]
+    if gate["off"] > 0 and gate["on"] == 0:
+        raise _fail("source.gate.on", "must be > 0 when source.gate.off is (0 = continuous)")
     rho = data["teach"]["rho"]
     if 0 < rho < 1e-6:
         raise _fail("teach.rho", f"must be 0 (learn it) or lie in [1e-06, 1e+06], got {rho!r}")

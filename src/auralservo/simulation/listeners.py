@@ -21,7 +21,14 @@ if TYPE_CHECKING:
     from ..acoustics.energy_engine import EnergyEngine
     from ..acoustics.signal_engine import SignalEngine
 
-__all__ = ["Listener", "FreeFieldListener", "SignalListener", "EnergyListener"]
+__all__ = [
+    "Listener",
+    "FreeFieldListener",
+    "SignalListener",
+    "EnergyListener",
+    "GatedListener",
+    "source_gate",
+]
 
 
 class Listener(Protocol):
@@ -160,3 +167,41 @@ class EnergyListener:
         if self._reference is None:
             self._reference = self._make_engine(np.random.default_rng(0))
         return np.asarray(self._reference.mean_energies(source_xyz, facing, mics_xyz), dtype=float)
+
+
+def source_gate(onset: float = 0.0, on: float = 0.0, off: float = 0.0) -> Callable[[float], bool]:
+    """``gate(t)``: whether the source sounds at time t. Silent before ``onset``; then on for
+    ``on`` seconds and off for ``off`` seconds in turn (``on = 0``: on for good)."""
+    for name, v in (("onset", onset), ("on", on), ("off", off)):
+        if not (math.isfinite(v) and v >= 0):
+            raise ValueError(f"gate {name} must be finite and >= 0, got {v}")
+    cycle = on + off
+
+    def gate(t: float) -> bool:
+        if t < onset:
+            return False
+        if on == 0 or off == 0:
+            return True
+        return (t - onset) % cycle < on
+
+    return gate
+
+
+class GatedListener:
+    """A source that falls silent: ``active`` is heard while ``gate(t)``, ``silent`` (the
+    same scene without the source: the ambient noise only) otherwise. Each is reseeded
+    from its own stream of the run's generator."""
+
+    def __init__(self, active: Listener, silent: Listener, gate: Callable[[float], bool]):
+        self.active, self.silent, self.gate = active, silent, gate
+
+    def reset(self, rng: np.random.Generator) -> None:
+        a, b = rng.spawn(2)
+        self.active.reset(a)
+        self.silent.reset(b)
+
+    def hear(
+        self, t: float, mics_xyz: np.ndarray, source_xyz: np.ndarray, facing: float
+    ) -> tuple[float, float]:
+        listener = self.active if self.gate(t) else self.silent
+        return listener.hear(t, mics_xyz, source_xyz, facing)

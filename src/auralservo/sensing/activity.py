@@ -1,0 +1,115 @@
+"""Activity detection on the two channels: signal or silence, with hysteresis.
+
+A window is active when its mean energy (E_left + E_right) / 2 rises ``on_db`` above the
+noise floor (:class:`~auralservo.sensing.noise_floor.NoiseFloor`, learned from the silent
+windows), and stays active until it falls below ``off_db`` above it for ``hangover``
+seconds: a short dip inside a word does not stop the robot, and a burst of noise one
+window long does not start it (``attack`` windows above ``on_db`` are needed).
+
+Until the first silent window is heard the floor is unknown; the first window then sets
+it, so the run must start in silence (before the source speaks) for the floor to be the
+noise's. :class:`ActivityDetector` is the immutable configuration (a field of the
+servo's configuration); :class:`ActivityState` is the servo's state for it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from .noise_floor import NoiseFloor
+
+__all__ = ["ActivityDetector", "ActivityState"]
+
+
+def _number(name: str, value: object, lo: float, hi: float = math.inf) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise TypeError(f"activity {name} must be a number, got {value!r}")
+    if not (math.isfinite(value) and lo <= value <= hi):
+        raise ValueError(f"activity {name} must lie in [{lo:g}, {hi:g}], got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class ActivityDetector:
+    """Configuration: thresholds above the floor (dB), timings (s), and what silence does.
+
+    ``period`` is the control period (s). ``hold``: through silences the servo sends
+    zero (it holds still) instead of servoing on the noise. ``subtract``: the floor is
+    subtracted from both channels before the features, at teaching and at run time.
+    ``keep`` is the fraction of a window's energy kept at least after subtraction.
+    """
+
+    period: float = 0.05
+    on_db: float = 2.0
+    off_db: float = 1.0
+    hangover: float = 0.3
+    attack: int = 2
+    tau: float = 2.0
+    hold: bool = True
+    subtract: bool = False
+    keep: float = 0.01
+
+    def __post_init__(self) -> None:
+        init = object.__setattr__
+        init(self, "period", _number("period", self.period, 1e-6))
+        init(self, "on_db", _number("on_db", self.on_db, 0.0, 60.0))
+        init(self, "off_db", _number("off_db", self.off_db, 0.0, 60.0))
+        if self.off_db > self.on_db:
+            raise ValueError(
+                f"activity off_db ({self.off_db}) must not exceed on_db ({self.on_db})"
+            )
+        init(self, "hangover", _number("hangover", self.hangover, 0.0, 60.0))
+        init(self, "tau", _number("tau", self.tau, 1e-6))
+        init(self, "keep", _number("keep", self.keep, 1e-9, 1.0))
+        if isinstance(self.attack, bool) or not isinstance(self.attack, int) or self.attack < 1:
+            raise ValueError(f"activity attack must be an integer >= 1, got {self.attack!r}")
+        for name in ("hold", "subtract"):
+            value = getattr(self, name)
+            if not isinstance(value, bool):
+                raise TypeError(f"activity {name} must be true or false, got {value!r}")
+
+    def start(self) -> ActivityState:
+        return ActivityState()
+
+
+@dataclass
+class ActivityState:
+    """Whether the source is heard now, the noise floor, and the hysteresis counters."""
+
+    active: bool = False
+    floor: NoiseFloor = field(default_factory=NoiseFloor)
+    above: int = 0  # consecutive windows above on_db
+    quiet: float = 0.0  # seconds below off_db while active
+    steps: int = 0
+
+    def reset(self) -> None:
+        self.active, self.above, self.quiet, self.steps = False, 0, 0.0, 0
+        self.floor.reset()
+
+    def update(self, config: ActivityDetector, left: float, right: float) -> bool:
+        """Take one window's energies; return whether the source is active."""
+        self.steps += 1
+        floor = self.floor
+        if not floor.known:
+            floor.learn(left, right, 1.0)
+            return self.active
+        level = 0.5 * (left + right)
+        noise = 0.5 * (floor.left + floor.right)  # type: ignore[operator]
+        ratio_db = 10.0 * math.log10(level / noise) if level > 0 and noise > 0 else (
+            math.inf if level > 0 else -math.inf
+        )  # fmt: skip
+        if self.active:
+            if ratio_db < config.off_db:
+                self.quiet += config.period
+                if self.quiet >= config.hangover:
+                    self.active, self.above, self.quiet = False, 0, 0.0
+            else:
+                self.quiet = 0.0
+        else:
+            self.above = self.above + 1 if ratio_db > config.on_db else 0
+            if self.above >= config.attack:
+                self.active, self.quiet = True, 0.0
+        if not self.active and self.above == 0:
+            floor.learn(left, right, config.period / config.tau)
+        return self.active
