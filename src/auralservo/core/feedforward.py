@@ -37,16 +37,24 @@ class FeedForward:
     (0, 1] corrects the error estimate, ``beta`` in (0, 1) the rate estimate; a smaller
     ``beta`` averages the noisy window-to-window differences over more steps (about
     1 / beta). ``max_rate`` bounds |w| per feature (error units per second), so that one
-    outlier window cannot throw the robot.
+    outlier window cannot throw the robot. Through silences (an activity detector's),
+    the servo *coasts* for at most ``coast`` seconds: it sends -J-hat^-1 w alone, with the
+    last J-hat, so that the robot keeps moving with the source instead of stopping.
     """
 
     period: float = 0.05
     alpha: float = 0.5
     beta: float = 0.05
     max_rate: float = 2.0
+    coast: float = 2.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "period", positive("feed-forward period", self.period))
+        if isinstance(self.coast, bool) or not isinstance(self.coast, int | float) or not (
+            0.0 <= self.coast < math.inf
+        ):  # fmt: skip
+            raise ValueError(f"feed-forward coast must be finite and >= 0 s, got {self.coast!r}")
+        object.__setattr__(self, "coast", float(self.coast))
         object.__setattr__(self, "max_rate", positive("feed-forward max_rate", self.max_rate))
         for name, hi in (("alpha", 1.0), ("beta", 1.0)):
             value = getattr(self, name)
@@ -71,9 +79,11 @@ class FeedForwardState:
     robot_rate: tuple[float, ...] = ()
     steps: int = 0
     pending: int = 0  # periods since the last update (steps that stopped, silences)
+    jacobian: tuple[tuple[float, ...], ...] = ()  # J-hat of the last command
 
     def reset(self) -> None:
         self.error, self.rate, self.robot_rate, self.steps, self.pending = (), (), (), 0, 0
+        self.jacobian = ()
 
     def take(self) -> tuple[float, ...]:
         """The rate the last command should cause, forgotten once taken (a step that stops
@@ -114,3 +124,10 @@ class FeedForwardState:
         """Record the command sent, as the error rate J-hat q it should cause next period."""
         rate = tuple(sum(j * v for j, v in zip(row, q)) for row in jacobian)
         self.robot_rate = rate if all(math.isfinite(v) for v in rate) else ()
+        self.jacobian = jacobian
+
+    def coasting(self, config: FeedForward) -> bool:
+        """Whether a silent step may still coast on the source's rate (see ``coast``)."""
+        return bool(self.jacobian) and len(self.rate) == len(self.jacobian) and (
+            self.pending * config.period <= config.coast
+        )  # fmt: skip

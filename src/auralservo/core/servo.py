@@ -541,11 +541,12 @@ class Servo:
             return ServoStep(_ZERO, ServoStatus.SILENT_CHANNEL, names=names)
         if self._act is not None:
             act = config.activity
-            active = self._act.update(act, m.e_left, m.e_right)
+            heard = self._act.update(act, m.e_left, m.e_right)
             if act.subtract:
                 m = Measurement(*self._act.floor.subtract(m.e_left, m.e_right, act.keep))
-            if act.hold and not active:
-                return ServoStep(_ZERO, ServoStatus.INACTIVE, names=names)
+            if act.hold and not heard:
+                cmd = _ZERO if ff is None else self._coast(ff)
+                return ServoStep(cmd, ServoStatus.INACTIVE, names=names)
         values = tuple([f.value(m) for f in features])
         errors = tuple([f.error(v) for f, v in zip(features, values)])
         at = config.interaction
@@ -626,6 +627,25 @@ class Servo:
         else:
             fu, fo = u, omega - q[0]
         return (fu, fo) if math.isfinite(fu) and math.isfinite(fo) else (u, omega)
+
+    def _coast(self, ff: FeedForwardState) -> Command:
+        """Through a silence: -J-hat^-1 w alone with the last J-hat, for at most the
+        feed-forward's ``coast`` seconds; then zero (core.feedforward)."""
+        if not ff.coasting(self._config.feedforward):  # type: ignore[arg-type]
+            return _ZERO
+        jac = ff.jacobian
+        q = solve(jac, ff.rate).q
+        if self._dofs == _DOFS:
+            u, omega = -q[0], -q[1]
+        elif self._dofs[0] == "u":
+            u, omega = -q[0], 0.0
+        else:
+            u, omega = 0.0, -q[0]
+        if not (math.isfinite(u) and math.isfinite(omega)):
+            return _ZERO
+        cmd, _ = self._saturate(u, omega, self._config.limits)
+        ff.commanded(jac, tuple(cmd[_DOFS.index(d)] for d in self._dofs))
+        return cmd
 
     def _rows(
         self, rho: float, values: tuple[float, ...]

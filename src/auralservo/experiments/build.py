@@ -94,7 +94,7 @@ def _feedforward(scenario: Scenario) -> FeedForward | None:
     if not ff["enabled"]:
         return None
     return FeedForward(period=scenario["dt"], alpha=ff["alpha"], beta=ff["beta"],
-                       max_rate=ff["max_rate"])  # fmt: skip
+                       max_rate=ff["max_rate"], coast=ff["coast"])  # fmt: skip
 
 
 @dataclass(frozen=True)

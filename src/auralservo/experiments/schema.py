@@ -261,6 +261,10 @@ SCHEMA: dict[str, Any] = {
                 "number", 2.0, "bound on the source rate, error units per s", positive=True,
                 bounds=(0.0, 1e6),
             ),  # fmt: skip
+            "coast": _k(
+                "number", 2.0, "through silences, keep moving with the source for at most "
+                "this long, s (with servo.activity)", bounds=(0.0, 1e6),
+            ),  # fmt: skip
         },
         "activity": {
             "enabled": _k(

@@ -1,10 +1,13 @@
 """Activity detection on the two channels: signal or silence, with hysteresis.
 
-A window is active when its mean energy (E_left + E_right) / 2 rises ``on_db`` above the
-noise floor (:class:`~auralservo.sensing.noise_floor.NoiseFloor`, learned from the silent
-windows), and stays active until it falls below ``off_db`` above it for ``hangover``
-seconds: a short dip inside a word does not stop the robot, and a burst of noise one
-window long does not start it (``attack`` windows above ``on_db`` are needed).
+The source becomes active when the mean energy (E_left + E_right) / 2 of ``attack``
+windows in a row rises ``on_db`` above the noise floor
+(:class:`~auralservo.sensing.noise_floor.NoiseFloor`, learned from the silent windows),
+and stays active until it falls below ``off_db`` above it for ``hangover`` seconds: a
+burst of noise one window long does not start it, and the floor does not learn from a
+short dip inside a word. A window is *heard* (worth servoing on) when the source is
+active and that window is above ``off_db``: a window at the floor says nothing of the
+source, even inside the hangover.
 
 Until the first silent window is heard the floor is unknown; the first window then sets
 it, so the run must start in silence (before the source speaks) for the floor to be the
@@ -78,22 +81,24 @@ class ActivityState:
     """Whether the source is heard now, the noise floor, and the hysteresis counters."""
 
     active: bool = False
+    heard: bool = False
     floor: NoiseFloor = field(default_factory=NoiseFloor)
     above: int = 0  # consecutive windows above on_db
     quiet: float = 0.0  # seconds below off_db while active
     steps: int = 0
 
     def reset(self) -> None:
-        self.active, self.above, self.quiet, self.steps = False, 0, 0.0, 0
+        self.active, self.heard, self.above, self.quiet, self.steps = False, False, 0, 0.0, 0
         self.floor.reset()
 
     def update(self, config: ActivityDetector, left: float, right: float) -> bool:
-        """Take one window's energies; return whether the source is active."""
+        """Take one window's energies; return whether it is heard (see the module)."""
         self.steps += 1
         floor = self.floor
         if not floor.known:
             floor.learn(left, right, 1.0)
-            return self.active
+            self.heard = False
+            return False
         level = 0.5 * (left + right)
         noise = 0.5 * (floor.left + floor.right)  # type: ignore[operator]
         ratio_db = 10.0 * math.log10(level / noise) if level > 0 and noise > 0 else (
@@ -112,4 +117,5 @@ class ActivityState:
                 self.active, self.quiet = True, 0.0
         if not self.active and self.above == 0:
             floor.learn(left, right, config.period / config.tau)
-        return self.active
+        self.heard = self.active and ratio_db >= config.off_db
+        return self.heard
