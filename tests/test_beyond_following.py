@@ -116,7 +116,7 @@ def test_feedforward_never_outputs_a_non_finite_command():
         cmd = servo.command(left=left, right=right)
         assert math.isfinite(cmd.u) and math.isfinite(cmd.omega)
     state = FeedForwardState()
-    state.commanded(((1e308, 1e308),), (1e308, 1e308))
+    state.commanded(((1e308, 1e308),), (1e308, 1e308), 0.45)
     assert state.robot_rate == ()  # an overflowing rate is not kept
 
 

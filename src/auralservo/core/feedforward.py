@@ -38,8 +38,9 @@ class FeedForward:
     ``beta`` averages the noisy window-to-window differences over more steps (about
     1 / beta). ``max_rate`` bounds |w| per feature (error units per second), so that one
     outlier window cannot throw the robot. Through silences (an activity detector's),
-    the servo *coasts* for at most ``coast`` seconds: it sends -J-hat^-1 w alone, with the
-    last J-hat, so that the robot keeps moving with the source instead of stopping.
+    the servo *coasts* for at most ``coast`` seconds: the filter predicts the error from
+    the last motion, e-hat += (J-hat q_dot + w) dt, and the law runs on that prediction
+    with the last J-hat and gain, so the robot keeps moving with the source.
     """
 
     period: float = 0.05
@@ -80,10 +81,11 @@ class FeedForwardState:
     steps: int = 0
     pending: int = 0  # periods since the last update (steps that stopped, silences)
     jacobian: tuple[tuple[float, ...], ...] = ()  # J-hat of the last command
+    gain: float = 0.0  # lambda of the last command
 
     def reset(self) -> None:
         self.error, self.rate, self.robot_rate, self.steps, self.pending = (), (), (), 0, 0
-        self.jacobian = ()
+        self.jacobian, self.gain = (), 0.0
 
     def take(self) -> tuple[float, ...]:
         """The rate the last command should cause, forgotten once taken (a step that stops
@@ -120,14 +122,29 @@ class FeedForwardState:
         self.steps += 1
         return self.rate
 
-    def commanded(self, jacobian: tuple[tuple[float, ...], ...], q: tuple[float, ...]) -> None:
-        """Record the command sent, as the error rate J-hat q it should cause next period."""
+    def commanded(
+        self, jacobian: tuple[tuple[float, ...], ...], q: tuple[float, ...], gain: float
+    ) -> None:
+        """Record the command sent, as the error rate J-hat q it should cause next period,
+        with the J-hat and the gain it was computed with."""
         rate = tuple(sum(j * v for j, v in zip(row, q)) for row in jacobian)
         self.robot_rate = rate if all(math.isfinite(v) for v in rate) else ()
-        self.jacobian = jacobian
+        self.jacobian, self.gain = jacobian, gain
+
+    def predict(self, config: FeedForward, robot: tuple[float, ...]) -> tuple[float, ...]:
+        """A silent period: advance the error estimate by the model, e-hat += (J-hat q_dot
+        + w) dt, with ``robot`` the rate of the command applied since; return it."""
+        n = len(self.error)
+        robot = robot if len(robot) == n else (0.0,) * n
+        dt = config.period * max(self.pending, 1)
+        self.pending = 0
+        predicted = tuple(e + (jq + w) * dt for e, jq, w in zip(self.error, robot, self.rate))
+        if all(math.isfinite(v) for v in predicted):
+            self.error = predicted
+        return self.error
 
     def coasting(self, config: FeedForward) -> bool:
         """Whether a silent step may still coast on the source's rate (see ``coast``)."""
-        return bool(self.jacobian) and len(self.rate) == len(self.jacobian) and (
+        return bool(self.jacobian) and len(self.error) == len(self.jacobian) and (
             self.pending * config.period <= config.coast
         )  # fmt: skip

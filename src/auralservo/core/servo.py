@@ -368,6 +368,14 @@ class Servo:
         if self._act is not None:
             self._act.reset()
 
+    @property
+    def noise_floor(self) -> tuple[float, float] | None:
+        """The activity detector's noise floor (N_left, N_right); None without one, or
+        before a silent window was heard."""
+        if self._act is None or not self._act.floor.known:
+            return None
+        return (self._act.floor.left, self._act.floor.right)
+
     def learn_noise(self, left: float, right: float) -> None:
         """Average a window heard while the source is known to be silent into the noise
         floor of the activity detector (before :meth:`teach`, at the teaching place)."""
@@ -482,6 +490,8 @@ class Servo:
         act = self._config.activity
         if act is not None and act.subtract:
             m = Measurement(*self._act.floor.subtract(m.e_left, m.e_right, act.keep))
+        if self._act is not None:  # the run's first silences replace the teaching's floor
+            self._act.restart(act)
         learned = {f.key: f.learn(m) for f in self._features}
         learned["rho"] = m.rho if rho is None else rho
         learned.setdefault("energy", m.mean_energy)
@@ -545,7 +555,7 @@ class Servo:
             if act.subtract:
                 m = Measurement(*self._act.floor.subtract(m.e_left, m.e_right, act.keep))
             if act.hold and not heard:
-                cmd = _ZERO if ff is None else self._coast(ff)
+                cmd = _ZERO if ff is None else self._coast(ff, robot_rate)
                 return ServoStep(cmd, ServoStatus.INACTIVE, names=names)
         values = tuple([f.value(m) for f in features])
         errors = tuple([f.error(v) for f, v in zip(features, values)])
@@ -596,7 +606,7 @@ class Servo:
             u, omega = self._feed_forward(ff, jac, errors, robot_rate, scale, u, omega)
         cmd, saturated = self._saturate(u, omega, config.limits)
         if ff is not None:
-            ff.commanded(jac, tuple(cmd[_DOFS.index(q)] for q in dofs))
+            ff.commanded(jac, tuple(cmd[_DOFS.index(q)] for q in dofs), lam)
         if sol.damped:
             status = ServoStatus.SINGULAR
         elif lam < VANISHING_GAIN_RATIO * self._gain_at_zero and norm > 0.0:
@@ -628,13 +638,16 @@ class Servo:
             fu, fo = u, omega - q[0]
         return (fu, fo) if math.isfinite(fu) and math.isfinite(fo) else (u, omega)
 
-    def _coast(self, ff: FeedForwardState) -> Command:
-        """Through a silence: -J-hat^-1 w alone with the last J-hat, for at most the
-        feed-forward's ``coast`` seconds; then zero (core.feedforward)."""
-        if not ff.coasting(self._config.feedforward):  # type: ignore[arg-type]
+    def _coast(self, ff: FeedForwardState, robot_rate: tuple[float, ...]) -> Command:
+        """Through a silence: the law on the filter's predicted error, -J-hat^-1 (lambda
+        e-hat + w) with the last J-hat and gain, for at most the feed-forward's ``coast``
+        seconds; then zero (core.feedforward)."""
+        config = self._config.feedforward
+        if not ff.coasting(config):  # type: ignore[arg-type]
             return _ZERO
-        jac = ff.jacobian
-        q = solve(jac, ff.rate).q
+        jac, lam = ff.jacobian, ff.gain
+        e_hat = ff.predict(config, robot_rate)  # type: ignore[arg-type]
+        q = solve(jac, tuple(lam * e + w for e, w in zip(e_hat, ff.rate))).q
         if self._dofs == _DOFS:
             u, omega = -q[0], -q[1]
         elif self._dofs[0] == "u":
@@ -644,7 +657,7 @@ class Servo:
         if not (math.isfinite(u) and math.isfinite(omega)):
             return _ZERO
         cmd, _ = self._saturate(u, omega, self._config.limits)
-        ff.commanded(jac, tuple(cmd[_DOFS.index(d)] for d in self._dofs))
+        ff.commanded(jac, tuple(cmd[_DOFS.index(d)] for d in self._dofs), lam)
         return cmd
 
     def _rows(

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from ..acoustics.directivity import Directivity, make_directivity
-from ..acoustics.signals import Signal, make_signal
+from ..acoustics.signals import IntermittentSource, Signal, make_signal
 from ..core.estimates import EstimateStrategy, make_estimate
 from ..core.feedforward import FeedForward
 from ..core.gains import Gain, make_gain
@@ -86,7 +86,8 @@ def _activity(scenario: Scenario):
 
     return ActivityDetector(period=scenario["dt"], on_db=act["on_db"], off_db=act["off_db"],
                             hangover=act["hangover"], attack=act["attack"], tau=act["tau"],
-                            subtract=act["subtract"])  # fmt: skip
+                            drop_db=act["drop_db"], subtract=act["subtract"],
+                            start_silent=act["start_silent"])  # fmt: skip
 
 
 def _feedforward(scenario: Scenario) -> FeedForward | None:
@@ -131,6 +132,8 @@ WINDOW = WINDOW_LENGTH
 LOOP_SECONDS = 60.0
 #: A non-stationary one is synthesised for the whole run, up to this long.
 MAX_SIGNAL_SECONDS = 900.0
+#: Teaching from a source with pauses hears at most this many times teach.windows windows.
+TEACH_TRIES = 20
 #: The robot and its microphones must stay this far from every wall, in metres.
 WALL_MARGIN = 0.1
 
@@ -299,13 +302,16 @@ class ScenarioBuild:
         duration: float | None = None,
         silent: bool = False,
         gated: bool = False,
+        teaching: bool = False,
     ) -> Listener:
         """The scenario's acoustic engine behind the :class:`Listener` protocol.
 
         ``noise`` holds the ambient noise power of each zone (default: :attr:`noise_powers`);
         ``duration`` bounds the source signal that the signal-level engine synthesises.
         ``silent``: the scene with the source silent (the ambient noise alone); ``gated``:
-        the source sounds as ``source.gate`` says (the run's listener).
+        the source sounds as ``source.gate`` says (the run's listener); ``teaching``: an
+        intermittent source is heard sounding (its carrier at its power), since E* is
+        taught from the source, not from its silences.
         """
         sc = self.scenario
         gate = sc["source"]["gate"]
@@ -377,9 +383,13 @@ class ScenarioBuild:
             n = int(round(total * FS))
             mask = np.zeros(n) if silent else gate_mask(gate, n)
 
+        sound = source.signal
+        if teaching and isinstance(sound, IntermittentSource):
+            sound = _at_power(sound.carrier, sound.power)
+
         def make(rng: np.random.Generator) -> SignalEngine:
             signal_rng, engine_rng = rng.spawn(2)
-            signal = source.signal.generate(total, FS, signal_rng)
+            signal = sound.generate(total, FS, signal_rng)
             if mask is not None:
                 signal = signal * mask[: len(signal)]
             return SignalEngine(env, signal, fs=FS, mic_spacing=spacing, rng=engine_rng, **common)
@@ -404,8 +414,21 @@ class ScenarioBuild:
             servo.learn_noise(float(left), float(right))
 
     def teach(self, servo: Servo, listener: Listener, rng: np.random.Generator) -> None:
-        """Teach ``servo`` its desired features as the scenario says."""
+        """Teach ``servo`` its desired features as the scenario says.
+
+        A servo with an activity detector, taught from a non-stationary source (a WAV
+        of speech, with its pauses), averages the windows that rise ``on_db`` above the
+        noise floor learned at the teaching place, so that E* is the source's, not its
+        silences'.
+        """
         teach = self.scenario["teach"]
+        act = servo.config.activity
+        floor = servo.noise_floor
+        if act is not None and floor is not None and source_kind(self.scenario) not in (
+            *STATIONARY_SIGNALS, "intermittent"
+        ):  # fmt: skip
+            self._teach_when_heard(servo, listener, rng, act.on_db, floor)
+            return
         teach_servo(
             servo,
             listener,
@@ -416,6 +439,30 @@ class ScenarioBuild:
             rho=None if teach["rho"] == 0 else teach["rho"],
             rng=rng,
         )
+
+    def _teach_when_heard(self, servo: Servo, listener: Listener, rng: np.random.Generator,
+                          on_db: float, floor: tuple[float, float]) -> None:  # fmt: skip
+        teach = self.scenario["teach"]
+        mics_xyz, src, facing = self.teach_geometry()
+        listener.reset(rng)
+        threshold = 0.5 * (floor[0] + floor[1]) * 10 ** (on_db / 10)
+        heard = []
+        for _ in range(TEACH_TRIES * teach["windows"]):
+            left, right = listener.hear(0.0, mics_xyz, src, facing)
+            if 0.5 * (left + right) > threshold:
+                heard.append((left, right))
+                if len(heard) == teach["windows"]:
+                    break
+        if not heard:
+            raise ScenarioError("teach: the source was never heard above the noise floor "
+                                "at the teaching pose")  # fmt: skip
+        # A window that straddles a pause holds part silence: keep those near the median.
+        heard_arr = np.array(heard)
+        level = heard_arr.mean(axis=1)
+        near = level >= np.median(level) * 10 ** (-servo.config.activity.drop_db / 10)
+        left, right = heard_arr[near].mean(axis=0)
+        servo.teach(left=float(left), right=float(right),
+                    rho=None if teach["rho"] == 0 else teach["rho"])  # fmt: skip
 
     def world(self, listener: Listener | None = None) -> SimulatedWorld:
         """The scenario's world, stepped from outside (see :mod:`auralservo.loop`)."""
@@ -448,18 +495,19 @@ class ScenarioBuild:
             teach_noise != self.noise_powers
         )  # fmt: skip
         if separate:
-            teach_duration = sc["teach"]["windows"] * sc["dt"] + 1.0
-            teacher = self.listener(teach_noise, duration=teach_duration)
+            teach_duration = TEACH_TRIES * sc["teach"]["windows"] * sc["dt"] + 1.0
+            teacher = self.listener(teach_noise, duration=teach_duration, teaching=True)
             listener = self.listener(gated=True)
         else:  # one listener: the energy engine is reseeded, not rebuilt
             teacher = listener = self.listener()
         teach_rng = np.random.default_rng(teach_seed)
-        if servo.config.activity is not None and servo.config.activity.subtract:
+        if servo.config.activity is not None:
             self.teach_noise(servo, self.listener(teach_noise, duration=teach_duration
                                                   if separate else None, silent=True),
                              teach_rng)  # fmt: skip
+        # The run starts from the teaching place's noise floor and learns its own in the
+        # silences it hears.
         self.teach(servo, teacher, teach_rng)
-        servo.reset()  # the run learns its own noise floor; the desired features stay
         return drive(
             servo,
             self.world(listener),
@@ -468,6 +516,19 @@ class ScenarioBuild:
             desired_distance=sc["teach"]["distance"] if servo.task.uses_energy else None,
             metadata=self.metadata(),
         )
+
+
+@dataclass(frozen=True)
+class _at_power:
+    """A signal scaled to mean square ``power`` (an intermittent source's carrier)."""
+
+    signal: Signal
+    power: float
+
+    def generate(self, duration: float, fs: int, rng: np.random.Generator) -> np.ndarray:
+        x = self.signal.generate(duration, fs, rng)
+        ms = float(np.mean(x**2))
+        return x * math.sqrt(self.power / ms) if ms > 0 else x
 
 
 def gate_mask(gate: dict[str, float], n: int) -> np.ndarray:

@@ -274,11 +274,18 @@ SCHEMA: dict[str, Any] = {
                 "bool", False, "subtract the noise floor learned in silences from both "
                 "channels, at teaching and at run time (needs enabled)",
             ),  # fmt: skip
+            "start_silent": _k(
+                "bool", False, "the run starts before the source sounds: its first window "
+                "sets the noise floor (else the teaching place's floor is kept until a "
+                "silence is heard; a noisier zone would pass for the source)",
+            ),  # fmt: skip
             "on_db": _k("number", 2.0, "active above the floor by this much, dB",
                         bounds=(0.0, 60.0)),  # fmt: skip
             "off_db": _k("number", 1.0, "silent again below this, dB", bounds=(0.0, 60.0)),
             "hangover": _k("number", 0.3, "s below off_db before silence", bounds=(0.0, 60.0)),
             "attack": _k("int", 2, "windows above on_db before activity", bounds=(1, 1000)),
+            "drop_db": _k("number", 1.0, "a window this far below the one before is not "
+                          "servoed on (it straddles a burst's end), dB", bounds=(0.0, 60.0)),
             "tau": _k("number", 2.0, "time constant of the noise floor, s", positive=True,
                       bounds=(0.0, 1e6)),  # fmt: skip
         },

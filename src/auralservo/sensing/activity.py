@@ -6,12 +6,18 @@ windows in a row rises ``on_db`` above the noise floor
 and stays active until it falls below ``off_db`` above it for ``hangover`` seconds: a
 burst of noise one window long does not start it, and the floor does not learn from a
 short dip inside a word. A window is *heard* (worth servoing on) when the source is
-active and that window is above ``off_db``: a window at the floor says nothing of the
-source, even inside the hangover.
+active, that window and the one before are above ``off_db``, and it is at most ``drop_db``
+below the one before: a window at the floor says nothing of the source, even inside the
+hangover, and a window that straddles the start or the end of a burst holds part silence
+(its energy too low: the robot would lunge forward).
 
-Until the first silent window is heard the floor is unknown; the first window then sets
-it, so the run must start in silence (before the source speaks) for the floor to be the
-noise's. :class:`ActivityDetector` is the immutable configuration (a field of the
+Energies alone cannot tell a stationary source from noise, so the floor needs a
+silence. After teaching (where the floor is measured with the source silent), the run
+starts from the teaching place's floor and replaces it with the first silent windows it
+hears; with ``start_silent`` the run is known to start before the source sounds, and its
+first window sets the floor (needed when the run's zone is noisier than the teaching
+place: its noise would otherwise pass for the source). Until some floor is known the
+first window sets it. :class:`ActivityDetector` is the immutable configuration (a field of the
 servo's configuration); :class:`ActivityState` is the servo's state for it.
 """
 
@@ -48,10 +54,12 @@ class ActivityDetector:
     off_db: float = 1.0
     hangover: float = 0.3
     attack: int = 2
+    drop_db: float = 1.0
     tau: float = 2.0
     hold: bool = True
     subtract: bool = False
     keep: float = 0.01
+    start_silent: bool = False
 
     def __post_init__(self) -> None:
         init = object.__setattr__
@@ -64,10 +72,11 @@ class ActivityDetector:
             )
         init(self, "hangover", _number("hangover", self.hangover, 0.0, 60.0))
         init(self, "tau", _number("tau", self.tau, 1e-6))
+        init(self, "drop_db", _number("drop_db", self.drop_db, 0.0, 60.0))
         init(self, "keep", _number("keep", self.keep, 1e-9, 1.0))
         if isinstance(self.attack, bool) or not isinstance(self.attack, int) or self.attack < 1:
             raise ValueError(f"activity attack must be an integer >= 1, got {self.attack!r}")
-        for name in ("hold", "subtract"):
+        for name in ("hold", "subtract", "start_silent"):
             value = getattr(self, name)
             if not isinstance(value, bool):
                 raise TypeError(f"activity {name} must be true or false, got {value!r}")
@@ -86,10 +95,22 @@ class ActivityState:
     above: int = 0  # consecutive windows above on_db
     quiet: float = 0.0  # seconds below off_db while active
     steps: int = 0
+    last_db: float = -math.inf  # the previous window, dB above the floor
 
     def reset(self) -> None:
         self.active, self.heard, self.above, self.quiet, self.steps = False, False, 0, 0.0, 0
+        self.last_db = -math.inf
         self.floor.reset()
+
+    def restart(self, config: ActivityDetector) -> None:
+        """Teaching is over: the run's first silence replaces the floor (or, with
+        ``start_silent``, its first window sets it)."""
+        self.active, self.heard, self.above, self.quiet = False, False, 0, 0.0
+        self.last_db = -math.inf
+        if config.start_silent:
+            self.floor.reset()
+        else:
+            self.floor.restart()
 
     def update(self, config: ActivityDetector, left: float, right: float) -> bool:
         """Take one window's energies; return whether it is heard (see the module)."""
@@ -117,5 +138,11 @@ class ActivityState:
                 self.active, self.quiet = True, 0.0
         if not self.active and self.above == 0:
             floor.learn(left, right, config.period / config.tau)
-        self.heard = self.active and ratio_db >= config.off_db
+        last, self.last_db = self.last_db, ratio_db
+        self.heard = (
+            self.active
+            and ratio_db >= config.off_db
+            and last >= config.off_db
+            and ratio_db >= last - config.drop_db
+        )
         return self.heard

@@ -33,6 +33,11 @@ class NoiseFloor:
         self.left = self.right = None
         self.windows = 0
 
+    def restart(self) -> None:
+        """Keep the value, but let the next silent window replace it and average afresh
+        (the floor of the teaching place, used until the run hears its own silence)."""
+        self.windows = 0
+
     @property
     def known(self) -> bool:
         return self.left is not None
