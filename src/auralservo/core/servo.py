@@ -31,6 +31,7 @@ from .features import (
     check_energy,
 )
 from .feedforward import FeedForward, FeedForwardState
+from .frontback import FrontBackProbe, FrontBackState
 from .gains import Gain, paper_gain
 from .geometry import MicPair
 from .interaction import apply_robot_jacobian
@@ -156,6 +157,7 @@ class ServoStatus(enum.Enum):
     SILENT_CHANNEL = "silent_channel"  # one channel silent: stop
     NUMERICAL = "numerical"  # a non-finite intermediate: stop
     INACTIVE = "inactive"  # the activity detector hears silence: hold still
+    PROBING = "probing"  # the front/back probe turns the robot before the law drives
 
 
 class ServoStep(NamedTuple):
@@ -188,7 +190,7 @@ _STOPS = frozenset(
 )
 _ZERO = Command(0.0, 0.0)
 #: The servo's attributes that hold mutable state beyond the desired features.
-_STATE_ATTRS = ("_ff", "_act")
+_STATE_ATTRS = ("_ff", "_act", "_fb")
 
 
 @dataclass(frozen=True)
@@ -211,6 +213,7 @@ class ServoConfig:
     saturation: str = "scale"
     feedforward: FeedForward | None = None
     activity: Any = None
+    frontback: FrontBackProbe | None = None
 
     def __post_init__(self) -> None:
         init = object.__setattr__
@@ -239,6 +242,8 @@ class ServoConfig:
             )
         if self.feedforward is not None and not isinstance(self.feedforward, FeedForward):
             raise TypeError(f"feedforward must be a FeedForward or None, got {self.feedforward!r}")
+        if self.frontback is not None and not isinstance(self.frontback, FrontBackProbe):
+            raise TypeError(f"frontback must be a FrontBackProbe or None, got {self.frontback!r}")
         act = self.activity
         if act is not None and not (
             callable(getattr(act, "start", None))
@@ -297,6 +302,11 @@ class Servo:
         on the noise, and with its ``subtract`` the noise floor it learns in silences is
         subtracted from both channels before the features, at teaching (:meth:`teach`,
         after :meth:`learn_noise`) and at run time. None (the default): the paper's law.
+    frontback:
+        A :class:`~auralservo.core.frontback.FrontBackProbe`: before the law drives, a
+        short rotation tells front from back by the sense in which the ILD changes, and a
+        source behind is turned to first (status ``probing``). None (the default): the
+        paper's passive recovery.
     """
 
     __hash__ = None  # type: ignore[assignment]  # the desired features change
@@ -315,6 +325,7 @@ class Servo:
         saturation: str = "scale",
         feedforward: FeedForward | None = None,
         activity: Any = None,
+        frontback: FrontBackProbe | None = None,
     ) -> None:
         config = ServoConfig(
             mics,
@@ -329,6 +340,7 @@ class Servo:
             saturation=saturation,
             feedforward=feedforward,
             activity=activity,
+            frontback=frontback,
         )
         self._set_config(config)
         self.set_desired(rho=1.0)
@@ -360,6 +372,9 @@ class Servo:
             None if config.feedforward is None else config.feedforward.start()
         )
         self._act: Any = None if config.activity is None else config.activity.start()
+        self._fb: FrontBackState | None = (
+            None if config.frontback is None else config.frontback.start()
+        )
 
     def reset(self) -> None:
         """Forget what was heard (filters, trackers) and keep the desired features."""
@@ -367,6 +382,8 @@ class Servo:
             self._ff.reset()
         if self._act is not None:
             self._act.reset()
+        if self._fb is not None:
+            self._fb.reset()
 
     @property
     def noise_floor(self) -> tuple[float, float] | None:
@@ -400,6 +417,8 @@ class Servo:
             state["feedforward"] = self._ff
         if self._act is not None:
             state["activity"] = self._act
+        if self._fb is not None:
+            state["frontback"] = self._fb
         return state
 
     # -- configuration, read-only -------------------------------------------------------
@@ -514,6 +533,7 @@ class Servo:
             + (f", saturation={c.saturation!r}" if c.saturation != "scale" else "")
             + (f", feedforward={c.feedforward!r}" if c.feedforward is not None else "")
             + (f", activity={c.activity!r}" if c.activity is not None else "")
+            + (f", frontback={c.frontback!r}" if c.frontback is not None else "")
             + "".join(f", {k}_state={v!r}" for k, v in self._state().items())
             + ")"
         )
@@ -557,6 +577,13 @@ class Servo:
             if act.hold and not heard:
                 cmd = _ZERO if ff is None else self._coast(ff, robot_rate)
                 return ServoStep(cmd, ServoStatus.INACTIVE, names=names)
+        if self._fb is not None:
+            turn = self._fb.step(config.frontback, m.rho, m.mean_energy,  # type: ignore[arg-type]
+                                 config.limits.angular)  # fmt: skip
+            if turn is not None:
+                if ff is not None:
+                    ff.reset()  # the robot turns on the spot: what the filter knew is moot
+                return ServoStep(Command(*turn), ServoStatus.PROBING, names=names)
         values = tuple([f.value(m) for f in features])
         errors = tuple([f.error(v) for f, v in zip(features, values)])
         at = config.interaction

@@ -14,6 +14,7 @@ from ..acoustics.directivity import Directivity, make_directivity
 from ..acoustics.signals import IntermittentSource, Signal, make_signal
 from ..core.estimates import EstimateStrategy, make_estimate
 from ..core.feedforward import FeedForward
+from ..core.frontback import FrontBackProbe
 from ..core.gains import Gain, make_gain
 from ..core.geometry import MicPair, Pose
 from ..core.law import VelocityLimits
@@ -75,7 +76,20 @@ def build_servo(scenario: Scenario) -> Servo:
         saturation=s["saturation"],
         feedforward=_feedforward(scenario),
         activity=_activity(scenario),
+        frontback=_frontback(scenario),
     )
+
+
+def _frontback(scenario: Scenario) -> FrontBackProbe | None:
+    fb = scenario["servo"]["frontback"]
+    if not fb["enabled"]:
+        return None
+    try:
+        return FrontBackProbe(period=scenario["dt"], rate=fb["rate"], duration=fb["duration"],
+                              turn=fb["turn"], reprobe=fb["reprobe"],
+                              fall_db=fb["fall_db"])  # fmt: skip
+    except ValueError as exc:
+        raise ScenarioError(f"servo.frontback: {exc}") from None
 
 
 def _activity(scenario: Scenario):

@@ -266,6 +266,21 @@ SCHEMA: dict[str, Any] = {
                 "this long, s (with servo.activity)", bounds=(0.0, 1e6),
             ),  # fmt: skip
         },
+        "frontback": {
+            "enabled": _k(
+                "bool", False, "before servoing, a short rotation tells front from back by "
+                "the sense of the ILD's change; a source behind is turned to first",
+            ),  # fmt: skip
+            "rate": _k("number", 0.5, "probe rotation rate, rad/s", positive=True,
+                       bounds=(0.0, 20.0)),  # fmt: skip
+            "duration": _k("number", 2.0, "probe rotation time, s", positive=True,
+                           bounds=(0.0, 60.0)),  # fmt: skip
+            "turn": _k("number", 2.356194490192345, "turn made when the source is behind, "
+                       "rad", positive=True, bounds=(0.0, 6.283185307179586)),  # fmt: skip
+            "reprobe": _k("bool", False, "probe again when the energy falls by fall_db"),
+            "fall_db": _k("number", 3.0, "energy fall that triggers a new probe, dB",
+                          positive=True, bounds=(0.0, 60.0)),  # fmt: skip
+        },
         "activity": {
             "enabled": _k(
                 "bool", False, "activity detection: hold still through the source's silences"
