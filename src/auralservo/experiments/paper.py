@@ -571,6 +571,13 @@ def kernels(out: Path, engine: str, quick: bool, workers: int) -> Report:
     return report
 
 
+def beyond(out: Path, engine: str, quick: bool, workers: int) -> Report:
+    """Beyond the paper: each option of the servo with and without it (experiments.beyond)."""
+    from .beyond import beyond as run
+
+    return run(out, engine, quick, workers)
+
+
 EXPERIMENTS: dict[str, Callable[[Path, str, bool, int], Report]] = {
     "fig3": fig3,
     "fig5": fig5,
@@ -579,6 +586,7 @@ EXPERIMENTS: dict[str, Callable[[Path, str, bool, int], Report]] = {
     "fig9": fig9,
     "frontback": frontback,
     "kernels": kernels,
+    "beyond": beyond,
 }
 
 

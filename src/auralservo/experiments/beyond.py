@@ -1,0 +1,409 @@
+"""Beyond the paper: each option of the servo measured with and without it.
+
+One experiment (``auralservo experiment beyond``) writes the figures (trajectories and
+errors, with and without each option), the tables and ``report.md``:
+
+1. following a walking source: the feed-forward (``servo.feedforward``);
+2. the source behind: the clipped saturation in free field (``servo.saturation``), and
+   the active front/back probe in the 8 x 6 m room (``servo.frontback``);
+3. intermittent sources: activity detection (``servo.activity``);
+4. noise that differs from the teaching: noise-floor subtraction
+   (``servo.activity.subtract``).
+
+Every configuration runs on the paper's microphone pair and on a second one (spacing
+0.18 m, mid-point 0.12 m behind the wheel axis). Nothing is printed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..simulation.results import RunResult
+from ..simulation.robot import Unicycle
+from .build import mics_of, run_scenario
+from .paper import Report, _rooms, _write_csv
+from .schema import Scenario, load_scenario
+
+__all__ = ["beyond", "OTHER_MICS", "facing_away", "behind", "wall_clearance"]
+
+#: The second microphone pair every bar is checked on.
+OTHER_MICS = {"robot.mics.spacing": 0.18, "robot.mics.offset": -0.12}
+PAIRS = {"paper mics": {}, "other mics": OTHER_MICS}
+#: The hall's robot has caught up with the walking source after this long.
+CAUGHT_UP_S = 30.0
+#: The room of the front/back bar, its source, and the clearance a run must keep.
+ROOM_SIZE = (8.0, 6.0)
+ROOM_SOURCE = (4.0, 3.0)
+WALL_CLEARANCE = 0.3
+
+
+def facing_away(direction_deg: float, distance: float, bearing_deg: float, offset: float,
+                source: Sequence[float] = ROOM_SOURCE) -> list[float]:  # fmt: skip
+    """Start pose with M ``distance`` from ``source`` in ``direction_deg``, the source at
+    ``bearing_deg`` from the heading; ``offset`` is the pair's D_x."""
+    mx = source[0] + distance * math.cos(math.radians(direction_deg))
+    my = source[1] + distance * math.sin(math.radians(direction_deg))
+    th = math.atan2(source[1] - my, source[0] - mx) - math.radians(bearing_deg)
+    th = math.atan2(math.sin(th), math.cos(th))
+    return [mx - offset * math.cos(th), my - offset * math.sin(th), th]
+
+
+def behind(distance: float, off_deg: float, offset: float) -> list[float]:
+    """Free field, source at (0, 0): a start facing +x with the source ``off_deg`` off
+    straight behind M."""
+    b = math.radians(180.0 - off_deg)
+    return [-distance * math.cos(b) - offset, -distance * math.sin(b), 0.0]
+
+
+def wall_clearance(result: RunResult, scenario: Scenario, size=ROOM_SIZE) -> float:
+    """The closest the wheel axis or a microphone came to a wall of the room, m."""
+    robot = Unicycle(mics_of(scenario))
+    m = np.array([robot.microphones_xyz(p)[:, :2] for p in result.pose])
+    points = np.concatenate([result.pose[:, None, :2], m], axis=1).reshape(-1, 2)
+    return float(np.min(np.minimum(points, np.array(size) - points)))
+
+
+def _caught_up(result: RunResult) -> dict[str, float]:
+    k = result.t >= CAUGHT_UP_S
+    return {
+        "mean_distance_error_m": float(np.mean(np.abs(result.distance[k] - 0.8))),
+        "mean_abs_bearing_deg": float(np.mean(np.abs(result.bearing_deg[k]))),
+        "max_distance_m": float(np.max(result.distance)),
+    }
+
+
+def _second_half(result: RunResult) -> dict[str, float]:
+    half = result.t >= 0.5 * result.t[-1]
+    return {
+        "mean_distance_m": float(np.mean(result.distance[half])),
+        "mean_distance_error_m": float(np.mean(np.abs(result.distance[half] - 0.8))),
+        "max_distance_m": float(np.max(result.distance[result.t >= 5.0])),
+        "mean_abs_bearing_deg": float(np.mean(np.abs(result.bearing_deg[half]))),
+    }
+
+
+def _final_error(result: RunResult) -> float:
+    return float(np.median(np.abs(result.distance[result.t >= result.t[-1] - 1.0] - 0.8)))
+
+
+def _figures(out: Path, name: str, sc: Scenario, runs: list[RunResult], labels: list[str],
+             title: str) -> None:  # fmt: skip
+    from .figures import save_figure, time_series, trajectories
+
+    save_figure(trajectories(runs, _rooms(sc), labels=labels, title=title),
+                out / f"{name}_trajectory.png")  # fmt: skip
+    save_figure(time_series(runs, labels=labels, desired_distance=0.8, title=title),
+                out / f"{name}_time.png")  # fmt: skip
+
+
+# -- 1. following ------------------------------------------------------------------------------
+def _following(out: Path, quick: bool, report: Report) -> int:
+    rows, n = [], 0
+    seeds = (6,) if quick else (6, 7, 8)
+    for pair, mics in PAIRS.items():
+        for ff in (False, True):
+            figs = []
+            for seed in seeds:
+                sc = load_scenario("hall-following").with_overrides(
+                    seed=seed, **{"servo.feedforward.enabled": ff, **mics})
+                r = run_scenario(sc)
+                n += 1
+                figs.append(_caught_up(r))
+                if seed == seeds[0] and not mics:
+                    report.tables.setdefault("_runs", []).append((sc, r, f"feed-forward {ff}"))
+            rows.append({"scenario": "hall-following", "pair": pair, "feedforward": ff,
+                         "seeds": len(seeds),
+                         **{k: max(f[k] for f in figs) for k in figs[0]}})  # fmt: skip
+    for name in ("paper-following",) if quick else ("paper-following", "paper-navigation"):
+        for ff in (False, True):
+            sc = load_scenario(name).with_overrides(engine="energy",
+                                                    **{"servo.feedforward.enabled": ff})
+            r = run_scenario(sc)
+            n += 1
+            half = _second_half(r)
+            rows.append({"scenario": name, "pair": "paper mics", "feedforward": ff, "seeds": 1,
+                         **{k: half[k] for k in rows[0] if k in half}})  # fmt: skip
+    runs = report.tables.pop("_runs")
+    _figures(out, "following", runs[0][0], [r for _, r, _ in runs], [lab for *_, lab in runs],
+             "hall: a source walking a 6 x 4 m rectangle at 0.2 m/s")
+    report.tables["1. following (hall: worst seed; others: second half)"] = rows
+    hall = {(r["pair"], r["feedforward"]): r for r in rows if r["scenario"] == "hall-following"}
+    ok = all(hall[(p, True)]["mean_distance_error_m"] < 0.1
+             and hall[(p, True)]["mean_abs_bearing_deg"] < 5.0
+             and hall[(p, True)]["max_distance_m"] < 1.5 for p in PAIRS)  # fmt: skip
+    report.figures["following_bar_met"] = ok
+    a, b = hall[("paper mics", False)], hall[("paper mics", True)]
+    report.comparison.append((
+        "1. following at 0.2 m/s (hall)",
+        "mean distance error < 0.1 m, |bearing| < 5 deg, never beyond 1.5 m",
+        f"{'met' if ok else 'NOT met'}: feed-forward {b['mean_distance_error_m']:.3f} m, "
+        f"{b['mean_abs_bearing_deg']:.1f} deg, max {b['max_distance_m']:.2f} m; without "
+        f"{a['mean_distance_error_m']:.3f} m, {a['mean_abs_bearing_deg']:.1f} deg, "
+        f"max {a['max_distance_m']:.2f} m (paper mics, worst of {a['seeds']} seeds)",
+    ))  # fmt: skip
+    return n
+
+
+# -- 2. the source behind ----------------------------------------------------------------------
+def _freefield_behind(mics: dict, saturation: str, distance: float, off: float) -> Scenario:
+    offset = mics.get("robot.mics.offset", 0.30)
+    return load_scenario("freefield").with_overrides(duration=90.0, **{
+        "robot.start": behind(distance, off, offset), "servo.saturation": saturation,
+        "source.trajectory": {"kind": "static", "position": [0.0, 0.0], "heading": 0.0},
+        **mics})  # fmt: skip
+
+
+def _passive(out: Path, quick: bool, report: Report) -> int:
+    offs = (3.0, 6.0, 10.0, -3.0, -6.0, -10.0) if quick else (
+        3.0, 4.0, 6.0, 8.0, 10.0, -3.0, -4.0, -6.0, -8.0, -10.0)  # fmt: skip
+    dists = (1.5, 3.5) if quick else (1.5, 2.0, 2.5, 3.0, 3.5)
+    rows, n, shown = [], 0, []
+    for pair, mics in PAIRS.items():
+        for sat in ("scale", "clip"):
+            done, worst, farthest = 0, 0.0, 0.0
+            for off in offs:
+                for d in dists:
+                    sc = _freefield_behind(mics, sat, d, off)
+                    r = run_scenario(sc)
+                    n += 1
+                    st = r.settling_time()
+                    done += bool(r.converged() and st < 90.0)
+                    worst = max(worst, st if math.isfinite(st) else math.inf)
+                    farthest = max(farthest, float(r.distance.max()))
+                    if not mics and off == 6.0 and d == 1.5:
+                        shown.append((sc, r, f"saturation {sat}"))
+            rows.append({"pair": pair, "saturation": sat, "starts": len(offs) * len(dists),
+                         "converged": done, "worst_settling_s": worst,
+                         "farthest_m": farthest})  # fmt: skip
+    from .figures import save_figure, trajectories
+
+    save_figure(trajectories([r for _, r, _ in shown], labels=[lab for *_, lab in shown],
+                             title="free field, source 6 deg off behind, 1.5 m"),
+                out / "behind_passive_trajectory.png")  # fmt: skip
+    report.tables["2a. source 3-10 deg off behind, free field, 90 s"] = rows
+    clip = [r for r in rows if r["saturation"] == "clip"]
+    ok = all(r["converged"] == r["starts"] for r in clip)
+    report.figures["passive_bar_met"] = ok
+    scale = [r for r in rows if r["saturation"] == "scale"]
+    report.comparison.append((
+        "2a. passive: source 3-10 deg off behind, 1.5-3.5 m, free field",
+        "converges within 90 s from every start",
+        f"{'met' if ok else 'NOT met'} with saturation = clip: "
+        + ", ".join(f"{r['converged']}/{r['starts']} ({r['pair']}, worst "
+                    f"{r['worst_settling_s']:.1f} s)" for r in clip)
+        + "; with scale: " + ", ".join(f"{r['converged']}/{r['starts']} ({r['pair']}, "
+                                       f"as far as {r['farthest_m']:.0f} m)" for r in scale),
+    ))  # fmt: skip
+    # the built-in scenarios under each saturation (energy engine where it applies)
+    built = []
+    names = ("freefield", "paper-positioning", "paper-orientation", "paper-following",
+             "hall-following") + (() if quick else ("paper-navigation",))  # fmt: skip
+    for name in names:
+        for sat in ("scale", "clip"):
+            sc = load_scenario(name)
+            over: dict[str, Any] = {"servo.saturation": sat}
+            if sc["engine"] == "signal":
+                over["engine"] = "energy"
+            r = run_scenario(sc.with_overrides(**over))
+            n += 1
+            built.append({"scenario": name, "saturation": sat, "outcome": r.outcome.kind,
+                          "final_distance_m": r.final_distance,
+                          "final_bearing_deg": r.final_bearing_deg,
+                          **_second_half(r)})  # fmt: skip
+    report.tables["2a. built-in scenarios, saturation scale vs clip (energy engine)"] = built
+    pairs = zip(built[::2], built[1::2])
+    same = all(a["outcome"] == b["outcome"]
+               and abs(a["final_distance_m"] - b["final_distance_m"]) < 1e-9 for a, b in pairs)
+    report.figures["builtins_identical_under_clip"] = same
+    return n
+
+
+def _room(rt60: float, probe: bool, mics: dict) -> Scenario:
+    return load_scenario("paper-positioning").with_overrides(
+        engine="energy", duration=60.0,
+        **{"environment.zones": [{"name": "room", "size": [8.0, 6.0, 3.0], "rt60": rt60}],
+           "source.directivity": {"kind": "omni"}, "acoustics.snr_db": 20.0,
+           "source.trajectory": {"kind": "static", "position": list(ROOM_SOURCE),
+                                 "heading": 0.0},
+           "servo.frontback.enabled": probe, **mics},
+    )  # fmt: skip
+
+
+def room_starts(quick: bool) -> list[tuple[float, float, float]]:
+    """The grid of facing-away starts: direction from the source, distance, bearing."""
+    directions = range(0, 360, 90) if quick else range(0, 360, 45)
+    return [(float(p), d, b) for p in directions for d in (1.0, 1.5, 2.0)
+            for b in (150.0, 180.0, 210.0)]  # fmt: skip
+
+
+def _active(out: Path, quick: bool, report: Report) -> int:
+    rows, n, shown = [], 0, []
+    starts = room_starts(quick)
+    for rt60 in (0.3, 0.58):
+        for pair, mics in PAIRS.items():
+            for probe in (False, True):
+                sc0 = _room(rt60, probe, mics)
+                offset = mics_of(sc0).offset
+                good = walls = 0
+                for start in starts:
+                    sc = sc0.with_overrides(**{"robot.start": facing_away(*start, offset)})
+                    r = run_scenario(sc)
+                    n += 1
+                    clear = wall_clearance(r, sc)
+                    good += bool(r.converged() and clear >= WALL_CLEARANCE)
+                    walls += clear < WALL_CLEARANCE
+                    if rt60 == 0.58 and not mics and start[0] in (90.0, 180.0) and (
+                        start[1] == 2.0 and start[2] == 180.0
+                    ):  # fmt: skip
+                        shown.append((sc, r, f"probe {probe}, from {start[0]:.0f} deg"))
+                rows.append({"rt60_s": rt60, "pair": pair, "probe": probe,
+                             "starts": len(starts), "converged_clear": good,
+                             "within_0.3m_of_a_wall": walls,
+                             "rate": good / len(starts)})  # fmt: skip
+    from .figures import save_figure, trajectories
+
+    save_figure(trajectories([r for _, r, _ in shown], _rooms(shown[0][0]),
+                             labels=[lab for *_, lab in shown],
+                             title="8 x 6 m room, RT60 0.58 s: facing away, 2 m"),
+                out / "behind_active_trajectory.png")  # fmt: skip
+    report.tables["2b. facing away in the 8 x 6 m room, 20 dB SNR"] = rows
+    on = [r for r in rows if r["probe"]]
+    ok = all(r["rate"] >= 0.9 for r in on)
+    report.figures["active_bar_met"] = ok
+    off = [r for r in rows if not r["probe"]]
+    report.comparison.append((
+        "2b. active: facing away 1-2 m from the source, room, RT60 0.3 / 0.58 s",
+        ">= 90 % converge, never within 0.3 m of a wall",
+        f"{'met' if ok else 'NOT met'} with the probe: "
+        + ", ".join(f"{r['converged_clear']}/{r['starts']}" for r in on)
+        + "; without: " + ", ".join(f"{r['converged_clear']}/{r['starts']}" for r in off)
+        + " (RT60 0.3 paper/other mics, then 0.58)",
+    ))  # fmt: skip
+    return n
+
+
+# -- 3. intermittent sources -------------------------------------------------------------------
+BURSTS = {"kind": "intermittent", "burst": [0.5, 1.0], "silence": [0.5, 1.0],
+          "start_silent": True, "carrier": {"kind": "white"}}  # fmt: skip
+
+
+def _static_speech(signal: dict, activity: bool, seed: int, mics: dict, onset: float = 0.0):
+    return load_scenario("paper-positioning").with_overrides(
+        seed=seed, duration=20.0,
+        **{"acoustics.max_order": 1, "robot.start": [3.3, 3.6, 3.0],
+           "source.directivity": {"kind": "omni"}, "source.signal": signal,
+           "source.gate.onset": onset, "servo.activity.enabled": activity, **mics},
+    )  # fmt: skip
+
+
+def _intermittent(out: Path, quick: bool, report: Report) -> int:
+    rows, n, shown = [], 0, []
+    seeds = (2,) if quick else (2, 3, 4)
+    for pair, mics in PAIRS.items():
+        for talk, vad in (("continuous", True), ("half the time", True),
+                          ("half the time", False)):  # fmt: skip
+            errs = []
+            for seed in seeds:
+                over = {"servo.activity.enabled": vad, **mics}
+                if talk == "continuous":
+                    over.update({"source.gate.on": 0.0, "source.gate.off": 0.0})
+                sc = load_scenario("intermittent-following").with_overrides(seed=seed, **over)
+                r = run_scenario(sc)
+                n += 1
+                errs.append(_second_half(r)["mean_distance_error_m"])
+                if seed == seeds[0] and not mics:
+                    shown.append((sc, r, f"{talk}, detection {vad}"))
+            rows.append({"case": "walking 0.1 m/s (energy engine)", "pair": pair,
+                         "source": talk, "activity": vad,
+                         "mean_distance_error_m": float(np.mean(errs))})  # fmt: skip
+        for talk, signal, vad in (("continuous", {"kind": "white"}, True),
+                                  ("half the time", BURSTS, True),
+                                  ("half the time", BURSTS, False)):  # fmt: skip
+            errs = []
+            for seed in (1, 2):
+                onset = 1.0 if talk == "continuous" else 0.0
+                r = run_scenario(_static_speech(signal, vad, seed, mics, onset))
+                n += 1
+                errs.append(_final_error(r) if r.end_reason != "collision" else math.inf)
+            rows.append({"case": "static (signal engine)", "pair": pair, "source": talk,
+                         "activity": vad, "mean_distance_error_m": float(np.mean(errs))})
+    _figures(out, "intermittent", shown[0][0], [r for _, r, _ in shown],
+             [lab for *_, lab in shown], "a speaker talking half the time, walking 0.1 m/s")
+    report.tables["3. intermittent sources (mean |distance - 0.8| m)"] = rows
+    by = {(r["case"], r["pair"], r["source"], r["activity"]): r["mean_distance_error_m"]
+          for r in rows}  # fmt: skip
+    ok = all(by[(c, p, "half the time", True)] <= 1.5 * by[(c, p, "continuous", True)]
+             for c in ("walking 0.1 m/s (energy engine)", "static (signal engine)")
+             for p in PAIRS)  # fmt: skip
+    report.figures["intermittent_bar_met"] = ok
+    w = "walking 0.1 m/s (energy engine)"
+    report.comparison.append((
+        "3. a speaker talking 50 % of the time, static or walking 0.1 m/s",
+        "within 1.5 times the continuous source's distance error",
+        f"{'met' if ok else 'NOT met'}: walking, paper mics "
+        f"{by[(w, 'paper mics', 'half the time', True)]:.3f} m vs continuous "
+        f"{by[(w, 'paper mics', 'continuous', True)]:.3f} m (without detection "
+        f"{by[(w, 'paper mics', 'half the time', False)]:.2f} m); see the table",
+    ))  # fmt: skip
+    return n
+
+
+# -- 4. noise ----------------------------------------------------------------------------------
+def _noise(out: Path, quick: bool, report: Report) -> int:
+    plain = {"servo.activity.enabled": False, "servo.activity.subtract": False}
+    cases = {"run at 30 dB, paper's law": {"acoustics.snr_db": 30.0, **plain},
+             "run at 10 dB, paper's law": plain,
+             "run at 10 dB, floor subtracted": {}}  # fmt: skip
+    seeds = (1,) if quick else (1, 2, 3)
+    rows, n, shown = [], 0, []
+    for pair, mics in PAIRS.items():
+        for case, over in cases.items():
+            errs = []
+            for seed in seeds:
+                sc = load_scenario("noisy-positioning").with_overrides(seed=seed, **over, **mics)
+                r = run_scenario(sc)
+                n += 1
+                errs.append(_final_error(r))
+                if seed == seeds[0] and not mics:
+                    shown.append((sc, r, case))
+            rows.append({"pair": pair, "case": case,
+                         "final_distance_error_m": float(np.mean(errs))})  # fmt: skip
+    _figures(out, "noise", shown[0][0], [r for _, r, _ in shown], [lab for *_, lab in shown],
+             "taught at 30 dB SNR, run at 10 dB (paper's room)")
+    report.tables["4. taught at 30 dB SNR (final |distance - 0.8| m, mean of seeds)"] = rows
+    by = {(r["pair"], r["case"]): r["final_distance_error_m"] for r in rows}
+    ok = all(by[(p, "run at 10 dB, floor subtracted")]
+             <= 1.5 * by[(p, "run at 30 dB, paper's law")] for p in PAIRS)  # fmt: skip
+    report.figures["noise_bar_met"] = ok
+    report.comparison.append((
+        "4. taught at 30 dB, run at 10 dB, paper's room",
+        "final distance error within 1.5 times that of a run at 30 dB",
+        f"{'met' if ok else 'NOT met'}: paper mics "
+        f"{by[('paper mics', 'run at 10 dB, floor subtracted')]:.3f} m vs "
+        f"{by[('paper mics', 'run at 30 dB, paper' + chr(39) + 's law')]:.3f} m at 30 dB; "
+        f"uncompensated {by[('paper mics', 'run at 10 dB, paper' + chr(39) + 's law')]:.3f} m",
+    ))  # fmt: skip
+    return n
+
+
+def beyond(out: Path, engine: str, quick: bool, workers: int) -> Report:
+    """All four parts (see the module docstring). ``engine`` is not used: each part runs on
+    the engine its bar names (the energy engine; the signal engine for speech)."""
+    t0 = time.perf_counter()
+    report = Report("beyond", "", 0, 0.0)
+    episodes = 0
+    for part in (_following, _passive, _active, _intermittent, _noise):
+        episodes += part(out, quick, report)
+    report.episodes = episodes
+    report.seconds = time.perf_counter() - t0
+    for i, rows in enumerate(report.tables.values()):
+        _write_csv(out / f"beyond_table{i + 1}.csv", rows)
+    met = [k for k, v in report.figures.items() if k.endswith("_bar_met") and v]
+    report.headline = f"beyond: {len(met)} of 5 bars met ({', '.join(met)})"
+    return report
