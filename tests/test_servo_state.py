@@ -95,3 +95,35 @@ def test_teach_learns_rho_unless_given():
     servo.teach(left=1.0, right=2.0, rho=None)
     assert servo.desired == {"rho": 2.0, "energy": 1.5}
     assert math.isclose(servo.step(left=1.0, right=2.0).error[0], 0.0)
+
+
+def _with_every_option() -> asv.Servo:
+    from auralservo.core.feedforward import FeedForward
+    from auralservo.core.frontback import FrontBackProbe
+    from auralservo.sensing.activity import ActivityDetector
+
+    servo = asv.Servo(asv.MicPair(), saturation="clip", feedforward=FeedForward(),
+                      activity=ActivityDetector(subtract=True),
+                      frontback=FrontBackProbe())  # fmt: skip
+    servo.set_desired(rho=1.0, energy=1.0)
+    return servo
+
+
+def test_the_options_state_is_reset_shown_compared_and_copied():
+    servo, fresh = _with_every_option(), _with_every_option()
+    for text in ("feedforward_state=", "activity_state=", "frontback_state=",
+                 "saturation='clip'"):  # fmt: skip
+        assert text in repr(servo)
+    for level in [0.01] * 3 + [0.5, 0.6, 0.7, 0.8] * 15:
+        servo.step(left=level, right=0.9 * level)
+    assert servo != fresh and servo.desired == fresh.desired
+    for clone in (copy.copy, copy.deepcopy, lambda s: pickle.loads(pickle.dumps(s))):
+        twin = clone(servo)
+        assert twin == servo and repr(twin) == repr(servo)
+        assert twin.step(left=0.7, right=0.6) == servo.step(left=0.7, right=0.6)
+        twin.step(left=0.9, right=0.6)
+        assert twin != servo  # the copy's state is its own
+    servo.reset()
+    assert servo == fresh
+    replaced = servo.replace(saturation="scale")
+    assert replaced.config.feedforward == servo.config.feedforward and replaced != servo
