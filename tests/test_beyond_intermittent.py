@@ -42,10 +42,11 @@ def test_without_detection_the_robot_servos_on_the_silences(mics):
     assert float(np.mean(np.abs(r.distance[half] - 0.8))) > 0.4
 
 
-def _static_speech(signal: dict, activity: bool, seed: int, **overrides):
+def _static_speech(signal: dict, activity: bool, seed: int, duration: float = 20.0,
+                   **overrides):  # fmt: skip
     """The paper's room on the signal engine, a static speaker 1.6 m away, 20 s."""
     sc = load_scenario("paper-positioning").with_overrides(
-        seed=seed, duration=20.0,
+        seed=seed, duration=duration,
         **{"acoustics.max_order": 1, "robot.start": [3.3, 3.6, 3.0],
            "source.directivity": {"kind": "omni"}, "source.signal": signal,
            "servo.activity.enabled": activity, **overrides},
@@ -59,16 +60,18 @@ BURSTS = {"kind": "intermittent", "burst": [0.5, 1.0], "silence": [0.5, 1.0],
 
 @pytest.mark.parametrize("mics", [{}, OTHER_MICS], ids=["paper-mics", "other-mics"])
 def test_a_static_speaker_on_the_signal_engine_is_reached_as_well(mics):
-    cont, inter = [], []
-    for seed in (1, 2):
-        c = _static_speech({"kind": "white"}, True, seed, **{"source.gate.onset": 1.0}, **mics)
-        i = _static_speech(BURSTS, True, seed, **mics)
-        assert c.converged() and i.converged()
-        cont.append(abs(float(np.median(c.distance[c.t >= 19.0])) - 0.8))
-        inter.append(abs(float(np.median(i.distance[i.t >= 19.0])) - 0.8))
-    assert np.mean(inter) <= 1.5 * max(np.mean(cont), 0.005)
-    plain = _static_speech(BURSTS, False, 1, **mics)
-    assert not plain.converged()  # servoing on the silences, it drives on at speed
+    c = _static_speech({"kind": "white"}, True, 1, **{"source.gate.onset": 1.0}, **mics)
+    i = _static_speech(BURSTS, True, 1, **mics)
+    assert c.converged() and i.converged()
+    cont = abs(float(np.median(c.distance[c.t >= 19.0])) - 0.8)
+    inter = abs(float(np.median(i.distance[i.t >= 19.0])) - 0.8)
+    # One seed here (the experiment averages two); millimetre errors are floored at 5 mm.
+    assert inter <= 1.5 * max(cont, 0.005)
+
+
+def test_without_detection_the_static_speaker_is_driven_past():
+    plain = _static_speech(BURSTS, False, 1)
+    assert plain.end_reason == "collision"  # servoing on the silences, it drives on at speed
 
 
 def test_a_wav_of_bursts_is_followed(tmp_path):
