@@ -27,12 +27,17 @@ def behind(distance: float, off_deg: float, mics: asv.MicPair) -> tuple[float, f
     return (mx - mics.offset, my, 0.0)
 
 
+#: The bar allows 90 s; the worst start of the full grid settles in 15.5 s (the experiment
+#: `beyond` runs 90 s), so 40 s keeps the test short and the claim stronger.
+DURATION = 40.0
+
+
 def run_behind(mics: asv.MicPair, distance: float, off_deg: float, saturation: str):
     servo = asv.Servo(mics, saturation=saturation)
     listener = FreeFieldListener()
     teach_servo(servo, listener, Static((0.0, 0.0)), 0.8, rng=0)
     return simulate(servo, listener, Static((0.0, 0.0)), behind(distance, off_deg, mics),
-                    duration=90.0, desired_distance=0.8, rng=1)  # fmt: skip
+                    duration=DURATION, desired_distance=0.8, rng=1)  # fmt: skip
 
 
 @pytest.mark.parametrize("pair", sorted(PAIRS))
@@ -40,7 +45,7 @@ def test_clipping_recovers_the_source_behind_from_every_start(pair):
     for off, distance in STARTS:
         r = run_behind(PAIRS[pair], distance, off, "clip")
         assert r.converged(), (off, distance, r.final_distance, r.final_bearing_deg)
-        assert r.settling_time() < 90.0
+        assert r.settling_time() < DURATION
 
 
 @pytest.mark.parametrize("pair", sorted(PAIRS))
