@@ -12,6 +12,7 @@ and they are part of its repr, its equality and its copies.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import enum
 import math
@@ -29,10 +30,12 @@ from .features import (
     Measurement,
     check_energy,
 )
+from .feedforward import FeedForward, FeedForwardState
+from .frontback import FrontBackProbe, FrontBackState
 from .gains import Gain, paper_gain
 from .geometry import MicPair
 from .interaction import apply_robot_jacobian
-from .law import Command, VelocityLimits, saturate, solve
+from .law import SATURATIONS, Command, VelocityLimits, solve
 
 __all__ = [
     "Task",
@@ -153,6 +156,8 @@ class ServoStatus(enum.Enum):
     NO_SIGNAL = "no_signal"  # both channels silent: stop
     SILENT_CHANNEL = "silent_channel"  # one channel silent: stop
     NUMERICAL = "numerical"  # a non-finite intermediate: stop
+    INACTIVE = "inactive"  # the activity detector hears silence: hold still
+    PROBING = "probing"  # the front/back probe turns the robot before the law drives
 
 
 class ServoStep(NamedTuple):
@@ -180,9 +185,12 @@ _STOPS = frozenset(
         ServoStatus.NO_SIGNAL,
         ServoStatus.SILENT_CHANNEL,
         ServoStatus.NUMERICAL,
+        ServoStatus.INACTIVE,
     }
 )
 _ZERO = Command(0.0, 0.0)
+#: The servo's attributes that hold mutable state beyond the desired features.
+_STATE_ATTRS = ("_ff", "_act", "_fb")
 
 
 @dataclass(frozen=True)
@@ -202,6 +210,10 @@ class ServoConfig:
     min_energy: float = 0.0
     ild: str = "ratio"
     gain_norm: GainNorm = GainNorm.ERROR
+    saturation: str = "scale"
+    feedforward: FeedForward | None = None
+    activity: Any = None
+    frontback: FrontBackProbe | None = None
 
     def __post_init__(self) -> None:
         init = object.__setattr__
@@ -224,6 +236,23 @@ class ServoConfig:
             raise TypeError(f"estimate must have estimate(rho, spacing), got {self.estimate!r}")
         if not isinstance(self.limits, VelocityLimits):
             raise TypeError(f"limits must be VelocityLimits, got {self.limits!r}")
+        if self.saturation not in SATURATIONS:
+            raise ValueError(
+                f"saturation must be one of {', '.join(SATURATIONS)}, got {self.saturation!r}"
+            )
+        if self.feedforward is not None and not isinstance(self.feedforward, FeedForward):
+            raise TypeError(f"feedforward must be a FeedForward or None, got {self.feedforward!r}")
+        if self.frontback is not None and not isinstance(self.frontback, FrontBackProbe):
+            raise TypeError(f"frontback must be a FrontBackProbe or None, got {self.frontback!r}")
+        act = self.activity
+        if act is not None and not (
+            callable(getattr(act, "start", None))
+            and all(hasattr(act, k) for k in ("hold", "subtract", "keep", "period", "tau"))
+        ):
+            raise TypeError(
+                "activity must be an activity detector (auralservo.sensing.activity."
+                f"ActivityDetector) or None, got {act!r}"
+            )
 
 
 def _enum(kind: type[enum.Enum], name: str, value: Any) -> Any:
@@ -260,6 +289,24 @@ class Servo:
     gain_norm:
         ``"error"``: lambda reads ||e||_inf, as the paper does (the default);
         ``"velocity"``: it reads ||J^+ e||_inf, as ViSP's vpServo does.
+    saturation:
+        ``"scale"``: one factor on (u, omega) keeps the command's direction (the default);
+        ``"clip"``: each input is clipped to its limit, so the robot still turns at speed.
+    feedforward:
+        A :class:`~auralservo.core.feedforward.FeedForward`: add -J-hat^-1 (de/dt)-hat, the
+        source's estimated part of the error rate, to the law. None (the default): the
+        paper's law. Its filter is the servo's state, cleared by :meth:`reset`.
+    activity:
+        An activity detector (:class:`auralservo.sensing.activity.ActivityDetector`):
+        through silences the servo holds still (status ``inactive``) instead of servoing
+        on the noise, and with its ``subtract`` the noise floor it learns in silences is
+        subtracted from both channels before the features, at teaching (:meth:`teach`,
+        after :meth:`learn_noise`) and at run time. None (the default): the paper's law.
+    frontback:
+        A :class:`~auralservo.core.frontback.FrontBackProbe`: before the law drives, a
+        short rotation tells front from back by the sense in which the ILD changes, and a
+        source behind is turned to first (status ``probing``). None (the default): the
+        paper's passive recovery.
     """
 
     __hash__ = None  # type: ignore[assignment]  # the desired features change
@@ -275,6 +322,10 @@ class Servo:
         min_energy: float = 0.0,
         ild: str = "ratio",
         gain_norm: GainNorm | str = GainNorm.ERROR,
+        saturation: str = "scale",
+        feedforward: FeedForward | None = None,
+        activity: Any = None,
+        frontback: FrontBackProbe | None = None,
     ) -> None:
         config = ServoConfig(
             mics,
@@ -286,6 +337,10 @@ class Servo:
             min_energy=min_energy,
             ild=ild,
             gain_norm=gain_norm,  # type: ignore[arg-type]
+            saturation=saturation,
+            feedforward=feedforward,
+            activity=activity,
+            frontback=frontback,
         )
         self._set_config(config)
         self.set_desired(rho=1.0)
@@ -312,6 +367,59 @@ class Servo:
         self._estimate_fn = config.estimate.estimate
         self._spacing = config.mics.spacing
         self._offset = config.mics.offset
+        self._saturate = SATURATIONS[config.saturation]
+        self._ff: FeedForwardState | None = (
+            None if config.feedforward is None else config.feedforward.start()
+        )
+        self._act: Any = None if config.activity is None else config.activity.start()
+        self._fb: FrontBackState | None = (
+            None if config.frontback is None else config.frontback.start()
+        )
+
+    def reset(self) -> None:
+        """Forget what was heard (filters, trackers) and keep the desired features."""
+        if self._ff is not None:
+            self._ff.reset()
+        if self._act is not None:
+            self._act.reset()
+        if self._fb is not None:
+            self._fb.reset()
+
+    @property
+    def noise_floor(self) -> tuple[float, float] | None:
+        """The activity detector's noise floor (N_left, N_right); None without one, or
+        before a silent window was heard."""
+        if self._act is None or not self._act.floor.known:
+            return None
+        return (self._act.floor.left, self._act.floor.right)
+
+    def learn_noise(self, left: float, right: float) -> None:
+        """Average a window heard while the source is known to be silent into the noise
+        floor of the activity detector (before :meth:`teach`, at the teaching place)."""
+        if self._act is None:
+            raise RuntimeError("learn_noise needs an activity detector (activity=...)")
+        act = self._config.activity
+        self._act.floor.learn(check_energy("left", left), check_energy("right", right),
+                              act.period / act.tau)  # fmt: skip
+
+    def __copy__(self) -> Servo:
+        """A shallow copy with its own filters: stepping the copy leaves this one alone."""
+        twin = Servo.__new__(Servo)
+        twin.__dict__.update(self.__dict__)
+        for name in _STATE_ATTRS:
+            setattr(twin, name, copy.deepcopy(getattr(self, name)))
+        return twin
+
+    def _state(self) -> dict[str, Any]:
+        """The servo's internal state beyond its desired features (empty for the paper's)."""
+        state: dict[str, Any] = {}
+        if self._ff is not None:
+            state["feedforward"] = self._ff
+        if self._act is not None:
+            state["activity"] = self._act
+        if self._fb is not None:
+            state["frontback"] = self._fb
+        return state
 
     # -- configuration, read-only -------------------------------------------------------
     @property
@@ -398,6 +506,11 @@ class Servo:
             raise ValueError(
                 "cannot teach from silence: both channels need energy above min_energy"
             )
+        act = self._config.activity
+        if act is not None and act.subtract:
+            m = Measurement(*self._act.floor.subtract(m.e_left, m.e_right, act.keep))
+        if self._act is not None:  # the run's first silences replace the teaching's floor
+            self._act.restart(act)
         learned = {f.key: f.learn(m) for f in self._features}
         learned["rho"] = m.rho if rho is None else rho
         learned.setdefault("energy", m.mean_energy)
@@ -416,7 +529,13 @@ class Servo:
             f"Servo(mics={c.mics!r}, task={task!r}, gain={c.gain!r}, estimate={c.estimate!r}, "
             f"limits={c.limits!r}, interaction={c.interaction.value!r}, "
             f"min_energy={c.min_energy!r}, ild={c.ild!r}, gain_norm={c.gain_norm.value!r}, "
-            f"desired={self._desired!r})"
+            f"desired={self._desired!r}"
+            + (f", saturation={c.saturation!r}" if c.saturation != "scale" else "")
+            + (f", feedforward={c.feedforward!r}" if c.feedforward is not None else "")
+            + (f", activity={c.activity!r}" if c.activity is not None else "")
+            + (f", frontback={c.frontback!r}" if c.frontback is not None else "")
+            + "".join(f", {k}_state={v!r}" for k, v in self._state().items())
+            + ")"
         )
 
     def __eq__(self, other: object) -> bool:
@@ -426,6 +545,7 @@ class Servo:
             self._config == other._config
             and self._desired == other._desired
             and self._features == other._features
+            and self._state() == other._state()
         )
 
     # -- the law ----------------------------------------------------------------------
@@ -440,6 +560,8 @@ class Servo:
             raise RuntimeError(f"desired {key} not set: call set_desired({key}=...) or teach()")
         features = self._features
         config = self._config
+        ff = self._ff
+        robot_rate = ff.take() if ff is not None else ()
         m = Measurement(check_energy("left", left), check_energy("right", right))
         floor = config.min_energy
         names = self._names
@@ -447,6 +569,21 @@ class Servo:
             return ServoStep(_ZERO, ServoStatus.NO_SIGNAL, names=names)
         if m.e_left <= floor or m.e_right <= floor:
             return ServoStep(_ZERO, ServoStatus.SILENT_CHANNEL, names=names)
+        if self._act is not None:
+            act = config.activity
+            heard = self._act.update(act, m.e_left, m.e_right)
+            if act.subtract:
+                m = Measurement(*self._act.floor.subtract(m.e_left, m.e_right, act.keep))
+            if act.hold and not heard:
+                cmd = _ZERO if ff is None else self._coast(ff, robot_rate)
+                return ServoStep(cmd, ServoStatus.INACTIVE, names=names)
+        if self._fb is not None:
+            turn = self._fb.step(config.frontback, m.rho, m.mean_energy,  # type: ignore[arg-type]
+                                 config.limits.angular)  # fmt: skip
+            if turn is not None:
+                if ff is not None:
+                    ff.reset()  # the robot turns on the spot: what the filter knew is moot
+                return ServoStep(Command(*turn), ServoStatus.PROBING, names=names)
         values = tuple([f.value(m) for f in features])
         errors = tuple([f.error(v) for f, v in zip(features, values)])
         at = config.interaction
@@ -492,7 +629,11 @@ class Servo:
         if not (math.isfinite(u) and math.isfinite(omega)):
             return ServoStep(_ZERO, ServoStatus.NUMERICAL, values, errors, jac, sol.determinant,
                              lam, est, names)  # fmt: skip
-        cmd, saturated = saturate(u, omega, config.limits)
+        if ff is not None:
+            u, omega = self._feed_forward(ff, jac, errors, robot_rate, scale, u, omega)
+        cmd, saturated = self._saturate(u, omega, config.limits)
+        if ff is not None:
+            ff.commanded(jac, tuple(cmd[_DOFS.index(q)] for q in dofs), lam)
         if sol.damped:
             status = ServoStatus.SINGULAR
         elif lam < VANISHING_GAIN_RATIO * self._gain_at_zero and norm > 0.0:
@@ -502,6 +643,49 @@ class Servo:
         else:
             status = ServoStatus.OK
         return ServoStep(cmd, status, values, errors, jac, sol.determinant, lam, est, names)
+
+    def _feed_forward(
+        self,
+        ff: FeedForwardState,
+        jac: tuple[tuple[float, ...], ...],
+        errors: tuple[float, ...],
+        robot_rate: tuple[float, ...],
+        scale: float,
+        u: float,
+        omega: float,
+    ) -> tuple[float, float]:
+        """(u, omega) - J-hat^-1 w, w the filtered source part of de/dt (core.feedforward)."""
+        w = ff.update(self._config.feedforward, errors, robot_rate)  # type: ignore[arg-type]
+        q = solve(jac, w, scale).q
+        if self._dofs == _DOFS:
+            fu, fo = u - q[0], omega - q[1]
+        elif self._dofs[0] == "u":
+            fu, fo = u - q[0], omega
+        else:
+            fu, fo = u, omega - q[0]
+        return (fu, fo) if math.isfinite(fu) and math.isfinite(fo) else (u, omega)
+
+    def _coast(self, ff: FeedForwardState, robot_rate: tuple[float, ...]) -> Command:
+        """Through a silence: the law on the filter's predicted error, -J-hat^-1 (lambda
+        e-hat + w) with the last J-hat and gain, for at most the feed-forward's ``coast``
+        seconds; then zero (core.feedforward)."""
+        config = self._config.feedforward
+        if not ff.coasting(config):  # type: ignore[arg-type]
+            return _ZERO
+        jac, lam = ff.jacobian, ff.gain
+        e_hat = ff.predict(config, robot_rate)  # type: ignore[arg-type]
+        q = solve(jac, tuple(lam * e + w for e, w in zip(e_hat, ff.rate))).q
+        if self._dofs == _DOFS:
+            u, omega = -q[0], -q[1]
+        elif self._dofs[0] == "u":
+            u, omega = -q[0], 0.0
+        else:
+            u, omega = 0.0, -q[0]
+        if not (math.isfinite(u) and math.isfinite(omega)):
+            return _ZERO
+        cmd, _ = self._saturate(u, omega, self._config.limits)
+        ff.commanded(jac, tuple(cmd[_DOFS.index(d)] for d in self._dofs), lam)
+        return cmd
 
     def _rows(
         self, rho: float, values: tuple[float, ...]

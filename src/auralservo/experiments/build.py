@@ -11,8 +11,10 @@ from typing import Any
 import numpy as np
 
 from ..acoustics.directivity import Directivity, make_directivity
-from ..acoustics.signals import Signal, make_signal
+from ..acoustics.signals import IntermittentSource, Signal, make_signal
 from ..core.estimates import EstimateStrategy, make_estimate
+from ..core.feedforward import FeedForward
+from ..core.frontback import FrontBackProbe
 from ..core.gains import Gain, make_gain
 from ..core.geometry import MicPair, Pose
 from ..core.law import VelocityLimits
@@ -71,7 +73,43 @@ def build_servo(scenario: Scenario) -> Servo:
         interaction=s["interaction"],
         ild=s["ild"],
         gain_norm=s["gain_norm"],
+        saturation=s["saturation"],
+        feedforward=_feedforward(scenario),
+        activity=_activity(scenario),
+        frontback=_frontback(scenario),
     )
+
+
+def _frontback(scenario: Scenario) -> FrontBackProbe | None:
+    fb = scenario["servo"]["frontback"]
+    if not fb["enabled"]:
+        return None
+    try:
+        return FrontBackProbe(period=scenario["dt"], rate=fb["rate"], duration=fb["duration"],
+                              turn=fb["turn"], reprobe=fb["reprobe"],
+                              fall_db=fb["fall_db"])  # fmt: skip
+    except ValueError as exc:
+        raise ScenarioError(f"servo.frontback: {exc}") from None
+
+
+def _activity(scenario: Scenario):
+    act = scenario["servo"]["activity"]
+    if not act["enabled"]:
+        return None
+    from ..sensing.activity import ActivityDetector
+
+    return ActivityDetector(period=scenario["dt"], on_db=act["on_db"], off_db=act["off_db"],
+                            hangover=act["hangover"], attack=act["attack"], tau=act["tau"],
+                            drop_db=act["drop_db"], subtract=act["subtract"],
+                            start_silent=act["start_silent"])  # fmt: skip
+
+
+def _feedforward(scenario: Scenario) -> FeedForward | None:
+    ff = scenario["servo"]["feedforward"]
+    if not ff["enabled"]:
+        return None
+    return FeedForward(period=scenario["dt"], alpha=ff["alpha"], beta=ff["beta"],
+                       max_rate=ff["max_rate"], coast=ff["coast"])  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -108,6 +146,8 @@ WINDOW = WINDOW_LENGTH
 LOOP_SECONDS = 60.0
 #: A non-stationary one is synthesised for the whole run, up to this long.
 MAX_SIGNAL_SECONDS = 900.0
+#: Teaching from a source with pauses hears at most this many times teach.windows windows.
+TEACH_TRIES = 20
 #: The robot and its microphones must stay this far from every wall, in metres.
 WALL_MARGIN = 0.1
 
@@ -270,16 +310,37 @@ class ScenarioBuild:
     def servo(self) -> Servo:
         return build_servo(self.scenario)
 
-    def listener(self, noise: list[float] | None = None, duration: float | None = None) -> Listener:
+    def listener(
+        self,
+        noise: list[float] | None = None,
+        duration: float | None = None,
+        silent: bool = False,
+        gated: bool = False,
+        teaching: bool = False,
+    ) -> Listener:
         """The scenario's acoustic engine behind the :class:`Listener` protocol.
 
         ``noise`` holds the ambient noise power of each zone (default: :attr:`noise_powers`);
         ``duration`` bounds the source signal that the signal-level engine synthesises.
+        ``silent``: the scene with the source silent (the ambient noise alone); ``gated``:
+        the source sounds as ``source.gate`` says (the run's listener); ``teaching``: an
+        intermittent source is heard sounding (its carrier at its power), since E* is
+        taught from the source, not from its silences.
         """
         sc = self.scenario
+        gate = sc["source"]["gate"]
+        gating = gated and (gate["onset"] > 0 or gate["off"] > 0)
+        if gating and sc["engine"] != "signal":
+            from ..simulation.listeners import GatedListener, source_gate
+
+            return GatedListener(self.listener(noise, duration),
+                                 self.listener(noise, duration, silent=True),
+                                 source_gate(gate["onset"], gate["on"], gate["off"]))  # fmt: skip
         engine = sc["engine"]
         ac = sc["acoustics"]
-        power = self.signal_power
+        power = self.signal_power * (1e-300 if silent and engine == "freefield" else 1.0)
+        if silent and engine == "energy":
+            power = 0.0
         noise = noise if noise is not None else self.noise_powers
         source = self.source
         if engine == "freefield":
@@ -329,16 +390,59 @@ class ScenarioBuild:
                 f"whole run; keep it under {MAX_SIGNAL_SECONDS:.0f} s"
             )
 
+        if gating and source_kind(sc) in STATIONARY_SIGNALS:
+            total = (duration if duration is not None else sc["duration"]) + 1.0
+        mask = None
+        if gating or silent:
+            n = int(round(total * FS))
+            mask = np.zeros(n) if silent else gate_mask(gate, n)
+
+        sound = source.signal
+        if teaching and isinstance(sound, IntermittentSource):
+            sound = _at_power(sound.carrier, sound.power)
+
         def make(rng: np.random.Generator) -> SignalEngine:
             signal_rng, engine_rng = rng.spawn(2)
-            signal = source.signal.generate(total, FS, signal_rng)
+            signal = sound.generate(total, FS, signal_rng)
+            if mask is not None:
+                signal = signal * mask[: len(signal)]
             return SignalEngine(env, signal, fs=FS, mic_spacing=spacing, rng=engine_rng, **common)
 
         return SignalListener(make, int(round(sc["dt"] * FS)), expected=self.expected)
 
+    @cached_property
+    def teach_noise_powers(self) -> list[float]:
+        """The ambient noise power at teaching, in each zone: ``teach.snr_db`` when set,
+        else the run's own (:attr:`noise_powers`)."""
+        snr = self.scenario["teach"]["snr_db"]
+        if math.isinf(snr):
+            return self.noise_powers
+        return [self.reference_power / 10 ** (snr / 10)] * len(self.noise_powers)
+
+    def teach_noise(self, servo: Servo, silent: Listener, rng: np.random.Generator) -> None:
+        """Let ``servo`` learn the noise floor at the teaching pose, the source silent."""
+        mics_xyz, src, facing = self.teach_geometry()
+        silent.reset(rng)
+        for _ in range(self.scenario["teach"]["windows"]):
+            left, right = silent.hear(0.0, mics_xyz, src, facing)
+            servo.learn_noise(float(left), float(right))
+
     def teach(self, servo: Servo, listener: Listener, rng: np.random.Generator) -> None:
-        """Teach ``servo`` its desired features as the scenario says."""
+        """Teach ``servo`` its desired features as the scenario says.
+
+        A servo with an activity detector, taught from a non-stationary source (a WAV
+        of speech, with its pauses), averages the windows that rise ``on_db`` above the
+        noise floor learned at the teaching place, so that E* is the source's, not its
+        silences'.
+        """
         teach = self.scenario["teach"]
+        act = servo.config.activity
+        floor = servo.noise_floor
+        if act is not None and floor is not None and source_kind(self.scenario) not in (
+            *STATIONARY_SIGNALS, "intermittent"
+        ):  # fmt: skip
+            self._teach_when_heard(servo, listener, rng, act.on_db, floor)
+            return
         teach_servo(
             servo,
             listener,
@@ -349,6 +453,30 @@ class ScenarioBuild:
             rho=None if teach["rho"] == 0 else teach["rho"],
             rng=rng,
         )
+
+    def _teach_when_heard(self, servo: Servo, listener: Listener, rng: np.random.Generator,
+                          on_db: float, floor: tuple[float, float]) -> None:  # fmt: skip
+        teach = self.scenario["teach"]
+        mics_xyz, src, facing = self.teach_geometry()
+        listener.reset(rng)
+        threshold = 0.5 * (floor[0] + floor[1]) * 10 ** (on_db / 10)
+        heard = []
+        for _ in range(TEACH_TRIES * teach["windows"]):
+            left, right = listener.hear(0.0, mics_xyz, src, facing)
+            if 0.5 * (left + right) > threshold:
+                heard.append((left, right))
+                if len(heard) == teach["windows"]:
+                    break
+        if not heard:
+            raise ScenarioError("teach: the source was never heard above the noise floor "
+                                "at the teaching pose")  # fmt: skip
+        # A window that straddles a pause holds part silence: keep those near the median.
+        heard_arr = np.array(heard)
+        level = heard_arr.mean(axis=1)
+        near = level >= np.median(level) * 10 ** (-servo.config.activity.drop_db / 10)
+        left, right = heard_arr[near].mean(axis=0)
+        servo.teach(left=float(left), right=float(right),
+                    rho=None if teach["rho"] == 0 else teach["rho"])  # fmt: skip
 
     def world(self, listener: Listener | None = None) -> SimulatedWorld:
         """The scenario's world, stepped from outside (see :mod:`auralservo.loop`)."""
@@ -375,13 +503,25 @@ class ScenarioBuild:
         sc = self.scenario
         teach_seed, run_seed = np.random.SeedSequence(sc["seed"]).spawn(2)
         servo = self.servo()
-        if sc["engine"] == "signal":
-            teach_duration = sc["teach"]["windows"] * sc["dt"] + 1.0
-            teacher = self.listener(duration=teach_duration)
-            listener = self.listener()
+        gate = sc["source"]["gate"]
+        teach_noise = self.teach_noise_powers
+        separate = sc["engine"] == "signal" or gate["onset"] > 0 or gate["off"] > 0 or (
+            teach_noise != self.noise_powers
+        )  # fmt: skip
+        if separate:
+            teach_duration = TEACH_TRIES * sc["teach"]["windows"] * sc["dt"] + 1.0
+            teacher = self.listener(teach_noise, duration=teach_duration, teaching=True)
+            listener = self.listener(gated=True)
         else:  # one listener: the energy engine is reseeded, not rebuilt
             teacher = listener = self.listener()
-        self.teach(servo, teacher, np.random.default_rng(teach_seed))
+        teach_rng = np.random.default_rng(teach_seed)
+        if servo.config.activity is not None:
+            self.teach_noise(servo, self.listener(teach_noise, duration=teach_duration
+                                                  if separate else None, silent=True),
+                             teach_rng)  # fmt: skip
+        # The run starts from the teaching place's noise floor and learns its own in the
+        # silences it hears.
+        self.teach(servo, teacher, teach_rng)
         return drive(
             servo,
             self.world(listener),
@@ -390,6 +530,29 @@ class ScenarioBuild:
             desired_distance=sc["teach"]["distance"] if servo.task.uses_energy else None,
             metadata=self.metadata(),
         )
+
+
+@dataclass(frozen=True)
+class _at_power:
+    """A signal scaled to mean square ``power`` (an intermittent source's carrier)."""
+
+    signal: Signal
+    power: float
+
+    def generate(self, duration: float, fs: int, rng: np.random.Generator) -> np.ndarray:
+        x = self.signal.generate(duration, fs, rng)
+        ms = float(np.mean(x**2))
+        return x * math.sqrt(self.power / ms) if ms > 0 else x
+
+
+def gate_mask(gate: dict[str, float], n: int) -> np.ndarray:
+    """The source's on/off gain for ``n`` samples at FS (``source.gate``, as
+    :func:`~auralservo.simulation.listeners.source_gate` says for one instant)."""
+    t = np.arange(n) / FS
+    on = t >= gate["onset"]
+    if gate["on"] > 0 and gate["off"] > 0:
+        on &= np.mod(t - gate["onset"], gate["on"] + gate["off"]) < gate["on"]
+    return on.astype(float)
 
 
 def _inside_zones(env: Any, mics: MicPair, margin: float) -> Callable[[np.ndarray], bool]:

@@ -22,6 +22,7 @@ from ..acoustics.signals import SIGNAL_KINDS
 from ..core.estimates import ESTIMATE_KINDS
 from ..core.features import ILD_FEATURES
 from ..core.gains import GAIN_KINDS
+from ..core.law import SATURATIONS
 from ..core.paper import FRAME_LENGTH, SAMPLE_RATE
 from ..core.servo import TASKS, GainNorm, InteractionAt
 from ..simulation.trajectories import TRAJECTORY_KINDS
@@ -172,6 +173,19 @@ SCHEMA: dict[str, Any] = {
             _OPEN, {"kind": "static", "position": [0.0, 0.0], "heading": 0.0}, "trajectory table"
         ),
         "height": _k("number", 0.4, "source height in m", bounds=(0.0, MAX_ROOM_SIZE)),
+        "gate": {
+            "onset": _k(
+                "number", 0.0, "the source is silent until this time, s (only the ambient "
+                "noise is heard; teaching hears it on)", bounds=(0.0, 1e6),
+            ),  # fmt: skip
+            "on": _k(
+                "number", 0.0, "then it sounds for this long, s; 0 = continuously",
+                bounds=(0.0, 1e6),
+            ),  # fmt: skip
+            "off": _k(
+                "number", 0.0, "and falls silent for this long, s, in turn", bounds=(0.0, 1e6)
+            ),
+        },
     },
     "robot": {
         "start": _k(
@@ -228,6 +242,68 @@ SCHEMA: dict[str, Any] = {
         "angular_limit": _k(
             "number", 1.0, "max |omega| in rad/s", positive=True, bounds=(0.0, 20.0)
         ),
+        "saturation": _k(
+            "str",
+            "scale",
+            "velocity saturation: scale (u, omega) by one factor (keeps the direction) or clip "
+            "each to its limit (the robot still turns at speed: a source behind is recovered)",
+            choices=tuple(SATURATIONS),
+        ),
+        "feedforward": {
+            "enabled": _k(
+                "bool", False, "feed the source's estimated part of de/dt forward (moving sources)"
+            ),
+            "alpha": _k("number", 0.5, "error gain of the alpha-beta filter", bounds=(1e-6, 1.0)),
+            "beta": _k(
+                "number", 0.05, "rate gain of the alpha-beta filter", bounds=(1e-6, 0.999)
+            ),
+            "max_rate": _k(
+                "number", 2.0, "bound on the source rate, error units per s", positive=True,
+                bounds=(0.0, 1e6),
+            ),  # fmt: skip
+            "coast": _k(
+                "number", 2.0, "through silences, keep moving with the source for at most "
+                "this long, s (with servo.activity)", bounds=(0.0, 1e6),
+            ),  # fmt: skip
+        },
+        "frontback": {
+            "enabled": _k(
+                "bool", False, "before servoing, a short rotation tells front from back by "
+                "the sense of the ILD's change; a source behind is turned to first",
+            ),  # fmt: skip
+            "rate": _k("number", 0.5, "probe rotation rate, rad/s", positive=True,
+                       bounds=(0.0, 20.0)),  # fmt: skip
+            "duration": _k("number", 2.0, "probe rotation time, s", positive=True,
+                           bounds=(0.0, 60.0)),  # fmt: skip
+            "turn": _k("number", 2.356194490192345, "turn made when the source is behind, "
+                       "rad", positive=True, bounds=(0.0, 6.283185307179586)),  # fmt: skip
+            "reprobe": _k("bool", False, "probe again when the energy falls by fall_db"),
+            "fall_db": _k("number", 3.0, "energy fall that triggers a new probe, dB",
+                          positive=True, bounds=(0.0, 60.0)),  # fmt: skip
+        },
+        "activity": {
+            "enabled": _k(
+                "bool", False, "activity detection: hold still through the source's silences"
+            ),
+            "subtract": _k(
+                "bool", False, "subtract the noise floor learned in silences from both "
+                "channels, at teaching and at run time (needs enabled)",
+            ),  # fmt: skip
+            "start_silent": _k(
+                "bool", False, "the run starts before the source sounds: its first window "
+                "sets the noise floor (else the teaching place's floor is kept until a "
+                "silence is heard; a noisier zone would pass for the source)",
+            ),  # fmt: skip
+            "on_db": _k("number", 2.0, "active above the floor by this much, dB",
+                        bounds=(0.0, 60.0)),  # fmt: skip
+            "off_db": _k("number", 1.0, "silent again below this, dB", bounds=(0.0, 60.0)),
+            "hangover": _k("number", 0.3, "s below off_db before silence", bounds=(0.0, 60.0)),
+            "attack": _k("int", 2, "windows above on_db before activity", bounds=(1, 1000)),
+            "drop_db": _k("number", 1.0, "a window this far below the one before is not "
+                          "servoed on (it straddles a burst's end), dB", bounds=(0.0, 60.0)),
+            "tau": _k("number", 2.0, "time constant of the noise floor, s", positive=True,
+                      bounds=(0.0, 1e6)),  # fmt: skip
+        },
     },
     "teach": {
         "distance": _k(
@@ -244,6 +320,14 @@ SCHEMA: dict[str, Any] = {
             bounds=(0.0, 1e6),
         ),
         "windows": _k("int", 10, "windows averaged when teaching", bounds=(1, MAX_TEACH_WINDOWS)),
+        "snr_db": _k(
+            "number",
+            math.inf,
+            "SNR in dB of the ambient noise at teaching, against the signal power at the "
+            "desired pose; inf = the noise of the run's first zone",
+            allow_inf=True,
+            bounds=SNR_DB_BOUNDS,
+        ),
     },
     "acoustics": {
         "max_order": _k(
@@ -562,6 +646,14 @@ def parse_scenario(
             raise _fail(f"environment.zones[{i}]", "give rt60 or materials, not both")
     if data["engine"] != "freefield" and not env["zones"]:
         raise _fail("engine", f"engine {data['engine']!r} needs [[environment.zones]]")
+    act = data["servo"]["activity"]
+    if act["subtract"] and not act["enabled"]:
+        raise _fail("servo.activity.subtract", "needs servo.activity.enabled = true")
+    if act["off_db"] > act["on_db"]:
+        raise _fail("servo.activity.off_db", f"must not exceed on_db ({act['on_db']})")
+    gate = data["source"]["gate"]
+    if gate["off"] > 0 and gate["on"] == 0:
+        raise _fail("source.gate.on", "must be > 0 when source.gate.off is (0 = continuous)")
     rho = data["teach"]["rho"]
     if 0 < rho < 1e-6:
         raise _fail("teach.rho", f"must be 0 (learn it) or lie in [1e-06, 1e+06], got {rho!r}")

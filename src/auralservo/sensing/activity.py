@@ -1,0 +1,148 @@
+"""Activity detection on the two channels: signal or silence, with hysteresis.
+
+The source becomes active when the mean energy (E_left + E_right) / 2 of ``attack``
+windows in a row rises ``on_db`` above the noise floor
+(:class:`~auralservo.sensing.noise_floor.NoiseFloor`, learned from the silent windows),
+and stays active until it falls below ``off_db`` above it for ``hangover`` seconds: a
+burst of noise one window long does not start it, and the floor does not learn from a
+short dip inside a word. A window is *heard* (worth servoing on) when the source is
+active, that window and the one before are above ``off_db``, and it is at most ``drop_db``
+below the one before: a window at the floor says nothing of the source, even inside the
+hangover, and a window that straddles the start or the end of a burst holds part silence
+(its energy too low: the robot would lunge forward).
+
+Energies alone cannot tell a stationary source from noise, so the floor needs a
+silence. After teaching (where the floor is measured with the source silent), the run
+starts from the teaching place's floor and replaces it with the first silent windows it
+hears; with ``start_silent`` the run is known to start before the source sounds, and its
+first window sets the floor (needed when the run's zone is noisier than the teaching
+place: its noise would otherwise pass for the source). Until some floor is known the
+first window sets it. :class:`ActivityDetector` is the immutable configuration (a field of the
+servo's configuration); :class:`ActivityState` is the servo's state for it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from .noise_floor import NoiseFloor
+
+__all__ = ["ActivityDetector", "ActivityState"]
+
+
+def _number(name: str, value: object, lo: float, hi: float = math.inf) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise TypeError(f"activity {name} must be a number, got {value!r}")
+    if not (math.isfinite(value) and lo <= value <= hi):
+        raise ValueError(f"activity {name} must lie in [{lo:g}, {hi:g}], got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class ActivityDetector:
+    """Configuration: thresholds above the floor (dB), timings (s), and what silence does.
+
+    ``period`` is the control period (s). ``hold``: through silences the servo sends
+    zero (it holds still) instead of servoing on the noise. ``subtract``: the floor is
+    subtracted from both channels before the features, at teaching and at run time.
+    ``keep`` is the fraction of a window's energy kept at least after subtraction.
+    """
+
+    period: float = 0.05
+    on_db: float = 2.0
+    off_db: float = 1.0
+    hangover: float = 0.3
+    attack: int = 2
+    drop_db: float = 1.0
+    tau: float = 2.0
+    hold: bool = True
+    subtract: bool = False
+    keep: float = 0.01
+    start_silent: bool = False
+
+    def __post_init__(self) -> None:
+        init = object.__setattr__
+        init(self, "period", _number("period", self.period, 1e-6))
+        init(self, "on_db", _number("on_db", self.on_db, 0.0, 60.0))
+        init(self, "off_db", _number("off_db", self.off_db, 0.0, 60.0))
+        if self.off_db > self.on_db:
+            raise ValueError(
+                f"activity off_db ({self.off_db}) must not exceed on_db ({self.on_db})"
+            )
+        init(self, "hangover", _number("hangover", self.hangover, 0.0, 60.0))
+        init(self, "tau", _number("tau", self.tau, 1e-6))
+        init(self, "drop_db", _number("drop_db", self.drop_db, 0.0, 60.0))
+        init(self, "keep", _number("keep", self.keep, 1e-9, 1.0))
+        if isinstance(self.attack, bool) or not isinstance(self.attack, int) or self.attack < 1:
+            raise ValueError(f"activity attack must be an integer >= 1, got {self.attack!r}")
+        for name in ("hold", "subtract", "start_silent"):
+            value = getattr(self, name)
+            if not isinstance(value, bool):
+                raise TypeError(f"activity {name} must be true or false, got {value!r}")
+
+    def start(self) -> ActivityState:
+        return ActivityState()
+
+
+@dataclass
+class ActivityState:
+    """Whether the source is heard now, the noise floor, and the hysteresis counters."""
+
+    active: bool = False
+    heard: bool = False
+    floor: NoiseFloor = field(default_factory=NoiseFloor)
+    above: int = 0  # consecutive windows above on_db
+    quiet: float = 0.0  # seconds below off_db while active
+    steps: int = 0
+    last_db: float = -math.inf  # the previous window, dB above the floor
+
+    def reset(self) -> None:
+        self.active, self.heard, self.above, self.quiet, self.steps = False, False, 0, 0.0, 0
+        self.last_db = -math.inf
+        self.floor.reset()
+
+    def restart(self, config: ActivityDetector) -> None:
+        """Teaching is over: the run's first silence replaces the floor (or, with
+        ``start_silent``, its first window sets it)."""
+        self.active, self.heard, self.above, self.quiet = False, False, 0, 0.0
+        self.last_db = -math.inf
+        if config.start_silent:
+            self.floor.reset()
+        else:
+            self.floor.restart()
+
+    def update(self, config: ActivityDetector, left: float, right: float) -> bool:
+        """Take one window's energies; return whether it is heard (see the module)."""
+        self.steps += 1
+        floor = self.floor
+        if not floor.known:
+            floor.learn(left, right, 1.0)
+            self.heard = False
+            return False
+        level = 0.5 * (left + right)
+        noise = 0.5 * (floor.left + floor.right)  # type: ignore[operator]
+        ratio_db = 10.0 * math.log10(level / noise) if level > 0 and noise > 0 else (
+            math.inf if level > 0 else -math.inf
+        )  # fmt: skip
+        if self.active:
+            if ratio_db < config.off_db:
+                self.quiet += config.period
+                if self.quiet >= config.hangover:
+                    self.active, self.above, self.quiet = False, 0, 0.0
+            else:
+                self.quiet = 0.0
+        else:
+            self.above = self.above + 1 if ratio_db > config.on_db else 0
+            if self.above >= config.attack:
+                self.active, self.quiet = True, 0.0
+        if not self.active and self.above == 0:
+            floor.learn(left, right, config.period / config.tau)
+        last, self.last_db = self.last_db, ratio_db
+        self.heard = (
+            self.active
+            and ratio_db >= config.off_db
+            and last >= config.off_db
+            and ratio_db >= last - config.drop_db
+        )
+        return self.heard
