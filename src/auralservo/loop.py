@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING, NamedTuple, Protocol
+from typing import TYPE_CHECKING, Any, NamedTuple, Protocol
 
 import numpy as np
 
@@ -28,7 +28,8 @@ from .core.servo import Servo, ServoStatus, ServoStep
 if TYPE_CHECKING:
     from .simulation.results import RunResult
 
-__all__ = ["GroundTruth", "Observation", "Transition", "World", "StepCallback", "drive"]
+__all__ = ["GroundTruth", "Observation", "Transition", "World", "Controller", "StepCallback",
+           "drive"]  # fmt: skip
 
 
 class GroundTruth(NamedTuple):
@@ -39,17 +40,20 @@ class GroundTruth(NamedTuple):
 
 
 class Observation(NamedTuple):
-    """One window heard: its time and the energies of the left and right microphones.
+    """One window heard: its time, the energies of the left and right microphones, its ITD.
 
     ``truth`` is the ground truth at that time, for logging and scoring; None on a real
     robot. A world that cannot hear (a pose inside a wall, a device gone) reports NaN
-    energies; the driver never passes those to the servo.
+    energies; the driver never passes those to the servo. ``itd`` is the window's
+    interaural time difference in seconds (the left microphone's delay behind the right
+    one), NaN when the world does not measure it.
     """
 
     t: float
     left: float
     right: float
     truth: GroundTruth | None = None
+    itd: float = math.nan
 
 
 class Transition(NamedTuple):
@@ -73,13 +77,24 @@ class World(Protocol):
     def step(self, command: Command) -> Transition: ...
 
 
+class Controller(Protocol):
+    """What :func:`drive` closes the loop with: a :class:`Servo`, or any controller (such as
+    a localize-then-move baseline) that answers each window with a :class:`ServoStep`, and
+    whose ``task.names`` label the values it reports."""
+
+    @property
+    def task(self) -> Any: ...
+
+    def step(self, left: float, right: float, *, itd: float | None = None) -> ServoStep: ...
+
+
 #: ``on_step(observation, step)``: called once the servo has answered an observation,
 #: before the command is applied. A logger writes and flushes its row here.
 StepCallback = Callable[[Observation, ServoStep], None]
 
 
 def drive(
-    servo: Servo,
+    servo: Servo | Controller,
     world: World,
     *,
     seed: np.random.Generator | np.random.SeedSequence | int | None = None,
@@ -90,6 +105,9 @@ def drive(
     keep_last: int | None = None,
 ) -> RunResult:
     """Close the loop of ``servo`` through ``world`` until the world ends the episode.
+
+    ``servo`` is a :class:`Servo` or any :class:`Controller`; each step it gets the window's
+    energies and its ITD (NaN where the world measures none).
 
     Each iteration: the servo answers the last observation (eq. 6 / 40), ``on_step`` sees
     both, and the world applies the command for one period. An observation with non-finite
@@ -109,7 +127,7 @@ def drive(
     while True:
         left, right = observation.left, observation.right
         if math.isfinite(left) and math.isfinite(right):
-            step = servo.step(left=left, right=right)
+            step = servo.step(left=left, right=right, itd=observation.itd)
         else:
             step = unheard
         recorder.record(observation, step)

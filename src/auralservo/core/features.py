@@ -11,7 +11,8 @@ Features here:
 
 - :class:`ILDFeature`, the paper's s = rho, e = rho - rho* (eqs. 10, 17);
 - :class:`LogILDFeature`, s = ln rho, e = ln rho - ln rho*: mirror-symmetric;
-- :class:`EnergyFeature`, s = E_M / E*, e = E_M / E* - 1 (eqs. 30, 36, normalised).
+- :class:`EnergyFeature`, s = E_M / E*, e = E_M / E* - 1 (eqs. 30, 36, normalised);
+- :class:`ITDFeature`, s = tau in milliseconds (GCC-PHAT), e = tau - tau*.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from typing import Any, ClassVar, NamedTuple, Protocol, runtime_checkable
 import numpy as np
 
 from .checks import positive
-from .interaction import Row, energy_row, ild_row, log_ild_row
+from .interaction import ITD_UNIT, Row, energy_row, ild_row, itd_row, log_ild_row
 
 __all__ = [
     "EnergyInputError",
@@ -33,6 +34,7 @@ __all__ = [
     "ILDFeature",
     "LogILDFeature",
     "EnergyFeature",
+    "ITDFeature",
     "ILD_FEATURES",
     "RHO_LIMITS",
     "check_energy",
@@ -73,10 +75,16 @@ def check_energy(name: str, value: Any) -> float:
 
 
 class Measurement(NamedTuple):
-    """Energies of the left and right microphones for one window."""
+    """Energies of the left and right microphones for one window, and its ITD.
+
+    ``itd`` is the interaural time difference in seconds, the delay of the left microphone
+    behind the right one (see :func:`~auralservo.core.interaction.itd_from_geometry`);
+    NaN when it was not measured.
+    """
 
     e_left: float
     e_right: float
+    itd: float = math.nan
 
     @property
     def rho(self) -> float:
@@ -241,6 +249,52 @@ class EnergyFeature(_ScalarFeature):
 
     def learn(self, m: Measurement) -> float:
         return m.mean_energy
+
+
+@dataclass(frozen=True)
+class ITDFeature:
+    """The interaural time difference: s = tau / 1 ms, e = s - s*; row of :func:`itd_row`.
+
+    tau > 0 puts the source on the right (M1), as rho > 1 does. Measured in milliseconds,
+    its error is of order one, like the other features' errors, so the gain that reads
+    ||e||_inf weighs it alike. ``desired`` is tau* in seconds; the default, 0, is the
+    source straight ahead, and :meth:`learn` keeps it there (as the paper sets rho* = 1).
+    A window without a valid ITD gives the value NaN; the servo then stops for that step.
+    """
+
+    desired: float | None = 0.0
+    name: ClassVar[str] = "itd"
+    key: ClassVar[str] = "itd"
+
+    def __post_init__(self) -> None:
+        if self.desired is None or not math.isfinite(self.desired):
+            raise ValueError(f"desired itd must be a finite number of seconds, got {self.desired}")
+        if abs(self.desired) > 0.01:
+            raise ValueError(f"desired itd must be in seconds (|itd| <= 0.01), got {self.desired}")
+        object.__setattr__(self, "desired", float(self.desired))
+
+    @property
+    def desired_value(self) -> float:
+        return self.desired / ITD_UNIT  # type: ignore[operator]
+
+    def value(self, m: Measurement) -> float:
+        return m.itd / ITD_UNIT
+
+    def error(self, value: float) -> float:
+        return value - self.desired_value
+
+    def interaction(self, value: float, x: float, y: float, spacing: float) -> Row:
+        return itd_row(x, y, spacing)
+
+    def degenerate(self, x: float, y: float, spacing: float) -> bool:
+        half = 0.5 * spacing
+        return not ((x - half) ** 2 + y * y > 0.0 and (x + half) ** 2 + y * y > 0.0)
+
+    def learn(self, m: Measurement) -> float:
+        return 0.0
+
+    def with_desired(self, desired: float) -> ITDFeature:
+        return dataclasses.replace(self, desired=desired)
 
 
 #: The ILD features by the name of the servo's ``ild`` option.

@@ -6,6 +6,8 @@ velocity v = (v_x, v_y, omega_z) (eq. 2), with x_M towards the right microphone 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .geometry import MicPair
@@ -13,6 +15,11 @@ from .geometry import MicPair
 __all__ = [
     "ild_from_geometry",
     "ild_row",
+    "SPEED_OF_SOUND",
+    "ITD_UNIT",
+    "itd_from_geometry",
+    "itd_row",
+    "exact_itd_interaction",
     "log_ild_row",
     "exact_log_ild_interaction",
     "energy_row",
@@ -23,6 +30,11 @@ __all__ = [
 ]
 
 Row = tuple[float, float, float]
+
+#: Speed of sound in air, m/s (the value the acoustic engines use).
+SPEED_OF_SOUND = 343.0
+#: The ITD feature's unit, seconds: s_tau is the ITD in milliseconds.
+ITD_UNIT = 1e-3
 
 
 def ild_from_geometry(x_s: float, y_s: float, spacing: float) -> float:
@@ -73,6 +85,47 @@ def log_ild_row(x: float, y: float, spacing: float) -> Row:
     )
 
 
+def itd_from_geometry(x_s: float, y_s: float, spacing: float, c: float = SPEED_OF_SOUND) -> float:
+    """tau = (l2 - l1) / c, seconds, for a source at (x_s, y_s) in F_m.
+
+    The sign convention: tau is the delay of the left microphone M2 behind the right one
+    M1 (x_M points to M1, DESIGN 2). A source on the right (x_s > 0) is nearer M1, so it
+    reaches M2 later and tau > 0, the same side convention as rho > 1 and x-hat > 0. Its
+    magnitude never exceeds d / c.
+    """
+    half = 0.5 * spacing
+    l1 = math.hypot(x_s - half, y_s)
+    l2 = math.hypot(x_s + half, y_s)
+    return (l2 - l1) / c
+
+
+def itd_row(x: float, y: float, spacing: float, c: float = SPEED_OF_SOUND,
+            unit: float = ITD_UNIT) -> Row:
+    """Row of the interaction matrix of s_tau = tau / unit at the point (x, y) of F_m.
+
+    With the kinematics of eq. (14), x_dot = -v_x + omega y and y_dot = -v_y - omega x,
+    d l1/dt = (-(x - d/2) v_x - y v_y - (d/2) y omega) / l1 and
+    d l2/dt = (-(x + d/2) v_x - y v_y + (d/2) y omega) / l2, so tau = (l2 - l1) / c gives
+
+        L_tau = (1 / c) [ (x - d/2) / l1 - (x + d/2) / l2,
+                          y / l1 - y / l2,
+                          (d / 2) y (1 / l1 + 1 / l2) ],
+
+    divided by ``unit``. At the true source this is exact; at an estimate (x-hat, y-hat)
+    it is the approximated row, the analogue of eq. (17). It does not depend on the
+    measured value. The caller checks that neither l1 nor l2 vanishes.
+    """
+    half = 0.5 * spacing
+    l1 = math.hypot(x - half, y)
+    l2 = math.hypot(x + half, y)
+    k = 1.0 / (c * unit)
+    return (
+        k * ((x - half) / l1 - (x + half) / l2),
+        k * (y / l1 - y / l2),
+        k * half * y * (1.0 / l1 + 1.0 / l2),
+    )
+
+
 def energy_row(energy: float, x: float, y: float) -> Row:
     """Row of L_E, eq. (35), or of L_E-hat, eq. (36), for the energy value ``energy``.
 
@@ -91,6 +144,12 @@ def exact_ild_interaction(x_s: float, y_s: float, spacing: float) -> np.ndarray:
 def exact_log_ild_interaction(x_s: float, y_s: float, spacing: float) -> np.ndarray:
     """Exact 1x3 interaction matrix of ln rho for a known source position (x_s, y_s) in F_m."""
     return np.array([log_ild_row(x_s, y_s, spacing)])
+
+
+def exact_itd_interaction(x_s: float, y_s: float, spacing: float, c: float = SPEED_OF_SOUND,
+                          unit: float = ITD_UNIT) -> np.ndarray:
+    """Exact 1x3 interaction matrix of s_tau = tau / unit for a known source (x_s, y_s) in F_m."""
+    return np.array([itd_row(x_s, y_s, spacing, c, unit)])
 
 
 def exact_energy_interaction(x_s: float, y_s: float, energy: float) -> np.ndarray:

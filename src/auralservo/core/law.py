@@ -1,6 +1,6 @@
 """The control law q_dot = -lambda J^+ e (eqs. 6 and 40) on small dense systems.
 
-Tasks here have at most two features and two inputs, so the law is written in closed form
+Tasks here have at most three features and two inputs, so the law is written in closed form
 on plain floats: it costs microseconds, and every path returns finite numbers.
 """
 
@@ -54,7 +54,7 @@ def solve(
     error: tuple[float, ...],
     scale: float | None = None,
 ) -> Solution:
-    """J^+ e for a k x n Jacobian with k, n in {1, 2}.
+    """J^+ e for a k x n Jacobian with k in {1, 2, 3} and n in {1, 2}.
 
     Square systems use the inverse (eq. 40); wide ones the minimum-norm pseudo-inverse;
     tall ones least squares. A square J is near-singular when |det J| falls below
@@ -95,6 +95,19 @@ def solve(
     if k == 1:  # 1 x 2: minimum-norm pseudo-inverse J^T / (J J^T)
         row, e = jacobian[0], error[0]
         return Solution(tuple(v * e / frob for v in row), frob, 1, False)
+    if n == 2:  # k x 2, k >= 3: least squares (J^T J)^-1 J^T e, damped when near rank 1
+        p = sum(r[0] * r[0] for r in jacobian)
+        q = sum(r[0] * r[1] for r in jacobian)
+        r2 = sum(r[1] * r[1] for r in jacobian)
+        g0 = sum(r[0] * e for r, e in zip(jacobian, error, strict=True))
+        g1 = sum(r[1] * e for r, e in zip(jacobian, error, strict=True))
+        det = p * r2 - q * q
+        damped = not det > SINGULAR_RATIO * scale * scale
+        if damped:
+            p, r2 = p + mu2, r2 + mu2
+            det = p * r2 - q * q
+        return Solution(((r2 * g0 - q * g1) / det, (p * g1 - q * g0) / det), det,
+                        1 if damped else 2, damped)  # fmt: skip
     # 2 x 1: least squares (J^T J)^-1 J^T e
     return Solution(
         (sum(r[0] * e for r, e in zip(jacobian, error, strict=True)) / frob,), frob, 1, False

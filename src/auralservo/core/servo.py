@@ -25,6 +25,7 @@ from .features import (
     EnergyFeature,
     Feature,
     ILDFeature,
+    ITDFeature,
     LogILDFeature,
     Measurement,
     check_energy,
@@ -68,8 +69,8 @@ class Task:
 
     def __post_init__(self) -> None:
         features = tuple(self.features)
-        if not features or len(features) > 2:
-            raise ValueError(f"a task stacks one or two features, got {len(features)}")
+        if not features or len(features) > 3:
+            raise ValueError(f"a task stacks one to three features, got {len(features)}")
         for f in features:
             if not isinstance(f, Feature):
                 raise TypeError(
@@ -126,6 +127,13 @@ TASKS: dict[str, Task] = {
     "energy": Task((EnergyFeature(),), ("u",), "energy"),
     "energy-pinv": Task((EnergyFeature(),), ("u", "omega"), "energy-pinv"),
     "ild+energy": Task((ILDFeature(), EnergyFeature()), ("u", "omega"), "ild+energy"),
+    # The ITD (GCC-PHAT) alone turns the robot; with the energy it replaces the ILD; all
+    # three stacked give a 3x2 J-hat, solved by least squares.
+    "itd": Task((ITDFeature(),), ("omega",), "itd"),
+    "itd+energy": Task((ITDFeature(), EnergyFeature()), ("u", "omega"), "itd+energy"),
+    "ild+itd+energy": Task(
+        (ILDFeature(), ITDFeature(), EnergyFeature()), ("u", "omega"), "ild+itd+energy"
+    ),
 }
 
 
@@ -224,6 +232,19 @@ class ServoConfig:
             raise TypeError(f"estimate must have estimate(rho, spacing), got {self.estimate!r}")
         if not isinstance(self.limits, VelocityLimits):
             raise TypeError(f"limits must be VelocityLimits, got {self.limits!r}")
+
+
+def _check_itd(value: Any) -> float:
+    """The ITD as a float (NaN allowed: not measured); raises ValueError naming ``itd``."""
+    if isinstance(value, bool | str | bytes | complex):
+        raise TypeError(f"itd must be a real number of seconds, got {value!r}")
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise TypeError(f"itd must be a real number of seconds, got {value!r}") from None
+    if math.isinf(value):
+        raise ValueError(f"itd must be finite or NaN (not measured), got {value}")
+    return value
 
 
 def _enum(kind: type[enum.Enum], name: str, value: Any) -> Any:
@@ -381,7 +402,7 @@ class Servo:
         for key, value in values.items():
             if key not in keys:
                 raise ValueError(f"no feature of this task takes a desired {key!r}")
-            given[key] = positive(f"desired {key}", value)
+            given[key] = value if key == "itd" else positive(f"desired {key}", value)
         features = tuple(f.with_desired(given[f.key]) if f.key in given else f
                          for f in self._features)  # fmt: skip
         desired = {**self._desired, **given}
@@ -429,18 +450,23 @@ class Servo:
         )
 
     # -- the law ----------------------------------------------------------------------
-    def command(self, left: float, right: float) -> Command:
+    def command(self, left: float, right: float, *, itd: float | None = None) -> Command:
         """(u, omega) for the energies of the left and right microphones."""
-        return self.step(left, right).command
+        return self.step(left, right, itd=itd).command
 
-    def step(self, left: float, right: float) -> ServoStep:
-        """One control step with its diagnostics (features, error, J, det, gain, status)."""
+    def step(self, left: float, right: float, *, itd: float | None = None) -> ServoStep:
+        """One control step with its diagnostics (features, error, J, det, gain, status).
+
+        ``itd`` is the window's ITD in seconds (None or NaN: not measured). A task with the
+        ITD feature stops for a step without a valid ITD (status ``no_signal``).
+        """
         if self._untaught:
             key = self._untaught[0]
             raise RuntimeError(f"desired {key} not set: call set_desired({key}=...) or teach()")
         features = self._features
         config = self._config
-        m = Measurement(check_energy("left", left), check_energy("right", right))
+        m = Measurement(check_energy("left", left), check_energy("right", right),
+                        math.nan if itd is None else _check_itd(itd))  # fmt: skip
         floor = config.min_energy
         names = self._names
         if m.e_left <= floor and m.e_right <= floor:
@@ -448,6 +474,8 @@ class Servo:
         if m.e_left <= floor or m.e_right <= floor:
             return ServoStep(_ZERO, ServoStatus.SILENT_CHANNEL, names=names)
         values = tuple([f.value(m) for f in features])
+        if m.itd != m.itd and any(v != v for v in values):  # the ITD feature, unmeasured
+            return ServoStep(_ZERO, ServoStatus.NO_SIGNAL, names=names)
         errors = tuple([f.error(v) for f, v in zip(features, values)])
         at = config.interaction
         if at is InteractionAt.CURRENT:

@@ -3,6 +3,11 @@
 A listener is anything with ``reset(rng)`` and ``hear(t, mics_xyz, source_xyz, facing)``
 returning (E_left, E_right). The free-field listener below implements eqs. (7)-(8); the
 acoustic engines of :mod:`auralservo.acoustics` plug in through the same protocol.
+
+A listener may also give the ITD of the window it heard last, by ``last_itd() -> float``
+(seconds, t_left - t_right; NaN when it has none). The three listeners here do: free field
+and the energy engine from the direct path (plus, for the energy engine, a fluctuation
+model, :mod:`auralservo.acoustics.itd`), the signal engine by GCC-PHAT on its audio.
 """
 
 from __future__ import annotations
@@ -15,13 +20,18 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 
 from ..acoustics.directivity import Directivity, Omnidirectional, emission_gain
+from ..acoustics.itd import ITDFluctuation, direct_energies, geometric_itd
+from ..core.interaction import SPEED_OF_SOUND
 from ..sensing.energies import StreamingEnergyEstimator
+from ..sensing.itd import ITDEstimator
 
 if TYPE_CHECKING:
     from ..acoustics.energy_engine import EnergyEngine
     from ..acoustics.signal_engine import SignalEngine
 
-__all__ = ["Listener", "FreeFieldListener", "SignalListener", "EnergyListener"]
+__all__ = ["Listener", "FreeFieldListener", "SignalListener", "EnergyListener", "listener_itd"]
+
+_NAN = float("nan")
 
 
 class Listener(Protocol):
@@ -32,6 +42,17 @@ class Listener(Protocol):
     ) -> tuple[float, float]: ...
 
 
+def listener_itd(listener: object) -> float:
+    """The ITD (s) of the window ``listener`` heard last; NaN if it gives none."""
+    get = getattr(listener, "last_itd", None)
+    return _NAN if get is None else float(get())
+
+
+def _spacing(mics_xyz: np.ndarray) -> float:
+    m = np.asarray(mics_xyz, dtype=float)
+    return float(math.dist(m[0], m[1]))
+
+
 @dataclass
 class FreeFieldListener:
     """Free-field energies E_i = P D(theta)^2 / l_i^2 (eqs. 7-8), with optional fluctuation.
@@ -39,13 +60,15 @@ class FreeFieldListener:
     ``dof`` is the number of degrees of freedom of the window energy (about 2BT for a
     band B and window T); each energy is multiplied by an independent Gamma(dof/2, 2/dof)
     draw, of mean 1 and coefficient of variation sqrt(2/dof). ``None`` gives exact energies.
-    ``noise_power`` adds a constant noise floor to both channels.
+    ``noise_power`` adds a constant noise floor to both channels. Its ITD is the direct
+    path's, exact unless ``itd_fluctuation`` draws GCC-PHAT-like errors around it.
     """
 
     power: float = 1.0
     directivity: Directivity = Omnidirectional()
     dof: float | None = None
     noise_power: float = 0.0
+    itd_fluctuation: ITDFluctuation | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.power) and self.power > 0):
@@ -55,9 +78,15 @@ class FreeFieldListener:
         if not (math.isfinite(self.noise_power) and self.noise_power >= 0):
             raise ValueError(f"noise_power must be finite and >= 0, got {self.noise_power}")
         self._rng = np.random.default_rng(0)
+        self._itd = _NAN
 
     def reset(self, rng: np.random.Generator) -> None:
         self._rng = rng
+        self._itd = _NAN
+
+    def last_itd(self) -> float:
+        """The ITD (s) of the window heard last; NaN before the first."""
+        return self._itd
 
     def expected(self, mics_xyz: np.ndarray, source_xyz: np.ndarray, facing: float) -> np.ndarray:
         """Expected energies (E_left, E_right) without fluctuation."""
@@ -73,6 +102,13 @@ class FreeFieldListener:
         e = self.expected(mics_xyz, source_xyz, facing)
         if self.dof is not None:
             e = e * self._rng.gamma(0.5 * self.dof, 2.0 / self.dof, size=2)
+        tau = geometric_itd(mics_xyz, source_xyz)
+        if self.itd_fluctuation is not None:
+            direct = float(np.mean(e)) - self.noise_power
+            q = direct / self.noise_power if self.noise_power > 0 else math.inf
+            limit = _spacing(mics_xyz) / SPEED_OF_SOUND
+            tau = self.itd_fluctuation.sample(tau, q, limit, self._rng)
+        self._itd = tau
         return float(e[0]), float(e[1])
 
 
@@ -86,7 +122,9 @@ class SignalListener:
     extra window first, so that every reading covers a full window.
 
     ``make_engine(rng)`` builds a fresh engine for a run; ``expected`` gives the noise-free
-    expected energies (for setting a noise floor from an SNR).
+    expected energies (for setting a noise floor from an SNR). The ITD of each window is
+    GCC-PHAT's on the same audio (:class:`~auralservo.sensing.itd.ITDEstimator`), over
+    the same window as the energies.
     """
 
     def __init__(
@@ -104,11 +142,17 @@ class SignalListener:
         self._expected = expected
         self.engine: SignalEngine | None = None
         self._t0 = 0.0
+        self._itd: ITDEstimator | None = None
 
     def reset(self, rng: np.random.Generator) -> None:
         self.engine = self._make_engine(rng)
         self.estimator.reset()
         self._t0 = 0.0
+        self._itd = None
+
+    def last_itd(self) -> float:
+        """GCC-PHAT's ITD (s) of the window heard last; NaN before the first."""
+        return _NAN if self._itd is None else self._itd.latest
 
     def hear(
         self, t: float, mics_xyz: np.ndarray, source_xyz: np.ndarray, facing: float
@@ -121,6 +165,10 @@ class SignalListener:
         audio = self.engine.render(self._t0, n, source_xyz, facing, mics_xyz)
         self._t0 += n / self.engine.fs
         self.estimator.update(audio, fs=self.engine.fs)
+        if self._itd is None:
+            self._itd = ITDEstimator(self.engine.fs, _spacing(mics_xyz),
+                                     self.estimator.window_length)  # fmt: skip
+        self._itd.update(audio)
         reading = self.estimator.latest
         return reading.e_left, reading.e_right
 
@@ -135,25 +183,57 @@ class EnergyListener:
 
     The engine is built at the first :meth:`reset` and reseeded at the next ones, which
     gives the same draws as a new engine without recomputing the image sources.
+
+    Its ITD is the direct path's, drawn through ``itd_fluctuation`` (default: the model
+    fitted to the signal engine's GCC-PHAT) from the window's direct-to-rest ratio, on a
+    random stream of its own: the energies are the same with or without it.
     """
 
-    def __init__(self, make_engine: Callable[[np.random.Generator], EnergyEngine]) -> None:
+    def __init__(
+        self,
+        make_engine: Callable[[np.random.Generator], EnergyEngine],
+        itd_fluctuation: ITDFluctuation | None = None,
+    ) -> None:
         self._make_engine = make_engine
         self.engine: EnergyEngine | None = None
         self._reference: EnergyEngine | None = None  # built on the first expected() call
+        self.itd_fluctuation = ITDFluctuation() if itd_fluctuation is None else itd_fluctuation
+        self._itd_rng = np.random.default_rng(0)
+        self._itd_args: tuple | None = None
+        self._itd = _NAN
 
     def reset(self, rng: np.random.Generator) -> None:
+        self._itd_rng = rng.spawn(1)[0]  # spawning draws nothing from rng
+        self._itd_args, self._itd = None, _NAN
         if self.engine is None:
             self.engine = self._make_engine(rng)
         else:
             self.engine.reseed(rng)
+
+    def last_itd(self) -> float:
+        """The ITD (s) of the window heard last, drawn once per window; NaN before the first."""
+        if self._itd_args is not None:
+            mics_xyz, source_xyz, facing, mean = self._itd_args
+            self._itd_args = None
+            engine = self.engine
+            gain = emission_gain(engine.directivity, source_xyz, facing, mics_xyz)
+            direct = float(np.mean(direct_energies(mics_xyz, source_xyz, engine.signal_power,
+                                                   gain)))  # fmt: skip
+            rest = float(np.mean(mean)) - direct
+            q = direct / rest if rest > 0 else math.inf
+            tau = geometric_itd(mics_xyz, source_xyz)
+            limit = _spacing(mics_xyz) / SPEED_OF_SOUND
+            self._itd = self.itd_fluctuation.sample(tau, q, limit, self._itd_rng)
+        return self._itd
 
     def hear(
         self, t: float, mics_xyz: np.ndarray, source_xyz: np.ndarray, facing: float
     ) -> tuple[float, float]:
         if self.engine is None:
             raise RuntimeError("call reset(rng) before hear()")
-        e_left, e_right = self.engine.energies(source_xyz, facing, mics_xyz, t)
+        stats = self.engine.statistics(source_xyz, facing, mics_xyz, t)
+        e_left, e_right = self.engine.sample(stats)
+        self._itd_args = (mics_xyz, source_xyz, facing, stats.mean)
         return float(e_left), float(e_right)
 
     def expected(self, mics_xyz: np.ndarray, source_xyz: np.ndarray, facing: float) -> np.ndarray:

@@ -16,7 +16,7 @@ from ..core.geometry import MicPair, Pose
 from ..core.law import Command
 from ..loop import GroundTruth, Observation, Transition
 from ..rng import RngLike, as_rng
-from .listeners import Listener
+from .listeners import Listener, listener_itd
 from .robot import Unicycle
 from .trajectories import Trajectory
 
@@ -141,4 +141,4 @@ class SimulatedWorld:
         e_left, e_right = self.listener.hear(
             t, self.robot.microphones_xyz(pose), src, float(self.source.heading(t))
         )
-        return Observation(t, float(e_left), float(e_right), truth)
+        return Observation(t, float(e_left), float(e_right), truth, listener_itd(self.listener))
