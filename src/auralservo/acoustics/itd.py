@@ -13,8 +13,13 @@ reflections, the diffuse tail and noise:
   ``jitter / sqrt(q)`` (seconds), clipped into the valid range.
 
 The constants are fitted to the signal engine's GCC-PHAT (:mod:`auralservo.sensing.itd`)
-in the 8 x 6 x 3 m room at RT60 0.3-0.9 s; ``benchmarks/validate_itd_model.py`` prints
-the comparison and a test checks it at two poses.
+in the 8 x 6 x 3 m room of Fig. 5 at RT60 0.3-0.88 s, 1-3 m, bearings 0-80 degrees;
+``benchmarks/validate_itd_model.py`` prints the comparison pose by pose, and a test checks
+it at two poses. What it does not capture: the signal engine's outliers are not uniform
+but sit at the ITD of a strong reflection (a side wall's image, some 300-500 us away), and
+they are rarer with the source straight ahead (its reflections share its ITD) and more
+frequent near endfire; the model matches their rate averaged over bearings, not where
+they fall.
 """
 
 from __future__ import annotations
@@ -58,8 +63,8 @@ class ITDFluctuation:
     which half the windows are outliers; ``slope``: how fast outliers vanish with q.
     """
 
-    jitter: float = 6e-6
-    q_half: float = 0.02
+    jitter: float = 2e-6
+    q_half: float = 0.1
     slope: float = 2.0
 
     def __post_init__(self) -> None:
