@@ -80,7 +80,8 @@ class World(Protocol):
 class Controller(Protocol):
     """What :func:`drive` closes the loop with: a :class:`Servo`, or any controller (such as
     a localize-then-move baseline) that answers each window with a :class:`ServoStep`, and
-    whose ``task.names`` label the values it reports."""
+    whose ``task.names`` label the values it reports (and ``mics`` and ``desired``, which
+    the run records)."""
 
     @property
     def task(self) -> Any: ...

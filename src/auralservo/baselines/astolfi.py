@@ -1,0 +1,55 @@
+"""The polar-coordinates go-to-pose controller of Astolfi (1999) for the unicycle.
+
+In the goal's frame, the robot is at distance r from the goal, the goal's direction makes
+angle alpha with the robot's heading, and beta = -theta - alpha (Siegwart, Nourbakhsh and
+Scaramuzza, Introduction to Autonomous Mobile Robots, Sec. 3.6.2). The law
+
+    u = k_r r,   omega = k_alpha alpha + k_beta beta
+
+is locally exponentially stable for k_r > 0, k_beta < 0, k_alpha - k_r > 0.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .doa import wrap
+
+__all__ = ["AstolfiGains", "astolfi_command"]
+
+
+@dataclass(frozen=True)
+class AstolfiGains:
+    """k_r, k_alpha, k_beta of the law; checked against the stability condition."""
+
+    k_r: float = 0.5
+    k_alpha: float = 1.5
+    k_beta: float = -0.3
+
+    def __post_init__(self) -> None:
+        if not (self.k_r > 0 and self.k_beta < 0 and self.k_alpha - self.k_r > 0):
+            raise ValueError(
+                "gains must satisfy k_r > 0, k_beta < 0, k_alpha > k_r (Astolfi 1999), got "
+                f"k_r={self.k_r}, k_alpha={self.k_alpha}, k_beta={self.k_beta}"
+            )
+
+
+def astolfi_command(
+    pose: tuple[float, float, float],
+    goal: tuple[float, float, float],
+    gains: AstolfiGains,
+    turn_first: float = math.pi / 2,
+) -> tuple[float, float]:
+    """(u, omega) driving ``pose`` (x, y, theta) to ``goal`` (x, y, theta), forward only.
+
+    When the goal lies more than ``turn_first`` off the heading the robot turns in place
+    (u = 0) rather than reversing.
+    """
+    dx, dy = goal[0] - pose[0], goal[1] - pose[1]
+    r = math.hypot(dx, dy)
+    alpha = wrap(math.atan2(dy, dx) - pose[2]) if r > 1e-9 else 0.0
+    beta = wrap(goal[2] - pose[2] - alpha)  # -theta - alpha, theta in the goal's frame
+    u = gains.k_r * r if abs(alpha) <= turn_first else 0.0
+    omega = gains.k_alpha * alpha + gains.k_beta * beta
+    return u, omega
