@@ -39,17 +39,21 @@ def astolfi_command(
     pose: tuple[float, float, float],
     goal: tuple[float, float, float],
     gains: AstolfiGains,
-    turn_first: float = math.pi / 2,
+    reverse_within: float = 0.0,
 ) -> tuple[float, float]:
-    """(u, omega) driving ``pose`` (x, y, theta) to ``goal`` (x, y, theta), forward only.
+    """(u, omega) driving ``pose`` (x, y, theta) to ``goal`` (x, y, theta).
 
-    When the goal lies more than ``turn_first`` off the heading the robot turns in place
-    (u = 0) rather than reversing.
+    With the goal more than 90 degrees off the heading, the robot reverses when the goal is
+    within ``reverse_within`` metres (Astolfi's law in the backward frame: heading and goal
+    heading both turned by pi, u negated), and otherwise turns in place (u = 0).
     """
     dx, dy = goal[0] - pose[0], goal[1] - pose[1]
     r = math.hypot(dx, dy)
     alpha = wrap(math.atan2(dy, dx) - pose[2]) if r > 1e-9 else 0.0
+    sign = 1.0
+    if abs(alpha) > math.pi / 2:
+        if r >= reverse_within:  # far behind: turn towards it first
+            return 0.0, gains.k_alpha * alpha
+        alpha, sign = wrap(alpha + math.pi), -1.0
     beta = wrap(goal[2] - pose[2] - alpha)  # -theta - alpha, theta in the goal's frame
-    u = gains.k_r * r if abs(alpha) <= turn_first else 0.0
-    omega = gains.k_alpha * alpha + gains.k_beta * beta
-    return u, omega
+    return sign * gains.k_r * r, gains.k_alpha * alpha + gains.k_beta * beta

@@ -57,9 +57,10 @@ class PipelineSettings:
     history: int = 5  # fixes in the median
     goal_radius: float = 0.01  # m: closer, the robot only turns to face the source
     relocate: float = 0.5  # m: the approach direction is fixed again beyond this move
+    reverse_within: float = 1.0  # m: a goal behind and this close is reached in reverse
 
     def __post_init__(self) -> None:
-        for name in ("probe_rate", "min_margin", "goal_radius", "relocate"):
+        for name in ("probe_rate", "min_margin", "goal_radius", "relocate", "reverse_within"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v}")
@@ -117,6 +118,7 @@ class LocalizeThenMove:
         self.limits = limits if limits is not None else VelocityLimits()
         self.settings = settings if settings is not None else PipelineSettings()
         self.task = PipelineTask()
+        self.uses_itd = True  # its DOA comes from the ITD
         self.desired_energy: float | None = None
         self.reset()
 
@@ -231,7 +233,7 @@ class LocalizeThenMove:
         if math.hypot(goal[0] - self.pose[0], goal[1] - self.pose[1]) < s.goal_radius:
             u, omega = 0.0, s.gains.k_alpha * to_source
         else:
-            u, omega = astolfi_command(self.pose, goal, s.gains)
+            u, omega = astolfi_command(self.pose, goal, s.gains, s.reverse_within)
         distance = math.hypot(sx - mx, sy - my)
         return self._act(u, omega, ServoStatus.OK, (-phi, r), (to_source, distance -
                          self.desired_distance))  # fmt: skip

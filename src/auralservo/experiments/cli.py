@@ -68,6 +68,19 @@ def register(subparsers: Any) -> None:
     ex.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
     ex.set_defaults(handler=_guard(_experiment, "experiment"))
 
+    cp = subparsers.add_parser(
+        "compare", help="the aural servo against localize-then-move on the same scenarios"
+    )
+    cp.add_argument("--scenarios", help="comma-separated (default: all of them)")
+    cp.add_argument("--methods", help="comma-separated (default: all of them)")
+    cp.add_argument("--quick", action="store_true", help="one short episode per cell")
+    cp.add_argument("--seed", type=int, help="the evaluation seed (default 2026)")
+    cp.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
+    cp.add_argument("--scheduler", help="address of a Dask distributed scheduler")
+    cp.add_argument("--out", type=Path, default=Path("out") / "compare", help="output directory")
+    cp.add_argument("--no-plot", action="store_true", help="skip the figures")
+    cp.set_defaults(handler=_guard(_compare, "compare"))
+
 
 def _guard(fn: Any, name: str) -> Any:
     def run(args: argparse.Namespace) -> int:
@@ -154,4 +167,19 @@ def _experiment(args: argparse.Namespace) -> int:
     print(report.headline)
     print(f"{args.name}: {report.episodes} episodes in {seconds:.1f} s "
           f"({report.episodes / seconds:.1f} episodes/s). Report: {out}/report.md")
+    return 0
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from .compare import EVAL_SEED, run_compare, write_report
+
+    def names(text: str | None) -> list[str] | None:
+        return None if text is None else [t.strip() for t in text.split(",") if t.strip()]
+
+    result = run_compare(names(args.scenarios), names(args.methods), quick=args.quick,
+                         seed=EVAL_SEED if args.seed is None else args.seed,
+                         workers=args.workers, scheduler=args.scheduler)  # fmt: skip
+    report = write_report(result, args.out, figures=not args.no_plot)
+    print(f"compare: {len(result.rows)} episodes ({len(result.methods)} methods, "
+          f"{len(result.scenarios)} scenarios) in {result.seconds:.1f} s. Report: {report}")
     return 0

@@ -12,7 +12,8 @@ import numpy as np
 
 from ..viz import _pyplot, plot_runs, save_figure
 
-__all__ = ["heatmap", "curves", "sweep_figures", "trajectories", "time_series", "save_figure"]
+__all__ = ["heatmap", "curves", "sweep_figures", "trajectories", "time_series", "save_figure",
+           "compare_figures"]  # fmt: skip
 
 
 def _levels(values: Sequence[Any]) -> list[Any]:
@@ -167,3 +168,54 @@ def time_series(runs: Sequence[Any], labels: Sequence[str] = (), desired_distanc
     if title:
         axes[0].set_title(title, fontsize=10)
     return fig
+
+
+def compare_figures(result: Any, out: str | Path) -> list[Path]:
+    """The figures of ``auralservo compare``: sample trajectories of each method on the
+    first scenario, overlaid (coloured by outcome), and the success rate against RT60
+    (with the 95 % interval) when the RT60 scenario ran."""
+    from .build import build_environment
+    from .compare import SCENARIOS, summary_table
+
+    plt = _pyplot()
+    out = Path(out)
+    paths: list[Path] = []
+    if result.samples:
+        methods = list(result.samples)
+        first = result.scenarios[0]
+        env = build_environment(SCENARIOS[first].factory(result.quick, 0).scenario)
+        rooms = env.zones if env is not None else None
+        fig, axes = plt.subplots(1, len(methods), figsize=(3.6 * len(methods), 3.6),
+                                 squeeze=False)  # fmt: skip
+        for ax, m in zip(axes[0], methods):
+            plot_runs(result.samples[m], ax=ax, rooms=rooms, title=m)
+        fig.tight_layout()
+        path = out / f"trajectories-{first}.png"
+        save_figure(fig, path)
+        plt.close(fig)
+        paths.append(path)
+    if "rt60" in result.scenarios:
+        sweep = SCENARIOS["rt60"].factory(result.quick, 0)
+        rows = []
+        for cell, values in enumerate(sweep.cells):
+            for r in summary_table(result, "rt60", cell):
+                rows.append({**r, "rt60": float(values[0])})
+        fig, ax = plt.subplots(figsize=(5.6, 3.6))
+        for m in result.methods:
+            rs = [r for r in rows if r["method"] == m]
+            x = [r["rt60"] for r in rs]
+            y = np.array([r["success_rate"] for r in rs])
+            lo = np.array([r["success_lo95"] for r in rs])
+            hi = np.array([r["success_hi95"] for r in rs])
+            (line,) = ax.plot(x, 100 * y, "o-", label=m)
+            ax.fill_between(x, 100 * lo, 100 * hi, color=line.get_color(), alpha=0.12)
+        ax.set_xlabel("RT60 (s)")
+        ax.set_ylabel("success rate (%)")
+        ax.set_ylim(-2, 102)
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        path = out / "success-vs-rt60.png"
+        save_figure(fig, path)
+        plt.close(fig)
+        paths.append(path)
+    return paths

@@ -72,12 +72,13 @@ def method_controller(name: str, scenario: Scenario) -> Any:
     return factory(scenario)
 
 
-def run_method(name: str, scenario: Scenario) -> RunResult:
-    """Teach method ``name``'s controller and drive it through the scenario's world, as
-    :meth:`ScenarioBuild.run` does for the scenario's own servo (same seeds, same world)."""
+def run_method(name: str, scenario: Scenario, factory: MethodFactory | None = None) -> RunResult:
+    """Teach method ``name``'s controller (built by ``factory``, by default the registered
+    one) and drive it through the scenario's world, as :meth:`ScenarioBuild.run` does for
+    the scenario's own servo (same seeds, same world)."""
     build = ScenarioBuild(scenario)
     build.check()
-    controller = method_controller(name, scenario)
+    controller = factory(scenario) if factory is not None else method_controller(name, scenario)
     teach_seed, run_seed = np.random.SeedSequence(scenario["seed"]).spawn(2)
     if scenario["engine"] == "signal":
         teacher = build.listener(duration=scenario["teach"]["windows"] * scenario["dt"] + 1.0)

@@ -468,11 +468,21 @@ _SWEEPS: dict[int, Sweep] = {}
 
 def run_batch(payload: dict[str, Any], indices: Sequence[int]) -> list[dict[str, Any]]:
     """Run the episodes ``indices`` of the sweep ``payload`` (:meth:`Sweep.to_dict`): the
-    task that a joblib or Dask worker runs. Rows come back in the order of ``indices``."""
-    key = hash(repr(payload))
+    task that a joblib or Dask worker runs. Rows come back in the order of ``indices``.
+
+    A payload with a ``"method"`` key runs that method of :mod:`.methods` instead of the
+    scenario's own servo (``auralservo compare``), built by ``payload["factory"]`` when
+    given (so that methods registered in the parent process run in workers too)."""
+    key = hash(repr({k: v for k, v in payload.items() if k != "factory"}))
     sweep = _SWEEPS.get(key)
     if sweep is None:
         sweep = _SWEEPS[key] = Sweep.from_dict(payload)
+    if "method" in payload:
+        from .compare import run_method_episode
+
+        factory = payload.get("factory")
+        return [run_method_episode(sweep, payload["method"], i, factory=factory)
+                for i in indices]  # fmt: skip
     return [run_episode(sweep, i) for i in indices]
 
 
