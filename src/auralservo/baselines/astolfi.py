@@ -40,20 +40,22 @@ def astolfi_command(
     goal: tuple[float, float, float],
     gains: AstolfiGains,
     reverse_within: float = 0.0,
+    turn_first: float = math.pi / 2,
 ) -> tuple[float, float]:
     """(u, omega) driving ``pose`` (x, y, theta) to ``goal`` (x, y, theta).
 
     With the goal more than 90 degrees off the heading, the robot reverses when the goal is
     within ``reverse_within`` metres (Astolfi's law in the backward frame: heading and goal
-    heading both turned by pi, u negated), and otherwise turns in place (u = 0).
+    heading both turned by pi, u negated). Otherwise, with the goal more than
+    ``turn_first`` off the heading, it turns in place towards it (u = 0).
     """
     dx, dy = goal[0] - pose[0], goal[1] - pose[1]
     r = math.hypot(dx, dy)
     alpha = wrap(math.atan2(dy, dx) - pose[2]) if r > 1e-9 else 0.0
     sign = 1.0
-    if abs(alpha) > math.pi / 2:
-        if r >= reverse_within:  # far behind: turn towards it first
-            return 0.0, gains.k_alpha * alpha
+    if abs(alpha) > math.pi / 2 and r < reverse_within:
         alpha, sign = wrap(alpha + math.pi), -1.0
+    elif abs(alpha) > turn_first:  # turn towards the goal first
+        return 0.0, gains.k_alpha * alpha
     beta = wrap(goal[2] - pose[2] - alpha)  # -theta - alpha, theta in the goal's frame
     return sign * gains.k_r * r, gains.k_alpha * alpha + gains.k_beta * beta

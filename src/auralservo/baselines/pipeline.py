@@ -15,10 +15,16 @@ The classic sound-source-localization approach, against which the paper argues:
    integral of its own commands); the estimate is the coordinate-wise median of the last
    ``history`` fixes, which rejects GCC-PHAT's outliers.
 5. **Go to pose**: the goal is the pose at the desired distance from the estimated source,
-   facing it, along the approach direction fixed when the source was first located (and
-   again whenever the estimate has moved by more than ``relocate`` metres); Astolfi's
-   controller (:mod:`.astolfi`) drives the wheel axis there; u and omega are clipped to
-   the limits separately.
+   facing it, on the current line of sight; Astolfi's controller (:mod:`.astolfi`) drives
+   the wheel axis there, turning in place first while the goal is more than
+   ``turn_first`` off the heading; u and omega are clipped to the limits separately. On
+   the wheel axis's line of sight Astolfi's beta is 0 and the law reduces to
+   u = k_r r, omega = k_alpha alpha; the goal slides as the estimate improves, which
+   matters: the reverberant field makes far sources sound near, so the first goals fall
+   short, and ranging is exact only at the taught distance. ``fixed_approach=True`` fixes
+   the approach direction when the source is first located (and again when the estimate
+   moves by more than ``relocate``), the textbook go-to-pose; on the tuning starts it did
+   worse (see the README).
 
 :class:`LocalizeThenMove` answers :func:`auralservo.loop.drive` like a servo does:
 ``step(left, right, itd=...)`` returns a :class:`~auralservo.core.servo.ServoStep`. It keeps
@@ -51,16 +57,20 @@ class PipelineSettings:
     gains: AstolfiGains = field(default_factory=AstolfiGains)
     probe_rate: float = 0.8  # rad/s, the in-place turn of a probe
     probe_steps: int = 6  # control periods of one probe turn
-    listen_steps: int = 3  # windows heard at rest before and after a probe
+    listen_steps: int = 7  # windows heard at rest before and after a probe (median)
     max_probes: int = 4
     min_margin: float = 0.1  # of the front/back decision, in units of sin(phi)
     history: int = 5  # fixes in the median
-    goal_radius: float = 0.01  # m: closer, the robot only turns to face the source
-    relocate: float = 0.5  # m: the approach direction is fixed again beyond this move
+    goal_radius: float = 0.15  # m: closer, it faces the source and ranges along its heading
+    turn_first: float = math.pi / 3  # goal further off the heading: turn in place first
+    endfire: float = 0.95  # |sin(phi)| above this: no new fix (front and back too close)
+    fixed_approach: bool = False  # True: approach along the first line of sight
+    relocate: float = 0.5  # m: with fixed_approach, fixed again beyond this move
     reverse_within: float = 1.0  # m: a goal behind and this close is reached in reverse
 
     def __post_init__(self) -> None:
-        for name in ("probe_rate", "min_margin", "goal_radius", "relocate", "reverse_within"):
+        for name in ("probe_rate", "min_margin", "goal_radius", "relocate", "reverse_within",
+                     "turn_first", "endfire"):  # fmt: skip
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v}")
@@ -193,10 +203,12 @@ class LocalizeThenMove:
             if margin >= s.min_margin or self.probes >= s.max_probes:
                 self.front, self.phase = front, _TRACK
                 return self._act(0.0, 0.0, ServoStatus.OK)
-        # (another) probe: turn towards the source's side (clockwise when it is on the right)
+        # (another) probe: turn towards the source's side (clockwise when it is on the right),
+        # the side heard first: a later median may be an outlier's
         self._sine_before = now
         self._turned = 0.0
-        self._turn_rate = -s.probe_rate if now > 0 else s.probe_rate
+        if not self.probes:
+            self._turn_rate = -s.probe_rate if now > 0 else s.probe_rate
         self._probe_k = 0
         self.probes += 1
         self.phase = _PROBE
@@ -219,22 +231,29 @@ class LocalizeThenMove:
             phi = min((front, back), key=lambda p: abs(wrap(p - predicted)))
         r = range_from_energy(energy, self.desired_energy, self.desired_distance)
         direction = th - phi  # phi is clockwise from forward
-        self._fixes.append((mx + r * math.cos(direction), my + r * math.sin(direction)))
+        if self.source is None or abs(sine) <= s.endfire:
+            self._fixes.append((mx + r * math.cos(direction), my + r * math.sin(direction)))
         sx = statistics.median(p[0] for p in self._fixes)
         sy = statistics.median(p[1] for p in self._fixes)
         self.source = (sx, sy)
-        if self._anchor is None or math.dist(self._anchor, self.source) > s.relocate:
+        if (not s.fixed_approach or self._anchor is None
+                or math.dist(self._anchor, self.source) > s.relocate):  # fmt: skip
+            # from the wheel axis: on its line of sight Astolfi's beta is 0 at every step
             self._anchor = self.source
-            self._approach = math.atan2(sy - my, sx - mx)
+            self._approach = math.atan2(sy - self.pose[1], sx - self.pose[0])
         back_off = self.desired_distance + self.mics.offset
         goal = (sx - back_off * math.cos(self._approach), sy - back_off * math.sin(self._approach),
                 self._approach)  # fmt: skip
         to_source = wrap(math.atan2(sy - my, sx - mx) - th)
-        if math.hypot(goal[0] - self.pose[0], goal[1] - self.pose[1]) < s.goal_radius:
-            u, omega = 0.0, s.gains.k_alpha * to_source
-        else:
-            u, omega = astolfi_command(self.pose, goal, s.gains, s.reverse_within)
         distance = math.hypot(sx - mx, sy - my)
+        if math.hypot(goal[0] - self.pose[0], goal[1] - self.pose[1]) < s.goal_radius:
+            # at the goal, whose direction the estimate's noise makes erratic: face the
+            # source and range along the heading
+            u = s.gains.k_r * (distance - self.desired_distance) * max(math.cos(to_source), 0.0)
+            omega = s.gains.k_alpha * to_source
+        else:
+            u, omega = astolfi_command(self.pose, goal, s.gains, s.reverse_within,
+                                       s.turn_first)  # fmt: skip
         return self._act(u, omega, ServoStatus.OK, (-phi, r), (to_source, distance -
                          self.desired_distance))  # fmt: skip
 

@@ -79,9 +79,16 @@ class CompareScenario:
 
 
 def _base(name: str, **changes: Any) -> dict[str, Any]:
-    """A built-in scenario's table on the energy engine, with top-level ``changes``."""
+    """A built-in scenario's table on the energy engine, with an omnidirectional source and
+    top-level ``changes``.
+
+    Omnidirectional, because every method here ranges by the energy against E* taught in
+    front of the source: with the loudspeaker of Fig. 5, a robot approaching from its side
+    or back stops short of 0.8 m whatever its method, which says nothing about localizing
+    against servoing."""
     data = copy.deepcopy(load_scenario(name).data)
     data["engine"] = "energy"
+    data["source"]["directivity"] = {"kind": "omni"}
     data.update(changes)
     return data
 
