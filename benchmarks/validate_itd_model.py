@@ -6,7 +6,7 @@ renders ``--windows`` windows with the signal engine at a fixed pose, estimates 
 GCC-PHAT, and prints, next to the model's draws at the same pose: the fraction of outliers
 (error > 50 us, about 2.4 samples) and the spread (median absolute error) of the others.
 
-    PYTHONPATH=src python benchmarks/validate_itd_model.py [--windows 40]
+    PYTHONPATH=src python benchmarks/validate_itd_model.py [--windows 40] [--omni]
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ def stats(err: np.ndarray) -> tuple[float, float]:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--windows", type=int, default=40)
+    ap.add_argument("--omni", action="store_true", help="an omnidirectional source (compare)")
     args = ap.parse_args()
     model = ITDFluctuation()
     rng = np.random.default_rng(1)
@@ -43,6 +44,8 @@ def main() -> None:
     for rt60 in (0.3, 0.58, 0.88):
         data = copy.deepcopy(load_scenario("paper-positioning").data)
         data["environment"]["zones"][0]["rt60"] = rt60
+        if args.omni:
+            data["source"]["directivity"] = {"kind": "omni"}
         base = parse_scenario({**data, "engine": "signal", "duration": 60.0})
         build = ScenarioBuild(base)
         src = np.array([*build.source.trajectory.position(0.0), build.source.height])

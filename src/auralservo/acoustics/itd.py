@@ -7,19 +7,22 @@ tau > 0 for a source on the right). :class:`ITDFluctuation` draws the estimate a
 from the direct-to-rest ratio q = E_direct / (E_total - E_direct), the rest being
 reflections, the diffuse tail and noise:
 
-- with probability ``p_out(q) = 1 / (1 + (q / q_half)^slope)`` the peak belongs to a
-  reflection or to noise, and the estimate is uniform over the valid range [-d/c, d/c];
+- with probability ``p_out = |sin phi| / (1 + (q / q_half)^slope)``, phi the direct
+  path's bearing (sin phi = tau c / d), the peak belongs to a reflection or to noise, and
+  the estimate is uniform over the valid range [-d/c, d/c];
 - otherwise it is the direct path's tau plus Gaussian jitter of standard deviation
   ``jitter / sqrt(q)`` (seconds), clipped into the valid range.
 
 The constants are fitted to the signal engine's GCC-PHAT (:mod:`auralservo.sensing.itd`)
-in the 8 x 6 x 3 m room of Fig. 5 at RT60 0.3-0.88 s, 1-3 m, bearings 0-80 degrees;
+in the 8 x 6 x 3 m room of Fig. 5 at RT60 0.3-0.88 s, 1-3 m, bearings 0-80 degrees, with
+the loudspeaker and with an omnidirectional source;
 ``benchmarks/validate_itd_model.py`` prints the comparison pose by pose, and a test checks
 it at two poses. What it does not capture: the signal engine's outliers are not uniform
 but sit at the ITD of a strong reflection (a side wall's image, some 300-500 us away), and
-they are rarer with the source straight ahead (its reflections share its ITD) and more
-frequent near endfire; the model matches their rate averaged over bearings, not where
-they fall.
+the signal engine never gave one with the source straight ahead (its strongest
+reflections, floor and ceiling, share its ITD), hence the factor |sin phi|. Their rate
+varies from pose to pose by more than the model says (0 to 0.7 at the same q); the model
+matches it averaged over bearings within about a factor of two, not where they fall.
 """
 
 from __future__ import annotations
@@ -64,8 +67,8 @@ class ITDFluctuation:
     """
 
     jitter: float = 2e-6
-    q_half: float = 0.1
-    slope: float = 2.0
+    q_half: float = 0.075
+    slope: float = 1.5
 
     def __post_init__(self) -> None:
         for name in ("jitter", "q_half", "slope"):
@@ -73,11 +76,11 @@ class ITDFluctuation:
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v}")
 
-    def outlier_probability(self, q: float) -> float:
-        """p_out(q) = 1 / (1 + (q / q_half)^slope); 1 at q = 0."""
+    def outlier_probability(self, q: float, sine: float = 1.0) -> float:
+        """p_out = |sine| / (1 + (q / q_half)^slope); |sine| at q = 0."""
         if not q > 0:
-            return 1.0
-        return 1.0 / (1.0 + (q / self.q_half) ** self.slope)
+            return abs(sine)
+        return abs(sine) / (1.0 + (q / self.q_half) ** self.slope)
 
     def spread(self, q: float) -> float:
         """Standard deviation (s) of the in-peak error at q."""
@@ -88,6 +91,6 @@ class ITDFluctuation:
         if not (math.isfinite(limit) and limit > 0):
             raise ValueError(f"limit must be finite and > 0, got {limit}")
         u, z = rng.random(), rng.standard_normal()
-        if u < self.outlier_probability(q):
+        if u < self.outlier_probability(q, min(abs(tau) / limit, 1.0)):
             return float(rng.uniform(-limit, limit))
         return min(max(tau + self.spread(q) * z, -limit), limit)
