@@ -27,7 +27,9 @@ ALLOWED = {
     "sensing": {"core"},
     "acoustics": {"core", "rng"},
     "simulation": {"core", "sensing", "acoustics", "rng", "loop", "viz"},
-    "experiments": {"core", "sensing", "acoustics", "simulation", "rng", "loop", "viz"},
+    "baselines": {"core"},
+    "experiments": {"core", "sensing", "acoustics", "simulation", "baselines", "rng", "loop",
+                    "viz"},  # fmt: skip
     "live": {"core", "sensing", "simulation", "loop", "viz"},
 }
 

@@ -18,6 +18,9 @@ from .doa import wrap
 
 __all__ = ["AstolfiGains", "astolfi_command"]
 
+#: Closer than this (m), the goal's direction is numerical noise.
+_AT_GOAL = 1e-3
+
 
 @dataclass(frozen=True)
 class AstolfiGains:
@@ -51,7 +54,9 @@ def astolfi_command(
     """
     dx, dy = goal[0] - pose[0], goal[1] - pose[1]
     r = math.hypot(dx, dy)
-    alpha = wrap(math.atan2(dy, dx) - pose[2]) if r > 1e-9 else 0.0
+    if r < _AT_GOAL:  # alpha is undefined on the goal: only turn to the goal's heading
+        return 0.0, gains.k_alpha * wrap(goal[2] - pose[2])
+    alpha = wrap(math.atan2(dy, dx) - pose[2])
     sign = 1.0
     if abs(alpha) > math.pi / 2 and r < reverse_within:
         alpha, sign = wrap(alpha + math.pi), -1.0

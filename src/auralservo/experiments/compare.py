@@ -300,6 +300,7 @@ def run_compare(
                              r["index"]))  # fmt: skip
     kept: dict[str, list[RunResult]] = {}
     if samples and scenarios:
+        samples = 1 if quick else samples
         sweep = SCENARIOS[scenarios[0]].factory(quick, seed)
         n = min(samples, len(sweep))
         for method in methods:
