@@ -12,8 +12,8 @@ import pytest
 from auralservo.baselines import PipelineSettings
 from auralservo.cli import main
 from auralservo.experiments.compare import (
-    SCENARIOS,
     EVAL_SEED,
+    SCENARIOS,
     register_scenario,
     run_compare,
     step_costs,
@@ -47,8 +47,11 @@ def test_a_registered_method_and_scenario_run_in_worker_processes():
     register_method("ltm-two-probes", functools.partial(localize_then_move,
                                                         settings=PipelineSettings(max_probes=2)))
     base = SCENARIOS["room"].factory(True, 0)
-    register_scenario("tiny", lambda quick, seed: Sweep(base.scenario, starts=2, seed=seed,
-                                                        start=base.start, name="tiny"), "two starts")
+    register_scenario(
+        "tiny",
+        lambda quick, seed: Sweep(base.scenario, starts=2, seed=seed, start=base.start),
+        "two starts",
+    )
     try:
         result = run_compare(["tiny"], ["ltm-two-probes", "ild+energy"], quick=True,
                              workers=2, samples=0)  # fmt: skip

@@ -257,8 +257,14 @@ class LocalizeThenMove:
         return self._act(u, omega, ServoStatus.OK, (-phi, r), (to_source, distance -
                          self.desired_distance))  # fmt: skip
 
-    def _act(self, u: float, omega: float, status: ServoStatus,
-             features: tuple[float, ...] = (), error: tuple[float, ...] = ()) -> ServoStep:  # fmt: skip
+    def _act(
+        self,
+        u: float,
+        omega: float,
+        status: ServoStatus,
+        features: tuple[float, ...] = (),
+        error: tuple[float, ...] = (),
+    ) -> ServoStep:
         lim = self.limits
         cu = min(max(u, -lim.linear), lim.linear)
         co = min(max(omega, -lim.angular), lim.angular)

@@ -274,7 +274,9 @@ def run_compare(
     methods = list(METHODS) if methods is None else list(methods)
     for s in scenarios:
         if s not in SCENARIOS:
-            raise SweepError(f"--scenarios: unknown scenario {s!r}; choose from {sorted(SCENARIOS)}")
+            raise SweepError(
+                f"--scenarios: unknown scenario {s!r}; choose from {sorted(SCENARIOS)}"
+            )
     for m in methods:
         if m not in METHODS:
             raise SweepError(f"--methods: unknown method {m!r}; choose from {sorted(METHODS)}")
