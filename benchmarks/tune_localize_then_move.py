@@ -23,6 +23,8 @@ SETTINGS = {
     "ltm-fast": PipelineSettings(gains=AstolfiGains(0.8, 2.0, -0.4)),
     "ltm-long-probe": PipelineSettings(probe_steps=10, probe_rate=0.6),
     "ltm-history-9": PipelineSettings(history=9),
+    "ltm-fixed-approach": PipelineSettings(fixed_approach=True),
+    "ltm-no-reverse": PipelineSettings(reverse_within=1e-6),
 }
 
 

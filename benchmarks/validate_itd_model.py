@@ -36,12 +36,13 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--windows", type=int, default=40)
     ap.add_argument("--omni", action="store_true", help="an omnidirectional source (compare)")
+    ap.add_argument("--rt60", type=float, nargs="+", default=[0.3, 0.58, 0.88])
     args = ap.parse_args()
     model = ITDFluctuation()
     rng = np.random.default_rng(1)
     print(f"{'rt60':>5} {'dist':>5} {'brg':>4} {'q_dB':>6} | {'signal out':>10} {'|err| us':>8}"
           f" | {'model out':>9} {'|err| us':>8}")
-    for rt60 in (0.3, 0.58, 0.88):
+    for rt60 in args.rt60:
         data = copy.deepcopy(load_scenario("paper-positioning").data)
         data["environment"]["zones"][0]["rt60"] = rt60
         if args.omni:

@@ -41,6 +41,14 @@ def test_the_quick_compare_reports_every_method_on_every_scenario(tmp_path):
     for r in rows:
         starts.setdefault((r["scenario"], r["index"]), set()).add((r["x0"], r["y0"], r["theta0"]))
     assert all(len(v) == 1 for v in starts.values())
+    # the report again from the table: the same tables, but for the CPU column
+    again = tmp_path / "again"
+    assert main(["compare", "--from", str(tmp_path), "--quick", "--out", str(again)]) == 0
+
+    def tables(text: str) -> list[str]:
+        return [line.rsplit("|", 2)[0] for line in text.splitlines() if line.startswith("| ")]
+
+    assert tables((again / "report.md").read_text()) == tables(report)
 
 
 def test_a_registered_method_and_scenario_run_in_worker_processes():

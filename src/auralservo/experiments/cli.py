@@ -79,6 +79,9 @@ def register(subparsers: Any) -> None:
     cp.add_argument("--scheduler", help="address of a Dask distributed scheduler")
     cp.add_argument("--out", type=Path, default=Path("out") / "compare", help="output directory")
     cp.add_argument("--no-plot", action="store_true", help="skip the figures")
+    cp.add_argument("--from", dest="from_dir", type=Path, metavar="DIR",
+                    help="write the report again from DIR/episodes.csv, running no episode "
+                    "but the sample runs of the figure")  # fmt: skip
     cp.set_defaults(handler=_guard(_compare, "compare"))
 
 
@@ -176,9 +179,15 @@ def _compare(args: argparse.Namespace) -> int:
     def names(text: str | None) -> list[str] | None:
         return None if text is None else [t.strip() for t in text.split(",") if t.strip()]
 
-    result = run_compare(names(args.scenarios), names(args.methods), quick=args.quick,
-                         seed=EVAL_SEED if args.seed is None else args.seed,
-                         workers=args.workers, scheduler=args.scheduler)  # fmt: skip
+    if args.from_dir is not None:
+        from .compare import report_from
+
+        result = report_from(args.from_dir / "episodes.csv", quick=args.quick,
+                             seed=EVAL_SEED if args.seed is None else args.seed)  # fmt: skip
+    else:
+        result = run_compare(names(args.scenarios), names(args.methods), quick=args.quick,
+                             seed=EVAL_SEED if args.seed is None else args.seed,
+                             workers=args.workers, scheduler=args.scheduler)  # fmt: skip
     report = write_report(result, args.out, figures=not args.no_plot)
     print(f"compare: {len(result.rows)} episodes ({len(result.methods)} methods, "
           f"{len(result.scenarios)} scenarios) in {result.seconds:.1f} s. Report: {report}")

@@ -54,6 +54,8 @@ __all__ = [
     "step_costs",
     "CompareResult",
     "run_compare",
+    "read_episodes",
+    "failure_table",
     "write_report",
 ]
 
@@ -242,6 +244,16 @@ def step_costs(methods: Sequence[str], scenario: Scenario | None = None, *, bloc
 
 
 # -- the comparison ---------------------------------------------------------------------------
+def _sample_runs(scenario: str, methods: Sequence[str], samples: int, quick: bool, seed: int
+                 ) -> dict[str, list[RunResult]]:  # fmt: skip
+    """``samples`` runs of each method, at episodes spread evenly over the scenario's grid."""
+    sweep = SCENARIOS[scenario].factory(quick, seed)
+    n = len(sweep)
+    picks = sorted({int(k * n / samples) for k in range(min(samples, n))})
+    return {m: [run_method_episode(sweep, m, i, keep=True)["_run"] for i in picks]
+            for m in methods}  # fmt: skip
+
+
 @dataclass
 class CompareResult:
     """Rows by episode (scenario, method, ...), the per-step costs, and the sample runs kept
@@ -264,7 +276,7 @@ def run_compare(
     seed: int = EVAL_SEED,
     workers: int = 1,
     scheduler: Any = None,
-    samples: int = 4,
+    samples: int = 8,
     on_rows: Callable[[list[dict[str, Any]]], None] | None = None,
 ) -> CompareResult:
     """Run every method on every scenario (in parallel with ``workers`` or a Dask
@@ -302,14 +314,24 @@ def run_compare(
                              r["index"]))  # fmt: skip
     kept: dict[str, list[RunResult]] = {}
     if samples and scenarios:
-        samples = 1 if quick else samples
-        sweep = SCENARIOS[scenarios[0]].factory(quick, seed)
-        n = min(samples, len(sweep))
-        for method in methods:
-            kept[method] = [run_method_episode(sweep, method, i, keep=True)["_run"]
-                            for i in range(n)]  # fmt: skip
+        kept = _sample_runs(scenarios[0], methods, 1 if quick else samples, quick, seed)
     costs = step_costs(methods)
     return CompareResult(rows, costs, kept, scenarios, methods, quick, time.perf_counter() - t0)
+
+
+def report_from(episodes: str | Path, *, quick: bool = False, seed: int = EVAL_SEED,
+                samples: int = 8) -> CompareResult:  # fmt: skip
+    """A :class:`CompareResult` from a finished comparison's ``episodes.csv``: its rows as
+    they were, the sample runs and the per-step costs measured again."""
+    t0 = time.perf_counter()
+    rows = read_episodes(episodes)
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    kept: dict[str, list[RunResult]] = {}
+    if samples and scenarios:
+        kept = _sample_runs(scenarios[0], methods, 1 if quick else samples, quick, seed)
+    return CompareResult(rows, step_costs(methods), kept, scenarios, methods, quick,
+                         time.perf_counter() - t0)
 
 
 # -- the report -------------------------------------------------------------------------------
@@ -387,6 +409,46 @@ def markdown_table(summary: Sequence[dict[str, Any]], moving: bool = False) -> s
     return "\n".join(lines)
 
 
+def failure_table(rows: Sequence[dict[str, Any]], methods: Sequence[str]) -> str:
+    """The failures of each method, by how they ended and how they started: facing away
+    (|start bearing| > 90 deg) or not, far (start > 2.5 m) or not."""
+    head = ["method", "failed", "collision", "timeout", "started facing away",
+            "started ahead, far (> 2.5 m)", "started ahead, near"]  # fmt: skip
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for m in methods:
+        bad = [r for r in rows if r["method"] == m and not r["converged"]]
+        away = [r for r in bad if abs(float(r["start_bearing_deg"])) > 90.0]
+        ahead = [r for r in bad if r not in away]
+        far = [r for r in ahead if float(r["start_distance_m"]) > 2.5]
+        n = sum(r["method"] == m for r in rows)
+        lines.append(
+            f"| {m} | {len(bad)}/{n} | {sum(r['outcome'] == 'collision' for r in bad)} | "
+            f"{sum(r['outcome'] == 'timeout' for r in bad)} | {len(away)} | {len(far)} | "
+            f"{len(ahead) - len(far)} |"
+        )
+    return "\n".join(lines)
+
+
+def read_episodes(path: str | Path) -> list[dict[str, Any]]:
+    """The rows of a comparison's ``episodes.csv``, typed as :func:`run_compare` gives them."""
+    import csv
+
+    def typed(key: str, text: str) -> Any:
+        if key in ("converged", "features_converged"):
+            return text == "True"
+        if key in ("index", "cell", "start", "repeat", "steps"):
+            return int(text)
+        if key in ("scenario", "method", "outcome", "failed"):
+            return text
+        try:
+            return float(text)
+        except ValueError:
+            return text
+
+    with Path(path).open(newline="") as fh:
+        return [{k: typed(k, v) for k, v in r.items()} for r in csv.DictReader(fh)]
+
+
 def write_report(result: CompareResult, out: str | Path, figures: bool = True) -> Path:
     """``report.md`` (a table per scenario), ``episodes.csv`` and the figures, in ``out``."""
     import csv
@@ -409,7 +471,10 @@ def write_report(result: CompareResult, out: str | Path, figures: bool = True) -
     for sname in result.scenarios:
         entry = SCENARIOS[sname]
         lines += [f"## {sname}", "", entry.description, "",
-                  markdown_table(summary_table(result, sname), entry.moving), ""]  # fmt: skip
+                  markdown_table(summary_table(result, sname), entry.moving), "",
+                  "Failures:", "",
+                  failure_table([r for r in result.rows if r["scenario"] == sname],
+                                result.methods), ""]  # fmt: skip
         sweep = entry.factory(result.quick, EVAL_SEED)
         if sweep.axes:
             for cell, values in enumerate(sweep.cells):
