@@ -24,7 +24,7 @@ The classic sound-source-localization approach, against which the paper argues:
    short, and ranging is exact only at the taught distance. ``fixed_approach=True`` fixes
    the approach direction when the source is first located (and again when the estimate
    moves by more than ``relocate``), the textbook go-to-pose; on the tuning starts it did
-   worse (see the README).
+   the same (see the README).
 
 :class:`LocalizeThenMove` answers :func:`auralservo.loop.drive` like a servo does:
 ``step(left, right, itd=...)`` returns a :class:`~auralservo.core.servo.ServoStep`. It keeps
