@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 
 from ..acoustics.directivity import Directivity, Omnidirectional, emission_gain
-from ..acoustics.itd import ITDFluctuation, direct_energies, geometric_itd
+from ..acoustics.itd import ITDFluctuation
 from ..core.interaction import SPEED_OF_SOUND
 from ..sensing.energies import StreamingEnergyEstimator
 from ..sensing.itd import ITDEstimator
@@ -102,7 +102,9 @@ class FreeFieldListener:
         e = self.expected(mics_xyz, source_xyz, facing)
         if self.dof is not None:
             e = e * self._rng.gamma(0.5 * self.dof, 2.0 / self.dof, size=2)
-        tau = geometric_itd(mics_xyz, source_xyz)
+        left, right = np.asarray(mics_xyz, dtype=float).tolist()
+        src = np.asarray(source_xyz, dtype=float).tolist()
+        tau = (math.dist(left, src) - math.dist(right, src)) / SPEED_OF_SOUND  # geometric_itd
         if self.itd_fluctuation is not None:
             direct = float(np.mean(e)) - self.noise_power
             q = direct / self.noise_power if self.noise_power > 0 else math.inf
@@ -216,13 +218,22 @@ class EnergyListener:
             mics_xyz, source_xyz, facing, mean = self._itd_args
             self._itd_args = None
             engine = self.engine
-            gain = emission_gain(engine.directivity, source_xyz, facing, mics_xyz)
-            direct = float(np.mean(direct_energies(mics_xyz, source_xyz, engine.signal_power,
-                                                   gain)))  # fmt: skip
-            rest = float(np.mean(mean)) - direct
+            # acoustics.itd's direct_energies and geometric_itd, on plain floats (the same
+            # operations in the same order, so the same numbers, at a tenth of the cost)
+            left, right = (tuple(m) for m in np.asarray(mics_xyz, dtype=float).tolist())
+            src = tuple(np.asarray(source_xyz, dtype=float).tolist())
+            l_sq = (left[0] - src[0]) ** 2 + (left[1] - src[1]) ** 2 + (left[2] - src[2]) ** 2
+            r_sq = (right[0] - src[0]) ** 2 + (right[1] - src[1]) ** 2 + (right[2] - src[2]) ** 2
+            if isinstance(engine.directivity, Omnidirectional):
+                g_l = g_r = 1.0  # what emission_gain gives, without its cost
+            else:
+                g_l, g_r = emission_gain(engine.directivity, source_xyz, facing, mics_xyz).tolist()
+            power = engine.signal_power
+            direct = (power * g_l**2 / l_sq + power * g_r**2 / r_sq) / 2
+            rest = (float(mean[0]) + float(mean[1])) / 2 - direct
             q = direct / rest if rest > 0 else math.inf
-            tau = geometric_itd(mics_xyz, source_xyz)
-            limit = _spacing(mics_xyz) / SPEED_OF_SOUND
+            tau = (math.dist(left, src) - math.dist(right, src)) / SPEED_OF_SOUND
+            limit = math.dist(left, right) / SPEED_OF_SOUND
             self._itd = self.itd_fluctuation.sample(tau, q, limit, self._itd_rng)
         return self._itd
 
