@@ -436,8 +436,10 @@ class ScenarioBuild:
         silences'.
         """
         teach = self.scenario["teach"]
-        act = servo.config.activity
-        floor = servo.noise_floor
+        # Any controller can be taught (the localize-then-move baseline has no detector).
+        config = getattr(servo, "config", None)
+        act = getattr(config, "activity", None)
+        floor = getattr(servo, "noise_floor", None)
         if act is not None and floor is not None and source_kind(self.scenario) not in (
             *STATIONARY_SIGNALS, "intermittent"
         ):  # fmt: skip

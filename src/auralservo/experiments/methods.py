@@ -27,13 +27,20 @@ __all__ = ["METHODS", "MethodFactory", "register_method", "method_controller", "
 MethodFactory = Callable[[Scenario], Any]
 
 
-def _servo(task: str, ild: str = "ratio") -> MethodFactory:
+def _servo(task: str, ild: str = "ratio", probe: bool = False) -> MethodFactory:
+    """The servo on ``task``; ``probe`` adds the options beyond the paper that answer a
+    source behind: the active front/back probe and clipped saturation."""
+
     def make(scenario: Scenario) -> Any:
         table = dict(scenario.data)
-        table["servo"] = {**table["servo"], "task": task, "ild": ild}
-        return build_servo(scenario.with_overrides(servo=table["servo"]))
+        servo = {**table["servo"], "task": task, "ild": ild}
+        if probe:
+            servo["saturation"] = "clip"
+            servo["frontback"] = {**servo["frontback"], "enabled": True}
+        return build_servo(scenario.with_overrides(servo=servo))
 
-    make.__doc__ = f"the aural servo on task {task!r} with the {ild} ILD"
+    extra = ", front/back probe and clipped saturation" if probe else ""
+    make.__doc__ = f"the aural servo on task {task!r} with the {ild} ILD{extra}"
     return make
 
 
@@ -51,6 +58,7 @@ METHODS: dict[str, MethodFactory] = {
     "log-ild+energy": _servo("ild+energy", "log"),
     "itd+energy": _servo("itd+energy"),
     "log-ild+itd+energy": _servo("ild+itd+energy", "log"),
+    "log-ild+energy+probe": _servo("ild+energy", "log", probe=True),
     "localize-then-move": localize_then_move,
 }
 
