@@ -194,7 +194,7 @@ def test_stream_checks_and_bad_inputs():
     with pytest.raises(ValueError, match="noise_power"):
         SignalEngine(ROOM, sig, noise_power=-1.0)
     with pytest.raises(ValueError, match="interpolation"):
-        SignalEngine(ROOM, sig, interpolation="linear")
+        SignalEngine(ROOM, sig, interpolation="cubic")
 
 
 def test_unlooped_signal_starts_without_reverberant_tail():

@@ -7,9 +7,20 @@ passes the source signal through them by time-varying convolution:
 
 * the early part changes every step.  The block is filtered by both the
   previous and the new early RIR (exact FFT overlap-save over the signal's
-  history) and the two outputs are crossfaded linearly over the block, so the
-  filter moves continuously and block boundaries do not click
-  (``interpolation="switch"`` keeps a hard switch for comparison);
+  history) and the two outputs are crossfaded over the block, so the filter
+  moves continuously and block boundaries do not click.  The crossfade is
+  energy-preserving (``interpolation="crossfade"``, the default): two RIRs
+  50 ms apart on a moving robot have delays a few samples apart, so their
+  outputs are partly incoherent and a plain linear crossfade
+  ``(1 - a) y_old + a y_new`` loses up to 1.8 dB mid-block (-0.95 dB over a
+  window at 0.5 m/s).  Each channel is therefore scaled by
+  ``sqrt(((1 - a) E_o + a E_n) / ((1 - a)^2 E_o + a^2 E_n + 2 a (1 - a) C))``,
+  with ``E_o, E_n`` the energies of the two RIRs and ``C`` their cross-energy,
+  all weighted by the source signal's power spectrum: the expected output
+  power then moves linearly from the old to the new RIR's, as with a finely
+  updated RIR, and the gain is 1 at both ends of the block (smooth, no click).
+  ``interpolation="linear"`` keeps the plain crossfade and ``"switch"`` a
+  hard switch, for comparison;
 * the tail is fixed per episode: its FFT is computed once per block size and
   reused;
 * zone changes crossfade over the environment's ``crossfade`` time (early
@@ -41,6 +52,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.fft as sfft
 from numpy.typing import ArrayLike
+from scipy.signal import welch
 
 from ..core.paper import SAMPLE_RATE
 from .directivity import Directivity, Omnidirectional
@@ -54,7 +66,10 @@ from .rooms import (
     noise_per_zone,
 )
 
-__all__ = ["SignalEngine", "noise_power_for_snr", "diffuse_noise_filters"]
+__all__ = ["SignalEngine", "noise_power_for_snr", "diffuse_noise_filters", "INTERPOLATIONS"]
+
+#: Ways of moving the early RIR from one block to the next (see the module doc).
+INTERPOLATIONS = ("crossfade", "linear", "switch")
 
 log = logging.getLogger(__name__)
 
@@ -176,8 +191,9 @@ class SignalEngine:
     noise_coherence
         ``"diffuse"`` (sinc(k d) coherent) or ``"independent"``.
     interpolation
-        ``"crossfade"`` (default, no clicks) or ``"switch"`` (hard RIR switch at
-        block starts, for comparison).
+        ``"crossfade"`` (default: energy-preserving crossfade, no clicks, no level
+        loss in motion), ``"linear"`` (plain linear crossfade: loses level in motion)
+        or ``"switch"`` (hard RIR switch at block starts: clicks).
     loop
         Loop the signal (steady state from the start) or pad it with silence.
     tail
@@ -226,9 +242,9 @@ class SignalEngine:
             raise ValueError(
                 f"noise_coherence must be 'diffuse' or 'independent', got {noise_coherence!r}"
             )
-        if interpolation not in ("crossfade", "switch"):
+        if interpolation not in INTERPOLATIONS:
             raise ValueError(
-                f"interpolation must be 'crossfade' or 'switch', got {interpolation!r}"
+                f"interpolation must be one of {INTERPOLATIONS}, got {interpolation!r}"
             )
         self.signal = sig
         self.fs = int(fs)
@@ -238,6 +254,8 @@ class SignalEngine:
         self.gain_mismatch_db = float(gain_mismatch_db)
         self.interpolation = interpolation
         self.loop = bool(loop)
+        self._psd: tuple[np.ndarray, np.ndarray] | None = None
+        self._weights: dict[int, np.ndarray] = {}
         root = as_rng(rng)
         streams = root.spawn(len(self.environment) + 2)
         self._zones = []
@@ -299,14 +317,38 @@ class SignalEngine:
             out[lo - a : hi - a] = self.signal[lo:hi]
         return out
 
-    def _filter(self, i0: int, n: int, h: np.ndarray) -> np.ndarray:
-        """Samples ``[i0, i0+n)`` of the signal through fixed FIRs ``h (k, L)``: ``(k, n)``."""
+    def _filter(
+        self, i0: int, n: int, h: np.ndarray, spectra: bool = False
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray, int]:
+        """Samples ``[i0, i0+n)`` of the signal through fixed FIRs ``h (k, L)``: ``(k, n)``.
+
+        With ``spectra``, also the FIRs' spectra ``(k, nf // 2 + 1)`` and ``nf``.
+        """
         L = h.shape[1]
         seg = self._segment(i0 - L + 1, i0 + n)
         nf = sfft.next_fast_len(seg.size, real=True)
         x = sfft.rfft(seg, nf)
-        y = sfft.irfft(x[None, :] * sfft.rfft(h, nf, axis=1), nf, axis=1)
-        return y[:, L - 1 : L - 1 + n]
+        H = sfft.rfft(h, nf, axis=1)
+        y = sfft.irfft(x[None, :] * H, nf, axis=1)[:, L - 1 : L - 1 + n]
+        return (y, H, nf) if spectra else y
+
+    def _spectral_weights(self, nf: int) -> np.ndarray:
+        """Weights ``(nf // 2 + 1,)`` of rfft bins for expected output powers: the source
+        signal's power spectrum (Welch estimate, once per engine) times the rfft's bin
+        multiplicities, so that ``sum(w |H|^2)`` is proportional to the expected power of
+        the signal through ``h``."""
+        w = self._weights.get(nf)
+        if w is None:
+            if self._psd is None:
+                seg = min(self.signal.size, 4096)
+                f, p = welch(self.signal, fs=self.fs, nperseg=seg, detrend=False)
+                self._psd = (f, np.maximum(p, 0.0))
+            f_psd, p_psd = self._psd
+            f = np.fft.rfftfreq(nf, 1.0 / self.fs)
+            w = np.interp(f, f_psd, p_psd)
+            w[1 : (nf + 1) // 2] *= 2.0
+            self._weights[nf] = w
+        return w
 
     def _tail_out(self, zs: _ZoneState, i0: int, n: int) -> np.ndarray:
         model = zs.model
@@ -332,9 +374,28 @@ class SignalEngine:
             m = max(h_old.shape[1], h_new.shape[1])
             h_old = np.pad(h_old, ((0, 0), (0, m - h_old.shape[1])))
             h_new = np.pad(h_new, ((0, 0), (0, m - h_new.shape[1])))
-        both = self._filter(i0, n, np.vstack([h_old, h_new]))
+        both, H, nf = self._filter(i0, n, np.vstack([h_old, h_new]), spectra=True)
         ramp = np.arange(1, n + 1) / n
-        return both[:2] + ramp * (both[2:] - both[:2])
+        out = both[:2] + ramp * (both[2:] - both[:2])
+        if self.interpolation == "crossfade":
+            out *= self._crossfade_gain(H, nf, ramp)
+        return out
+
+    def _crossfade_gain(self, H: np.ndarray, nf: int, ramp: np.ndarray) -> np.ndarray:
+        """Per-channel gain ``(2, n)`` that makes the crossfade's expected power move
+        linearly from the old RIR's to the new one's (module doc)."""
+        w = self._spectral_weights(nf)
+        h_old, h_new = H[:2], H[2:]
+        e_o = np.einsum("f,kf->k", w, h_old.real**2 + h_old.imag**2)
+        e_n = np.einsum("f,kf->k", w, h_new.real**2 + h_new.imag**2)
+        cross = np.einsum("f,kf->k", w, (np.conj(h_old) * h_new).real)
+        a = ramp[None, :]
+        b = 1.0 - a
+        e_o, e_n, cross = e_o[:, None], e_n[:, None], cross[:, None]
+        target = b * e_o + a * e_n
+        actual = b * b * e_o + a * a * e_n + 2.0 * a * b * cross
+        ok = actual > 1e-12 * np.maximum(target, 1e-300)
+        return np.where(ok, np.sqrt(np.maximum(target, 0.0) / np.where(ok, actual, 1.0)), 1.0)
 
     def _blended_early(
         self, i0: int, n: int, gains: np.ndarray, parts: dict[int, tuple], primary: int
