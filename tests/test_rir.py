@@ -56,7 +56,7 @@ def test_cached_images_match_fresh_pyroomacoustics_at_random_positions(order, ro
 
 @pytest.mark.parametrize("order", [1, 3])
 def test_early_rir_matches_pyroomacoustics_rir_sample_for_sample(order, no_pra_hpf):
-    room = ShoeboxRoom((7.0, 5.5, 2.8), rt60=0.45)
+    room = ShoeboxRoom((7.0, 5.5, 2.8), rt60=0.45, air_absorption=False)
     model = RIRModel(room, fs=FS, max_order=order, tail=False)
     rng = np.random.default_rng(3)
     for _ in range(3):

@@ -11,12 +11,23 @@ import pytest
 from auralservo.acoustics.rooms import WALLS, Environment, ShoeboxRoom, ZoneFader, free_field
 
 
-def test_rt60_room_uses_inverse_sabine_absorption_and_order():
+def test_rt60_room_calibrates_absorption_to_its_image_models_decay():
+    """The absorption is not inverse Sabine's (with which the image model decays at
+    0.73 s without air) but the one whose image model's T30 is the target; the order is
+    still pyroomacoustics' full order."""
     room = ShoeboxRoom((8.0, 6.0, 3.0), rt60=0.58)
     alpha, order = pra.inverse_sabine(0.58, [8.0, 6.0, 3.0])
-    assert room.wall_absorption == pytest.approx((alpha,) * 6)
+    assert room.sabine_absorption == pytest.approx(alpha)
     assert room.full_order == order == 74
-    assert room.sabine_rt60 == pytest.approx(0.58, rel=1e-9)
+    assert room.model_rt60 == pytest.approx(0.58, rel=0.01)
+    dry = ShoeboxRoom((8.0, 6.0, 3.0), rt60=0.58, air_absorption=False)
+    assert dry.model_rt60 == pytest.approx(0.58, rel=0.01)
+    # without air the walls must absorb more than Sabine says; with air, about as much
+    assert dry.wall_absorption[0] > 1.15 * alpha
+    assert room.wall_absorption[0] < dry.wall_absorption[0]
+    cal = room.calibration
+    assert cal["rt60_target_s"] == 0.58 and cal["air_absorption"] is True
+    assert cal["absorption"] == pytest.approx(room.wall_absorption[0])
     assert room.volume == pytest.approx(144.0)
     assert room.surface == pytest.approx(180.0)
 

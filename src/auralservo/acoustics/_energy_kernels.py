@@ -7,8 +7,20 @@ second moments.  It is a line-by-line transcription of the NumPy reference
 ``energy_engine._zone_stats_reference`` (same operations in the same order wherever the
 order changes a rounding; sums may differ in the last bits), which the tests compare it to.
 
+Two changes for simulator fidelity (the signature is unchanged; ``par`` grew):
+
+* air absorption: every image's energy is multiplied by the air's energy gain at its
+  path length, a table on a uniform distance grid stored in ``par`` after the scalars
+  (``P_AIRN`` values from ``par[P_AIRAT]``, spacing ``P_AIRDR``; ``P_AIRN = 0``: none);
+* coherent images: images that arrive at a microphone within the fractional-delay
+  kernel's span (80 samples) add as amplitudes, as in the signal engine's RIR: the mean
+  gains ``2 sum_{i<j} a_i a_j rho(t_j - t_i)`` (``rho``: the kernel coherence table in
+  ``par``, ``P_COHN`` values from ``par[P_COHAT]``, spacing ``P_COHDX`` samples).  The
+  fluctuation terms use this mean; the pair sums stay incoherent.
+
 Everything per zone and per engine is packed by ``energy_engine`` into a few arrays, so a
-call unboxes few arguments: ``par`` (scalars, indexed by the ``P_*`` constants below),
+call unboxes few arguments: ``par`` (scalars, indexed by the ``P_*`` constants below,
+then the air and coherence tables),
 ``img`` (``(n_images, 7)``: mirror signs, offsets, squared damping), ``g`` (the tail's
 lag-weighted density on the arrival grid), ``wbv`` (bin lag weights ``w(|b0 - b1|)``),
 ``kern`` (``(2, k)``: the fractional-delay kernel energy table, grid and values).
@@ -52,7 +64,14 @@ P_WINDOW = 23  # window length N (samples)
 P_GAIN = 24  # energy gain of the right channel
 P_TOL = 25  # MIC_TOLERANCE (m)
 P_MICINSET = 26  # MIC_INSET (m): reflections are heard from at least this far inside
-N_PAR = 27
+P_AIRN = 27  # number of air-absorption table values (0: no air absorption)
+P_AIRDR = 28  # spacing (m) of the air table, which starts at 0 m
+P_AIRAT = 29  # index in ``par`` of the air table's first value
+P_COHN = 30  # number of kernel-coherence table values
+P_COHDX = 31  # spacing (samples) of the coherence table, which starts at 0
+P_COHAT = 32  # index in ``par`` of the coherence table's first value
+#: Number of scalar parameters; the tables follow them in ``par``.
+N_PAR = 33
 
 #: Status codes of :func:`zone_stats`.
 OK = 0
@@ -155,6 +174,11 @@ def zone_stats(
     it1 = 0.0
     corr_same = 0.0
     n = img.shape[0]
+    air_n = int(par[P_AIRN])
+    air_dr = par[P_AIRDR]
+    air_at = int(par[P_AIRAT])
+    amps = np.empty((2, n))  # image amplitudes (sqrt of energy without the kernel's)
+    times = np.empty((2, n))  # arrival times (samples)
     for j in range(n):
         if j == 0:
             ix, iy, iz = px, py, pz  # the direct path from the true source
@@ -188,6 +212,16 @@ def zone_stats(
             else:
                 dist = geo
             amp2 = damp2 / d2
+            if air_n > 0:
+                u = dist / air_dr
+                k_air = int(u)
+                if k_air >= air_n - 1:
+                    amp2 = amp2 * par[air_at + air_n - 1]
+                else:
+                    w_air = u - k_air
+                    amp2 = amp2 * (
+                        (1.0 - w_air) * par[air_at + k_air] + w_air * par[air_at + k_air + 1]
+                    )
             if cardioid:
                 cos = (dx * (img[j, 0] * fx) + dy * (img[j, 1] * fy) + dz * (img[j, 2] * fz)) / geo
                 cos = min(max(cos, -1.0), 1.0)
@@ -209,6 +243,8 @@ def zone_stats(
                 slope = (ky[k + 1] - ky[k]) / (kx[k + 1] - kx[k])
                 ke = slope * (frac - kx[k]) + ky[k]
             e = (power * ke) * amp2
+            amps[m, j] = math.sqrt(power * amp2)
+            times[m, j] = t
             idx = int(t + delay)
             if idx > n_early:
                 idx = n_early
@@ -228,6 +264,38 @@ def zone_stats(
                 it1 += e * g[idx]
                 corr_same += (e_pair * e) * float(abs(b_pair - b) * BIN - abs(i_pair - idx))
     corr_same = corr_same / window
+    # coherent images: interference of images closer than the coherence span
+    coh_n = int(par[P_COHN])
+    coh_dx = par[P_COHDX]
+    coh_at = int(par[P_COHAT])
+    span = (coh_n - 1) * coh_dx
+    cross0 = 0.0
+    cross1 = 0.0
+    for m in range(2):
+        order = np.argsort(times[m])
+        total = 0.0
+        for a in range(n):
+            ia = order[a]
+            ta = times[m, ia]
+            for b in range(a + 1, n):
+                ib = order[b]
+                dt = times[m, ib] - ta
+                if dt > span:
+                    break
+                u = dt / coh_dx
+                k_c = int(u)
+                if k_c >= coh_n - 1:
+                    rho = par[coh_at + coh_n - 1]
+                else:
+                    w_c = u - k_c
+                    rho = (1.0 - w_c) * par[coh_at + k_c] + w_c * par[coh_at + k_c + 1]
+                total += amps[m, ia] * amps[m, ib] * rho
+        if m == 0:
+            cross0 = 2.0 * total
+        else:
+            cross1 = 2.0 * total
+    e_img0 += cross0
+    e_img1 += cross1
     # lag-weighted image pairs, sum_jl e_j e_l w(bin_j - bin_l), over the occupied bins
     lo = nb
     hi = -1

@@ -60,6 +60,7 @@ from .rir import (
     OUTSIDE_REFERENCE,
     RIRModel,
     as_rng,
+    coherent_cross_energy,
     kernel_energy,
     near_walls,
     outside_tail_factor,
@@ -80,6 +81,7 @@ __all__ = ["EnergyEngine", "EnergyStats"]
 log = logging.getLogger(__name__)
 
 _BIN = 128  # samples per arrival-time bin for the image-pair sums
+_AIR_STEP = 0.25  # m, spacing of the compiled kernel's air-absorption table
 #: ``(2, k)`` fractional-delay kernel energy table (grid, values) for the compiled kernel.
 _KERNEL_TABLE = np.ascontiguousarray(np.stack([_rir._FRAC_GRID, _rir._KERNEL_ENERGY]))
 
@@ -187,6 +189,16 @@ class _Zone:
         # microphone that leaves the zone while it still has weight
         self.out = np.zeros(5)
         self.valid = False
+
+    def air_table(self) -> np.ndarray:
+        """Air energy gains on a uniform grid of :data:`_AIR_STEP` m covering every early
+        path (empty without air absorption), for the compiled kernel."""
+        air = self.model.air
+        if air is None:
+            return np.zeros(0)
+        r_max = self.model.n_early / self.samples_per_m + 2.0 * float(np.max(self.size3)) + 5.0
+        grid = np.arange(0.0, r_max + _AIR_STEP, _AIR_STEP)
+        return np.interp(grid, *air)
 
     @property
     def last(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -368,7 +380,15 @@ class EnergyEngine:
         par[k.P_GAIN] = self.gain
         par[k.P_MICINSET] = MIC_INSET
         par[k.P_TOL] = MIC_TOLERANCE
-        return par
+        air = z.air_table()
+        coh = _rir.coherence_table()
+        par[k.P_AIRN] = air.size
+        par[k.P_AIRDR] = _AIR_STEP
+        par[k.P_AIRAT] = k.N_PAR
+        par[k.P_COHN] = coh.size
+        par[k.P_COHDX] = _rir.COHERENCE_STEP
+        par[k.P_COHAT] = k.N_PAR + air.size
+        return np.concatenate([par, air, coh])
 
     def reseed(self, rng: np.random.Generator | int | None) -> None:
         """Start afresh with a new random stream: the same as a new engine with this ``rng``,
@@ -613,15 +633,20 @@ def _zone_stats_reference(
     else:
         geo = dist
     amp2 = z.damping2 / dist2
+    if z.model.air is not None:  # the compiled kernel's table (grid of _AIR_STEP m)
+        table = z.air_table()
+        amp2 = amp2 * np.interp(dist, np.arange(table.size) * _AIR_STEP, table)
     if not eng._omni:
         cos = np.einsum("mnk,nk->mn", diff, st.signs * fac) / geo
         amp2 = amp2 * eng.directivity.gain(np.clip(cos, -1.0, 1.0)) ** 2
     t = dist * z.samples_per_m
     e = (eng.signal_power * kernel_energy(t - np.floor(t))) * amp2  # image energies
+    # coherent images: the interference of images closer than the kernel's span
+    cross = coherent_cross_energy(np.sqrt(eng.signal_power * amp2), t)
     # arrival sample; paths longer than the early RIR (a mic or source outside the zone)
     # are held at its end, as the signal engine truncates them
     idx = np.minimum((t + z.delay).astype(np.int64), z.model.n_early)
-    e_img = e.sum(axis=1)
+    e_img = e.sum(axis=1) + cross
     tail_scale = eng._tail_scale * outside_tail_factor(extra)
     e_tail = z.e_tail_omni * tail_scale
     noise_amb = z.noise

@@ -9,6 +9,12 @@ delay of ``frac_delay_length // 2`` = 40 samples (a Hann-windowed sinc
 fractional delay of 81 taps, as in pyroomacoustics), so the early part is
 sample-for-sample pyroomacoustics' ISM RIR.
 
+With air absorption (the room's ``air_absorption``, on by default) every path of length
+``r`` keeps the energy share ``G(r)`` that pyroomacoustics' air model leaves to white
+noise (:func:`.decay.air_energy_gain`): the image amplitudes are scaled by
+``sqrt(G(r))``, broadband (the level is right for white noise; the spectrum's tilt is not
+simulated), and the tail's energy by ``G(c t)``.
+
 A directional source multiplies each image's amplitude by
 ``directivity.gain(cos)`` of its emission direction mirrored back into the
 real source's frame (per-axis mirror signs of the image).
@@ -16,7 +22,9 @@ real source's frame (per-axis mirror signs of the image).
 The late part (DESIGN.md section 5, after gpuRIR and Lehmann and Johansson
 2010) is a diffuse tail:
 
-* its energy envelope decays as ``exp(-13.8 t / RT60)`` with the zone's RT60;
+* its energy envelope decays as ``exp(-13.8 t / RT60)`` with the zone's RT60, which is
+  the decay of the zone's full image model (its absorption is calibrated so, see
+  :mod:`.decay`), so that images and tail decay together;
 * it fills in exactly the image-source energy that the truncated ISM misses:
   its density is ``4 pi c / V * C exp(-13.8 t / RT60) * m(c t)``, where
   ``m(R)`` is the fraction of the (damping-weighted) image lattice at distance
@@ -45,6 +53,7 @@ from numpy.typing import ArrayLike
 from ..core.paper import SAMPLE_RATE
 from ..rng import as_rng
 from ._images import ImageStructure, image_energy_profile, image_structure
+from .decay import air_gain_table
 from .directivity import Directivity, Omnidirectional
 from .rooms import ShoeboxRoom
 
@@ -133,6 +142,72 @@ def outside_tail_factor(extra: float) -> float:
     return (OUTSIDE_REFERENCE / (OUTSIDE_REFERENCE + extra)) ** 2
 
 
+#: Images closer than this (samples) in arrival time interfere (the kernel's support).
+COHERENCE_SPAN = float(FRAC_DELAY_LENGTH - 1)
+#: Resolution (samples) of the kernel coherence table.
+COHERENCE_STEP = 1.0 / 16.0
+
+
+def _kernel_coherence_table() -> np.ndarray:
+    """``rho(delta)`` on ``0, COHERENCE_STEP, ... COHERENCE_SPAN``: the cross-energy
+    ``sum_k k1[k] k2[k]`` of two fractional-delay kernels ``delta`` samples apart, averaged
+    over the first one's fractional delay (about ``sinc(delta)``, windowed)."""
+    deltas = np.arange(0.0, COHERENCE_SPAN + 0.5 * COHERENCE_STEP, COHERENCE_STEP)
+    grid = np.arange(-2 * _FDL2 - 2, 2 * _FDL2 + 3 + int(COHERENCE_SPAN))
+    out = np.zeros(deltas.size)
+    fracs = (np.arange(16) + 0.5) / 16.0
+
+    def kern(t: float) -> np.ndarray:  # as RIRModel.build writes one image
+        ip = math.floor(t)
+        k = grid - ip
+        inside = np.abs(k) <= _FDL2
+        w = np.where(inside, _HANN[np.clip(k + _FDL2, 0, FRAC_DELAY_LENGTH - 1)], 0.0)
+        return w * np.sinc(k - (t - ip))
+
+    for f in fracs:
+        k1 = kern(f)
+        out += np.array([np.dot(k1, kern(f + d)) for d in deltas])
+    return out / fracs.size
+
+
+_COHERENCE = _kernel_coherence_table()
+
+
+def kernel_coherence(delta: ArrayLike) -> np.ndarray:
+    """Cross-energy of two unit images ``delta`` samples apart (0 beyond the span)."""
+    d = np.abs(np.asarray(delta, dtype=np.float64))
+    return np.where(d <= COHERENCE_SPAN, np.interp(d, np.arange(_COHERENCE.size) *
+                                                   COHERENCE_STEP, _COHERENCE), 0.0)  # fmt: skip
+
+
+def coherence_table() -> np.ndarray:
+    """The kernel coherence table (copy), for the compiled energy kernel."""
+    return _COHERENCE.copy()
+
+
+def coherent_cross_energy(amp: np.ndarray, samples: np.ndarray) -> np.ndarray:
+    """``(2,)`` interference energy ``2 sum_{i<j} a_i a_j rho(t_j - t_i)`` per microphone.
+
+    ``amp`` and ``samples`` (arrival times in samples) are ``(2, n)``.  Images that
+    arrive within the kernel's span add as amplitudes, as in the RIR itself; with source
+    and microphones at the same height floor and ceiling images coincide in pairs and
+    this term adds up to +3 dB to those pairs.
+    """
+    out = np.zeros(2)
+    for m in range(2):
+        order = np.argsort(samples[m], kind="stable")
+        t = samples[m][order]
+        a = amp[m][order]
+        total = 0.0
+        for lag in range(1, t.size):
+            d = t[lag:] - t[:-lag]
+            if d.size == 0 or float(np.min(d)) > COHERENCE_SPAN:
+                break
+            total += float(np.sum(a[lag:] * a[:-lag] * kernel_coherence(d)))
+        out[m] = 2.0 * total
+    return out
+
+
 def kernel_energy(frac: ArrayLike) -> np.ndarray:
     """Energy ``sum(k**2)`` of the windowed-sinc fractional-delay kernel (about 0.98-1)."""
     return np.interp(frac, _FRAC_GRID, _KERNEL_ENERGY)
@@ -217,6 +292,10 @@ class RIRModel:
         self.max_order = 0 if room.is_anechoic else int(max_order)
         self.has_tail = bool(tail) and not room.is_anechoic
         self.delay = _FDL2
+        #: ``(distances, energy gains)`` of air absorption, or None when the room has none
+        self.air: tuple[np.ndarray, np.ndarray] | None = (
+            air_gain_table(self.fs) if room.air_absorption and not room.is_anechoic else None
+        )
         self.structure: ImageStructure = image_structure(
             room.size, room.wall_absorption, self.max_order
         )
@@ -254,6 +333,8 @@ class RIRModel:
             room.size, room.wall_absorption, self.max_order, r_max
         )
         missing = np.clip(1.0 - e_kept / np.maximum(e_all, 1e-300), 0.0, 1.0)
+        if self.air is not None:  # the lattice's energy with the air's loss over each path
+            e_all = e_all * np.interp(radii, *self.air)
         w = missing * (1.0 - missing)
         if np.sum(w) <= 0:
             w = np.ones_like(missing)
@@ -380,6 +461,8 @@ class RIRModel:
         else:
             path = dist
         amp = st.damping[None, :] / path
+        if self.air is not None:
+            amp = amp * np.sqrt(np.interp(path, *self.air))
         d = directivity if directivity is not None else self.directivity
         if not isinstance(d, Omnidirectional):
             # emission direction mirrored into the real source's frame
@@ -453,8 +536,8 @@ class RIRModel:
         """``sum(h**2)`` per microphone ``(2,)``, analytic.
 
         Sum of squared image amplitudes (times the fractional-delay kernel's
-        energy) plus the analytic tail energy ``E_tail / Q``.  Interference
-        between images arriving within a sample of each other is neglected.
+        energy), plus the interference of images that arrive within the kernel's span
+        (:func:`coherent_cross_energy`), plus the analytic tail energy ``E_tail / Q``.
         """
         src, fac, mics = self.check_pose(source_xyz, facing, mic_xyz)
         amp, dist = self._amplitudes(src, fac, mics, directivity)
@@ -471,7 +554,7 @@ class RIRModel:
         """``(2,)`` energy gains from image amplitudes and distances (see above)."""
         t = dist * (self.fs / self.c)
         k = kernel_energy(t - np.floor(t))
-        e = np.sum(amp**2 * k, axis=1)
+        e = np.sum(amp**2 * k, axis=1) + coherent_cross_energy(amp, t)
         if self.has_tail:
             d = directivity if directivity is not None else self.directivity
             e = e + tail_factor * self.tail_energy_omni / float(d.directivity_factor)

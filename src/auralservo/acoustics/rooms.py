@@ -7,6 +7,16 @@ absorption comes from ``pyroomacoustics.inverse_sabine`` when ``rt60`` is
 given (which also returns the image-source order needed for a full-order
 simulation, kept as :attr:`ShoeboxRoom.full_order`), or from wall materials.
 
+A zone's RT60 has one meaning: the decay its image-source model actually has, measured
+by Schroeder integration (T30).  With the inverse-Sabine absorption a specular image
+model decays 9-32 % slower than asked in a room and three times slower in a narrow
+corridor, so the absorption of a zone given by ``rt60`` is calibrated
+(:func:`.decay.calibrate_absorption`) so that its full image model, air absorption
+included when on, has T30 = ``rt60``; :attr:`ShoeboxRoom.calibration` reports it.  A
+zone given by materials keeps their absorption, and its RT60 is its image model's T30.
+Air absorption (pyroomacoustics' model, on by default, ``air_absorption=False`` turns it
+off) attenuates every path with its length (:func:`.decay.air_energy_gain`).
+
 An :class:`Environment` joins several zones (rooms joined by corridors, as in
 the paper's long-range navigation, Fig. 8).  The engines pick the active zone
 with :meth:`Environment.zone_for` and crossfade between zones when it changes
@@ -19,6 +29,7 @@ section 5).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -26,6 +37,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pyroomacoustics as pra
 from numpy.typing import ArrayLike
+
+from .decay import calibrate_absorption, envelope_horizon, envelope_t30, ism_energy_envelope
 
 __all__ = [
     "WALLS",
@@ -107,6 +120,9 @@ class ShoeboxRoom:
         apply.
     name
         A label for reports.
+    air_absorption
+        Air absorbs sound along every path (pyroomacoustics' model, for white noise);
+        the ``rt60`` calibration includes it.
     """
 
     size: tuple[float, float, float]
@@ -115,8 +131,10 @@ class ShoeboxRoom:
     origin: tuple[float, float] = (0.0, 0.0)
     noise_db: float | None = None
     name: str = ""
+    air_absorption: bool = True
     wall_absorption: tuple[float, ...] = field(init=False, repr=False)
     full_order: int = field(init=False, repr=False)
+    sabine_absorption: float | None = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         size = np.asarray(self.size, dtype=np.float64)
@@ -141,14 +159,22 @@ class ShoeboxRoom:
             if not (math.isfinite(rt60) and 0 < rt60 <= MAX_RT60):
                 raise ValueError(f"rt60 must lie in (0, {MAX_RT60:g}] s, got {self.rt60!r}")
             try:
-                alpha, order = pra.inverse_sabine(rt60, list(self.size), c=c)
-            except ValueError as exc:
+                sabine, order = pra.inverse_sabine(rt60, list(self.size), c=c)
+            except ValueError:
+                sabine = None
+                order = self._order_for_rt(rt60, c)
+            if np.any(size > MAX_ROOM_SIZE):
                 raise ValueError(
-                    f"rt60={rt60} s is too short for a {self.size} m room "
-                    "(Sabine absorption would exceed 1)"
-                ) from exc
+                    f"size: each side of a reverberant zone must be at most "
+                    f"{MAX_ROOM_SIZE:g} m (anechoic: {MAX_ANECHOIC_SIZE:g} m), got {self.size!r}"
+                )
+            try:
+                alpha = calibrate_absorption(self.size, rt60, c, bool(self.air_absorption))
+            except ValueError as exc:
+                raise ValueError(f"rt60={rt60} s: {exc}") from None
             absorption = (float(alpha),) * 6
             object.__setattr__(self, "rt60", rt60)
+            object.__setattr__(self, "sabine_absorption", None if sabine is None else float(sabine))
         else:
             mats = self.materials
             if isinstance(mats, Mapping):
@@ -168,6 +194,8 @@ class ShoeboxRoom:
                     f"time is {rt:.3g} s, above the {MAX_RT60:g} s a zone may have"
                 )
             order = self._order_for(absorption, c)
+            object.__setattr__(self, "sabine_absorption", None)
+        object.__setattr__(self, "air_absorption", bool(self.air_absorption))
         if np.any(size > MAX_ROOM_SIZE) and not all(a >= 1.0 for a in absorption):
             raise ValueError(
                 f"size: each side of a reverberant zone must be at most {MAX_ROOM_SIZE:g} m "
@@ -179,7 +207,10 @@ class ShoeboxRoom:
     def _order_for(self, absorption: tuple[float, ...], c: float) -> int:
         if all(a >= 1.0 for a in absorption):
             return 0
-        rt = self._sabine(absorption, c)
+        return self._order_for_rt(self._sabine(absorption, c), c)
+
+    def _order_for_rt(self, rt: float, c: float) -> int:
+        """The image order that reaches ``rt`` seconds (pyroomacoustics.inverse_sabine's)."""
         pairs = [(0, 1), (0, 2), (1, 2)]
         r_min = min(
             self.size[i] * self.size[j] / math.hypot(self.size[i], self.size[j]) for i, j in pairs
@@ -233,9 +264,33 @@ class ShoeboxRoom:
         return self._sabine(self.wall_absorption, float(pra.constants.get("c")))
 
     @property
+    def model_rt60(self) -> float:
+        """T30 (s) of this zone's full image model (Schroeder integration of its energy
+        envelope, air included when on); 0 when anechoic."""
+        if self.is_anechoic:
+            return 0.0
+        return _model_t30(self.size, self.wall_absorption, bool(self.air_absorption), self.rt60)
+
+    @property
     def effective_rt60(self) -> float:
-        """The RT60 the simulator uses: ``rt60`` if given, else :attr:`sabine_rt60`."""
-        return float(self.rt60) if self.rt60 is not None else self.sabine_rt60
+        """The RT60 the simulator uses and its RIRs have: ``rt60`` if given (the absorption
+        is calibrated to it), else :attr:`model_rt60` (the materials' own decay)."""
+        return float(self.rt60) if self.rt60 is not None else self.model_rt60
+
+    @property
+    def calibration(self) -> dict[str, float | bool | None]:
+        """The zone's absorption and decay, for reports: the target RT60 (None for
+        materials), the calibrated (or materials') mean absorption, the inverse-Sabine
+        absorption it replaces (None if none), the image model's T30 and Sabine's RT60
+        with this absorption, and whether air absorbs."""
+        return {
+            "rt60_target_s": None if self.rt60 is None else float(self.rt60),
+            "absorption": float(self.mean_absorption),
+            "inverse_sabine_absorption": self.sabine_absorption,
+            "model_t30_s": float(self.model_rt60),
+            "sabine_rt60_s": float(self.sabine_rt60),
+            "air_absorption": bool(self.air_absorption),
+        }
 
     def critical_distance(self, Q: float = 1.0, *, q: float | None = None) -> float:  # noqa: N803
         """Critical distance ``r_c = 0.057 sqrt(Q V / RT60)`` (m); inf when anechoic.
@@ -284,6 +339,24 @@ class ShoeboxRoom:
         hi = np.asarray(self.size[:2])
         d = np.maximum(np.maximum(lo - q, q - hi), 0.0)
         return float(np.hypot(d[0], d[1]))
+
+
+@functools.lru_cache(maxsize=128)
+def _model_t30(
+    size: tuple[float, ...], absorption: tuple[float, ...], air: bool, rt60: float | None
+) -> float:
+    c = float(pra.constants.get("c"))
+    if rt60 is None:  # materials: a horizon from Sabine's estimate, which runs long
+        rt60 = 1.3 * _SABINE * size[0] * size[1] * size[2] / (
+            c * sum(a * s for a, s in zip(absorption, _areas(size), strict=True))
+        )
+    t_max = envelope_horizon(size, min(rt60, MAX_RT60), c)
+    return envelope_t30(ism_energy_envelope(size, absorption, t_max, c, air))
+
+
+def _areas(size: tuple[float, ...]) -> tuple[float, ...]:
+    lx, ly, lz = size
+    return (ly * lz, ly * lz, lx * lz, lx * lz, lx * ly, lx * ly)
 
 
 def free_field(
