@@ -57,6 +57,9 @@ def _parser() -> argparse.ArgumentParser:
     from .experiments.cli import register as register_experiments
 
     register_experiments(sub)  # sweep, experiment
+    from .experiments.validate_cli import register as register_validate
+
+    register_validate(sub)  # validate
     return parser
 
 

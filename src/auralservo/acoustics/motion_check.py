@@ -95,8 +95,14 @@ def motion_bias(
     signal = rng.standard_normal(int((duration + 1.0) * fs))
     src = np.array([6.0, 3.0, 0.9])
     n_steps = int(duration * fs) // step
-    eng = SignalEngine(room, signal, fs=fs, interpolation=interpolation, rng=seed + 1)
-    ref = SignalEngine(room, signal, fs=fs, interpolation="linear", rng=seed + 1)
+    # The diffuse tail is fixed (it never crossfades): both renderings get the same tail
+    # signal, computed once, and render their early parts without it.
+    eng = SignalEngine(room, signal, fs=fs, interpolation=interpolation, tail=False, rng=seed + 1)
+    ref = SignalEngine(room, signal, fs=fs, interpolation="linear", tail=False, rng=seed + 1)
+    with_tail = SignalEngine(room, signal, fs=fs, rng=seed + 1)
+    zone = with_tail._zones[0]
+    total = n_steps * step
+    tail = with_tail._tail_out(zone, 0, total).T if zone.model.has_tail else 0.0
     out, out_ref = [], []
     for k in range(n_steps):
         t_end = (k + 1) * step / fs
@@ -106,8 +112,8 @@ def motion_bias(
             i = k * step + j * reference_block
             m, _ = _mics(kind, speed, (i + reference_block) / fs)
             out_ref.append(ref.render(i / fs, reference_block, src, np.pi, m))
-    y = np.concatenate(out)
-    y_ref = np.concatenate(out_ref)
+    y = np.concatenate(out) + tail
+    y_ref = np.concatenate(out_ref) + tail
     level, ild = [], []
     first = max(1, -(-WINDOW_LENGTH // step))  # skip steps whose window starts before 0
     for k in range(first, n_steps):

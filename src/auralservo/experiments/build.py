@@ -138,6 +138,7 @@ def build_environment(scenario: Scenario, noise_powers: list[float] | None = Non
                     origin=tuple(zone["origin"]),
                     noise_db=None if noise is None else 10.0 * math.log10(noise),
                     name=zone["name"],
+                    air_absorption=bool(scenario["environment"]["air_absorption"]),
                     **acoustic,
                 )
             )

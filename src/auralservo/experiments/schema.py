@@ -164,6 +164,10 @@ SCHEMA: dict[str, Any] = {
             bounds=(0.0, WORLD_LIMIT),
         ),
         "zones": _k("zones", [], f"rooms and corridors, at most {MAX_ZONES}; none = free field"),
+        "air_absorption": _k(
+            "bool", True, "air absorbs sound along every path (pyroomacoustics' model); each "
+            "zone's rt60 calibration includes it",
+        ),  # fmt: skip
     },
     "source": {
         "signal": _k(_OPEN, {"kind": "white", "power": 1.0}, "signal table: kind + parameters"),
@@ -429,9 +433,11 @@ def _zone_rooms(data: dict[str, Any]) -> list[Any]:
             acoustic: dict[str, Any] = {"rt60": zone["rt60"]}
         else:
             acoustic = {"materials": zone["materials"] if zone["materials"] != "" else 1.0}
+        air = bool(data["environment"]["air_absorption"])
         try:
             rooms.append(ShoeboxRoom(size=tuple(zone["size"]), origin=tuple(zone["origin"]),
-                                     name=zone["name"], **acoustic))  # fmt: skip
+                                     name=zone["name"], air_absorption=air,
+                                     **acoustic))  # fmt: skip
         except ValueError as exc:
             raise _fail(f"environment.zones[{i}]", str(exc)) from None
     return rooms
@@ -629,6 +635,27 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     return parse_scenario(table, source, base_dir=path.parent if path.is_file() else None)
 
 
+def zone_calibration_lines(data: dict[str, Any]) -> list[str]:
+    """One line per zone: its RT60, the absorption calibrated so that its image model
+    decays at that RT60 (and the inverse-Sabine absorption it replaces), its image
+    model's T30 and whether air absorbs (ShoeboxRoom.calibration)."""
+    lines = []
+    for i, room in enumerate(_zone_rooms(data)):
+        if room.is_anechoic:
+            lines.append(f"zone {i} ({room.name}): anechoic")
+            continue
+        c = room.calibration
+        target = "materials" if c["rt60_target_s"] is None else f"rt60 {c['rt60_target_s']:g} s"
+        sabine = c["inverse_sabine_absorption"]
+        lines.append(
+            f"zone {i} ({room.name}): {target} -> wall absorption {c['absorption']:.4f}"
+            + ("" if sabine is None else f" (inverse Sabine: {sabine:.4f})")
+            + f", image-model T30 {c['model_t30_s']:.3f} s, air absorption "
+            + ("on" if c["air_absorption"] else "off")
+        )
+    return lines
+
+
 def dump_scenario(scenario: Scenario, path: str | Path) -> Path:
     """Write the resolved scenario as TOML (it reproduces the run, seed included)."""
     import tomli_w
@@ -637,6 +664,7 @@ def dump_scenario(scenario: Scenario, path: str | Path) -> Path:
     header = (
         f"# Resolved scenario{f' from {scenario.source_path}' if scenario.source_path else ''}\n"
     )
+    header += "".join(f"# {line}\n" for line in zone_calibration_lines(scenario.data))
     path.write_text(header + tomli_w.dumps(scenario.data))
     return path
 
