@@ -12,8 +12,10 @@ moving source.  Measured side by side in one run, medians per step:
   paper's loudspeaker, and ``mean_energies()``); the first call, which loads (or on a
   fresh checkout compiles) its kernel, is timed apart.
 
-Usage: ``.venv/bin/python benchmarks/bench_acoustics_engines.py [--steps N]``.
-Pin to one core with e.g. ``taskset -c 0`` for the single-core figures.
+Usage: ``.venv/bin/python benchmarks/bench_acoustics_engines.py [--steps N] [--baseline REV]``.
+Pin to one core with e.g. ``taskset -c 0`` for the single-core figures.  With
+``--baseline REV`` it times the signal engine's step and the energy engine's calls of git
+revision REV against this checkout's, interleaved in the same run (benchmarks/baseline.py).
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -53,6 +57,36 @@ def poses(n: int) -> list[tuple[np.ndarray, float, np.ndarray]]:
     return out
 
 
+def engine_steps(args: argparse.Namespace) -> dict[str, float]:
+    """Medians per step (ms for the signal engine, us for the energy engine), one JSON line
+    for ``--baseline``."""
+    room = ShoeboxRoom((8.0, 6.0, 3.0), rt60=args.rt60, noise_db=-30.0)
+    signal = np.random.default_rng(0).standard_normal(FS * 20)
+    sig_engine = SignalEngine(room, signal, max_order=args.order, rng=1)
+    path = poses(args.steps)
+    times = []
+    for k in range(args.steps):
+        src, facing, mics = path[k]
+        t = time.perf_counter()
+        sig_engine.render(k * PERIOD, STEP, src, facing, mics)
+        times.append(time.perf_counter() - t)
+    out = {"signal_step_ms": float(np.median(times)) * 1e3}
+    for name, kw in (
+        ("energy_omni_us", {}),
+        ("energy_loudspeaker_us", {"directivity": Loudspeaker()}),
+    ):
+        eng = EnergyEngine(room, max_order=args.order, rng=2, **kw)
+        eng.energies(*path[0])
+        e_times = []
+        for k in range(args.energy_steps):
+            src, facing, mics = path[k % len(path)]
+            t = time.perf_counter()
+            eng.energies(src, facing, mics)
+            e_times.append(time.perf_counter() - t)
+        out[name] = float(np.median(e_times)) * 1e6
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=400, help="signal-engine steps")
@@ -60,7 +94,20 @@ def main() -> None:
     ap.add_argument("--pra-steps", type=int, default=3, help="full-order pyroomacoustics steps")
     ap.add_argument("--order", type=int, default=3, help="early image-source order")
     ap.add_argument("--rt60", type=float, default=0.58)
+    ap.add_argument("--baseline", metavar="REV", help="also time git revision REV, side by side")
+    ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.child:
+        print(json.dumps(engine_steps(args)))
+        return
+    if args.baseline:
+        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+        from baseline import compare
+
+        compare(sys.argv[0], args.baseline,
+                [f"--steps={args.steps}", f"--energy-steps={args.energy_steps}",
+                 f"--order={args.order}", f"--rt60={args.rt60}"])  # fmt: skip
+        return
 
     room = ShoeboxRoom((8.0, 6.0, 3.0), rt60=args.rt60, noise_db=-30.0)
     rng = np.random.default_rng(0)
@@ -155,7 +202,7 @@ def main() -> None:
         unit = f"{v * 1e3:10.3f} ms" if v > 1e-3 else f"{v * 1e6:10.1f} us"
         print(f"{name:<46}{unit:>14}{PERIOD / v:>13.0f}x")
     print()
-    print(f"signal engine vs real time        : {PERIOD / sig_med:8.1f}x  (target >= 10x)")
+    print(f"signal engine vs real time        : {PERIOD / sig_med:8.1f}x  (target >= 20x)")
     print(f"signal engine vs full-order pra   : {pra_med / sig_med:8.1f}x  (target >= 50x)")
     print(f"energy engine vs real time        : {PERIOD / e_med:8.0f}x  (target >= 1000x)")
     print(f"  loudspeaker source              : {PERIOD / l_med:8.0f}x")

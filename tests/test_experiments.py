@@ -25,9 +25,22 @@ def test_fig3_orientation_error_grows_with_rt60_and_with_distance(tmp_path):
     assert by_rt[rts[0]] < by_rt[rts[1]] < by_rt[rts[2]]
     assert by_d[ds[0]] < by_d[ds[1]] < by_d[ds[2]]
     assert by_rt[rts[-1]] > 3 * by_rt[rts[0]] and by_d[ds[-1]] > 10 * by_d[ds[0]]
-    assert (tmp_path / "fig3" / "fig3_error_by_wall_distance.csv").is_file()
-    # the paper: the bias is worst near walls; here too, in the reverberant rooms
-    assert f["error_near_wall"] > f["error_away_from_wall"]
+    wall_csv = tmp_path / "fig3" / "fig3_error_by_wall_distance.csv"
+    assert wall_csv.is_file()
+    # the paper: the bias is worst near walls; here too, in the reverberant rooms. The
+    # quick form has 2-3 episodes within 0.5 m of a wall per RT60, too few for that bin
+    # alone (the full form: 24.8 deg within 0.5 m against 10.2 deg beyond 1 m), so the
+    # quick form compares the episodes within 1 m of a wall with those beyond.
+    import csv
+
+    rows = [r for r in csv.DictReader(wall_csv.open()) if float(r["rt60_s"]) > 0]
+
+    def mean_error(keep):
+        sel = [r for r in rows if keep(float(r["wall_mid"]))]
+        n = sum(int(r["episodes"]) for r in sel)
+        return sum(float(r["mean_abs_error_deg"]) * int(r["episodes"]) for r in sel) / n
+
+    assert mean_error(lambda w: w < 1.0) > 1.2 * mean_error(lambda w: w > 1.0)
 
 
 def test_fig5_features_converge_from_every_start_but_the_pose_not_always(tmp_path):
