@@ -333,10 +333,11 @@ class SignalEngine:
         return (y, H, nf) if spectra else y
 
     def _spectral_weights(self, nf: int) -> np.ndarray:
-        """Weights ``(nf // 2 + 1,)`` of rfft bins for expected output powers: the source
-        signal's power spectrum (Welch estimate, once per engine) times the rfft's bin
-        multiplicities, so that ``sum(w |H|^2)`` is proportional to the expected power of
-        the signal through ``h``."""
+        """Weights of rfft bins for expected output powers, ``(2 (nf // 2 + 1),)``: the
+        source signal's power spectrum (Welch estimate, once per engine) times the rfft's
+        bin multiplicities, each repeated for a bin's real and imaginary part, so that
+        ``sum(w |H|^2)`` over the interleaved parts is proportional to the expected power
+        of the signal through ``h``."""
         w = self._weights.get(nf)
         if w is None:
             if self._psd is None:
@@ -347,6 +348,7 @@ class SignalEngine:
             f = np.fft.rfftfreq(nf, 1.0 / self.fs)
             w = np.interp(f, f_psd, p_psd)
             w[1 : (nf + 1) // 2] *= 2.0
+            w = np.repeat(w, 2)
             self._weights[nf] = w
         return w
 
@@ -384,18 +386,23 @@ class SignalEngine:
     def _crossfade_gain(self, H: np.ndarray, nf: int, ramp: np.ndarray) -> np.ndarray:
         """Per-channel gain ``(2, n)`` that makes the crossfade's expected power move
         linearly from the old RIR's to the new one's (module doc)."""
-        w = self._spectral_weights(nf)
-        h_old, h_new = H[:2], H[2:]
-        e_o = np.einsum("f,kf->k", w, h_old.real**2 + h_old.imag**2)
-        e_n = np.einsum("f,kf->k", w, h_new.real**2 + h_new.imag**2)
-        cross = np.einsum("f,kf->k", w, (np.conj(h_old) * h_new).real)
+        w = self._spectral_weights(nf)  # per bin, repeated for the real and imaginary parts
+        v = np.ascontiguousarray(H).view(np.float64)  # (4, 2 n_bins): re, im interleaved
+        energies = (v * v) @ w  # E_old (2), E_new (2)
+        cross = ((v[:2] * v[2:]) @ w)[:, None]  # C (2)
+        e_o, e_n = energies[:2, None], energies[2:, None]
         a = ramp[None, :]
-        b = 1.0 - a
-        e_o, e_n, cross = e_o[:, None], e_n[:, None], cross[:, None]
-        target = b * e_o + a * e_n
-        actual = b * b * e_o + a * a * e_n + 2.0 * a * b * cross
-        ok = actual > 1e-12 * np.maximum(target, 1e-300)
-        return np.where(ok, np.sqrt(np.maximum(target, 0.0) / np.where(ok, actual, 1.0)), 1.0)
+        # target (1 - a) E_o + a E_n over (1 - a)^2 E_o + a^2 E_n + 2 a (1 - a) C
+        actual = a * (e_o + e_n - 2.0 * cross)
+        actual += 2.0 * (cross - e_o)
+        actual *= a
+        actual += e_o
+        np.maximum(actual, 1e-12 * (e_o + e_n) + 1e-300, out=actual)
+        gain = a * (e_n - e_o)
+        gain += e_o
+        np.maximum(gain, 0.0, out=gain)
+        gain /= actual
+        return np.sqrt(gain, out=gain)
 
     def _blended_early(
         self, i0: int, n: int, gains: np.ndarray, parts: dict[int, tuple], primary: int

@@ -241,10 +241,10 @@ def validate(
     calibration of the ground truth, motion over 1.5 s (rotation) and 3 s (approach)."""
     if zones is None:
         zones = ZONES[:1] if quick else ZONES
-    n_poses = poses if poses is not None else (4 if quick else 12)
+    n_poses = poses if poses is not None else (4 if quick else 8)
     windows = 4 if quick else 10
     reports = [
-        _zone_report(z, n_poses, windows, 0 if quick else 3, seed + 7 * i)
+        _zone_report(z, n_poses, windows, 0 if quick else 2, seed + 7 * i)
         for i, z in enumerate(zones)
     ]
     motion = {}

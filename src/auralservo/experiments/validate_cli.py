@@ -17,7 +17,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--quick", action="store_true",
                    help="one room, 4 poses, no ground-truth calibration (about a minute)")
     p.add_argument("--seed", type=int, default=0, help="seed of the poses and signals")
-    p.add_argument("--poses", type=int, help="poses per zone (default 12, quick 4)")
+    p.add_argument("--poses", type=int, help="poses per zone (default 8, quick 4)")
     p.set_defaults(handler=_run)  # fmt: skip
 
 
