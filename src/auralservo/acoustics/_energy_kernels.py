@@ -84,6 +84,10 @@ def zone_stats(
 ):  # pragma: no cover - compiled (its equivalence to the reference is tested)
     """Mean and covariance of one zone's window energies; ``out`` gets 5 values.
 
+    ``par`` is the scalars (``N_PAR``) followed by the air and kernel-coherence tables
+    (module doc): build it with ``EnergyEngine._pack``, not by hand.  The mean includes
+    air absorption and the interference of images closer than the kernel's span.
+
     Returns :data:`MIC_OUTSIDE` (``out`` untouched) when a microphone is more than
     ``MIC_TOLERANCE`` outside the zone, else :data:`OK` with ``out = (mean_left,
     mean_right, var_left, cov, var_right)`` (the right channel's gain included).

@@ -4,8 +4,13 @@ For a white source of power ``sigma^2`` the expected window energy (mean
 square) at microphone ``i`` is ``sigma^2 sum(h_i**2) + noise`` (DESIGN.md
 section 5).  ``sum(h**2)`` comes analytically from the same model as the
 signal engine (:class:`~.rir.RIRModel`): squared image amplitudes (paper
-eqs. 24-25, with directivity) plus the analytic diffuse-tail energy.  No
-pyroomacoustics call happens per step: the image structure is cached.
+eqs. 24-25, with directivity, and air absorption when the zone has it) plus the
+analytic diffuse-tail energy.  Images that arrive within the fractional-delay kernel's
+span of each other add as amplitudes, with their cross term ``2 a_i a_j rho(dt)``, as in
+the signal engine's RIR (with source and microphones at the same height, floor and
+ceiling images coincide in pairs; summed incoherently the level was 0.2 dB low on average
+and the ILD up to 1 dB off near walls).  No pyroomacoustics call happens per step: the
+image structure is cached.
 
 The window energy of a finite window fluctuates.  For a stationary Gaussian
 output ``y`` with autocovariance ``R`` the window mean of ``y**2`` over ``N``
