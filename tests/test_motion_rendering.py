@@ -1,4 +1,4 @@
-"""A moving robot hears the level and ILD of a finely updated RIR (issue: motion bias)."""
+"""The motion check: a moving robot against a finely updated RIR."""
 
 from __future__ import annotations
 
@@ -6,19 +6,8 @@ import pytest
 
 from auralservo.acoustics.motion_check import motion_bias
 
-
-@pytest.mark.parametrize(
-    ("kind", "speed", "duration"), [("approach", 0.5, 3.0), ("rotation", 1.0, 1.5)]
-)
-def test_energy_preserving_crossfade_has_no_level_or_ild_bias(kind, speed, duration):
-    """At the default speed limits the window level stays within 0.1 dB and the ILD
-    within 0.05 dB of a reference that updates the RIR every millisecond.
-
-    The per-window ILD difference spreads by about 0.18 dB when approaching (the two
-    renderings fluctuate differently), so the approach averages 58 windows."""
-    b = motion_bias(kind, speed, duration=duration)
-    assert abs(b.level_bias_db) < 0.1, b.level_db
-    assert abs(b.ild_bias_db) < 0.05, b.ild_db
+# The bars themselves (0.5 m/s and 1 rad/s: level bias < 0.1 dB, ILD bias < 0.05 dB) are
+# asserted by tests/test_validate.py through ``auralservo validate --quick``.
 
 
 def test_plain_linear_crossfade_loses_level_in_motion():

@@ -28,7 +28,7 @@ no secant calibration) runs in the test suite, which asserts the issue's bars.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -236,6 +236,7 @@ def validate(
     seed: int = 0,
     zones: Sequence[Zone] | None = None,
     poses: int | None = None,
+    on_zone: Callable[[ZoneReport], None] | None = None,
 ) -> ValidationReport:
     """Run the validation (module doc).  Quick: the 0.3 s room with 4 poses and no secant
     calibration of the ground truth, motion over 1.5 s (rotation) and 3 s (approach)."""
@@ -243,10 +244,15 @@ def validate(
         zones = ZONES[:1] if quick else ZONES
     n_poses = poses if poses is not None else (4 if quick else 8)
     windows = 4 if quick else 10
-    reports = [
-        _zone_report(z, n_poses, windows, 0 if quick else 2, seed + 7 * i)
-        for i, z in enumerate(zones)
-    ]
+    reports = []
+    for i, z in enumerate(zones):
+        # a full-order corridor RIR costs about 25 s at 48 kHz: half the poses, one step
+        corridor = min(z.size[:2]) < 2.5
+        n = max(2, n_poses // 2) if corridor and poses is None else n_poses
+        steps = 0 if quick else (1 if corridor else 2)
+        reports.append(_zone_report(z, n, windows, steps, seed + 7 * i))
+        if on_zone is not None:
+            on_zone(reports[-1])
     motion = {}
     for name, kind, speed, duration in (
         ("approach 0.5 m/s", "approach", 0.5, 3.0),
@@ -284,6 +290,12 @@ def format_report(report: ValidationReport) -> str:
         lines.append(_row("energy - signal engine (expected)", z.energy_vs_signal.stats()))
         if z.energy_vs_signal_equal.level:
             lines.append(_row("  of which equal heights", z.energy_vs_signal_equal.stats()))
+        if len(z.distances) > 2:
+            logd = np.log10(np.array(z.distances))
+            fit = [float(np.polyfit(logd, np.array(v), 1)[0]) for v in
+                   (z.truth_level_db, z.model_level_db)]  # fmt: skip
+            lines.append(f"  level against distance (dB per decade): ground truth {fit[0]:+.1f}, "
+                         f"signal engine {fit[1]:+.1f}")  # fmt: skip
     lines.append("")
     lines.append("motion (signal engine, 50 ms steps, against a 1 ms update): level bias, "
                  "ILD bias, ILD spread (dB)")  # fmt: skip
@@ -319,7 +331,14 @@ def run_command(args) -> int:
     if args.poses is not None and args.poses < 1:
         print("auralservo validate: error: --poses must be >= 1", flush=True)
         return 2
-    report = validate(quick=args.quick, seed=args.seed, poses=args.poses)
+    def progress(z: ZoneReport) -> None:
+        m = np.array(z.model_t30)
+        s = z.energy_vs_signal.stats()
+        print(f"{z.zone.name}: simulated T30 {m.mean():.3f} s, energy - signal engine level "
+              f"{s['level_mean']:+.3f} dB, ILD max {s['ild_max']:.3f} dB", flush=True)  # fmt: skip
+
+    report = validate(quick=args.quick, seed=args.seed, poses=args.poses, on_zone=progress)
+    print()
     print(format_report(report))
     print()
     checks = bars(report)
