@@ -212,7 +212,7 @@ def _zone_report(zone: Zone, n_poses: int, windows: int, calibrate: int, seed: i
         h_model = model.rirs(src, 0.0, mics)
         rep.model_t30 += [t30(h, SAMPLE_RATE) for h in h_model]
         length = max(len(h) for h in h_truth)
-        x = signal[: n + length]
+        x = np.resize(signal, n + length)  # white noise, repeated if the RIR is longer
         y_truth = np.stack([fftconvolve(x, h)[length - 1 : length - 1 + n] for h in h_truth], 1)
         e_truth = _windowed(y_truth, windows)
         signal_engine.reset()
