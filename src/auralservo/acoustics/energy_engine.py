@@ -4,8 +4,13 @@ For a white source of power ``sigma^2`` the expected window energy (mean
 square) at microphone ``i`` is ``sigma^2 sum(h_i**2) + noise`` (DESIGN.md
 section 5).  ``sum(h**2)`` comes analytically from the same model as the
 signal engine (:class:`~.rir.RIRModel`): squared image amplitudes (paper
-eqs. 24-25, with directivity) plus the analytic diffuse-tail energy.  No
-pyroomacoustics call happens per step: the image structure is cached.
+eqs. 24-25, with directivity, and air absorption when the zone has it) plus the
+analytic diffuse-tail energy.  Images that arrive within the fractional-delay kernel's
+span of each other add as amplitudes, with their cross term ``2 a_i a_j rho(dt)``, as in
+the signal engine's RIR (with source and microphones at the same height, floor and
+ceiling images coincide in pairs; summed incoherently the level was 0.2 dB low on average
+and the ILD up to 1 dB off near walls).  No pyroomacoustics call happens per step: the
+image structure is cached.
 
 The window energy of a finite window fluctuates.  For a stationary Gaussian
 output ``y`` with autocovariance ``R`` the window mean of ``y**2`` over ``N``
@@ -60,6 +65,7 @@ from .rir import (
     OUTSIDE_REFERENCE,
     RIRModel,
     as_rng,
+    coherent_cross_energy,
     kernel_energy,
     near_walls,
     outside_tail_factor,
@@ -80,6 +86,7 @@ __all__ = ["EnergyEngine", "EnergyStats"]
 log = logging.getLogger(__name__)
 
 _BIN = 128  # samples per arrival-time bin for the image-pair sums
+_AIR_STEP = 0.25  # m, spacing of the compiled kernel's air-absorption table
 #: ``(2, k)`` fractional-delay kernel energy table (grid, values) for the compiled kernel.
 _KERNEL_TABLE = np.ascontiguousarray(np.stack([_rir._FRAC_GRID, _rir._KERNEL_ENERGY]))
 
@@ -187,6 +194,16 @@ class _Zone:
         # microphone that leaves the zone while it still has weight
         self.out = np.zeros(5)
         self.valid = False
+
+    def air_table(self) -> np.ndarray:
+        """Air energy gains on a uniform grid of :data:`_AIR_STEP` m covering every early
+        path (empty without air absorption), for the compiled kernel."""
+        air = self.model.air
+        if air is None:
+            return np.zeros(0)
+        r_max = self.model.n_early / self.samples_per_m + 2.0 * float(np.max(self.size3)) + 5.0
+        grid = np.arange(0.0, r_max + _AIR_STEP, _AIR_STEP)
+        return np.interp(grid, *air)
 
     @property
     def last(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -368,7 +385,15 @@ class EnergyEngine:
         par[k.P_GAIN] = self.gain
         par[k.P_MICINSET] = MIC_INSET
         par[k.P_TOL] = MIC_TOLERANCE
-        return par
+        air = z.air_table()
+        coh = _rir.coherence_table()
+        par[k.P_AIRN] = air.size
+        par[k.P_AIRDR] = _AIR_STEP
+        par[k.P_AIRAT] = k.N_PAR
+        par[k.P_COHN] = coh.size
+        par[k.P_COHDX] = _rir.COHERENCE_STEP
+        par[k.P_COHAT] = k.N_PAR + air.size
+        return np.concatenate([par, air, coh])
 
     def reseed(self, rng: np.random.Generator | int | None) -> None:
         """Start afresh with a new random stream: the same as a new engine with this ``rng``,
@@ -613,15 +638,20 @@ def _zone_stats_reference(
     else:
         geo = dist
     amp2 = z.damping2 / dist2
+    if z.model.air is not None:  # the compiled kernel's table (grid of _AIR_STEP m)
+        table = z.air_table()
+        amp2 = amp2 * np.interp(dist, np.arange(table.size) * _AIR_STEP, table)
     if not eng._omni:
         cos = np.einsum("mnk,nk->mn", diff, st.signs * fac) / geo
         amp2 = amp2 * eng.directivity.gain(np.clip(cos, -1.0, 1.0)) ** 2
     t = dist * z.samples_per_m
     e = (eng.signal_power * kernel_energy(t - np.floor(t))) * amp2  # image energies
+    # coherent images: the interference of images closer than the kernel's span
+    cross = coherent_cross_energy(np.sqrt(eng.signal_power * amp2), t)
     # arrival sample; paths longer than the early RIR (a mic or source outside the zone)
     # are held at its end, as the signal engine truncates them
     idx = np.minimum((t + z.delay).astype(np.int64), z.model.n_early)
-    e_img = e.sum(axis=1)
+    e_img = e.sum(axis=1) + cross
     tail_scale = eng._tail_scale * outside_tail_factor(extra)
     e_tail = z.e_tail_omni * tail_scale
     noise_amb = z.noise
