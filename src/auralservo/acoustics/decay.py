@@ -218,14 +218,26 @@ def ism_energy_envelope(
     wall_absorption: tuple[float, ...],
     t_max: float,
     c: float = 343.0,
-    air: bool = True,
+    air: bool | float = True,
     fs: int = SAMPLE_RATE,
 ) -> np.ndarray:
     """Energy of the full image lattice per 1 ms bin of arrival time, ``(n_bins,)``,
-    summed over the envelope's source-receiver pairs (module doc)."""
+    summed over the envelope's source-receiver pairs (module doc).  ``air``: True for the
+    broadband (white-noise) air gain, False for none, or a float, one octave band's air
+    energy attenuation ``m`` (1/m, :func:`.bands.band_air_coefficients`)."""
     absorption = tuple(float(a) for a in wall_absorption)
+    band_air = not isinstance(air, bool | np.bool_)
+    if band_air:  # one octave band's air: energy exp(-m r), m in 1/m
+        m_air = float(air)
+        if not (math.isfinite(m_air) and m_air >= 0.0):
+            raise ValueError(f"air must be a bool or a band coefficient >= 0 (1/m), got {air!r}")
     if len(set(absorption)) == 1:
-        hist = _uniform_histogram(tuple(size), float(t_max), float(c), bool(air), int(fs))
+        hist = _uniform_histogram(
+            tuple(size), float(t_max), float(c), False if band_air else bool(air), int(fs)
+        )
+        if band_air:  # the bin's centre distance (a bin spans 0.34 m)
+            r = (np.arange(hist.shape[1]) + 0.5) * ENVELOPE_BIN * float(c)
+            hist = hist * np.exp(-m_air * r)[None, :]
         beta2 = 1.0 - absorption[0]
         return np.power(beta2, np.arange(hist.shape[0])) @ hist
     n_pairs = _pairs_for(tuple(size), float(t_max), float(c))
@@ -236,7 +248,9 @@ def ism_energy_envelope(
     with np.errstate(divide="ignore"):
         logb = np.log(np.maximum(1.0 - np.asarray(absorption), 1e-300))
     w = np.exp(counts @ logb) / np.maximum(dist, 1e-3) ** 2
-    if air:
+    if band_air:
+        w = w * np.exp(-m_air * dist)
+    elif air:
         r_tab, g_tab = air_gain_table(fs)
         w = w * np.interp(dist, r_tab, g_tab)
     return np.bincount(bins, weights=w, minlength=_n_bins(t_max))

@@ -38,6 +38,7 @@ import numpy as np
 import pyroomacoustics as pra
 from numpy.typing import ArrayLike
 
+from .bands import band_air_coefficients, material_band_absorption
 from .decay import calibrate_absorption, envelope_horizon, envelope_t30, ism_energy_envelope
 
 __all__ = [
@@ -292,6 +293,33 @@ class ShoeboxRoom:
             "air_absorption": bool(self.air_absorption),
         }
 
+    # -- octave bands (the energy engine's bands="octave") ----------------------------------
+    @property
+    def band_absorption(self) -> tuple[tuple[float, ...], ...]:
+        """Wall absorption per octave band, ``(n_bands, 6)`` in :data:`WALLS` order.
+
+        Named materials give their own coefficients per band (pyroomacoustics' resampling);
+        a float is flat.  A zone given by ``rt60`` has its calibrated absorption in every
+        band: its walls are frequency-independent and only the air makes the bands differ.
+        """
+        n = band_air_coefficients().size
+        if self.rt60 is not None or self.materials is None:
+            return (tuple(self.wall_absorption),) * n
+        mats = self.materials
+        walls = [v for _, v in mats] if isinstance(mats, tuple) else [mats] * 6
+        per_wall = [material_band_absorption(v) for v in walls]
+        return tuple(tuple(per_wall[w][b] for w in range(6)) for b in range(n))
+
+    @property
+    def band_rt60s(self) -> tuple[float, ...]:
+        """T30 (s) of each octave band's full image model (that band's walls and air); the
+        band mode's tail decays at these.  0 in every band when anechoic."""
+        n = band_air_coefficients().size
+        if self.is_anechoic:
+            return (0.0,) * n
+        air = tuple(band_air_coefficients().tolist()) if self.air_absorption else (0.0,) * n
+        return _band_t30s(self.size, self.band_absorption, air)
+
     def critical_distance(self, Q: float = 1.0, *, q: float | None = None) -> float:  # noqa: N803
         """Critical distance ``r_c = 0.057 sqrt(Q V / RT60)`` (m); inf when anechoic.
 
@@ -352,6 +380,22 @@ def _model_t30(
         )
     t_max = envelope_horizon(size, min(rt60, MAX_RT60), c)
     return envelope_t30(ism_energy_envelope(size, absorption, t_max, c, air))
+
+
+@functools.lru_cache(maxsize=64)
+def _band_t30s(
+    size: tuple[float, ...], absorption: tuple[tuple[float, ...], ...], air: tuple[float, ...]
+) -> tuple[float, ...]:
+    """Per-band T30 of the image lattice: band walls, band air ``exp(-m r)``."""
+    c = float(pra.constants.get("c"))
+    volume = size[0] * size[1] * size[2]
+    out = []
+    for walls, m in zip(absorption, air, strict=True):
+        a_total = sum(a * s for a, s in zip(walls, _areas(size), strict=True)) + 4.0 * m * volume
+        sabine = _SABINE * volume / (c * a_total) if a_total > 0 else MAX_RT60
+        t_max = envelope_horizon(size, min(1.3 * sabine, MAX_RT60), c)
+        out.append(envelope_t30(ism_energy_envelope(size, walls, t_max, c, float(m))))
+    return tuple(out)
 
 
 def _areas(size: tuple[float, ...]) -> tuple[float, ...]:
