@@ -57,6 +57,7 @@ from scipy.signal import fftconvolve
 
 from ..acoustics import rir as _rir
 from ..core.paper import SAMPLE_RATE, WINDOW_LENGTH
+from .bands import band_centers
 from .directivity import Cardioid, Directivity, Omnidirectional
 from .rir import (
     MIC_INSET,
@@ -128,6 +129,7 @@ class _Zone:
         directivity: Directivity,
         noise_power: float,
         tail: bool = True,
+        band: int | None = None,
     ):
         self.model = RIRModel(
             room,
@@ -138,7 +140,10 @@ class _Zone:
             mic_spacing=mic_spacing,
             directivity=directivity,
             rng=0,  # the tail waveform is never drawn here
+            band=band,
         )
+        #: octave-band mode: ``(share, band zone)`` per band the source feeds (empty: broadband)
+        self.bands: list[tuple[float, _Zone]] = []
         self.noise = 10.0 ** (room.noise_db / 10.0) if room.noise_db is not None else noise_power
         self.samples_per_m = fs / c
         self.delay = float(self.model.delay)
@@ -272,6 +277,12 @@ class EnergyEngine:
     zone_noise_power
         Ambient noise power of each zone whose ``noise_db`` is None, one value per zone
         (overrides ``noise_power``).
+    band_powers
+        Octave-band mode: the source's power in each of pyroomacoustics' octave bands
+        (:func:`.bands.signal_band_powers`; normalised here, ``signal_power`` stays the
+        total).  Each band is simulated with its own wall absorption, air and tail
+        (``RIRModel(band=b)``) and the statistics are the bands' weighted by these shares.
+        None (default): broadband.
     """
 
     def __init__(
@@ -293,8 +304,10 @@ class EnergyEngine:
         tail: bool = True,
         rng: np.random.Generator | int | None = None,
         zone_noise_power: Sequence[float] | None = None,
+        band_powers: ArrayLike | None = None,
     ):
         self.environment = as_environment(environment)
+        shares = _band_shares(band_powers)
         zone_noise = noise_per_zone(zone_noise_power, len(self.environment.zones), noise_power)
         for name, v in (
             ("signal_power", signal_power),
@@ -345,6 +358,15 @@ class EnergyEngine:
             )
             for i, room in enumerate(self.environment.zones)
         ]
+        #: the source's band shares (sum 1) in octave-band mode, None in broadband mode
+        self.band_powers = shares
+        if shares is not None:
+            for i, (z, room) in enumerate(zip(self._zones, self.environment.zones, strict=True)):
+                z.bands = [
+                    (share, _Zone(room, self.fs, self.window, max_order, mic_spacing, c,
+                                  self.directivity, zone_noise[i], bool(tail), band=b))
+                    for b, share in enumerate(shares.tolist()) if share > 0.0
+                ]  # fmt: skip
         self._fader = ZoneFader(len(self._zones), self.environment.crossfade)
         self._clock = -self.period
         self.zone: int | None = None
@@ -354,6 +376,8 @@ class EnergyEngine:
         if self._use_kernel:
             for z in self._zones:
                 z.par = self._pack(z, mode)
+                for _, zb in z.bands:
+                    zb.par = self._pack(zb, mode)
 
     def _pack(self, z: _Zone, mode: int) -> np.ndarray:
         """The compiled kernel's scalar parameters for zone ``z`` (see _energy_kernels)."""
@@ -408,6 +432,8 @@ class EnergyEngine:
         self.zone = None
         for z in self._zones:
             z.last = None
+            for _, zb in z.bands:
+                zb.last = None
 
     def models(self) -> list[RIRModel]:
         """The per-zone RIR models."""
@@ -455,6 +481,15 @@ class EnergyEngine:
 
     def _zone_stats(self, z: _Zone, pose: tuple, strict: bool) -> list[float] | None:
         """Zone ``z``'s ``[mean_l, mean_r, var_l, cov, var_r]``; None if it has none."""
+        if z.bands:  # octave bands: the bands' statistics weighted by the source's shares
+            acc = [0.0] * 5
+            for share, zb in z.bands:
+                st = self._zone_stats(zb, pose, strict)
+                if st is None:
+                    return None
+                for k in range(5):
+                    acc[k] += share * st[k]
+            return acc
         if self._use_kernel:
             kernels = self._kernels
             status = kernels.zone_stats(*pose, z.par, z.img, z.g, z.wbv, _KERNEL_TABLE, z.out)
@@ -578,6 +613,23 @@ def _kernel_module() -> ModuleType | None:
     if _energy_kernels.BIN != _BIN:  # pragma: no cover
         raise RuntimeError("energy kernel bin size differs from the engine's")
     return _energy_kernels
+
+
+def _band_shares(band_powers: ArrayLike | None) -> np.ndarray | None:
+    """The source's octave-band powers normalised to shares (sum 1), or None."""
+    if band_powers is None:
+        return None
+    n = band_centers().size
+    try:
+        p = np.asarray(band_powers, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"band_powers must be {n} numbers, got {band_powers!r}") from exc
+    if p.shape != (n,) or not np.all(np.isfinite(p)) or np.any(p < 0) or p.sum() <= 0:
+        raise ValueError(
+            f"band_powers must be {n} finite powers >= 0 (one per octave band, not all 0), "
+            f"got {band_powers!r}"
+        )
+    return p / p.sum()
 
 
 def _kernel_mode(d: Directivity) -> int | None:

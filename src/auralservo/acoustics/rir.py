@@ -53,6 +53,7 @@ from numpy.typing import ArrayLike
 from ..core.paper import SAMPLE_RATE
 from ..rng import as_rng
 from ._images import ImageStructure, image_energy_profile, image_structure
+from .bands import band_air_coefficients
 from .decay import air_gain_table
 from .directivity import Directivity, Omnidirectional
 from .rooms import ShoeboxRoom
@@ -255,6 +256,10 @@ class RIRModel:
     min_distance
         Source-microphone distances are floored at this value (m): near-field
         guard that keeps energies finite if the robot reaches the source.
+    band
+        Simulate one octave band (index into :func:`.bands.band_centers`): that band's
+        wall absorption (:attr:`.ShoeboxRoom.band_absorption`), air ``exp(-m_b r)`` and
+        tail decay (:attr:`.ShoeboxRoom.band_rt60s`).  None: broadband.
     """
 
     def __init__(
@@ -268,6 +273,7 @@ class RIRModel:
         directivity: Directivity | None = None,
         rng: np.random.Generator | int | None = None,
         min_distance: float = 0.05,
+        band: int | None = None,
     ):
         if not isinstance(room, ShoeboxRoom):
             raise ValueError(f"room must be a ShoeboxRoom, got {type(room).__name__}")
@@ -296,8 +302,24 @@ class RIRModel:
         self.air: tuple[np.ndarray, np.ndarray] | None = (
             air_gain_table(self.fs) if room.air_absorption and not room.is_anechoic else None
         )
+        #: octave band simulated (None: broadband), its walls and its RT60 (tail decay)
+        self.band = band
+        self.absorption = tuple(room.wall_absorption)
+        self.rt60 = room.effective_rt60
+        if band is not None:
+            n_bands = len(room.band_absorption)
+            if isinstance(band, bool) or not isinstance(band, int | np.integer):
+                raise ValueError(f"band must be an integer band index or None, got {band!r}")
+            if not 0 <= band < n_bands:
+                raise ValueError(f"band must lie in [0, {n_bands}), got {band}")
+            self.absorption = tuple(room.band_absorption[band])
+            self.rt60 = room.band_rt60s[band]
+            if self.air is not None:  # the band's air: energy exp(-m r)
+                m_air = float(band_air_coefficients(self.fs)[band])
+                grid = self.air[0]
+                self.air = (grid, np.exp(-m_air * grid))
         self.structure: ImageStructure = image_structure(
-            room.size, room.wall_absorption, self.max_order
+            room.size, self.absorption, self.max_order
         )
         self._size = np.asarray(room.size)
         if self.structure.orders[0] != 0 or not np.all(self.structure.signs[0] == 1):
@@ -326,11 +348,11 @@ class RIRModel:
     def _tail_density(self) -> np.ndarray:
         """Tail energy per sample (omni source), indexed like the RIR (delay included)."""
         room = self.room
-        rt = room.effective_rt60
+        rt = self.rt60
         kappa = _DECAY / rt
         r_max = (self.max_order + 2.0) * float(np.max(self._size))
         radii, e_all, e_kept = image_energy_profile(
-            room.size, room.wall_absorption, self.max_order, r_max
+            room.size, self.absorption, self.max_order, r_max
         )
         missing = np.clip(1.0 - e_kept / np.maximum(e_all, 1e-300), 0.0, 1.0)
         if self.air is not None:  # the lattice's energy with the air's loss over each path
