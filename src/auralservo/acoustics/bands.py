@@ -36,6 +36,9 @@ __all__ = [
     "material_band_absorption",
     "spectrum_band_powers",
     "signal_band_powers",
+    "signal_spectrum",
+    "band_coherence_table",
+    "COHERENCE_CYCLES",
 ]
 
 #: The values of the scenario key ``environment.bands``.
@@ -96,15 +99,50 @@ def spectrum_band_powers(
     return powers / powers.sum()
 
 
-def signal_band_powers(
+def signal_spectrum(
     signal, fs: int = SAMPLE_RATE, duration: float = 4.0, seed: int = 0
-) -> np.ndarray:
-    """Band shares ``(n_bands,)`` (sum 1) of a source signal's measured spectrum: ``duration``
-    seconds from ``signal.generate`` with ``seed``, Welch's method (4096-sample segments)."""
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(freqs, psd)``: a source signal's measured power spectrum, ``duration`` seconds from
+    ``signal.generate`` with ``seed``, Welch's method (4096-sample segments)."""
     if not hasattr(signal, "generate"):
         raise TypeError(f"signal must have a generate method, got {type(signal).__name__}")
     x = np.asarray(signal.generate(duration, int(fs), as_rng(seed)), dtype=np.float64)
     if x.ndim != 1 or not np.any(x):
         raise ValueError("signal: the generated samples are silent or not 1-D")
-    freqs, psd = welch(x, fs=fs, nperseg=min(4096, x.size))
-    return spectrum_band_powers(freqs, psd, fs)
+    return welch(x, fs=fs, nperseg=min(4096, x.size))
+
+
+def signal_band_powers(
+    signal, fs: int = SAMPLE_RATE, duration: float = 4.0, seed: int = 0
+) -> np.ndarray:
+    """Band shares ``(n_bands,)`` (sum 1) of a source signal's measured spectrum
+    (:func:`signal_spectrum`)."""
+    return spectrum_band_powers(*signal_spectrum(signal, fs, duration, seed), fs)
+
+
+#: A band's coherence table spans this many reciprocal bandwidths (then a Hann taper).
+COHERENCE_CYCLES = 6.0
+
+
+def band_coherence_table(
+    freqs: np.ndarray, psd: np.ndarray, band: int, fs: int = SAMPLE_RATE, step: float = 1 / 16
+) -> np.ndarray:
+    """Normalised autocorrelation ``rho_b(tau)`` of the source restricted to octave band
+    ``band``, at lags ``0, step, ...`` samples: two images ``tau`` apart in that band add
+    the cross energy ``2 a_i a_j rho_b(tau)``.  It spans :data:`COHERENCE_CYCLES` over the
+    band's width (tapered to 0 over its second half): band-limited images stay coherent
+    over ``1 / B``, 6 ms in the lowest band, far longer than the white kernel's 80 samples."""
+    grid, shares = _band_shares(int(fs))
+    s = np.interp(grid, np.asarray(freqs, float), np.asarray(psd, float), left=0.0, right=0.0)
+    inside = shares[:, band] > 0
+    f, s = grid[inside], s[inside]
+    if s.sum() <= 0:  # the source has nothing in this band (its share is 0): flat
+        s = np.ones_like(f)
+    width = max(float(f[-1] - f[0]), 1.0)
+    span = COHERENCE_CYCLES * fs / width  # samples
+    tau = np.arange(0.0, span + 0.5 * step, step)
+    rho = (np.cos(2.0 * np.pi * np.outer(tau / fs, f)) @ s) / s.sum()
+    half = tau.size // 2
+    taper = np.ones(tau.size)
+    taper[half:] = 0.5 * (1.0 + np.cos(np.pi * np.arange(tau.size - half) / (tau.size - half)))
+    return rho * taper

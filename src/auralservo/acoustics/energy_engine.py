@@ -57,7 +57,7 @@ from scipy.signal import fftconvolve
 
 from ..acoustics import rir as _rir
 from ..core.paper import SAMPLE_RATE, WINDOW_LENGTH
-from .bands import band_centers
+from .bands import band_coherence_table, spectrum_band_powers
 from .directivity import Cardioid, Directivity, Omnidirectional
 from .rir import (
     MIC_INSET,
@@ -144,6 +144,8 @@ class _Zone:
         )
         #: octave-band mode: ``(share, band zone)`` per band the source feeds (empty: broadband)
         self.bands: list[tuple[float, _Zone]] = []
+        #: coherence table of the images' cross terms (None: the kernel's, white noise)
+        self.coherence: np.ndarray | None = None
         self.noise = 10.0 ** (room.noise_db / 10.0) if room.noise_db is not None else noise_power
         self.samples_per_m = fs / c
         self.delay = float(self.model.delay)
@@ -277,12 +279,13 @@ class EnergyEngine:
     zone_noise_power
         Ambient noise power of each zone whose ``noise_db`` is None, one value per zone
         (overrides ``noise_power``).
-    band_powers
-        Octave-band mode: the source's power in each of pyroomacoustics' octave bands
-        (:func:`.bands.signal_band_powers`; normalised here, ``signal_power`` stays the
-        total).  Each band is simulated with its own wall absorption, air and tail
-        (``RIRModel(band=b)``) and the statistics are the bands' weighted by these shares.
-        None (default): broadband.
+    spectrum
+        Octave-band mode: the source's power spectrum ``(freqs Hz, psd)``
+        (:func:`.bands.signal_spectrum`; only its shape counts, ``signal_power`` stays the
+        total).  Each of pyroomacoustics' octave bands is simulated with its own wall
+        absorption, air and tail (``RIRModel(band=b)``), its images interfering over the
+        band's coherence time (:func:`.bands.band_coherence_table`), and the statistics are
+        the bands' weighted by the source's band shares.  None (default): broadband.
     """
 
     def __init__(
@@ -304,10 +307,10 @@ class EnergyEngine:
         tail: bool = True,
         rng: np.random.Generator | int | None = None,
         zone_noise_power: Sequence[float] | None = None,
-        band_powers: ArrayLike | None = None,
+        spectrum: tuple[ArrayLike, ArrayLike] | None = None,
     ):
         self.environment = as_environment(environment)
-        shares = _band_shares(band_powers)
+        shares, spec = _band_shares(spectrum, fs)
         zone_noise = noise_per_zone(zone_noise_power, len(self.environment.zones), noise_power)
         for name, v in (
             ("signal_power", signal_power),
@@ -361,12 +364,16 @@ class EnergyEngine:
         #: the source's band shares (sum 1) in octave-band mode, None in broadband mode
         self.band_powers = shares
         if shares is not None:
+            tables = [band_coherence_table(*spec, b, self.fs, _rir.COHERENCE_STEP)
+                      for b in range(shares.size)]  # fmt: skip
             for i, (z, room) in enumerate(zip(self._zones, self.environment.zones, strict=True)):
                 z.bands = [
                     (share, _Zone(room, self.fs, self.window, max_order, mic_spacing, c,
                                   self.directivity, zone_noise[i], bool(tail), band=b))
                     for b, share in enumerate(shares.tolist()) if share > 0.0
                 ]  # fmt: skip
+                for _, zb in z.bands:
+                    zb.coherence = tables[zb.model.band]
         self._fader = ZoneFader(len(self._zones), self.environment.crossfade)
         self._clock = -self.period
         self.zone: int | None = None
@@ -410,7 +417,7 @@ class EnergyEngine:
         par[k.P_MICINSET] = MIC_INSET
         par[k.P_TOL] = MIC_TOLERANCE
         air = z.air_table()
-        coh = _rir.coherence_table()
+        coh = _rir.coherence_table() if z.coherence is None else z.coherence
         par[k.P_AIRN] = air.size
         par[k.P_AIRDR] = _AIR_STEP
         par[k.P_AIRAT] = k.N_PAR
@@ -615,21 +622,19 @@ def _kernel_module() -> ModuleType | None:
     return _energy_kernels
 
 
-def _band_shares(band_powers: ArrayLike | None) -> np.ndarray | None:
-    """The source's octave-band powers normalised to shares (sum 1), or None."""
-    if band_powers is None:
-        return None
-    n = band_centers().size
+def _band_shares(spectrum, fs: int) -> tuple[np.ndarray | None, tuple | None]:
+    """The source's octave-band shares (sum 1) and ``(freqs, psd)``, or ``(None, None)``."""
+    if spectrum is None:
+        return None, None
     try:
-        p = np.asarray(band_powers, dtype=np.float64)
+        freqs, psd = (np.asarray(v, dtype=np.float64) for v in spectrum)
+        shares = spectrum_band_powers(freqs, psd, fs)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"band_powers must be {n} numbers, got {band_powers!r}") from exc
-    if p.shape != (n,) or not np.all(np.isfinite(p)) or np.any(p < 0) or p.sum() <= 0:
         raise ValueError(
-            f"band_powers must be {n} finite powers >= 0 (one per octave band, not all 0), "
-            f"got {band_powers!r}"
-        )
-    return p / p.sum()
+            f"spectrum must be (freqs in Hz, power spectral density), two 1-D arrays of the "
+            f"same length, finite, psd >= 0 and not all 0: {exc}"
+        ) from None
+    return shares, (freqs, psd)
 
 
 def _kernel_mode(d: Directivity) -> int | None:
@@ -699,7 +704,7 @@ def _zone_stats_reference(
     t = dist * z.samples_per_m
     e = (eng.signal_power * kernel_energy(t - np.floor(t))) * amp2  # image energies
     # coherent images: the interference of images closer than the kernel's span
-    cross = coherent_cross_energy(np.sqrt(eng.signal_power * amp2), t)
+    cross = coherent_cross_energy(np.sqrt(eng.signal_power * amp2), t, z.coherence)
     # arrival sample; paths longer than the early RIR (a mic or source outside the zone)
     # are held at its end, as the signal engine truncates them
     idx = np.minimum((t + z.delay).astype(np.int64), z.model.n_early)

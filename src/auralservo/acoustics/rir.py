@@ -174,11 +174,14 @@ def _kernel_coherence_table() -> np.ndarray:
 _COHERENCE = _kernel_coherence_table()
 
 
-def kernel_coherence(delta: ArrayLike) -> np.ndarray:
-    """Cross-energy of two unit images ``delta`` samples apart (0 beyond the span)."""
+def kernel_coherence(delta: ArrayLike, table: np.ndarray | None = None) -> np.ndarray:
+    """Cross-energy of two unit images ``delta`` samples apart (0 beyond the span).
+    ``table``: another coherence table on the same step (an octave band's), else the
+    kernel's."""
+    tab = _COHERENCE if table is None else table
+    span = (tab.size - 1) * COHERENCE_STEP
     d = np.abs(np.asarray(delta, dtype=np.float64))
-    return np.where(d <= COHERENCE_SPAN, np.interp(d, np.arange(_COHERENCE.size) *
-                                                   COHERENCE_STEP, _COHERENCE), 0.0)  # fmt: skip
+    return np.where(d <= span, np.interp(d, np.arange(tab.size) * COHERENCE_STEP, tab), 0.0)
 
 
 def coherence_table() -> np.ndarray:
@@ -186,14 +189,17 @@ def coherence_table() -> np.ndarray:
     return _COHERENCE.copy()
 
 
-def coherent_cross_energy(amp: np.ndarray, samples: np.ndarray) -> np.ndarray:
+def coherent_cross_energy(
+    amp: np.ndarray, samples: np.ndarray, table: np.ndarray | None = None
+) -> np.ndarray:
     """``(2,)`` interference energy ``2 sum_{i<j} a_i a_j rho(t_j - t_i)`` per microphone.
 
     ``amp`` and ``samples`` (arrival times in samples) are ``(2, n)``.  Images that
     arrive within the kernel's span add as amplitudes, as in the RIR itself; with source
     and microphones at the same height floor and ceiling images coincide in pairs and
-    this term adds up to +3 dB to those pairs.
+    this term adds up to +3 dB to those pairs.  ``table``: see :func:`kernel_coherence`.
     """
+    span = COHERENCE_SPAN if table is None else (table.size - 1) * COHERENCE_STEP
     out = np.zeros(2)
     for m in range(2):
         order = np.argsort(samples[m], kind="stable")
@@ -202,9 +208,9 @@ def coherent_cross_energy(amp: np.ndarray, samples: np.ndarray) -> np.ndarray:
         total = 0.0
         for lag in range(1, t.size):
             d = t[lag:] - t[:-lag]
-            if d.size == 0 or float(np.min(d)) > COHERENCE_SPAN:
+            if d.size == 0 or float(np.min(d)) > span:
                 break
-            total += float(np.sum(a[lag:] * a[:-lag] * kernel_coherence(d)))
+            total += float(np.sum(a[lag:] * a[:-lag] * kernel_coherence(d, table)))
         out[m] = 2.0 * total
     return out
 

@@ -1,0 +1,141 @@
+"""The energy engine's octave-band mode against pyroomacoustics' own multi-band simulation.
+
+The ground truth is pyroomacoustics' full-order image-source RIR of the same room, with
+the same named materials (pyroomacoustics resamples them to its octave bands) and air
+absorption, computed band by band and recombined by its octave filter bank (its RIR
+high-pass on), convolved with the source signal and windowed by the robot's estimator
+(:class:`~auralservo.sensing.energies.StreamingEnergyEstimator`), averaged over
+``windows`` windows, as ``auralservo validate`` does for the broadband mode.  The energy
+engine runs in both modes on the same poses: broadband (materials averaged over the
+bands with equal weights, air for white noise) and octave bands (the source's measured
+spectrum, :func:`~auralservo.acoustics.bands.signal_spectrum`).
+
+The speech-shaped source has its syllabic modulation off here: a 4 Hz envelope makes a
+second of windows a sample of the envelope rather than of the spectrum, and it is the
+spectrum that the band mode is about.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pyroomacoustics as pra
+from scipy.signal import fftconvolve
+
+from ..acoustics.bands import signal_spectrum
+from ..acoustics.energy_engine import EnergyEngine
+from ..acoustics.rooms import WALLS, ShoeboxRoom
+from ..acoustics.signals import PinkNoise, Signal, SpeechShapedNoise, WhiteNoise
+from ..core.paper import SAMPLE_RATE, WINDOW_LENGTH
+from .validate import Diffs, Zone, _poses, _windowed
+
+__all__ = ["BAND_ROOMS", "BAND_SIGNALS", "BandReport", "validate_bands", "format_bands"]
+
+#: Rooms of named materials (frequency-dependent absorption).
+BAND_ROOMS: dict[str, tuple[tuple[float, float, float], dict[str, str]]] = {
+    "office 5 x 4 x 2.8 m": (
+        (5.0, 4.0, 2.8),
+        {"west": "brickwork", "east": "plasterboard", "south": "curtains_velvet",
+         "north": "plasterboard", "floor": "carpet_cotton",
+         "ceiling": "ceiling_perforated_gypsum_board"},
+    ),
+    "hall 8 x 6 x 3 m": (
+        (8.0, 6.0, 3.0),
+        {"west": "brickwork", "east": "brickwork", "south": "plasterboard",
+         "north": "glass_window", "floor": "linoleum_on_concrete",
+         "ceiling": "ceiling_perforated_gypsum_board"},
+    ),
+}  # fmt: skip
+
+#: Source signals of the validation.
+BAND_SIGNALS: dict[str, Signal] = {
+    "white": WhiteNoise(),
+    "pink": PinkNoise(),
+    "speech-shaped": SpeechShapedNoise(modulation_depth=0.0),
+}
+
+
+@dataclass
+class BandReport:
+    """One room's level and ILD differences (dB) per signal and mode."""
+
+    room: str
+    rt60: float
+    band_rt60s: tuple[float, ...]
+    distances: list[float] = field(default_factory=list)
+    broadband: dict[str, Diffs] = field(default_factory=dict)
+    octave: dict[str, Diffs] = field(default_factory=dict)
+
+
+def _truth_rirs(room: ShoeboxRoom, materials: Mapping[str, str], src, mics) -> list:
+    pr = pra.ShoeBox(list(room.size), fs=SAMPLE_RATE,
+                     materials={w: pra.Material(materials[w]) for w in WALLS},
+                     max_order=room.full_order, air_absorption=room.air_absorption)  # fmt: skip
+    pr.add_source(np.asarray(src).tolist())
+    pr.add_microphone_array(np.asarray(mics).T)
+    old = pra.constants.get("rir_hpf_enable")
+    pra.constants.set("rir_hpf_enable", True)
+    try:
+        pr.compute_rir()
+    finally:
+        pra.constants.set("rir_hpf_enable", old)
+    return [np.asarray(pr.rir[m][0], dtype=np.float64) for m in range(2)]
+
+
+def validate_bands(
+    rooms: Sequence[str] | None = None,
+    signals: Sequence[str] | None = None,
+    n_poses: int = 6,
+    windows: int = 20,
+    seed: int = 0,
+) -> list[BandReport]:
+    """Both modes against the multi-band ground truth (module doc), per room and signal."""
+    names = list(BAND_ROOMS) if rooms is None else list(rooms)
+    kinds = list(BAND_SIGNALS) if signals is None else list(signals)
+    reports = []
+    for i, name in enumerate(names):
+        size, materials = BAND_ROOMS[name]
+        room = ShoeboxRoom(size, materials=materials, name=name)
+        rng = np.random.default_rng(seed + 11 * i)
+        poses = _poses(Zone(name, size, room.effective_rt60), n_poses, rng)
+        rep = BandReport(name, room.effective_rt60, room.band_rt60s)
+        truths = [_truth_rirs(room, materials, src, mics) for src, mics, _ in poses]
+        rep.distances = [float(np.linalg.norm(s - m.mean(axis=0))) for s, m, _ in poses]
+        n = windows * WINDOW_LENGTH
+        for kind in kinds:
+            sig = BAND_SIGNALS[kind]
+            length = max(len(h) for hs in truths for h in hs)
+            x = sig.generate((n + length) / SAMPLE_RATE, SAMPLE_RATE, rng)
+            power = float(np.mean(x**2))
+            broad = EnergyEngine(room, signal_power=power)
+            octave = EnergyEngine(room, signal_power=power, spectrum=signal_spectrum(sig))
+            rep.broadband[kind], rep.octave[kind] = Diffs(), Diffs()
+            for (src, mics, _), h_truth in zip(poses, truths, strict=True):
+                m = x.size
+                y = np.stack([fftconvolve(x, h)[m - n : m] for h in h_truth], 1)
+                e_truth = _windowed(y, windows)
+                rep.broadband[kind].add(broad.mean_energies(src, 0.0, mics), e_truth)
+                rep.octave[kind].add(octave.mean_energies(src, 0.0, mics), e_truth)
+        reports.append(rep)
+    return reports
+
+
+def format_bands(reports: Sequence[BandReport]) -> str:
+    """The reports as text tables."""
+    lines = [f"  {'energy engine - ground truth (dB)':<40}{'level: mean':>12}{'std':>7}"
+             f"{'max':>7}{'ILD: mean':>12}{'std':>7}{'max':>7}"]  # fmt: skip
+    for r in reports:
+        bands = " ".join(f"{t:.2f}" for t in r.band_rt60s)
+        lines.append(f"{r.room}: T30 {r.rt60:.2f} s (bands 125 Hz-16 kHz: {bands}), "
+                     f"{len(r.distances)} poses {min(r.distances):.1f}-{max(r.distances):.1f} m")  # fmt: skip
+        for kind in r.octave:
+            for mode, d in (("broadband", r.broadband[kind]), ("octave", r.octave[kind])):
+                s = d.stats()
+                lines.append(
+                    f"  {kind + ', ' + mode:<40}{s['level_mean']:+12.2f} {s['level_std']:6.2f} "
+                    f"{s['level_max']:6.2f} {s['ild_mean']:+11.2f} {s['ild_std']:6.2f} "
+                    f"{s['ild_max']:6.2f}"
+                )
+    return "\n".join(lines)
