@@ -222,6 +222,7 @@ class ScenarioBuild:
                 f"at least {WALL_MARGIN} m from the walls; got {start.as_array().tolist()}"
             )
         self._check_source_path()
+        _ = self.spectrum  # environment.bands = "octave" needs the energy engine
         if self.environment is not None:
             mics_xyz, _, _ = self.teach_geometry()
             zones = self.environment.zones
@@ -272,6 +273,22 @@ class ScenarioBuild:
         return _signal_power(self.source.signal)
 
     @cached_property
+    def spectrum(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The source's measured spectrum for the energy engine's octave-band mode
+        (``environment.bands = "octave"``), else None."""
+        sc = self.scenario
+        if sc["environment"]["bands"] != "octave":
+            return None
+        if sc["engine"] != "energy":
+            raise ScenarioError(
+                f"environment.bands: 'octave' is simulated by the energy engine only, "
+                f"got engine {sc['engine']!r}"
+            )
+        from ..acoustics.bands import signal_spectrum
+
+        return signal_spectrum(self.source.signal, FS)
+
+    @cached_property
     def expected(self) -> ExpectedFn:
         """Noise-free expected energies per microphone (free field, or the energy model)."""
         power = self.signal_power
@@ -282,7 +299,8 @@ class ScenarioBuild:
         ac = self.scenario["acoustics"]
         engine = EnergyEngine(self.environment, signal_power=power, fs=FS, window=WINDOW,
                               directivity=self.source.directivity, max_order=ac["max_order"],
-                              mic_spacing=self.mics.spacing, tail=ac["tail"], rng=0)  # fmt: skip
+                              mic_spacing=self.mics.spacing, tail=ac["tail"], rng=0,
+                              spectrum=self.spectrum)  # fmt: skip
         return lambda mics_xyz, source_xyz, facing: np.asarray(
             engine.mean_energies(source_xyz, facing, mics_xyz), dtype=float
         )
@@ -331,6 +349,7 @@ class ScenarioBuild:
         sc = self.scenario
         gate = sc["source"]["gate"]
         gating = gated and (gate["onset"] > 0 or gate["off"] > 0)
+        spectrum = self.spectrum  # raises for a band mode the engine does not simulate
         if gating and sc["engine"] != "signal":
             from ..simulation.listeners import GatedListener, source_gate
 
@@ -376,6 +395,7 @@ class ScenarioBuild:
                     mic_spacing=spacing,
                     period=sc["dt"],
                     rng=rng,
+                    spectrum=spectrum,
                     **common,
                 )  # fmt: skip
             )

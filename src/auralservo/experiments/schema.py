@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from ..acoustics.bands import BAND_MODES
 from ..acoustics.directivity import DIRECTIVITY_KINDS
 from ..acoustics.rooms import MAX_ANECHOIC_SIZE, MAX_ROOM_SIZE, MAX_RT60
 from ..acoustics.signals import SIGNAL_KINDS
@@ -168,6 +169,12 @@ SCHEMA: dict[str, Any] = {
         "air_absorption": _k(
             "bool", True, "air absorbs sound along every path (pyroomacoustics' model); each "
             "zone's rt60 calibration includes it",
+        ),  # fmt: skip
+        "bands": _k(
+            "str", "broadband", "energy engine: 'broadband' (materials averaged over the "
+            "octave bands, air for white noise) or 'octave' (each octave band with its own "
+            "walls, air and tail, weighted by the source signal's measured spectrum)",
+            choices=BAND_MODES,
         ),  # fmt: skip
     },
     "source": {
