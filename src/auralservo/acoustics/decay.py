@@ -38,6 +38,7 @@ __all__ = [
     "ism_energy_envelope",
     "t30",
     "envelope_t30",
+    "band_envelope_t30s",
     "calibrate_absorption",
     "envelope_horizon",
     "ENVELOPE_BIN",
@@ -254,6 +255,38 @@ def ism_energy_envelope(
         r_tab, g_tab = air_gain_table(fs)
         w = w * np.interp(dist, r_tab, g_tab)
     return np.bincount(bins, weights=w, minlength=_n_bins(t_max))
+
+
+def band_envelope_t30s(
+    size: tuple[float, float, float],
+    absorption: tuple[tuple[float, ...], ...],
+    air: tuple[float, ...],
+    t_max: tuple[float, ...],
+    c: float = 343.0,
+) -> tuple[float, ...]:
+    """T30 (s) of each octave band's image lattice: band ``b``'s walls ``absorption[b]``,
+    air energy ``exp(-air[b] r)``, envelope to ``t_max[b]``.  The lattice is enumerated
+    once for the longest horizon (as :func:`ism_energy_envelope`, which it equals band by
+    band)."""
+    horizon = float(max(t_max))
+    n_pairs = _pairs_for(tuple(size), horizon, float(c))
+    uniform = all(len(set(a)) == 1 for a in absorption)
+    if uniform or n_pairs == 0:
+        return tuple(
+            envelope_t30(ism_energy_envelope(size, a, t, c, float(m)))
+            for a, m, t in zip(absorption, air, t_max, strict=True)
+        )
+    bins, dist, counts = _lattice(tuple(size), horizon, float(c), n_pairs)
+    base = 1.0 / np.maximum(dist, 1e-3) ** 2
+    out = []
+    for a, m, t in zip(absorption, air, t_max, strict=True):
+        nb = _n_bins(float(t))
+        keep = bins < nb
+        with np.errstate(divide="ignore"):
+            logb = np.log(np.maximum(1.0 - np.asarray(a, dtype=np.float64), 1e-300))
+        w = np.exp(counts[keep] @ logb - float(m) * dist[keep]) * base[keep]
+        out.append(envelope_t30(np.bincount(bins[keep], weights=w, minlength=nb)))
+    return tuple(out)
 
 
 def t30(h: np.ndarray, fs: float) -> float:

@@ -39,7 +39,13 @@ import pyroomacoustics as pra
 from numpy.typing import ArrayLike
 
 from .bands import band_air_coefficients, material_band_absorption
-from .decay import calibrate_absorption, envelope_horizon, envelope_t30, ism_energy_envelope
+from .decay import (
+    band_envelope_t30s,
+    calibrate_absorption,
+    envelope_horizon,
+    envelope_t30,
+    ism_energy_envelope,
+)
 
 __all__ = [
     "WALLS",
@@ -389,13 +395,12 @@ def _band_t30s(
     """Per-band T30 of the image lattice: band walls, band air ``exp(-m r)``."""
     c = float(pra.constants.get("c"))
     volume = size[0] * size[1] * size[2]
-    out = []
+    horizons = []
     for walls, m in zip(absorption, air, strict=True):
         a_total = sum(a * s for a, s in zip(walls, _areas(size), strict=True)) + 4.0 * m * volume
         sabine = _SABINE * volume / (c * a_total) if a_total > 0 else MAX_RT60
-        t_max = envelope_horizon(size, min(1.3 * sabine, MAX_RT60), c)
-        out.append(envelope_t30(ism_energy_envelope(size, walls, t_max, c, float(m))))
-    return tuple(out)
+        horizons.append(envelope_horizon(size, min(1.3 * sabine, MAX_RT60), c))
+    return band_envelope_t30s(size, absorption, air, tuple(horizons), c)
 
 
 def _areas(size: tuple[float, ...]) -> tuple[float, ...]:
