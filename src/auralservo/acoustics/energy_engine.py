@@ -87,6 +87,8 @@ __all__ = ["EnergyEngine", "EnergyStats"]
 log = logging.getLogger(__name__)
 
 _BIN = 128  # samples per arrival-time bin for the image-pair sums
+#: Octave-band mode: a band with a smaller share of the source's power is not simulated.
+MIN_BAND_SHARE = 1e-4
 _AIR_STEP = 0.25  # m, spacing of the compiled kernel's air-absorption table
 #: ``(2, k)`` fractional-delay kernel energy table (grid, values) for the compiled kernel.
 _KERNEL_TABLE = np.ascontiguousarray(np.stack([_rir._FRAC_GRID, _rir._KERNEL_ENERGY]))
@@ -634,7 +636,10 @@ def _band_shares(spectrum, fs: int) -> tuple[np.ndarray | None, tuple | None]:
             f"spectrum must be (freqs in Hz, power spectral density), two 1-D arrays of the "
             f"same length, finite, psd >= 0 and not all 0: {exc}"
         ) from None
-    return shares, (freqs, psd)
+    # bands with less than MIN_BAND_SHARE of the power (a speech source's 8 and 16 kHz
+    # bands hold Welch's leakage) are not simulated; the others are renormalised
+    shares = np.where(shares >= MIN_BAND_SHARE, shares, 0.0)
+    return shares / shares.sum(), (freqs, psd)
 
 
 def _kernel_mode(d: Directivity) -> int | None:

@@ -31,7 +31,9 @@ from ..acoustics.signals import PinkNoise, Signal, SpeechShapedNoise, WhiteNoise
 from ..core.paper import SAMPLE_RATE, WINDOW_LENGTH
 from .validate import Diffs, Zone, _poses, _windowed
 
-__all__ = ["BAND_ROOMS", "BAND_SIGNALS", "BandReport", "validate_bands", "format_bands"]
+__all__ = [
+    "BAND_ROOMS", "BAND_SIGNALS", "BandReport", "validate_bands", "format_bands", "run_command",
+]  # fmt: skip
 
 #: Rooms of named materials (frequency-dependent absorption).
 BAND_ROOMS: dict[str, tuple[tuple[float, float, float], dict[str, str]]] = {
@@ -139,3 +141,18 @@ def format_bands(reports: Sequence[BandReport]) -> str:
                     f"{s['ild_max']:6.2f}"
                 )
     return "\n".join(lines)
+
+
+def run_command(args) -> int:
+    """``auralservo validate --bands [--quick] [--poses N] [--seed S]``: print the table
+    (quick: the office, 3 poses, 10 windows).  Exit status 2 for a bad argument."""
+    if args.poses is not None and args.poses < 1:
+        print("auralservo validate: error: --poses must be >= 1", flush=True)
+        return 2
+    rooms = list(BAND_ROOMS)[:1] if args.quick else None
+    n = args.poses if args.poses is not None else (3 if args.quick else 6)
+    reports = validate_bands(rooms, n_poses=n, windows=10 if args.quick else 20, seed=args.seed)
+    print("energy engine against pyroomacoustics' multi-band full-order RIRs "
+          "(named materials, air on)")  # fmt: skip
+    print(format_bands(reports))
+    return 0

@@ -1,0 +1,99 @@
+"""The energy engine's octave-band mode against its broadband mode: cost and fidelity.
+
+Cost (side by side in one run, medians per call): ``energies()`` and ``mean_energies()``
+of the broadband engine and of the octave-band engine (pink noise: all 8 bands fed;
+speech-shaped: 6), on the 8 x 6 x 3 m room at RT60 0.58 s driving the poses of
+``bench_acoustics_engines.py``, and the engines' construction.
+
+Fidelity (``--validate``): both modes against pyroomacoustics' own multi-band full-order
+RIRs, convolved with white, pink and speech-shaped noise and windowed by the robot's
+estimator (:mod:`auralservo.experiments.validate_bands`).
+
+Usage: ``.venv/bin/python benchmarks/bench_bands.py [--steps N] [--validate] [--poses N]``.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from auralservo.acoustics.bands import signal_spectrum  # noqa: E402
+from auralservo.acoustics.energy_engine import EnergyEngine  # noqa: E402
+from auralservo.acoustics.rooms import ShoeboxRoom  # noqa: E402
+from auralservo.acoustics.signals import PinkNoise, SpeechShapedNoise  # noqa: E402
+from auralservo.experiments.validate_bands import format_bands, validate_bands  # noqa: E402
+
+HALF = np.array([[0.0, 0.155, 0.0], [0.0, -0.155, 0.0]])
+PERIOD = 0.05
+
+
+def poses(n: int) -> list[tuple[np.ndarray, float, np.ndarray]]:
+    """A robot at 0.3 m/s driving towards a source moving at 0.2 m/s."""
+    out = []
+    for k in range(n):
+        t = k * PERIOD
+        src = np.array([6.5 - 0.2 * (t % 10.0) * 0.3, 4.5, 1.0])
+        mid = np.array([1.5 + 0.3 * (t % 10.0) * 0.4, 2.5, 0.5])
+        out.append((src, np.pi, mid + HALF))
+    return out
+
+
+def timing(steps: int) -> None:
+    room = ShoeboxRoom((8.0, 6.0, 3.0), rt60=0.58)
+    _ = room.band_rt60s  # per-band T30s: computed once per room, cached
+    specs = {"pink": signal_spectrum(PinkNoise()), "speech": signal_spectrum(SpeechShapedNoise())}
+    engines: dict[str, EnergyEngine] = {}
+    build: dict[str, float] = {}
+    for name, spec in (("broadband", None), ("octave, pink", specs["pink"]),
+                       ("octave, speech", specs["speech"])):  # fmt: skip
+        t0 = time.perf_counter()
+        engines[name] = EnergyEngine(room, rng=0, spectrum=spec)
+        build[name] = time.perf_counter() - t0
+    ps = poses(steps)
+    for eng in engines.values():  # warm-up (kernel load)
+        eng.energies(*ps[0])
+    times: dict[str, dict[str, list[float]]] = {n: {"energies": [], "mean": []} for n in engines}
+    for src, fac, mics in ps:  # interleaved: the modes share the machine's state
+        for name, eng in engines.items():
+            t0 = time.perf_counter()
+            eng.energies(src, fac, mics)
+            t1 = time.perf_counter()
+            eng.mean_energies(src, fac, mics)
+            t2 = time.perf_counter()
+            times[name]["energies"].append(t1 - t0)
+            times[name]["mean"].append(t2 - t1)
+    base = float(np.median(times["broadband"]["energies"]))
+    print(f"energy engine, 8 x 6 x 3 m, RT60 0.58 s, {steps} steps (median per call)")
+    print(f"  {'mode':<18}{'bands':>6}{'energies() us':>15}{'mean() us':>11}{'x broadband':>13}"
+          f"{'build s':>9}{'x real time':>13}")  # fmt: skip
+    for name, eng in engines.items():
+        e = float(np.median(times[name]["energies"]))
+        m = float(np.median(times[name]["mean"]))
+        n_bands = len(eng._zones[0].bands) or 1
+        print(f"  {name:<18}{n_bands:>6}{e * 1e6:>15.1f}{m * 1e6:>11.1f}{e / base:>13.2f}"
+              f"{build[name]:>9.2f}{PERIOD / e:>13.0f}")  # fmt: skip
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--steps", type=int, default=2000)
+    parser.add_argument("--validate", action="store_true")
+    parser.add_argument("--poses", type=int, default=6)
+    parser.add_argument("--windows", type=int, default=20)
+    args = parser.parse_args()
+    timing(args.steps)
+    if args.validate:
+        print()
+        print("against pyroomacoustics' multi-band full-order RIRs (named materials, air on)")
+        print(format_bands(validate_bands(n_poses=args.poses, windows=args.windows)))
+
+
+if __name__ == "__main__":
+    main()
