@@ -130,8 +130,9 @@ def format_bands(reports: Sequence[BandReport]) -> str:
              f"{'max':>7}{'ILD: mean':>12}{'std':>7}{'max':>7}"]  # fmt: skip
     for r in reports:
         bands = " ".join(f"{t:.2f}" for t in r.band_rt60s)
+        span = f"{min(r.distances):.1f}-{max(r.distances):.1f} m"
         lines.append(f"{r.room}: T30 {r.rt60:.2f} s (bands 125 Hz-16 kHz: {bands}), "
-                     f"{len(r.distances)} poses {min(r.distances):.1f}-{max(r.distances):.1f} m")  # fmt: skip
+                     f"{len(r.distances)} poses {span}")  # fmt: skip
         for kind in r.octave:
             for mode, d in (("broadband", r.broadband[kind]), ("octave", r.octave[kind])):
                 s = d.stats()
