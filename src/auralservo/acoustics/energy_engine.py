@@ -57,6 +57,7 @@ from scipy.signal import fftconvolve
 
 from ..acoustics import rir as _rir
 from ..core.paper import SAMPLE_RATE, WINDOW_LENGTH
+from .bands import band_coherence_table, spectrum_band_powers
 from .directivity import Cardioid, Directivity, Omnidirectional
 from .rir import (
     MIC_INSET,
@@ -86,6 +87,8 @@ __all__ = ["EnergyEngine", "EnergyStats"]
 log = logging.getLogger(__name__)
 
 _BIN = 128  # samples per arrival-time bin for the image-pair sums
+#: Octave-band mode: a band with a smaller share of the source's power is not simulated.
+MIN_BAND_SHARE = 1e-4
 _AIR_STEP = 0.25  # m, spacing of the compiled kernel's air-absorption table
 #: ``(2, k)`` fractional-delay kernel energy table (grid, values) for the compiled kernel.
 _KERNEL_TABLE = np.ascontiguousarray(np.stack([_rir._FRAC_GRID, _rir._KERNEL_ENERGY]))
@@ -128,6 +131,7 @@ class _Zone:
         directivity: Directivity,
         noise_power: float,
         tail: bool = True,
+        band: int | None = None,
     ):
         self.model = RIRModel(
             room,
@@ -138,7 +142,12 @@ class _Zone:
             mic_spacing=mic_spacing,
             directivity=directivity,
             rng=0,  # the tail waveform is never drawn here
+            band=band,
         )
+        #: octave-band mode: ``(share, band zone)`` per band the source feeds (empty: broadband)
+        self.bands: list[tuple[float, _Zone]] = []
+        #: coherence table of the images' cross terms (None: the kernel's, white noise)
+        self.coherence: np.ndarray | None = None
         self.noise = 10.0 ** (room.noise_db / 10.0) if room.noise_db is not None else noise_power
         self.samples_per_m = fs / c
         self.delay = float(self.model.delay)
@@ -272,6 +281,13 @@ class EnergyEngine:
     zone_noise_power
         Ambient noise power of each zone whose ``noise_db`` is None, one value per zone
         (overrides ``noise_power``).
+    spectrum
+        Octave-band mode: the source's power spectrum ``(freqs Hz, psd)``
+        (:func:`.bands.signal_spectrum`; only its shape counts, ``signal_power`` stays the
+        total).  Each of pyroomacoustics' octave bands is simulated with its own wall
+        absorption, air and tail (``RIRModel(band=b)``), its images interfering over the
+        band's coherence time (:func:`.bands.band_coherence_table`), and the statistics are
+        the bands' weighted by the source's band shares.  None (default): broadband.
     """
 
     def __init__(
@@ -293,8 +309,10 @@ class EnergyEngine:
         tail: bool = True,
         rng: np.random.Generator | int | None = None,
         zone_noise_power: Sequence[float] | None = None,
+        spectrum: tuple[ArrayLike, ArrayLike] | None = None,
     ):
         self.environment = as_environment(environment)
+        shares, spec = _band_shares(spectrum, fs)
         zone_noise = noise_per_zone(zone_noise_power, len(self.environment.zones), noise_power)
         for name, v in (
             ("signal_power", signal_power),
@@ -345,6 +363,19 @@ class EnergyEngine:
             )
             for i, room in enumerate(self.environment.zones)
         ]
+        #: the source's band shares (sum 1) in octave-band mode, None in broadband mode
+        self.band_powers = shares
+        if shares is not None:
+            tables = [band_coherence_table(*spec, b, self.fs, _rir.COHERENCE_STEP)
+                      for b in range(shares.size)]  # fmt: skip
+            for i, (z, room) in enumerate(zip(self._zones, self.environment.zones, strict=True)):
+                z.bands = [
+                    (share, _Zone(room, self.fs, self.window, max_order, mic_spacing, c,
+                                  self.directivity, zone_noise[i], bool(tail), band=b))
+                    for b, share in enumerate(shares.tolist()) if share > 0.0
+                ]  # fmt: skip
+                for _, zb in z.bands:
+                    zb.coherence = tables[zb.model.band]
         self._fader = ZoneFader(len(self._zones), self.environment.crossfade)
         self._clock = -self.period
         self.zone: int | None = None
@@ -354,6 +385,8 @@ class EnergyEngine:
         if self._use_kernel:
             for z in self._zones:
                 z.par = self._pack(z, mode)
+                for _, zb in z.bands:
+                    zb.par = self._pack(zb, mode)
 
     def _pack(self, z: _Zone, mode: int) -> np.ndarray:
         """The compiled kernel's scalar parameters for zone ``z`` (see _energy_kernels)."""
@@ -386,7 +419,7 @@ class EnergyEngine:
         par[k.P_MICINSET] = MIC_INSET
         par[k.P_TOL] = MIC_TOLERANCE
         air = z.air_table()
-        coh = _rir.coherence_table()
+        coh = _rir.coherence_table() if z.coherence is None else z.coherence
         par[k.P_AIRN] = air.size
         par[k.P_AIRDR] = _AIR_STEP
         par[k.P_AIRAT] = k.N_PAR
@@ -408,6 +441,8 @@ class EnergyEngine:
         self.zone = None
         for z in self._zones:
             z.last = None
+            for _, zb in z.bands:
+                zb.last = None
 
     def models(self) -> list[RIRModel]:
         """The per-zone RIR models."""
@@ -455,6 +490,15 @@ class EnergyEngine:
 
     def _zone_stats(self, z: _Zone, pose: tuple, strict: bool) -> list[float] | None:
         """Zone ``z``'s ``[mean_l, mean_r, var_l, cov, var_r]``; None if it has none."""
+        if z.bands:  # octave bands: the bands' statistics weighted by the source's shares
+            acc = [0.0] * 5
+            for share, zb in z.bands:
+                st = self._zone_stats(zb, pose, strict)
+                if st is None:
+                    return None
+                for k in range(5):
+                    acc[k] += share * st[k]
+            return acc
         if self._use_kernel:
             kernels = self._kernels
             status = kernels.zone_stats(*pose, z.par, z.img, z.g, z.wbv, _KERNEL_TABLE, z.out)
@@ -580,6 +624,24 @@ def _kernel_module() -> ModuleType | None:
     return _energy_kernels
 
 
+def _band_shares(spectrum, fs: int) -> tuple[np.ndarray | None, tuple | None]:
+    """The source's octave-band shares (sum 1) and ``(freqs, psd)``, or ``(None, None)``."""
+    if spectrum is None:
+        return None, None
+    try:
+        freqs, psd = (np.asarray(v, dtype=np.float64) for v in spectrum)
+        shares = spectrum_band_powers(freqs, psd, fs)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(
+            f"spectrum must be (freqs in Hz, power spectral density), two 1-D arrays of the "
+            f"same length, finite, psd >= 0 and not all 0: {exc}"
+        ) from None
+    # bands with less than MIN_BAND_SHARE of the power (a speech source's 8 and 16 kHz
+    # bands hold Welch's leakage) are not simulated; the others are renormalised
+    shares = np.where(shares >= MIN_BAND_SHARE, shares, 0.0)
+    return shares / shares.sum(), (freqs, psd)
+
+
 def _kernel_mode(d: Directivity) -> int | None:
     """The compiled kernel's directivity mode: 0 omni, 1 ``|p + (1 - p) cos|``, else None."""
     if isinstance(d, Omnidirectional):
@@ -647,7 +709,7 @@ def _zone_stats_reference(
     t = dist * z.samples_per_m
     e = (eng.signal_power * kernel_energy(t - np.floor(t))) * amp2  # image energies
     # coherent images: the interference of images closer than the kernel's span
-    cross = coherent_cross_energy(np.sqrt(eng.signal_power * amp2), t)
+    cross = coherent_cross_energy(np.sqrt(eng.signal_power * amp2), t, z.coherence)
     # arrival sample; paths longer than the early RIR (a mic or source outside the zone)
     # are held at its end, as the signal engine truncates them
     idx = np.minimum((t + z.delay).astype(np.int64), z.model.n_early)
