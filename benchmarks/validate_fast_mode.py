@@ -78,7 +78,9 @@ def ranges_for(sc, with_source: bool) -> dict:
 def bias(sc) -> dict:
     world = BatchedWorld(sc, POSES, ranges=ranges_for(sc, True), mode="fast")
     world.reset(1)
-    img, img_off, g, g_off, wbv, wbv_off, _, imt = world._tables()
+    t = world._tables()
+    img, img_off, g, g_off, wbv, wbv_off, imt = (t.img, t.img_off, t.g, t.g_off, t.wbv,
+                                                 t.wbv_off, t.imt)  # fmt: skip
     full = np.zeros((POSES, 5))
     fast = np.zeros((POSES, 5))
     zone = sc["environment"]["zones"][0]
@@ -90,10 +92,12 @@ def bias(sc) -> dict:
                 rng.uniform(-math.pi, math.pi))  # fmt: skip
         m = bk._mics(*pose, *world._geom.tolist())
         args = (*world.source[i].tolist(), *m, math.cos(world.facing[i]),
-                math.sin(world.facing[i]), 0.0, world.par[i])  # fmt: skip
-        ek.zone_stats(*args, img[img_off[r]:img_off[r + 1]], g[g_off[r]:g_off[r + 1]],
-                      wbv[wbv_off[r]:wbv_off[r + 1]], world._kern, full[i])  # fmt: skip
-        bk.zone_means(*args, imt[r], world._coef, fast[i])
+                math.sin(world.facing[i]), 0.0)  # fmt: skip
+        ek.zone_stats(*args, world.engine_par(i), img[img_off[r]:img_off[r + 1]],
+                      g[g_off[r]:g_off[r + 1]], wbv[wbv_off[r]:wbv_off[r + 1]], world._kern,
+                      full[i])  # fmt: skip
+        bk.zone_means(*args, world.par[i], t.air[t.air_off[r]:t.air_off[r + 1]], t.coh, imt[r],
+                      world._coef, fast[i])  # fmt: skip
         f0, f1 = fast[i, 0], fast[i, 1]
         rc = bk._relative(world.rel_cov[i], fast[i, 2])  # at this pose's direct share
         fast[i, 2:] = (rc[0] * f0 * f0, rc[1] * f0 * f1, rc[2] * f1 * f1)

@@ -137,7 +137,9 @@ def test_the_fast_modes_mean_energies_are_the_full_models(name):
                                   "source.signal": {"kind": "white", "power": 1.0}})  # fmt: skip
     world = BatchedWorld(sc, 64, ranges={k: v for k, v in ROOMY.items() if k != "rt60"})
     world.reset(5)
-    img, img_off, g, g_off, wbv, wbv_off, _, imt = world._tables()
+    t = world._tables()
+    img, img_off, g, g_off, wbv, wbv_off, imt = t.img, t.img_off, t.g, t.g_off, t.wbv, \
+        t.wbv_off, t.imt
     rng = np.random.default_rng(1)
     full, fast = np.zeros(5), np.zeros(5)
     zone = sc["environment"]["zones"][0]
@@ -147,11 +149,13 @@ def test_the_fast_modes_mean_energies_are_the_full_models(name):
         pose = (rng.uniform(0.05, lx - 0.05), rng.uniform(0.05, ly - 0.05), rng.uniform(-3, 3))
         mics = np.array(bk._mics(*pose, *world._geom.tolist()))
         args = (*world.source[i].tolist(), *mics.tolist(), math.cos(world.facing[i]),
-                math.sin(world.facing[i]), 0.0, world.par[i])  # fmt: skip
+                math.sin(world.facing[i]), 0.0)  # fmt: skip
         sl = slice(img_off[r], img_off[r + 1])
-        s_full = ek.zone_stats(*args, img[sl], g[g_off[r]:g_off[r + 1]],
+        # the engine's own kernel, on the engine's packed parameters (scalars and tables)
+        s_full = ek.zone_stats(*args, world.engine_par(i), img[sl], g[g_off[r]:g_off[r + 1]],
                                wbv[wbv_off[r]:wbv_off[r + 1]], world._kern, full)  # fmt: skip
-        s_fast = bk.zone_means(*args, imt[r], world._coef, fast)
+        s_fast = bk.zone_means(*args, world.par[i], t.air[t.air_off[r]:t.air_off[r + 1]],
+                               t.coh, imt[r], world._coef, fast)  # fmt: skip
         assert s_full == s_fast
         if s_full == ek.OK:
             np.testing.assert_allclose(fast[:2], full[:2], rtol=2e-5)
@@ -178,7 +182,8 @@ def test_rooms_are_built_once_per_rt60_value_and_shared_between_robots():
     rt60s = {ep.rt60 for ep in world.episodes}
     assert rt60s <= {0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9}
     assert world.n_rooms == len(rt60s) >= 4
-    img, _, g, _, _, _, _, _ = world._tables()
+    t = world._tables()
+    img, g = t.img, t.g
     assert g.shape[0] == sum(r.g.shape[0] for r in world._rooms)  # one table per room
     assert img.shape[0] == 63 * world.n_rooms  # order 3: 63 images
 

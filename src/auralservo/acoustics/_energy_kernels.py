@@ -92,6 +92,95 @@ def zone_stats(
     ``MIC_TOLERANCE`` outside the zone, else :data:`OK` with ``out = (mean_left,
     mean_right, var_left, cov, var_right)`` (the right channel's gain included).
     """
+    air, coh = tables(par)
+    nf, ni = scratch_sizes(img.shape[0], wbv.size)
+    return zone_stats_into(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, air, coh,
+                           img, g, wbv, kern, out, np.empty(nf),
+                           np.empty(ni, dtype=np.int64))  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def tables(par):  # pragma: no cover - compiled
+    """The air and kernel-coherence tables packed after the scalars of ``par`` (views)."""
+    air_at = int(par[P_AIRAT])
+    coh_at = int(par[P_COHAT])
+    return (par[air_at : air_at + int(par[P_AIRN])], par[coh_at : coh_at + int(par[P_COHN])])
+
+
+@njit(cache=True, nogil=True)
+def scratch_sizes(n_images, n_bins):  # pragma: no cover - compiled
+    """Lengths of the float and integer scratch arrays of :func:`zone_stats_into`."""
+    return 2 * n_bins + 4 * n_images, 2 * n_images + 64
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def coherent_sum(a, t, n, coh, coh_dx, keys, order, cnt):  # pragma: no cover - compiled
+    """``sum_{i<j} a_i a_j rho(|t_j - t_i|)`` over the pairs closer than the coherence span
+    (``rho``: the table ``coh``, spacing ``coh_dx``; 0 beyond it).
+
+    The images are bucketed by arrival time in buckets of the span's width (a counting
+    sort into ``order``, with the integer scratch ``keys`` and ``cnt``), so only the pairs
+    in the same or adjacent buckets are examined: linear in ``n`` instead of a sort.
+    """
+    coh_n = coh.size
+    span = (coh_n - 1) * coh_dx
+    if n < 2 or coh_n < 2:
+        return 0.0
+    tmin = t[0]
+    tmax = t[0]
+    for j in range(1, n):
+        tmin = min(tmin, t[j])
+        tmax = max(tmax, t[j])
+    width = span * 1.000001  # a pair within the span is never two buckets apart
+    nbk = int((tmax - tmin) / width) + 1
+    if nbk + 1 > cnt.size:
+        cnt = np.empty(nbk + 1, dtype=np.int64)
+    for k in range(nbk + 1):
+        cnt[k] = 0
+    for j in range(n):
+        k = int((t[j] - tmin) / width)
+        keys[j] = k
+        cnt[k + 1] += 1
+    for k in range(nbk):
+        cnt[k + 1] += cnt[k]
+    for j in range(n):
+        k = keys[j]
+        order[cnt[k]] = j
+        cnt[k] += 1
+    total = 0.0
+    for p in range(n):
+        ia = order[p]
+        ka = keys[ia] + 1
+        ta = t[ia]
+        aa = a[ia]
+        for q in range(p + 1, n):
+            ib = order[q]
+            if keys[ib] > ka:
+                break
+            dt = abs(t[ib] - ta)
+            if dt > span:
+                continue
+            u = dt / coh_dx
+            k_c = int(u)
+            if k_c >= coh_n - 1:
+                rho = coh[coh_n - 1]
+            else:
+                w_c = u - k_c
+                rho = (1.0 - w_c) * coh[k_c] + w_c * coh[k_c + 1]
+            total += aa * a[ib] * rho
+    return total
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def zone_stats_into(
+    sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, air, coh, img, g, wbv, kern,
+    out, fs, iscr,
+):  # fmt: skip  # pragma: no cover - compiled (its equivalence to the reference is tested)
+    """:func:`zone_stats` with its tables and scratch given: ``par`` needs only the
+    scalars (``N_PAR``), ``air`` and ``coh`` are the air and coherence tables
+    (:func:`tables`), ``fs`` and ``iscr`` float and int64 scratch of at least
+    :func:`scratch_sizes` values (overwritten). No allocation: for callers that evaluate
+    many poses (the batched world), with tables shared between them."""
     ox = par[P_OX]
     oy = par[P_OY]
     lx = par[P_LX]
@@ -168,8 +257,11 @@ def zone_stats(
     ky = kern[1]
     nk = kx.size
     nb = wbv.size
-    h0 = np.zeros(nb)
-    h1 = np.zeros(nb)
+    h0 = fs[0:nb]
+    h1 = fs[nb : 2 * nb]
+    for b in range(nb):
+        h0[b] = 0.0
+        h1[b] = 0.0
     e_img0 = 0.0
     e_img1 = 0.0
     e2_0 = 0.0
@@ -178,11 +270,13 @@ def zone_stats(
     it1 = 0.0
     corr_same = 0.0
     n = img.shape[0]
-    air_n = int(par[P_AIRN])
+    air_n = air.size
     air_dr = par[P_AIRDR]
-    air_at = int(par[P_AIRAT])
-    amps = np.empty((2, n))  # image amplitudes (sqrt of energy without the kernel's)
-    times = np.empty((2, n))  # arrival times (samples)
+    base = 2 * nb
+    amps0 = fs[base : base + n]  # image amplitudes (sqrt of energy without the kernel's)
+    amps1 = fs[base + n : base + 2 * n]
+    times0 = fs[base + 2 * n : base + 3 * n]  # arrival times (samples)
+    times1 = fs[base + 3 * n : base + 4 * n]
     for j in range(n):
         if j == 0:
             ix, iy, iz = px, py, pz  # the direct path from the true source
@@ -220,12 +314,10 @@ def zone_stats(
                 u = dist / air_dr
                 k_air = int(u)
                 if k_air >= air_n - 1:
-                    amp2 = amp2 * par[air_at + air_n - 1]
+                    amp2 = amp2 * air[air_n - 1]
                 else:
                     w_air = u - k_air
-                    amp2 = amp2 * (
-                        (1.0 - w_air) * par[air_at + k_air] + w_air * par[air_at + k_air + 1]
-                    )
+                    amp2 = amp2 * ((1.0 - w_air) * air[k_air] + w_air * air[k_air + 1])
             if cardioid:
                 cos = (dx * (img[j, 0] * fx) + dy * (img[j, 1] * fy) + dz * (img[j, 2] * fz)) / geo
                 cos = min(max(cos, -1.0), 1.0)
@@ -247,8 +339,12 @@ def zone_stats(
                 slope = (ky[k + 1] - ky[k]) / (kx[k + 1] - kx[k])
                 ke = slope * (frac - kx[k]) + ky[k]
             e = (power * ke) * amp2
-            amps[m, j] = math.sqrt(power * amp2)
-            times[m, j] = t
+            if m == 0:
+                amps0[j] = math.sqrt(power * amp2)
+                times0[j] = t
+            else:
+                amps1[j] = math.sqrt(power * amp2)
+                times1[j] = t
             idx = int(t + delay)
             if idx > n_early:
                 idx = n_early
@@ -269,35 +365,12 @@ def zone_stats(
                 corr_same += (e_pair * e) * float(abs(b_pair - b) * BIN - abs(i_pair - idx))
     corr_same = corr_same / window
     # coherent images: interference of images closer than the coherence span
-    coh_n = int(par[P_COHN])
     coh_dx = par[P_COHDX]
-    coh_at = int(par[P_COHAT])
-    span = (coh_n - 1) * coh_dx
-    cross0 = 0.0
-    cross1 = 0.0
-    for m in range(2):
-        order = np.argsort(times[m])
-        total = 0.0
-        for a in range(n):
-            ia = order[a]
-            ta = times[m, ia]
-            for b in range(a + 1, n):
-                ib = order[b]
-                dt = times[m, ib] - ta
-                if dt > span:
-                    break
-                u = dt / coh_dx
-                k_c = int(u)
-                if k_c >= coh_n - 1:
-                    rho = par[coh_at + coh_n - 1]
-                else:
-                    w_c = u - k_c
-                    rho = (1.0 - w_c) * par[coh_at + k_c] + w_c * par[coh_at + k_c + 1]
-                total += amps[m, ia] * amps[m, ib] * rho
-        if m == 0:
-            cross0 = 2.0 * total
-        else:
-            cross1 = 2.0 * total
+    keys = iscr[0:n]
+    order = iscr[n : 2 * n]
+    cnt = iscr[2 * n :]
+    cross0 = 2.0 * coherent_sum(amps0, times0, n, coh, coh_dx, keys, order, cnt)
+    cross1 = 2.0 * coherent_sum(amps1, times1, n, coh, coh_dx, keys, order, cnt)
     e_img0 += cross0
     e_img1 += cross1
     # lag-weighted image pairs, sum_jl e_j e_l w(bin_j - bin_l), over the occupied bins

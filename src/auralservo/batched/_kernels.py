@@ -58,10 +58,13 @@ def kernel_polynomial(kern: np.ndarray) -> np.ndarray:
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath={"reassoc", "contract"})
 def _image_sum(cx, cy, cz, ax, ay, az, imt, extra, min_d2, spm, cardioid, p, q, fx, fy, fz,
-               coef):  # fmt: skip  # pragma: no cover - compiled
+               coef, air, air_dr, amp, tim):  # fmt: skip  # pragma: no cover - compiled
     """Sum over the reflections (images 1..n-1) of one microphone's energies, without the
     source power: branch-free loops over the image table's rows ``imt`` ((7, n): signs,
-    offsets, squared damping), which the compiler vectorizes (sums reassociated)."""
+    offsets, squared damping), which the compiler vectorizes (sums reassociated). Each
+    image's amplitude (sqrt of its energy without the kernel's) goes to ``amp[j]``, its
+    arrival time (samples) to ``tim[j]``, for the coherent pairs. ``air``: the air table
+    (at least 2 values, spacing ``air_dr``; held at its last value)."""
     sgx = imt[0]
     sgy = imt[1]
     sgz = imt[2]
@@ -74,59 +77,41 @@ def _image_sum(cx, cy, cz, ax, ay, az, imt, extra, min_d2, spm, cardioid, p, q, 
                                           coef[5], coef[6], coef[7], coef[8])  # fmt: skip
     acc = 0.0
     n = sgx.size
-    if cardioid and extra == 0.0:  # the common case: one division per image
-        for j in range(1, n):
-            dx = ax - (sgx[j] * cx + ofx[j])
-            dy = ay - (sgy[j] * cy + ofy[j])
-            dz = az - (sgz[j] * cz + ofz[j])
-            d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
-            dist = math.sqrt(d2)
-            inv = 1.0 / dist
-            cos = (dx * (sgx[j] * fx) + dy * (sgy[j] * fy) + dz * (sgz[j] * fz)) * inv
-            cos = min(max(cos, -1.0), 1.0)
-            gain = abs(p + q * cos)
-            t = dist * spm
-            x = 2.0 * (t - math.floor(t)) - 1.0
-            ke = (((((((k0 * x + k1) * x + k2) * x + k3) * x + k4) * x + k5) * x + k6) * x
-                  + k7) * x + k8
-            acc += ke * (dmp[j] * inv * inv) * (gain * gain)
-    elif cardioid:
-        for j in range(1, n):
-            dx = ax - (sgx[j] * cx + ofx[j])
-            dy = ay - (sgy[j] * cy + ofy[j])
-            dz = az - (sgz[j] * cz + ofz[j])
-            d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
-            geo = math.sqrt(d2)
-            dist = geo + extra
-            inv = 1.0 / dist
-            cos = (dx * (sgx[j] * fx) + dy * (sgy[j] * fy) + dz * (sgz[j] * fz)) / geo
-            cos = min(max(cos, -1.0), 1.0)
-            gain = abs(p + q * cos)
-            t = dist * spm
-            x = 2.0 * (t - math.floor(t)) - 1.0
-            ke = (((((((k0 * x + k1) * x + k2) * x + k3) * x + k4) * x + k5) * x + k6) * x
-                  + k7) * x + k8
-            acc += ke * (dmp[j] * inv * inv) * (gain * gain)
-    else:
-        for j in range(1, n):
-            dx = ax - (sgx[j] * cx + ofx[j])
-            dy = ay - (sgy[j] * cy + ofy[j])
-            dz = az - (sgz[j] * cz + ofz[j])
-            d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
-            dist = math.sqrt(d2) + extra
-            inv = 1.0 / dist
-            t = dist * spm
-            x = 2.0 * (t - math.floor(t)) - 1.0
-            ke = (((((((k0 * x + k1) * x + k2) * x + k3) * x + k4) * x + k5) * x + k6) * x
-                  + k7) * x + k8
-            acc += ke * (dmp[j] * inv * inv)
+    na = air.size
+    inv_dr = 1.0 / air_dr
+    if not cardioid:
+        p = 1.0
+        q = 0.0
+    for j in range(1, n):
+        dx = ax - (sgx[j] * cx + ofx[j])
+        dy = ay - (sgy[j] * cy + ofy[j])
+        dz = az - (sgz[j] * cz + ofz[j])
+        d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
+        geo = math.sqrt(d2)
+        dist = geo + extra
+        inv = 1.0 / dist
+        cos = (dx * (sgx[j] * fx) + dy * (sgy[j] * fy) + dz * (sgz[j] * fz)) / geo
+        cos = min(max(cos, -1.0), 1.0)
+        gain = abs(p + q * cos)
+        u = dist * inv_dr
+        ka = min(int(u), na - 2)
+        wa = min(u - ka, 1.0)
+        amp2 = (dmp[j] * inv * inv) * ((1.0 - wa) * air[ka] + wa * air[ka + 1]) * (gain * gain)
+        t = dist * spm
+        x = 2.0 * (t - math.floor(t)) - 1.0
+        ke = (((((((k0 * x + k1) * x + k2) * x + k3) * x + k4) * x + k5) * x + k6) * x
+              + k7) * x + k8
+        amp[j] = math.sqrt(amp2)
+        tim[j] = t
+        acc += ke * amp2
     return acc
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _direct(ax, ay, az, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef
-            ):  # fmt: skip  # pragma: no cover - compiled
-    """The direct path's energy at one microphone, without the source power."""
+def _direct(ax, ay, az, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef, air, air_dr,
+            amp, tim):  # fmt: skip  # pragma: no cover - compiled
+    """The direct path's energy at one microphone, without the source power (its
+    amplitude and arrival time to ``amp[0]``, ``tim[0]``)."""
     dx = ax - px
     dy = ay - py
     dz = az - pz
@@ -135,24 +120,49 @@ def _direct(ax, ay, az, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef
     cos = (dx * (imt[0, 0] * fx) + dy * (imt[1, 0] * fy) + dz * (imt[2, 0] * fz)) / geo
     cos = min(max(cos, -1.0), 1.0)
     gain = abs(p + q * cos)
+    u = geo / air_dr
+    ka = min(int(u), air.size - 2)
+    wa = min(u - ka, 1.0)
+    amp2 = (imt[6, 0] / d2) * ((1.0 - wa) * air[ka] + wa * air[ka + 1]) * (gain * gain)
     t = geo * spm
     x = 2.0 * (t - math.floor(t)) - 1.0
     ke = coef[0]
     for c in range(1, coef.size):
         ke = ke * x + coef[c]
-    return ke * (imt[6, 0] / d2) * (gain * gain)
+    amp[0] = math.sqrt(amp2)
+    tim[0] = t
+    return ke * amp2
+
+
+@njit(cache=True, nogil=True)
+def mean_scratch(n_images):  # pragma: no cover - compiled
+    """Lengths of the float and integer scratch of :func:`zone_means_into`."""
+    return 2 * n_images, 2 * n_images + 64
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def zone_means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, imt, coef, out):
+def zone_means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, air, coh, imt, coef,
+               out):  # fmt: skip  # pragma: no cover - compiled
+    """:func:`zone_means_into` with its scratch allocated."""
+    nf, ni = mean_scratch(imt.shape[1])
+    return zone_means_into(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, air, coh,
+                           imt, coef, out, np.empty(nf),
+                           np.empty(ni, dtype=np.int64))  # fmt: skip
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def zone_means_into(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, air, coh, imt,
+                    coef, out, fs, iscr):  # fmt: skip  # pragma: no cover - compiled
     """The mean energies of ``zone_stats`` alone (``out[0:2]``): no bins, no tail lookups.
 
-    The same model as the mean part of ``_energy_kernels.zone_stats`` (tested against it),
-    with two approximations that let the image sum vectorize: the sums are reassociated,
-    and the kernel-energy table is replaced by the polynomial ``coef``
-    (:func:`kernel_polynomial`). ``imt`` is the image table transposed, (7, n). Returns
-    ``zone_stats``'s status codes. Fast mode only.
-    """  # pragma: no cover - compiled
+    The same model as the mean part of ``_energy_kernels.zone_stats`` (tested against it):
+    images, air absorption (``air``: at least 2 values) and the coherent pairs
+    (``_energy_kernels.coherent_sum`` on the table ``coh``), with two approximations that
+    let the image sum vectorize: the sums are reassociated, and the kernel-energy table is
+    replaced by the polynomial ``coef`` (:func:`kernel_polynomial`). ``par``: the scalars;
+    ``imt`` is the image table transposed, (7, n); ``fs``, ``iscr``: scratch
+    (:func:`mean_scratch`). Returns ``zone_stats``'s status codes. Fast mode only.
+    """
     ox = par[_P_OX]
     oy = par[_P_OY]
     lx = par[_P_LX]
@@ -220,12 +230,26 @@ def zone_means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, imt, c
         p = 1.0  # omnidirectional: gain |1 + 0 cos| = 1
     q = 1.0 - p
     cardioid = par[_P_MODE] == 1.0
-    d0 = power * _direct(x0, y0, z0, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef)
-    d1 = power * _direct(x1, y1, z1, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef)
+    n = imt.shape[1]
+    amp = fs[0:n]
+    tim = fs[n : 2 * n]
+    keys = iscr[0:n]
+    order = iscr[n : 2 * n]
+    cnt = iscr[2 * n :]
+    air_dr = par[ek.P_AIRDR]
+    coh_dx = par[ek.P_COHDX]
+    d0 = power * _direct(x0, y0, z0, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef,
+                         air, air_dr, amp, tim)  # fmt: skip
     e_img0 = d0 + power * _image_sum(cx, cy, cz, r0x, r0y, r0z, imt, extra, min_d2, spm,
-                                     cardioid, p, q, fx, fy, fz, coef)  # fmt: skip
+                                     cardioid, p, q, fx, fy, fz, coef, air, air_dr, amp,
+                                     tim)  # fmt: skip
+    e_img0 += 2.0 * power * ek.coherent_sum(amp, tim, n, coh, coh_dx, keys, order, cnt)
+    d1 = power * _direct(x1, y1, z1, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef,
+                         air, air_dr, amp, tim)  # fmt: skip
     e_img1 = d1 + power * _image_sum(cx, cy, cz, r1x, r1y, r1z, imt, extra, min_d2, spm,
-                                     cardioid, p, q, fx, fy, fz, coef)  # fmt: skip
+                                     cardioid, p, q, fx, fy, fz, coef, air, air_dr, amp,
+                                     tim)  # fmt: skip
+    e_img1 += 2.0 * power * ek.coherent_sum(amp, tim, n, coh, coh_dx, keys, order, cnt)
     if has_extra:
         r = par[_P_OUTREF] / (par[_P_OUTREF] + extra)
         tail_scale = par[_P_TAILSCALE] * (r * r)
@@ -299,20 +323,37 @@ def _mics(x, y, theta, offset, spacing, height):  # pragma: no cover - compiled
     return mx + hx, my + hy, height, mx - hx, my - hy, height
 
 
+#: Robots per scratch allocation in the parallel loops (one allocation per chunk).
+CHUNK = 64
+
+
+@njit(cache=True, nogil=True)
+def _scratch(img_all, wbv_all, wbv_off, imt_all):  # pragma: no cover - compiled
+    """Float and int64 scratch large enough for any room's full or fast kernel."""
+    nb = 0
+    for r in range(wbv_off.size - 1):
+        nb = max(nb, wbv_off[r + 1] - wbv_off[r])
+    n_img = imt_all.shape[2]
+    nf, ni = ek.scratch_sizes(n_img, nb)
+    return np.empty(nf), np.empty(ni, dtype=np.int64)
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def _hear(
     i, pose, source, facing, geom, room, par, img_all, img_off, g_all, g_off, wbv_all,
-    wbv_off, kern, imt_all, coef, rel_cov, fast, normals, cursor, stats, energies,
+    wbv_off, air_all, air_off, coh, kern, imt_all, coef, rel_cov, fast, normals, cursor, stats,
+    energies, fs, iscr,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Robot ``i`` hears one window at its pose: statistics, then one draw."""
     m = _mics(pose[i, 0], pose[i, 1], pose[i, 2], geom[0], geom[1], geom[2])
     r = room[i]
     fx = math.cos(facing[i])
     fy = math.sin(facing[i])
+    air = air_all[air_off[r]:air_off[r + 1]]
     if fast:
-        status = zone_means(source[i, 0], source[i, 1], source[i, 2], m[0], m[1], m[2],
-                            m[3], m[4], m[5], fx, fy, 0.0, par[i],
-                            imt_all[r], coef, stats[i])  # fmt: skip
+        status = zone_means_into(source[i, 0], source[i, 1], source[i, 2], m[0], m[1], m[2],
+                                 m[3], m[4], m[5], fx, fy, 0.0, par[i], air, coh,
+                                 imt_all[r], coef, stats[i], fs, iscr)  # fmt: skip
         m0 = stats[i, 0]
         m1 = stats[i, 1]
         r00, r01, r11 = _relative(rel_cov[i], stats[i, 2])
@@ -320,11 +361,12 @@ def _hear(
         stats[i, 3] = r01 * m0 * m1
         stats[i, 4] = r11 * m1 * m1
     else:
-        status = ek.zone_stats(source[i, 0], source[i, 1], source[i, 2], m[0], m[1], m[2],
-                               m[3], m[4], m[5], fx, fy, 0.0, par[i],
-                               img_all[img_off[r]:img_off[r + 1]],
-                               g_all[g_off[r]:g_off[r + 1]],
-                               wbv_all[wbv_off[r]:wbv_off[r + 1]], kern, stats[i])  # fmt: skip
+        status = ek.zone_stats_into(source[i, 0], source[i, 1], source[i, 2], m[0], m[1], m[2],
+                                    m[3], m[4], m[5], fx, fy, 0.0, par[i], air, coh,
+                                    img_all[img_off[r]:img_off[r + 1]],
+                                    g_all[g_off[r]:g_off[r + 1]],
+                                    wbv_all[wbv_off[r]:wbv_off[r + 1]], kern, stats[i], fs,
+                                    iscr)  # fmt: skip
     if status != ek.OK:
         energies[i, 0] = np.nan
         energies[i, 1] = np.nan
@@ -338,8 +380,8 @@ def _hear(
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def share_table(src, fx, fy, near, far, start, geom, par, img, g, wbv, kern, imt, coef, tab
-                ):  # fmt: skip  # pragma: no cover - compiled
+def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv, kern, imt,
+                coef, tab):  # fmt: skip  # pragma: no cover - compiled
     """The fast mode's table ``tab`` (K, 4) of one episode, sorted by direct share: at K
     microphone midpoints from ``near`` (the desired pose's) to ``far`` (the start's),
     facing the source, the last one the ``start`` pose itself, the direct share of the
@@ -348,6 +390,9 @@ def share_table(src, fx, fy, near, far, start, geom, par, img, g, wbv, kern, imt
     off = geom[0]
     full = np.zeros(5)
     means = np.zeros(5)
+    nf, ni = ek.scratch_sizes(img.shape[0], wbv.size)
+    fs = np.empty(nf)
+    iscr = np.empty(ni, dtype=np.int64)
     for k in range(k_n):
         w = k / (k_n - 1)
         mx = (1.0 - w) * near[0] + w * far[0]
@@ -358,10 +403,11 @@ def share_table(src, fx, fy, near, far, start, geom, par, img, g, wbv, kern, imt
         if k == k_n - 1:
             x, y, th = start[0], start[1], start[2]
         m = _mics(x, y, th, geom[0], geom[1], geom[2])
-        a = ek.zone_stats(src[0], src[1], src[2], m[0], m[1], m[2], m[3], m[4], m[5], fx, fy,
-                          0.0, par, img, g, wbv, kern, full)  # fmt: skip
-        b = zone_means(src[0], src[1], src[2], m[0], m[1], m[2], m[3], m[4], m[5], fx, fy,
-                       0.0, par, imt, coef, means)  # fmt: skip
+        a = ek.zone_stats_into(src[0], src[1], src[2], m[0], m[1], m[2], m[3], m[4], m[5], fx,
+                               fy, 0.0, par, air, coh, img, g, wbv, kern, full, fs,
+                               iscr)  # fmt: skip
+        b = zone_means_into(src[0], src[1], src[2], m[0], m[1], m[2], m[3], m[4], m[5], fx, fy,
+                            0.0, par, air, coh, imt, coef, means, fs, iscr)  # fmt: skip
         if a != ek.OK or b != ek.OK:  # both ends are inside the workspace
             for c in range(4):
                 tab[k, c] = tab[k - 1, c] if k > 0 else 0.0
@@ -380,63 +426,80 @@ def share_table(src, fx, fy, near, far, start, geom, par, img, g, wbv, kern, imt
 @njit(cache=True, parallel=True, nogil=True, error_model="numpy")
 def observe(
     which, pose, source, facing, geom, room, par, img_all, img_off, g_all, g_off, wbv_all,
-    wbv_off, kern, imt_all, coef, rel_cov, fast, normals, cursor, stats, energies,
+    wbv_off, air_all, air_off, coh, kern, imt_all, coef, rel_cov, fast, normals, cursor, stats,
+    energies,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Robots ``which`` hear one window at their current poses (after a reset)."""
-    for k in prange(which.size):
-        _hear(which[k], pose, source, facing, geom, room, par, img_all, img_off, g_all, g_off,
-              wbv_all, wbv_off, kern, imt_all, coef, rel_cov, fast, normals, cursor, stats,
-              energies)  # fmt: skip
+    n_chunks = (which.size + CHUNK - 1) // CHUNK
+    for ch in prange(n_chunks):
+        fs, iscr = _scratch(img_all, wbv_all, wbv_off, imt_all)
+        for k in range(ch * CHUNK, min(which.size, (ch + 1) * CHUNK)):
+            _hear(which[k], pose, source, facing, geom, room, par, img_all, img_off, g_all,
+                  g_off, wbv_all, wbv_off, air_all, air_off, coh, kern, imt_all, coef, rel_cov,
+                  fast, normals, cursor, stats, energies, fs, iscr)  # fmt: skip
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _move(i, command, dt, limit, steps, pose, geom, box, ring, room, energies, status
+          ):  # fmt: skip  # pragma: no cover - compiled
+    """Robot ``i`` moves along its arc; False (and COLLISION) if it left the workspace."""
+    u = command[i, 0]
+    omega = command[i, 1]
+    x = pose[i, 0]
+    y = pose[i, 1]
+    theta = pose[i, 2]
+    if abs(omega) < 1e-9:
+        mid = theta + 0.5 * omega * dt
+        x += u * dt * math.cos(mid)
+        y += u * dt * math.sin(mid)
+    else:
+        rr = u / omega
+        x += rr * (math.sin(theta + omega * dt) - math.sin(theta))
+        y -= rr * (math.cos(theta + omega * dt) - math.cos(theta))
+    theta = math.atan2(math.sin(theta + omega * dt), math.cos(theta + omega * dt))
+    pose[i, 0] = x
+    pose[i, 1] = y
+    pose[i, 2] = theta
+    steps[i] += 1
+    m = _mics(x, y, theta, geom[0], geom[1], geom[2])
+    b = box[room[i]]
+    if not (_clear(x, y, b, ring) and _clear(m[0], m[1], b, ring)
+            and _clear(m[3], m[4], b, ring)):  # fmt: skip
+        energies[i, 0] = np.nan
+        energies[i, 1] = np.nan
+        status[i] = COLLISION
+        return False
+    return True
 
 
 @njit(cache=True, parallel=True, nogil=True, error_model="numpy")
 def step(
     command, dt, limit, steps, pose, source, facing, geom, box, ring, room, par, img_all, img_off,
-    g_all, g_off, wbv_all, wbv_off, kern, imt_all, coef, rel_cov, fast, normals, cursor, stats,
-    energies,
-    status,
+    g_all, g_off, wbv_all, wbv_off, air_all, air_off, coh, kern, imt_all, coef, rel_cov, fast,
+    normals, cursor, stats, energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
     """One control period for every robot: move along the arc, check the walls, hear.
 
     Robots whose ``status`` is not RUNNING are skipped. ``status`` gets RUNNING,
     COLLISION (the pose left the workspace: energies NaN, no draw) or TIMEOUT (``steps``
     reached ``limit``); ``steps`` counts each robot's steps. ``geom`` is (offset D_x,
-    spacing d, microphone height); ``box[room]`` the workspace of a room.
+    spacing d, microphone height); ``box[room]`` the workspace of a room. The robots are
+    taken in chunks of :data:`CHUNK`, each with one scratch allocation.
     """
-    mics = geom
-    for i in prange(pose.shape[0]):
-        if status[i] != RUNNING:
-            continue  # an episode that ended: left as it is until it is reset
-        u = command[i, 0]
-        omega = command[i, 1]
-        x = pose[i, 0]
-        y = pose[i, 1]
-        theta = pose[i, 2]
-        if abs(omega) < 1e-9:
-            mid = theta + 0.5 * omega * dt
-            x += u * dt * math.cos(mid)
-            y += u * dt * math.sin(mid)
-        else:
-            rr = u / omega
-            x += rr * (math.sin(theta + omega * dt) - math.sin(theta))
-            y -= rr * (math.cos(theta + omega * dt) - math.cos(theta))
-        theta = math.atan2(math.sin(theta + omega * dt), math.cos(theta + omega * dt))
-        pose[i, 0] = x
-        pose[i, 1] = y
-        pose[i, 2] = theta
-        steps[i] += 1
-        m = _mics(x, y, theta, mics[0], mics[1], mics[2])
-        b = box[room[i]]
-        if not (_clear(x, y, b, ring) and _clear(m[0], m[1], b, ring)
-                and _clear(m[3], m[4], b, ring)):  # fmt: skip
-            energies[i, 0] = np.nan
-            energies[i, 1] = np.nan
-            status[i] = COLLISION
-            continue
-        _hear(i, pose, source, facing, geom, room, par, img_all, img_off, g_all, g_off,
-              wbv_all, wbv_off, kern, imt_all, coef, rel_cov, fast, normals, cursor, stats,
-              energies)  # fmt: skip
-        status[i] = TIMEOUT if steps[i] >= limit else RUNNING
+    n = pose.shape[0]
+    n_chunks = (n + CHUNK - 1) // CHUNK
+    for ch in prange(n_chunks):
+        fs, iscr = _scratch(img_all, wbv_all, wbv_off, imt_all)
+        for i in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
+            if status[i] != RUNNING:
+                continue  # an episode that ended: left as it is until it is reset
+            if not _move(i, command, dt, limit, steps, pose, geom, box, ring, room, energies,
+                         status):  # fmt: skip
+                continue
+            _hear(i, pose, source, facing, geom, room, par, img_all, img_off, g_all, g_off,
+                  wbv_all, wbv_off, air_all, air_off, coh, kern, imt_all, coef, rel_cov, fast,
+                  normals, cursor, stats, energies, fs, iscr)  # fmt: skip
+            status[i] = TIMEOUT if steps[i] >= limit else RUNNING
 
 
 def _drop_stale_cache(*dispatchers) -> None:
@@ -465,4 +528,5 @@ def _drop_stale_cache(*dispatchers) -> None:
             pass
 
 
-_drop_stale_cache(_hear, observe, step, share_table)
+_drop_stale_cache(_scratch, _hear, observe, _move, step, share_table, zone_means,
+                  zone_means_into)

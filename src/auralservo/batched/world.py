@@ -59,12 +59,29 @@ class BatchStatus(NamedTuple):
 
 
 class _Room(NamedTuple):
-    par: np.ndarray
+    par: np.ndarray  # the engine's packed parameters: scalars, then the air, coherence tables
     img: np.ndarray
     g: np.ndarray
     wbv: np.ndarray
     box: np.ndarray
     imt: np.ndarray  # img transposed, (7, n): the fast mode's rows
+    air: np.ndarray  # the air table, at least 2 values (ones without air absorption)
+
+
+class Tables(NamedTuple):
+    """The rooms' tables concatenated (one copy per room), with each room's offsets."""
+
+    img: np.ndarray
+    img_off: np.ndarray
+    g: np.ndarray
+    g_off: np.ndarray
+    wbv: np.ndarray
+    wbv_off: np.ndarray
+    box: np.ndarray
+    imt: np.ndarray  # (rooms, 7, images)
+    air: np.ndarray
+    air_off: np.ndarray
+    coh: np.ndarray  # the kernel-coherence table, the same for every room
 
 
 class BatchedWorld:
@@ -161,14 +178,18 @@ class BatchedWorld:
         x1, y1 = x0 + float(zone["size"][0]), y0 + float(zone["size"][1])
         m = WALL_MARGIN
         box = np.array([x0 + m, y0 + m, x1 - m, y1 - m, x0, y0, x1, y1])
-        self._rooms.append(_Room(par, img, g, wbv, box, np.ascontiguousarray(img.T)))
+        air, coh = (np.ascontiguousarray(t) for t in ek.tables(par))
+        if air.size < 2:  # the compiled kernels' air table: none is a gain of one
+            air = np.full(2, air[0] if air.size else 1.0)
+        self._coh = coh
+        self._rooms.append(_Room(par, img, g, wbv, box, np.ascontiguousarray(img.T), air))
         self._kern = kern
         self._coef = bk.kernel_polynomial(kern)
         self._room_of[rt60] = len(self._rooms) - 1
         self._packed = None
         return self._room_of[rt60]
 
-    def _tables(self) -> tuple:
+    def _tables(self) -> Tables:
         """The rooms' tables concatenated, with offsets: one copy per room, not per robot."""
         if self._packed is None:
             def cat(arrays):
@@ -183,8 +204,15 @@ class BatchedWorld:
             # the fast mode's image rows (signs, offsets, damping), (rooms, 7, images): every
             # room has the scenario's image order, so the same number of images
             imt = np.ascontiguousarray(np.stack([r.imt for r in self._rooms]))
-            self._packed = (img, img_off, g, g_off, wbv, wbv_off, box, imt)
+            air, air_off = cat([r.air for r in self._rooms])
+            self._packed = Tables(img, img_off, g, g_off, wbv, wbv_off, box, imt, air, air_off,
+                                  self._coh)  # fmt: skip
         return self._packed
+
+    def engine_par(self, i: int) -> np.ndarray:
+        """Robot ``i``'s parameters in the engine's layout (its scalars, then its room's
+        air and coherence tables), for ``_energy_kernels.zone_stats``."""
+        return np.concatenate([self.par[i], self._rooms[int(self.room[i])].par[ek.N_PAR :]])
 
     @property
     def n_rooms(self) -> int:
@@ -242,11 +270,12 @@ class BatchedWorld:
         noise = 0.0 if math.isinf(snr) else reference / 10 ** (snr / 10)
         sn_db = self._self_noise_db
         self_noise = 0.0 if sn_db <= -150 else reference * 10 ** (sn_db / 10)
+        full_par = room.par.copy()
+        full_par[ek.P_NOISE] = max(noise, 0.0)
+        full_par[ek.P_SELF] = self_noise
+        self.par[i] = full_par[: ek.N_PAR]  # the scalars; the tables stay per room
         par = self.par[i]
-        par[:] = room.par
-        par[ek.P_NOISE] = max(noise, 0.0)
-        par[ek.P_SELF] = self_noise
-        ek.zone_stats(*src.tolist(), *m.tolist(), fx, fy, 0.0, par, room.img, room.g,
+        ek.zone_stats(*src.tolist(), *m.tolist(), fx, fy, 0.0, full_par, room.img, room.g,
                       room.wbv, self._kern, out)  # fmt: skip
         m0, m1 = out[0], out[1]
         self.desired_energy[i] = 0.5 * m0 + 0.5 * m1  # E* taught at the mean, rho* = 1
@@ -272,8 +301,9 @@ class BatchedWorld:
         src = np.array([ep.source[0], ep.source[1], self.height])
         tab = np.zeros((SHARES, 4))
         bk.share_table(src, math.cos(ep.heading), math.sin(ep.heading), near, far,
-                       np.array(ep.start, dtype=float), self._geom, par, room.img, room.g,
-                       room.wbv, self._kern, room.imt, self._coef, tab)  # fmt: skip
+                       np.array(ep.start, dtype=float), self._geom, par, room.air, self._coh,
+                       room.img, room.g, room.wbv, self._kern, room.imt, self._coef,
+                       tab)  # fmt: skip
         return tab
 
     def _refill(self) -> None:
@@ -283,10 +313,10 @@ class BatchedWorld:
 
     def _observe(self, which: np.ndarray) -> None:
         self._refill()
-        img, img_off, g, g_off, wbv, wbv_off, _, imt = self._tables()
+        t = self._tables()
         bk.observe(which, self.pose, self.source, self.facing, self._geom, self.room, self.par,
-                   img, img_off, g, g_off, wbv, wbv_off, self._kern, imt, self._coef,
-                   self.rel_cov,
+                   t.img, t.img_off, t.g, t.g_off, t.wbv, t.wbv_off, t.air, t.air_off, t.coh,
+                   self._kern, t.imt, self._coef, self.rel_cov,
                    self.mode == "fast", self.normals, self.cursor, self.stats,
                    self.energies)  # fmt: skip
 
@@ -305,10 +335,11 @@ class BatchedWorld:
         if not np.isfinite(cmd).all():
             raise ValueError("commands must be finite")
         self._refill()
-        img, img_off, g, g_off, wbv, wbv_off, box, imt = self._tables()
+        t = self._tables()
         bk.step(cmd, self.dt, self.limit, self.steps, self.pose, self.source, self.facing,
-                self._geom, box, self._ring, self.room, self.par, img, img_off, g, g_off, wbv,
-                wbv_off, self._kern, imt, self._coef, self.rel_cov, self.mode == "fast",
+                self._geom, t.box, self._ring, self.room, self.par, t.img, t.img_off, t.g,
+                t.g_off, t.wbv, t.wbv_off, t.air, t.air_off, t.coh, self._kern, t.imt,
+                self._coef, self.rel_cov, self.mode == "fast",
                 self.normals, self.cursor, self.stats, self.energies, self.status)  # fmt: skip
         st = self.status
         return BatchStatus(st, st == COLLISION, st == TIMEOUT)
