@@ -110,7 +110,7 @@ def tables(par):  # pragma: no cover - compiled
 @njit(cache=True, nogil=True)
 def scratch_sizes(n_images, n_bins):  # pragma: no cover - compiled
     """Lengths of the float and integer scratch arrays of :func:`zone_stats_into`."""
-    return 2 * n_bins + 4 * n_images, 2 * n_images + 64
+    return 2 * n_bins + 4 * n_images, 2 * n_images + 512
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -131,14 +131,17 @@ def coherent_sum(a, t, n, coh, coh_dx, keys, order, cnt):  # pragma: no cover - 
     for j in range(1, n):
         tmin = min(tmin, t[j])
         tmax = max(tmax, t[j])
-    width = span * 1.000001  # a pair within the span is never two buckets apart
-    nbk = int((tmax - tmin) / width) + 1
+    # buckets a little wider than the span: a pair within it is never two buckets apart,
+    # whatever the rounding of the products below
+    inv_w = 1.0 / (span * 1.000001)
+    inv_dx = 1.0 / coh_dx
+    nbk = int((tmax - tmin) * inv_w) + 1
     if nbk + 1 > cnt.size:
         cnt = np.empty(nbk + 1, dtype=np.int64)
     for k in range(nbk + 1):
         cnt[k] = 0
     for j in range(n):
-        k = int((t[j] - tmin) / width)
+        k = int((t[j] - tmin) * inv_w)
         keys[j] = k
         cnt[k + 1] += 1
     for k in range(nbk):
@@ -160,7 +163,7 @@ def coherent_sum(a, t, n, coh, coh_dx, keys, order, cnt):  # pragma: no cover - 
             dt = abs(t[ib] - ta)
             if dt > span:
                 continue
-            u = dt / coh_dx
+            u = dt * inv_dx
             k_c = int(u)
             if k_c >= coh_n - 1:
                 rho = coh[coh_n - 1]
@@ -384,21 +387,30 @@ def zone_stats_into(
     nw = 0
     while nw < nb and wbv[nw] > 0.0:
         nw += 1
+    # as correlations of the histograms at each lag k (w symmetric): contiguous dot
+    # products, which the compiler vectorizes, instead of a gather per bin pair
     pair00 = 0.0
     pair11 = 0.0
     pair01 = 0.0
-    for a in range(lo, hi + 1):
-        v0 = 0.0
-        v1 = 0.0
-        c_lo = max(lo, a - nw + 1)
-        c_hi = min(hi, a + nw - 1)
-        for c in range(c_lo, c_hi + 1):
-            w = wbv[abs(a - c)]
-            v0 += w * h0[c]
-            v1 += w * h1[c]
-        pair00 += h0[a] * v0
-        pair11 += h1[a] * v1
-        pair01 += h0[a] * v1
+    for k in range(min(nw, hi - lo + 1)):
+        c00 = 0.0
+        c11 = 0.0
+        c01 = 0.0
+        c10 = 0.0
+        for a in range(lo, hi + 1 - k):
+            c00 += h0[a] * h0[a + k]
+            c11 += h1[a] * h1[a + k]
+            c01 += h0[a] * h1[a + k]
+            c10 += h1[a] * h0[a + k]
+        w = wbv[k]
+        if k == 0:
+            pair00 += w * c00
+            pair11 += w * c11
+            pair01 += w * c01
+        else:
+            pair00 += 2.0 * w * c00
+            pair11 += 2.0 * w * c11
+            pair01 += w * (c01 + c10)
 
     if has_extra:
         r = par[P_OUTREF] / (par[P_OUTREF] + extra)
