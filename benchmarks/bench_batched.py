@@ -107,12 +107,18 @@ def _floor_kernel(pos, img, out):  # pragma: no cover - compiled
 
 @njit(cache=True, parallel=True)
 def _poly_kernel(pos, imt, coef, out):  # pragma: no cover - compiled
-    """The fast mode's image sum alone (``_image_sum``), per robot."""
-    for i in prange(pos.shape[0]):
-        for m in range(2):
-            out[i, m] = bk._image_sum(2.0, 3.0, 0.4, pos[i, 3 * m], pos[i, 3 * m + 1],
-                                      pos[i, 3 * m + 2], imt, 0.0, 1e-4, 140.0, True, 0.6,
-                                      0.4, 1.0, 0.0, 0.0, coef)  # fmt: skip
+    """The fast mode's image sum alone (``_image_sum``, with an air table), per robot."""
+    air = np.ones(2)
+    n_chunks = (pos.shape[0] + bk.CHUNK - 1) // bk.CHUNK
+    for ch in prange(n_chunks):
+        amp = np.empty(imt.shape[1])
+        tim = np.empty(imt.shape[1])
+        for i in range(ch * bk.CHUNK, min(pos.shape[0], (ch + 1) * bk.CHUNK)):
+            for m in range(2):
+                out[i, m] = bk._image_sum(2.0, 3.0, 0.4, pos[i, 3 * m], pos[i, 3 * m + 1],
+                                          pos[i, 3 * m + 2], imt, 0.0, 1e-4, 140.0, True, 0.6,
+                                          0.4, 1.0, 0.0, 0.0, coef, air, 0.25, amp,
+                                          tim)  # fmt: skip
 
 
 def floors(n: int, repeats: int) -> tuple[float, float]:
