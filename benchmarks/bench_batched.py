@@ -111,8 +111,8 @@ def _poly_kernel(pos, imt, coef, out):  # pragma: no cover - compiled
     air = np.ones(2)
     n_chunks = (pos.shape[0] + bk.CHUNK - 1) // bk.CHUNK
     for ch in prange(n_chunks):
-        amp = np.empty(imt.shape[1])
-        tim = np.empty(imt.shape[1])
+        amp = np.empty(2 * imt.shape[1])
+        tim = np.empty(2 * imt.shape[1])
         for i in range(ch * bk.CHUNK, min(pos.shape[0], (ch + 1) * bk.CHUNK)):
             for m in range(2):
                 out[i, m] = bk._image_sum(2.0, 3.0, 0.4, pos[i, 3 * m], pos[i, 3 * m + 1],

@@ -63,8 +63,9 @@ def _image_sum(cx, cy, cz, ax, ay, az, imt, extra, min_d2, spm, cardioid, p, q, 
     source power: branch-free loops over the image table's rows ``imt`` ((7, n): signs,
     offsets, squared damping), which the compiler vectorizes (sums reassociated). Each
     image's amplitude (sqrt of its energy without the kernel's) goes to ``amp[j]``, its
-    arrival time (samples) to ``tim[j]``, for the coherent pairs. ``air``: the air table
-    (at least 2 values, spacing ``air_dr``; held at its last value)."""
+    arrival time (samples) to ``tim[j]``, for the coherent pairs; ``amp`` and ``tim`` hold
+    ``2 n`` values (their second halves are scratch). ``air``: the air table (at least 2
+    values, spacing ``air_dr``; held at its last value)."""
     sgx = imt[0]
     sgy = imt[1]
     sgz = imt[2]
@@ -75,13 +76,15 @@ def _image_sum(cx, cy, cz, ax, ay, az, imt, extra, min_d2, spm, cardioid, p, q, 
     # the polynomial's coefficients as scalars: Horner's rule unrolled (KERNEL_DEGREE = 8)
     k0, k1, k2, k3, k4, k5, k6, k7, k8 = (coef[0], coef[1], coef[2], coef[3], coef[4],
                                           coef[5], coef[6], coef[7], coef[8])  # fmt: skip
-    acc = 0.0
     n = sgx.size
     na = air.size
     inv_dr = 1.0 / air_dr
     if not cardioid:
         p = 1.0
         q = 0.0
+    # first the branch-free, vectorized loop: energies without the air (to ``amp``), path
+    # lengths (to ``dst``), arrival times; then the air table's lookups, a short scalar loop
+    dst = amp[n:]
     for j in range(1, n):
         dx = ax - (sgx[j] * cx + ofx[j])
         dy = ay - (sgy[j] * cy + ofy[j])
@@ -93,17 +96,22 @@ def _image_sum(cx, cy, cz, ax, ay, az, imt, extra, min_d2, spm, cardioid, p, q, 
         cos = (dx * (sgx[j] * fx) + dy * (sgy[j] * fy) + dz * (sgz[j] * fz)) / geo
         cos = min(max(cos, -1.0), 1.0)
         gain = abs(p + q * cos)
-        u = dist * inv_dr
-        ka = min(int(u), na - 2)
-        wa = min(u - ka, 1.0)
-        amp2 = (dmp[j] * inv * inv) * ((1.0 - wa) * air[ka] + wa * air[ka + 1]) * (gain * gain)
         t = dist * spm
         x = 2.0 * (t - math.floor(t)) - 1.0
         ke = (((((((k0 * x + k1) * x + k2) * x + k3) * x + k4) * x + k5) * x + k6) * x
               + k7) * x + k8
-        amp[j] = math.sqrt(amp2)
+        amp[j] = (dmp[j] * inv * inv) * (gain * gain)
+        dst[j] = dist
         tim[j] = t
-        acc += ke * amp2
+        tim[n + j] = ke
+    acc = 0.0
+    for j in range(1, n):
+        u = dst[j] * inv_dr
+        ka = min(int(u), na - 2)
+        wa = min(u - ka, 1.0)
+        amp2 = amp[j] * ((1.0 - wa) * air[ka] + wa * air[ka + 1])
+        acc += tim[n + j] * amp2
+        amp[j] = math.sqrt(amp2)
     return acc
 
 
@@ -137,7 +145,7 @@ def _direct(ax, ay, az, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef, ai
 @njit(cache=True, nogil=True)
 def mean_scratch(n_images):  # pragma: no cover - compiled
     """Lengths of the float and integer scratch of :func:`zone_means_into`."""
-    return 2 * n_images, 2 * n_images + 64
+    return 4 * n_images, 2 * n_images + 512
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -231,8 +239,8 @@ def zone_means_into(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, a
     q = 1.0 - p
     cardioid = par[_P_MODE] == 1.0
     n = imt.shape[1]
-    amp = fs[0:n]
-    tim = fs[n : 2 * n]
+    amp = fs[0 : 2 * n]
+    tim = fs[2 * n : 4 * n]
     keys = iscr[0:n]
     order = iscr[n : 2 * n]
     cnt = iscr[2 * n :]
