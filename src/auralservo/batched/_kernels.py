@@ -1,11 +1,13 @@
 """Compiled kernels of the batched world (numba, parallel over robots).
 
 The full model calls the energy engine's own per-pose kernel
-(:func:`auralservo.acoustics._energy_kernels.zone_stats`) once per robot, inside a
-``prange`` loop, on the engine's packed arrays of the robot's room: the image table, the
-tail's lag-weighted density and the bin lag weights are shared by every robot in a room
-(one copy per room, indexed through offsets), only the 27 scalar parameters are per robot
-(its noise floor). So the physics has one source of truth: the engine's kernel.
+(:func:`auralservo.acoustics._energy_kernels.zone_stats_into`, the body of ``zone_stats``)
+once per robot, inside a ``prange`` loop over chunks of robots (one scratch allocation per
+chunk), on the engine's packed arrays of the robot's room: the image table, the tail's
+lag-weighted density, the bin lag weights, the air table and the kernel-coherence table
+are shared by every robot in a room (one copy per room, indexed through offsets), only
+the ``N_PAR`` scalar parameters are per robot (its noise floor). So the physics has one
+source of truth: the engine's kernel.
 
 Around it, the per-robot scalar code is written once here and runs over all robots in the
 same loop: the unicycle's exact arc (:class:`~auralservo.simulation.robot.Unicycle`), the
@@ -14,8 +16,9 @@ microphone positions, the wall check of the scenario's workspace, and the engine
 ``EnergyEngine._draw``), fed with each robot's own normal deviates.
 
 The fast mode evaluates only the mean energies (:func:`zone_means`, the mean part of
-``zone_stats``) and takes the covariance relative to the mean from a per-episode table
-against the direct path's share of the energy (:func:`_relative`).
+``zone_stats``: images, air absorption, coherent pairs) and takes the covariance
+relative to the mean from a per-episode table against the direct path's share of the
+energy (:func:`_relative`).
 """
 
 from __future__ import annotations
