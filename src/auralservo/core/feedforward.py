@@ -40,7 +40,11 @@ class FeedForward:
     outlier window cannot throw the robot. Through silences (an activity detector's),
     the servo *coasts* for at most ``coast`` seconds: the filter predicts the error from
     the last motion, e-hat += (J-hat q_dot + w) dt, and the law runs on that prediction
-    with the last J-hat and gain, so the robot keeps moving with the source.
+    with the last J-hat and gain, so the robot keeps moving with the source. The rate it
+    coasts on is w averaged over the heard windows with time constant ``smooth`` seconds,
+    not the last window's w: one window's w carries that window's fluctuation (beta / dt
+    of its innovation), which the closed loop corrects at once while the source sounds,
+    but which a coast of a whole silence integrates into a distance error.
     """
 
     period: float = 0.05
@@ -48,9 +52,11 @@ class FeedForward:
     beta: float = 0.05
     max_rate: float = 2.0
     coast: float = 2.0
+    smooth: float = 1.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "period", positive("feed-forward period", self.period))
+        object.__setattr__(self, "smooth", positive("feed-forward smooth", self.smooth))
         if isinstance(self.coast, bool) or not isinstance(self.coast, int | float) or not (
             0.0 <= self.coast < math.inf
         ):  # fmt: skip
@@ -82,10 +88,12 @@ class FeedForwardState:
     pending: int = 0  # periods since the last update (steps that stopped, silences)
     jacobian: tuple[tuple[float, ...], ...] = ()  # J-hat of the last command
     gain: float = 0.0  # lambda of the last command
+    smoothed: tuple[float, ...] = ()  # w averaged over the heard windows (``smooth``)
+    silent: bool = False  # the last step was a silent prediction
 
     def reset(self) -> None:
         self.error, self.rate, self.robot_rate, self.steps, self.pending = (), (), (), 0, 0
-        self.jacobian, self.gain = (), 0.0
+        self.jacobian, self.gain, self.smoothed, self.silent = (), 0.0, (), False
 
     def take(self) -> tuple[float, ...]:
         """The rate the last command should cause, forgotten once taken (a step that stops
@@ -103,6 +111,7 @@ class FeedForwardState:
         if len(self.error) != n:  # first window, or after a reset
             self.error, self.rate, self.robot_rate = tuple(error), (0.0,) * n, ()
             self.steps, self.pending = 1, 0
+            self.smoothed, self.silent = self.rate, False
             return self.rate
         gap = max(self.pending, 1)
         self.pending = 0
@@ -120,6 +129,13 @@ class FeedForwardState:
             new_w.append(w)
         self.error, self.rate = tuple(new_e), tuple(new_w)
         self.steps += 1
+        k = max(dt / config.smooth, 1.0 / self.steps)
+        if len(self.smoothed) != n:
+            self.smoothed = self.rate
+        else:
+            self.smoothed = tuple(s + min(k, 1.0) * (w - s)
+                                  for s, w in zip(self.smoothed, self.rate))  # fmt: skip
+        self.silent = False
         return self.rate
 
     def commanded(
@@ -133,8 +149,13 @@ class FeedForwardState:
 
     def predict(self, config: FeedForward, robot: tuple[float, ...]) -> tuple[float, ...]:
         """A silent period: advance the error estimate by the model, e-hat += (J-hat q_dot
-        + w) dt, with ``robot`` the rate of the command applied since; return it."""
+        + w) dt, with ``robot`` the rate of the command applied since; return it. The
+        first silent period replaces w by its average over the heard windows (``smooth``):
+        the coast, and the filter when the source sounds again, go on from it."""
         n = len(self.error)
+        if not self.silent and len(self.smoothed) == n:
+            self.rate = self.smoothed
+        self.silent = True
         robot = robot if len(robot) == n else (0.0,) * n
         dt = config.period * max(self.pending, 1)
         self.pending = 0
