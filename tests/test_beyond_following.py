@@ -72,9 +72,28 @@ def test_the_filter_finds_a_constant_drift_and_subtracts_the_robot_s_part():
     assert state.rate[0] == pytest.approx(0.2, rel=1e-3)
 
 
+def test_a_silence_coasts_on_the_rate_averaged_over_the_heard_windows():
+    config = FeedForward(period=0.05, alpha=0.5, beta=0.05, smooth=1.0)
+    state = config.start()
+    rng = np.random.default_rng(0)
+    for k in range(400):  # a drift of 0.1 per second, each window off by up to 0.05
+        state.update(config, (0.1 * 0.05 * k + rng.uniform(-0.05, 0.05),))
+    last = state.rate[0]
+    state.commanded(((1.0,),), (0.0,), 1.0)
+    state.take()
+    state.predict(config, ())
+    # The last window's rate is thrown by its own fluctuation; the average is not.
+    assert abs(last - 0.1) > 2 * abs(state.rate[0] - 0.1)
+    assert state.rate[0] == pytest.approx(0.1, abs=0.02)
+    heard = state.rate
+    state.take()
+    state.predict(config, ())  # later silent periods go on from the same rate
+    assert state.rate == heard
+
+
 def test_feedforward_configuration_is_checked():
     for bad in ({"period": 0.0}, {"alpha": 0.0}, {"alpha": 1.5}, {"beta": 1.0},
-                {"max_rate": -1.0}):  # fmt: skip
+                {"max_rate": -1.0}, {"smooth": 0.0}):  # fmt: skip
         with pytest.raises(ValueError):
             FeedForward(**bad)
     with pytest.raises(TypeError, match="beta"):

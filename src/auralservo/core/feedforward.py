@@ -129,7 +129,7 @@ class FeedForwardState:
             new_w.append(w)
         self.error, self.rate = tuple(new_e), tuple(new_w)
         self.steps += 1
-        k = max(dt / config.smooth, 1.0 / self.steps)
+        k = dt / config.smooth
         if len(self.smoothed) != n:
             self.smoothed = self.rate
         else:
