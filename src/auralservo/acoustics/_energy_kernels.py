@@ -174,16 +174,13 @@ def coherent_sum(a, t, n, coh, coh_dx, keys, order, cnt):  # pragma: no cover - 
     return total
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def zone_stats_into(
-    sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, air, coh, img, g, wbv, kern,
-    out, fs, iscr,
-):  # fmt: skip  # pragma: no cover - compiled (its equivalence to the reference is tested)
-    """:func:`zone_stats` with its tables and scratch given: ``par`` needs only the
-    scalars (``N_PAR``), ``air`` and ``coh`` are the air and coherence tables
-    (:func:`tables`), ``fs`` and ``iscr`` float and int64 scratch of at least
-    :func:`scratch_sizes` values (overwritten). No allocation: for callers that evaluate
-    many poses (the batched world), with tables shared between them."""
+@njit(cache=True, nogil=True, inline="always")
+def zone_geometry(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, par):  # pragma: no cover - compiled
+    """The zone-local geometry of one pose, shared by every kernel that evaluates one:
+    (inside, the microphones (x0..z1), the points their reflections are heard from
+    (r0x..r1z), the source (px, py, pz), the point its reflections start from (cx, cy,
+    cz) and the extra path to it, ``extra``). ``inside`` is False (and the rest zeros)
+    when a microphone is outside the zone by more than its tolerance."""
     ox = par[P_OX]
     oy = par[P_OY]
     lx = par[P_LX]
@@ -205,7 +202,8 @@ def zone_stats_into(
         and -tol <= z0 <= lz + tol
         and -tol <= z1 <= lz + tol
     ):
-        return MIC_OUTSIDE
+        z = 0.0
+        return (False, z, z, z, z, z, z, z, z, z, z, z, z, z, z, z, z, z, z, z)
     # rir.reflection_offsets: reflections of a microphone near a wall, or outside, are
     # heard from MIC_INSET inside (the direct path stays true)
     mi = par[P_MICINSET]
@@ -245,6 +243,25 @@ def zone_stats_into(
         dy = py - cy
         dz = pz - cz
         extra = math.sqrt(dx * dx + dy * dy + dz * dz)
+    return (True, x0, y0, z0, x1, y1, z1, r0x, r0y, r0z, r1x, r1y, r1z, px, py, pz,
+            cx, cy, cz, extra)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def zone_stats_into(
+    sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, air, coh, img, g, wbv, kern,
+    out, fs, iscr,
+):  # fmt: skip  # pragma: no cover - compiled (its equivalence to the reference is tested)
+    """:func:`zone_stats` with its tables and scratch given: ``par`` needs only the
+    scalars (``N_PAR``), ``air`` and ``coh`` are the air and coherence tables
+    (:func:`tables`), ``fs`` and ``iscr`` float and int64 scratch of at least
+    :func:`scratch_sizes` values (overwritten). No allocation: for callers that evaluate
+    many poses (the batched world), with tables shared between them."""
+    ok, x0, y0, z0, x1, y1, z1, r0x, r0y, r0z, r1x, r1y, r1z, px, py, pz, cx, cy, cz, extra = (
+        zone_geometry(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, par)
+    )
+    if not ok:
+        return MIC_OUTSIDE
     has_extra = extra > 0.0
 
     spm = par[P_SPM]

@@ -37,11 +37,10 @@ RUNNING = 0
 COLLISION = 1
 TIMEOUT = 2
 
-_P_OX, _P_OY, _P_LX, _P_LY, _P_LZ = ek.P_OX, ek.P_OY, ek.P_LX, ek.P_LY, ek.P_LZ
 _P_SPM, _P_DELAY, _P_NEARLY, _P_MIND2 = ek.P_SPM, ek.P_DELAY, ek.P_NEARLY, ek.P_MIND2
-_P_ETAIL, _P_NOISE, _P_INSET, _P_OUTREF = ek.P_ETAIL, ek.P_NOISE, ek.P_INSET, ek.P_OUTREF
+_P_ETAIL, _P_NOISE, _P_OUTREF = ek.P_ETAIL, ek.P_NOISE, ek.P_OUTREF
 _P_SIGNAL, _P_TAILSCALE, _P_MODE, _P_P = ek.P_SIGNAL, ek.P_TAILSCALE, ek.P_MODE, ek.P_P
-_P_SELF, _P_GAIN, _P_MICINSET = ek.P_SELF, ek.P_GAIN, ek.P_MICINSET
+_P_SELF, _P_GAIN = ek.P_SELF, ek.P_GAIN
 _BIN = ek.BIN
 
 
@@ -174,63 +173,11 @@ def zone_means_into(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, a
     ``imt`` is the image table transposed, (7, n); ``fs``, ``iscr``: scratch
     (:func:`mean_scratch`). Returns ``zone_stats``'s status codes. Fast mode only.
     """
-    ox = par[_P_OX]
-    oy = par[_P_OY]
-    lx = par[_P_LX]
-    ly = par[_P_LY]
-    lz = par[_P_LZ]
-    tol = par[ek.P_TOL]
-    x0 = m0x - ox
-    y0 = m0y - oy
-    z0 = m0z - 0.0
-    x1 = m1x - ox
-    y1 = m1y - oy
-    z1 = m1z - 0.0
-    if not (
-        -tol <= x0 <= lx + tol
-        and -tol <= x1 <= lx + tol
-        and -tol <= y0 <= ly + tol
-        and -tol <= y1 <= ly + tol
-        and -tol <= z0 <= lz + tol
-        and -tol <= z1 <= lz + tol
-    ):
-        return ek.MIC_OUTSIDE
-    mi = par[_P_MICINSET]
-    ix = min(mi, 0.5 * lx)
-    iy = min(mi, 0.5 * ly)
-    iz = min(mi, 0.5 * lz)
-    near = not (
-        ix <= x0 <= lx - ix
-        and ix <= x1 <= lx - ix
-        and iy <= y0 <= ly - iy
-        and iy <= y1 <= ly - iy
-        and iz <= z0 <= lz - iz
-        and iz <= z1 <= lz - iz
+    ok, x0, y0, z0, x1, y1, z1, r0x, r0y, r0z, r1x, r1y, r1z, px, py, pz, cx, cy, cz, extra = (
+        ek.zone_geometry(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, par)
     )
-    if near:
-        r0x = min(max(x0, ix), lx - ix)
-        r0y = min(max(y0, iy), ly - iy)
-        r0z = min(max(z0, iz), lz - iz)
-        r1x = min(max(x1, ix), lx - ix)
-        r1y = min(max(y1, iy), ly - iy)
-        r1z = min(max(z1, iz), lz - iz)
-    else:
-        r0x, r0y, r0z, r1x, r1y, r1z = x0, y0, z0, x1, y1, z1
-    px = sx - ox
-    py = sy - oy
-    pz = sz - 0.0
-    if 0.0 <= px <= lx and 0.0 <= py <= ly and 0.0 <= pz <= lz:
-        cx, cy, cz = px, py, pz
-        extra = 0.0
-    else:
-        inset = par[_P_INSET]
-        cx = min(max(px, inset), lx - inset)
-        cy = min(max(py, inset), ly - inset)
-        cz = min(max(pz, inset), lz - inset)
-        dx = px - cx
-        dy = py - cy
-        dz = pz - cz
-        extra = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if not ok:
+        return ek.MIC_OUTSIDE
     has_extra = extra > 0.0
     spm = par[_P_SPM]
     min_d2 = par[_P_MIND2]
