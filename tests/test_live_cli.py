@@ -29,10 +29,12 @@ def _run(pulse, desired, *extra):
 @pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_run_publishes_zero_before_exiting_on_a_signal(pulse, tmp_path, sig, code):
     desired = save_desired(DesiredFeatures(rho=1.0, energy=0.05**2), tmp_path / "d.toml")
-    player = pulse.play(noise(6.0, left_db=-1.5, right_db=1.5, seed=8))
+    # The noise outlasts the run's start-up by far: on a loaded machine importing the
+    # package can take longer than a short clip, which then ends before the first window.
+    player = pulse.play(noise(30.0, left_db=-1.5, right_db=1.5, seed=8))
     proc = _run(pulse, desired)
     lines = []
-    deadline = time.monotonic() + 15
+    deadline = time.monotonic() + 45
     while time.monotonic() < deadline:  # until the robot is turning
         line = proc.stdout.readline()
         if not line:
@@ -94,14 +96,14 @@ def test_a_killed_run_leaves_readable_logs(pulse, tmp_path):
     from auralservo.live.logs import CSV_COLUMNS
 
     desired = save_desired(DesiredFeatures(rho=1.0, energy=0.05**2), tmp_path / "d.toml")
-    player = pulse.play(noise(8.0, left_db=-1.5, right_db=1.5, seed=10))
+    player = pulse.play(noise(30.0, left_db=-1.5, right_db=1.5, seed=10))  # outlasts start-up
     logs, wav = tmp_path / "logs", tmp_path / "raw.wav"
     proc = _run(pulse, desired, "--log-dir", str(logs), "--record", str(wav))
     lines, first = [], None
     try:
         # About 2 s of commands computed from heard windows (the first callback can come
         # late on a loaded machine), then a kill without any clean-up.
-        deadline = time.monotonic() + 30.0
+        deadline = time.monotonic() + 45.0
         while time.monotonic() < deadline:
             line = proc.stdout.readline()
             assert line, proc.stderr.read()
