@@ -152,3 +152,58 @@ def test_hot_loop_collects_only_at_safe_points_and_restores_the_interpreter():
         hot.stop()
     assert (sys.getswitchinterval(), gc.isenabled()) == before
     assert gc.get_freeze_count() == 0
+
+
+def _delayed_noise(seconds: float, lag: int, seed: int) -> np.ndarray:
+    """White noise on the right channel and the same noise ``lag`` samples later on the
+    left: a source on the right for lag > 0 (tau = t_left - t_right = lag / fs)."""
+    x = np.random.default_rng(seed).standard_normal(int(seconds * 48000) + abs(lag)) * 0.05
+    n = len(x) - abs(lag)
+    right = x[abs(lag) : abs(lag) + n] if lag >= 0 else x[:n]
+    left = x[abs(lag) - lag : abs(lag) - lag + n] if lag >= 0 else x[abs(lag) :]
+    return np.column_stack([left, right]).astype(np.float32)
+
+
+def test_each_window_carries_the_itd_of_its_own_samples_whatever_the_blocks():
+    from auralservo.live.sources import WindowScheduler
+    from auralservo.sensing.itd import gcc_phat_itd
+
+    audio = np.concatenate([_delayed_noise(0.6, 0, 3), _delayed_noise(0.6, 7, 4)]).astype(float)
+    whole = WindowScheduler(20.0, itd_spacing=0.2)
+    plain = WindowScheduler(20.0)
+    rng = np.random.default_rng(0)
+    got, bare, start = [], [], 0
+    while start < len(audio):  # blocks of random sizes, as a sound card delivers them
+        n = int(rng.integers(1, 700))
+        block = audio[start : start + n]
+        start += n
+        for sched, out in ((whole, got), (plain, bare)):
+            w = sched.feed(block, 0.0)
+            if w is not None:
+                out.append(w)
+    assert len(got) == len(bare) > 15
+    assert all(math.isnan(w.itd) for w in bare)
+    for w in got:
+        end = round(w.t * 48000)
+        expected = gcc_phat_itd(audio[end - 2560 : end], 48000, 0.2)
+        assert w.itd == pytest.approx(expected, abs=1e-12)
+    assert got[-1].itd == pytest.approx(7 / 48000, abs=2e-6)  # the delay, sub-sample
+    assert abs(got[3].itd) < 2e-6
+    with pytest.raises(ValueError, match="spacing"):
+        WindowScheduler(20.0, itd_spacing=-0.1)
+
+
+def test_replay_with_an_itd_task_measures_the_delay_and_turns_towards_it(tmp_path):
+    audio = np.concatenate([_delayed_noise(2.0, 0, 5), _delayed_noise(1.5, 10, 6)])
+    sf.write(tmp_path / "rec.wav", audio, 48000, subtype="FLOAT")
+    out = tmp_path / "out"
+    assert main(["replay", str(tmp_path / "rec.wav"), "--task", "itd+energy",
+                 "--out", str(out), "--no-plot"]) == 0  # fmt: skip
+    with (out / "published.csv").open() as fh:
+        rows = [r for r in csv.DictReader(fh) if r["itd"] != "nan"]
+    itd = np.array([float(r["itd"]) for r in rows])
+    omega = np.array([float(r["omega"]) for r in rows])
+    assert len(rows) > 60
+    assert np.all(np.abs(itd[5:35]) < 5e-6)  # no delay while taught
+    assert np.all(np.abs(itd[-20:] - 10 / 48000) < 5e-6)  # then the left lags
+    assert np.all(omega[-20:] < -0.05)  # a source on the right: turns right

@@ -186,6 +186,13 @@ def _servo(desired: Any, task: str, ild: str, max_linear: float, max_angular: fl
     return servo
 
 
+def _itd_spacing(servo: Any, desired: Any) -> float | None:
+    """The microphones' spacing when the servo's task reads the ITD, else None."""
+    if any(f.key == "itd" for f in servo.task.features):
+        return float(desired.mics.spacing)
+    return None
+
+
 def _loop_settings(p: dict[str, Any]) -> tuple[Any, Any]:
     from .safety import MotionLimits, SafetyConfig
 
@@ -232,7 +239,8 @@ def _run(args: argparse.Namespace) -> int:
             raise CliError(f"desired: taught at {desired.samplerate} Hz, capture runs at "
                            f"{capture.samplerate} Hz")  # fmt: skip
         recorder = WavRecorder(args.record, capture.samplerate) if args.record else None
-        source = CaptureSource(capture, params["rate"], on_audio=recorder)
+        source = CaptureSource(capture, params["rate"], on_audio=recorder,
+                               itd_spacing=_itd_spacing(servo, desired))  # fmt: skip
         if recorder is not None:
             sinks.append(recorder)
         if args.log_dir is not None:
@@ -291,7 +299,7 @@ def _replay(args: argparse.Namespace) -> int:
     from .world import LiveWorld
 
     channels = args.channels or (0, 1)
-    source = WavSource(args.file, args.rate, channels)
+    source = WavSource(args.file, args.rate, channels)  # re-made below for an ITD task
     if args.desired is not None:
         desired = load_desired(args.desired)
     else:
@@ -300,6 +308,9 @@ def _replay(args: argparse.Namespace) -> int:
         desired = teach_from_blocks([audio[:, list(channels)]], source.samplerate,
                                     device=str(args.file), channels=channels)  # fmt: skip
     servo = _servo(desired, args.task, args.ild, args.max_linear, args.max_angular)
+    spacing = _itd_spacing(servo, desired)
+    if spacing is not None:
+        source = WavSource(args.file, args.rate, channels, itd_spacing=spacing)
     params = {name: getattr(args, name) for name in vars(args)}
     limits, safety = _loop_settings(params)
     args.out.mkdir(parents=True, exist_ok=True)

@@ -44,7 +44,7 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 CSV_COLUMNS = (
-    "t", "e_left", "e_right", "rho", "energy", "error_0", "error_1", "gain", "u", "omega",
+    "t", "e_left", "e_right", "rho", "energy", "itd", "error_0", "error_1", "gain", "u", "omega",
     "status", "reason", "loop_ms", "overflow_flags", "dropped_frames", "missing_frames",
     *ODOM_COLUMNS,
 )  # fmt: skip
@@ -85,10 +85,11 @@ geometry_msgs/Twist twist
 
 #: The servo's state per published command; a plain definition, no package to build.
 SERVO_STATE_DEFINITION = f"""\
-# auralservo: features s = (rho, E/E*), errors e = s - s*, and the published command
+# auralservo: the task's features s, errors e = s - s*, and the published command
 std_msgs/Header header
 float64 e_left
 float64 e_right
+float64 itd
 float64[] features
 float64[] errors
 float64 gain
@@ -160,7 +161,7 @@ class CsvLog:
         lost = r.lost
         odom = self.odometry.latest_columns() if self.odometry else (math.nan,) * 6
         self._writer.writerow([
-            repr(r.t), repr(r.e_left), repr(r.e_right), repr(rho), repr(energy),
+            repr(r.t), repr(r.e_left), repr(r.e_right), repr(rho), repr(energy), repr(r.itd),
             repr(errors[0]), repr(errors[1]), repr(r.gain), repr(r.command.u),
             repr(r.command.omega), r.status, r.reason, repr(r.loop_ms),
             lost.get("overflow_flags", 0), lost.get("dropped_frames", 0),
@@ -225,6 +226,7 @@ class McapLog:
         lost = r.lost
         state = {
             "header": header, "e_left": float(r.e_left), "e_right": float(r.e_right),
+            "itd": float(r.itd),
             "features": [float(v) for v in r.features], "errors": [float(v) for v in r.errors],
             "gain": float(r.gain), "u": u, "omega": w, "status": r.status, "reason": r.reason,
             "loop_ms": float(r.loop_ms), "overflow_flags": int(lost.get("overflow_flags", 0)),

@@ -17,7 +17,8 @@ class Report:
     ``t`` is seconds since the run started (monotonic clock; the audio clock on replay).
     ``reason`` is why the robot is being stopped ("" while it may move). ``loop_ms`` is the
     time from the arrival of the audio block that completed the window to this publish
-    (NaN for a heartbeat, which re-publishes without a new window).
+    (NaN for a heartbeat, which re-publishes without a new window). ``itd`` is the
+    window's ITD in seconds (NaN when the task does not measure it).
     """
 
     t: float
@@ -32,6 +33,7 @@ class Report:
     loop_ms: float = math.nan
     fresh: bool = False  # True when this publish follows a new energy window
     lost: dict[str, float] = field(default_factory=dict)
+    itd: float = math.nan
 
     def as_dict(self) -> dict:
         """A JSON-ready dict (NaN written as None)."""
@@ -47,6 +49,7 @@ class Report:
             "status": self.status,
             "reason": self.reason,
             "energies": [num(self.e_left), num(self.e_right)],
+            "itd": num(self.itd),
             "gain": num(self.gain),
             "loop_ms": num(self.loop_ms),
             "lost": dict(self.lost),

@@ -4,6 +4,10 @@ Both sources frame the audio as the paper does (256-sample frames, energy over t
 frames, eq. 8) with :class:`~auralservo.sensing.energies.StreamingEnergyEstimator`, and
 emit the latest window every ``samplerate / rate`` samples, so commands follow the sound
 card's clock at the publishing rate on average (20 Hz: every 9 or 10 frames).
+
+Given the microphones' spacing, each emitted window also carries its ITD, by GCC-PHAT
+(:func:`~auralservo.sensing.itd.gcc_phat_itd`) over the same samples as its energies; it
+is computed only for the windows emitted, so a task without the ITD pays nothing.
 """
 
 from __future__ import annotations
@@ -19,24 +23,32 @@ import numpy as np
 from ..core.paper import FRAME_LENGTH, FRAMES_PER_WINDOW, SAMPLE_RATE
 from ..sensing.capture import AudioCapture, CaptureStats, DeviceError
 from ..sensing.energies import StreamingEnergyEstimator
+from ..sensing.itd import gcc_phat_itd, max_itd
 
 __all__ = ["Window", "WindowScheduler", "CaptureSource", "WavSource", "DeviceError"]
 
 
 class Window(NamedTuple):
-    """One energy window: its end time (s, on the audio clock), energies, and the
-    monotonic arrival time of the block that completed it (NaN for a file)."""
+    """One energy window: its end time (s, on the audio clock), energies, the monotonic
+    arrival time of the block that completed it (NaN for a file), and its ITD in seconds
+    (t_left - t_right; NaN when not measured or silent)."""
 
     t: float
     e_left: float
     e_right: float
     arrival: float
+    itd: float = math.nan
 
 
 class WindowScheduler:
-    """Feeds blocks to the estimator and emits the latest window at a fixed rate."""
+    """Feeds blocks to the estimator and emits the latest window at a fixed rate.
 
-    def __init__(self, rate: float, samplerate: int = SAMPLE_RATE) -> None:
+    ``itd_spacing`` (m), when given, makes each emitted window carry its ITD.
+    """
+
+    def __init__(
+        self, rate: float, samplerate: int = SAMPLE_RATE, itd_spacing: float | None = None
+    ) -> None:
         if not (math.isfinite(rate) and rate > 0):
             raise ValueError(f"rate must be a finite number > 0 Hz, got {rate}")
         self.samplerate = samplerate
@@ -50,10 +62,17 @@ class WindowScheduler:
         self.estimator = StreamingEnergyEstimator(fs=samplerate, hop=1)
         self._next = float(self.estimator.window_length)
         self.skipped = 0  # scheduled windows superseded by a newer one before use
+        if itd_spacing is not None:
+            max_itd(itd_spacing)  # a clear error for a bad spacing
+        self.itd_spacing = itd_spacing
+        self._recent = np.zeros((0, 2))  # the last window and block of audio (ITD only)
+        self._fed = 0
 
     def reset(self) -> None:
         self.estimator.reset()
         self._next = float(self.estimator.window_length)
+        self._recent = np.zeros((0, 2))
+        self._fed = 0
 
     def feed(self, block: np.ndarray, arrival: float) -> Window | None:
         """The newest scheduled window completed by ``block``, or None."""
@@ -65,15 +84,35 @@ class WindowScheduler:
                 due = r
                 while self._next <= r.sample:
                     self._next += self.period
+        itd = math.nan
+        if self.itd_spacing is not None:
+            itd = self._itd(block, None if due is None else due.sample)
         if due is None:
             return None
-        return Window(due.sample / self.samplerate, due.e_left, due.e_right, arrival)
+        return Window(due.sample / self.samplerate, due.e_left, due.e_right, arrival, itd)
+
+    def _itd(self, block: np.ndarray, end: int | None) -> float:
+        """Keep the recent audio; the ITD of the window ending at sample ``end``."""
+        w = self.estimator.window_length
+        block = np.asarray(block, dtype=float)
+        self._recent = np.concatenate([self._recent, block])[-(w + len(block)):]
+        self._fed += len(block)
+        if end is None:
+            return math.nan
+        stop = len(self._recent) - (self._fed - end)
+        if stop - w < 0:
+            return math.nan
+        segment = self._recent[stop - w : stop]
+        if not (np.any(segment[:, 0]) and np.any(segment[:, 1])):
+            return math.nan  # a silent channel has no delay
+        return gcc_phat_itd(segment, self.samplerate, self.itd_spacing)
 
 
 class CaptureSource:
     """Windows from a live :class:`~auralservo.sensing.capture.AudioCapture`.
 
     ``on_audio(block)`` sees every captured (n, 2) block, e.g. to record it to WAV.
+    ``itd_spacing`` (m): measure each window's ITD (see :class:`WindowScheduler`).
     """
 
     live = True
@@ -85,9 +124,10 @@ class CaptureSource:
         on_audio: Callable[[np.ndarray], None] | None = None,
         stall_timeout: float = 1.0,
         start_timeout: float = 5.0,
+        itd_spacing: float | None = None,
     ) -> None:
         self.capture = capture
-        self.scheduler = WindowScheduler(rate, capture.samplerate)
+        self.scheduler = WindowScheduler(rate, capture.samplerate, itd_spacing)
         self.on_audio = on_audio
         self.stall_timeout = stall_timeout
         self.start_timeout = start_timeout
@@ -127,12 +167,19 @@ class CaptureSource:
 
 
 class WavSource:
-    """Windows from a two-channel (or wider) audio file, as fast as they can be computed."""
+    """Windows from a two-channel (or wider) audio file, as fast as they can be computed.
+
+    ``itd_spacing`` (m): measure each window's ITD (see :class:`WindowScheduler`).
+    """
 
     live = False
 
     def __init__(
-        self, path: str | Path, rate: float, channels: tuple[int, int] = (0, 1)
+        self,
+        path: str | Path,
+        rate: float,
+        channels: tuple[int, int] = (0, 1),
+        itd_spacing: float | None = None,
     ) -> None:
         import soundfile as sf
 
@@ -147,7 +194,7 @@ class WavSource:
             )
         self.samplerate = int(info.samplerate)
         self.channels = channels
-        self.scheduler = WindowScheduler(rate, self.samplerate)
+        self.scheduler = WindowScheduler(rate, self.samplerate, itd_spacing)
         self._blocks = None
 
     def open(self) -> None:

@@ -243,7 +243,7 @@ class LiveWorld:
         self._audio_t = window.t
         self._fresh = True
         self.safety.feature_update(self._now(), 0.5 * (window.e_left + window.e_right))
-        return Observation(self._now(), window.e_left, window.e_right)
+        return Observation(self._now(), window.e_left, window.e_right, itd=window.itd)
 
     def _publish(self, command: Command, reason: str = "", heartbeat: bool = False) -> None:
         now = self._now()
@@ -261,6 +261,7 @@ class LiveWorld:
             t=now, command=sent, status=step.status.value if step else "starting", reason=reason,
             e_left=window.e_left if window else math.nan,
             e_right=window.e_right if window else math.nan,
+            itd=window.itd if window else math.nan,
             features=step.features if step else (), errors=step.error if step else (),
             gain=step.gain if step else math.nan, loop_ms=loop_ms, fresh=fresh,
             lost=stats.as_dict(),
