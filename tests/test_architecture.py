@@ -32,7 +32,7 @@ ALLOWED = {
                     "viz"},  # fmt: skip
     "live": {"core", "sensing", "simulation", "loop", "viz"},
     "batched": {"core", "acoustics", "simulation", "experiments"},
-    "gym": {"batched", "simulation", "experiments"},
+    "gym": {"batched", "simulation", "experiments", "rng"},
 }
 
 

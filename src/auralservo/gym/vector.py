@@ -7,6 +7,13 @@ a :class:`~auralservo.batched.world.BatchedWorld`: the same observations and rew
 episode ended is reset at the next step, whose action it ignores (Gymnasium's
 ``AutoresetMode.NEXT_STEP``): that step returns its first observation, reward 0 and
 neither terminated nor truncated.
+
+With ``render_mode="rgb_array"``, :meth:`~AuralServoVectorEnv.render` returns a tuple of
+frames, one per sub-environment (Gymnasium's vector convention, which its
+``RecordVideo`` and ``HumanRendering`` vector wrappers tile): each the single
+environment's top view (:func:`.render.top_view`) of the room, that robot's source and
+its path since its episode began. Each frame is drawn by matplotlib (tens of ms): render
+a few robots' environments, not thousands.
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ from ..batched.world import COLLISION, TIMEOUT, BatchedWorld
 from ..experiments.schema import Scenario
 from . import spaces as sp
 from .env import DEFAULT_SCENARIO, _load
+from .render import top_view
 
 __all__ = ["AuralServoVectorEnv"]
 
@@ -35,7 +43,8 @@ class AuralServoVectorEnv(VectorEnv):
     of :class:`~.env.AuralServoEnv`; the scenario must have one room.
     """
 
-    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"],
+                "render_fps": 20}
 
     def __init__(
         self,
@@ -51,8 +60,8 @@ class AuralServoVectorEnv(VectorEnv):
         render_mode: str | None = None,
         engine: str | None = "energy",
     ) -> None:
-        if render_mode is not None:
-            raise ValueError("the vector environment does not render; use AuralServoEnv")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if engine != "energy":
             raise ValueError("the vector environment runs the energy engine only")
         self.world = BatchedWorld(_load(scenario, "energy"), int(num_envs), ranges=ranges,
@@ -66,7 +75,9 @@ class AuralServoVectorEnv(VectorEnv):
         self.single_action_space = sp.action_space(self.limits)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self.render_mode = None
+        self.render_mode = render_mode
+        self._trace: list[np.ndarray] = []  # poses per step, when rendering
+        self._began = np.zeros(self.num_envs, dtype=np.int64)  # each episode's first step
         self.desired_distance = float(sc["teach"]["distance"])
         self.dt = self.world.dt
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
@@ -83,6 +94,9 @@ class AuralServoVectorEnv(VectorEnv):
         self._command[:] = 0.0
         self._last = None
         obs = self._observe()
+        if self.render_mode is not None:
+            self._trace = [self.world.pose.copy()]
+            self._began[:] = 0
         return obs, self._info()
 
     def step(self, actions):
@@ -110,7 +124,32 @@ class AuralServoVectorEnv(VectorEnv):
                            self.desired_distance, self.dt, left)  # fmt: skip
         reward[ended] = 0.0
         self._autoreset = terminated | truncated
+        if self.render_mode is not None and self._trace:
+            self._trace.append(self.world.pose.copy())
+            self._began[done] = len(self._trace) - 1
         return obs, reward, terminated, truncated, info
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """One (height, width, 3) uint8 frame per sub-environment (module doc), or None
+        without a render mode."""
+        if self.render_mode != "rgb_array":
+            return None
+        if not self._trace:
+            raise RuntimeError("call reset() before render()")
+        zone = self.world.scenario["environment"]["zones"][0]
+        rooms = [(tuple(float(v) for v in zone["origin"][:2]),
+                  tuple(float(v) for v in zone["size"][:2]))]  # fmt: skip
+        trace = np.stack(self._trace)  # (steps, n, 3)
+        return tuple(
+            top_view(rooms, self.world.source[i, :2], trace[self._began[i]:, i],
+                     self.world.mics.offset)  # fmt: skip
+            for i in range(self.num_envs)
+        )
+
+    def observe(self) -> np.ndarray:
+        """The current observations (n, size), e.g. after a script set the robots'
+        episodes with ``world.reset_robots``."""
+        return self._observe()
 
     def _observe(self) -> np.ndarray:
         obs = sp.observe(self.obs_config, self.world.energies, self.world.desired_energy,
