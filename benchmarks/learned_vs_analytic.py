@@ -19,7 +19,7 @@ The task: the positioning scenario's room and source; starts anywhere in the roo
 anywhere; RT60 0.3-0.9 s and SNR 15-25 dB drawn per episode.
 
     python benchmarks/learned_vs_analytic.py [--iterations 8] [--population 24]
-        [--episodes 16] [--held-out 512] [--threads 1] [--out table.md]
+        [--episodes 24] [--held-out 512] [--threads 1] [--out table.md]
 """
 
 from __future__ import annotations
@@ -74,17 +74,21 @@ def row(name: str, run: dict, d_star: float) -> str:
     k, w = int(ok.sum()), int(run["wall"].sum())
     (slo, shi), (wlo, whi) = wilson_interval(k, n), wilson_interval(w, n)
     return (f"| {name} | {k / n:.1%} ({slo:.1%}-{shi:.1%}) | {w / n:.1%} ({wlo:.1%}-{whi:.1%}) "
-            f"| {np.median(d_err):.3f} | {np.median(b_err):.1f} | {run['path'].mean():.2f} |")
+            f"| {np.median(d_err):.3f} | {np.median(b_err):.1f} | {run['path'].mean():.2f} "
+            f"| {run['return'].mean():.2f} |")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--iterations", type=int, default=8)
     ap.add_argument("--population", type=int, default=24)
-    ap.add_argument("--episodes", type=int, default=16, help="training episodes per candidate")
+    ap.add_argument("--episodes", type=int, default=24, help="training episodes per candidate")
     ap.add_argument("--held-out", type=int, default=512, help="evaluation episodes")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1, help="numba threads")
+    ap.add_argument("--objective", choices=("success", "return"), default="success",
+                    help="the search's score: the success criterion, or the environment's "
+                         "return")  # fmt: skip
     ap.add_argument("--out", help="also write the table to this Markdown file")
     args = ap.parse_args()
     numba.set_num_threads(args.threads)
@@ -97,7 +101,7 @@ def main() -> None:
     venv = env(args.population * args.episodes, "fast")
     t1 = time.perf_counter()
     res = cem.train(venv, train_eps, iterations=args.iterations, population=args.population,
-                    seed=args.seed, start=start, log=print)  # fmt: skip
+                    seed=args.seed, start=start, objective=args.objective, log=print)  # fmt: skip
     t_train = time.perf_counter() - t1
     print(f"trained in {t_train:.0f} s ({args.threads} thread(s), load average "
           f"{load0:.1f} -> {os.getloadavg()[0]:.1f}); training score {res.start_score:.3f} at "
@@ -117,13 +121,14 @@ def main() -> None:
     lines = [
         f"Held-out: {args.held_out} episodes (seed {args.seed + 1000}); training: "
         f"{args.episodes} episodes (seed {args.seed}), {args.population} candidates x "
-        f"{args.iterations} iterations, {t_fit + t_train:.0f} s; starts anywhere in the "
+        f"{args.iterations} iterations, objective {args.objective}, "
+        f"{t_fit + t_train:.0f} s; starts anywhere in the "
         f"8 x 6 m room facing anywhere, RT60 0.3-0.9 s, SNR 15-25 dB. Success and wall hits "
         f"with Wilson 95 % intervals.",
         "",
         "| controller | success | wall hits | median final distance error (m) | "
-        "median final bearing error (deg) | mean path length (m) |",
-        "|---|---|---|---|---|---|",
+        "median final bearing error (deg) | mean path length (m) | mean return |",
+        "|---|---|---|---|---|---|---|",
     ]
     for name, venv_eval, controller in rows:
         t = time.perf_counter()

@@ -20,7 +20,10 @@ not: a falling energy while driving forward says that the source is behind.
 cross-entropy method: each iteration samples a population of parameter vectors around
 the mean, runs every candidate on the same training episodes of the vector environment,
 scores each by :func:`episode_score` (success-aligned, below), refits the mean and spread
-to the elite and keeps the best candidate seen. Seeded: the same seed gives the same run.
+to the elite and keeps the best candidate seen. Every candidate hears the same acoustic
+deviates on the same episode (common random numbers), so scores differ by the policy only
+and the best candidate, run again, scores the same. Seeded: the same seed gives the same
+run.
 
 The score of an episode, at its end (a wall hit or the duration), with e_d the distance
 error over its tolerance (10 % of d*) and e_b the bearing error over its tolerance (5
@@ -133,31 +136,45 @@ def episode_score(distance: np.ndarray, bearing: np.ndarray, wall: np.ndarray,
 
 
 def rollout(env: AuralServoVectorEnv, controller: Callable[[np.ndarray, np.ndarray], np.ndarray],
-            episodes: list[Episode], seed: int) -> dict[str, np.ndarray]:  # fmt: skip
+            episodes: list[Episode], seed: int, common: int | None = None
+            ) -> dict[str, np.ndarray]:  # fmt: skip
     """Run ``controller(obs, alive) -> (n, 2)`` on the vector environment's robots, robot
     ``i`` in ``episodes[i]``, until every episode has ended (``alive`` marks the robots
-    still in their episode; what follows an end is not counted). Returns each robot's
-    final distance (m), bearing (rad), wall hit and path length (m)."""
+    still in their episode; what follows an end is not counted). With ``common`` = k,
+    robots i and j with i = j (mod k) also share their acoustic stream (common random
+    numbers: the same policy on the same episode hears the same). Returns each robot's
+    final distance (m), bearing (rad), wall hit, path length (m) and return (the sum of
+    the environment's rewards, :mod:`.spaces`)."""
     n = env.num_envs
     if len(episodes) != n:
         raise ValueError(f"episodes: need {n}, got {len(episodes)}")
     env.reset(seed=seed)
+    if common is not None:
+        if n % common:
+            raise ValueError(f"common must divide the number of robots {n}, got {common}")
+        # the world draws robot i's episode streams from its i-th child of the seed; give
+        # robots i = j (mod k) equal children (fresh objects: each one spawns its own)
+        root = env.world._streams[0]
+        key = root.spawn_key[:-1]
+        env.world._streams = [np.random.SeedSequence(root.entropy, spawn_key=key + (i % common,))
+                              for i in range(n)]  # fmt: skip
     env.world.reset_robots(np.arange(n), list(episodes))
     obs = env.observe()
     alive = np.ones(n, dtype=bool)
-    final_d, final_b, path = np.zeros(n), np.zeros(n), np.zeros(n)
+    final_d, final_b, path, ret = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
     wall = np.zeros(n, dtype=bool)
     while alive.any():
         cmd = controller(obs, alive)
         before = env.world.pose[:, :2].copy()
-        obs, _, terminated, truncated, info = env.step(cmd)
+        obs, reward, terminated, truncated, info = env.step(cmd)
+        ret += np.where(alive, reward, 0.0)
         path += np.where(alive, np.hypot(*(info["pose"][:, :2] - before).T), 0.0)
         new = alive & (terminated | truncated)
         final_d[new] = info["distance"][new]
         final_b[new] = info["bearing"][new]
         wall[new] = terminated[new]
         alive &= ~new
-    return {"distance": final_d, "bearing": final_b, "wall": wall, "path": path}
+    return {"distance": final_d, "bearing": final_b, "wall": wall, "path": path, "return": ret}
 
 
 def log_ild_law(env: AuralServoVectorEnv) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
@@ -215,6 +232,7 @@ def train(
     elite_fraction: float = 0.25,
     smoothing: float = 0.7,
     noise_floor: float = 0.02,
+    objective: str = "success",
     log: Callable[[str], None] | None = None,
 ) -> CEMResult:
     """The cross-entropy method of the module doc on ``env``, which must hold
@@ -222,7 +240,11 @@ def train(
 
     ``start`` is the first mean (zeros if None) and is candidate 0 of the first
     iteration; from then on candidate 0 is the best seen, so the best score never falls.
+    ``objective`` is ``"success"`` (:func:`episode_score`) or ``"return"`` (the
+    environment's return, for comparison).
     """
+    if objective not in ("success", "return"):
+        raise ValueError(f"objective must be 'success' or 'return', got {objective!r}")
     e = len(episodes)
     if iterations < 1 or population < 2 or e < 1:
         raise ValueError("iterations >= 1, population >= 2 and at least one episode needed")
@@ -243,8 +265,11 @@ def train(
         theta = np.repeat(cand, e, axis=0)
         policy.reset()
         run = rollout(env, lambda obs, alive, th=theta: policy.act(th, obs),
-                      list(episodes) * population, world_seed)  # fmt: skip
-        score = episode_score(run["distance"], run["bearing"], run["wall"], d_star)
+                      list(episodes) * population, world_seed, common=e)  # fmt: skip
+        if objective == "success":
+            score = episode_score(run["distance"], run["bearing"], run["wall"], d_star)
+        else:
+            score = run["return"]
         score = score.reshape(population, e).mean(axis=1)
         if it == 0:
             result.start_score = float(score[0])
