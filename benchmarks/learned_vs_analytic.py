@@ -89,19 +89,24 @@ def main() -> None:
     ap.add_argument("--objective", choices=("success", "return"), default="success",
                     help="the search's score: the success criterion, or the environment's "
                          "return")  # fmt: skip
+    ap.add_argument("--start", choices=("law", "zero"), default="law",
+                    help="the search's first mean: the fit to the log-ILD law, or zeros")
+    ap.add_argument("--spread", type=float, default=0.5, help="the search's first spread")
     ap.add_argument("--out", help="also write the table to this Markdown file")
     args = ap.parse_args()
     numba.set_num_threads(args.threads)
     load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
     train_eps = draw_episodes(args.episodes, args.seed)
-    start = cem.fit_to_law(env(args.episodes, "fast"), train_eps, args.seed)
+    fit = cem.fit_to_law(env(args.episodes, "fast"), train_eps, args.seed)
     t_fit = time.perf_counter() - t0
-    print(f"fitted to the log-ILD law in {t_fit:.0f} s: {np.array2string(start, precision=3)}")
+    print(f"fitted to the log-ILD law in {t_fit:.0f} s: {np.array2string(fit, precision=3)}")
+    start = fit if args.start == "law" else np.zeros(cem.N_PARAMS)
     venv = env(args.population * args.episodes, "fast")
     t1 = time.perf_counter()
     res = cem.train(venv, train_eps, iterations=args.iterations, population=args.population,
-                    seed=args.seed, start=start, objective=args.objective, log=print)  # fmt: skip
+                    seed=args.seed, start=start, spread=args.spread,
+                    objective=args.objective, log=print)  # fmt: skip
     t_train = time.perf_counter() - t1
     print(f"trained in {t_train:.0f} s ({args.threads} thread(s), load average "
           f"{load0:.1f} -> {os.getloadavg()[0]:.1f}); training score {res.start_score:.3f} at "
@@ -114,14 +119,16 @@ def main() -> None:
     rows = [
         ("learned (CEM), full model", full, learned(full, res.theta)),
         ("learned (CEM), fast mode", fast, learned(fast, res.theta)),
-        ("its start: the fit to the log-ILD law, full model", full, learned(full, start)),
+        ("the policy fitted to the log-ILD law (the default start), full model", full,
+         learned(full, fit)),
         ("paper's law (rho), full model", full, analytic(full, "ratio")),
         ("log-ILD law (ln rho), full model", full, analytic(full, "log")),
     ]
     lines = [
         f"Held-out: {args.held_out} episodes (seed {args.seed + 1000}); training: "
         f"{args.episodes} episodes (seed {args.seed}), {args.population} candidates x "
-        f"{args.iterations} iterations, objective {args.objective}, "
+        f"{args.iterations} iterations, objective {args.objective}, start {args.start}, "
+        f"spread {args.spread}, "
         f"{t_fit + t_train:.0f} s; starts anywhere in the "
         f"8 x 6 m room facing anywhere, RT60 0.3-0.9 s, SNR 15-25 dB. Success and wall hits "
         f"with Wilson 95 % intervals.",
