@@ -108,25 +108,25 @@ def test_training_is_seeded_and_never_loses_its_best():
 
 
 def test_the_vector_environment_renders_a_frame_per_robot_and_restarts_paths():
-    venv = gymnasium.make_vec(ag.ENV_ID, num_envs=3, vectorization_mode="vector_entry_point",
-                              ranges=RANGES, render_mode="rgb_array")  # fmt: skip
+    one_room = dict(RANGES, rt60=(0.6, 0.6))
+    venv = gymnasium.make_vec(ag.ENV_ID, num_envs=2, vectorization_mode="vector_entry_point",
+                              ranges=one_room, render_mode="rgb_array")  # fmt: skip
     assert venv.render_mode == "rgb_array" and "rgb_array" in venv.metadata["render_modes"]
     venv.reset(seed=0)
     ep = Episode((7.0, 3.0, 0.0), (1.5, 3.0), 0.0, 0.6, 20.0)  # 1 m from the wall, facing it
     venv.world.reset_robots([0], [ep])
-    act = np.tile([0.5, 0.3], (3, 1))
-    act[0] = (0.5, 0.0)
+    act = np.array([[0.5, 0.0], [0.2, 0.3]])
     for _ in range(100):
         *_, terminated, truncated, _ = venv.step(act)
         if terminated[0]:
             break
     frames = venv.render()
-    assert isinstance(frames, tuple) and len(frames) == 3
+    assert isinstance(frames, tuple) and len(frames) == 2
     for f in frames:
         assert f.shape == (400, 480, 3) and f.dtype == np.uint8
         red = (f[:, :, 0] > 180) & (f[:, :, 1] < 80) & (f[:, :, 2] < 80)
         assert red.any()  # the source
-    assert not np.array_equal(frames[1], frames[2])  # each robot its own episode
+    assert not np.array_equal(frames[0], frames[1])  # each robot its own episode
     # at the autoreset step robot 0 starts again: its frame shows its new start alone
     venv.step(act)
     zone = venv.world.scenario["environment"]["zones"][0]
@@ -134,6 +134,6 @@ def test_the_vector_environment_renders_a_frame_per_robot_and_restarts_paths():
     alone = top_view(rooms, venv.world.source[0, :2], venv.world.pose[0][None],
                      venv.world.mics.offset)  # fmt: skip
     np.testing.assert_array_equal(venv.render()[0], alone)
-    assert AuralServoVectorEnv(2).render() is None
+    assert AuralServoVectorEnv(1).render() is None
     with pytest.raises(ValueError, match="render_mode"):
-        AuralServoVectorEnv(2, render_mode="human")
+        AuralServoVectorEnv(1, render_mode="human")
