@@ -137,3 +137,19 @@ def test_the_vector_environment_renders_a_frame_per_robot_and_restarts_paths():
     assert AuralServoVectorEnv(1).render() is None
     with pytest.raises(ValueError, match="render_mode"):
         AuralServoVectorEnv(1, render_mode="human")
+
+
+def test_rendering_keeps_only_the_poses_of_the_episodes_in_progress(monkeypatch):
+    import auralservo.gym.vector as gv
+
+    monkeypatch.setattr(gv, "TRACE_TRIM", 1)
+    venv = AuralServoVectorEnv(1, ranges=dict(RANGES, rt60=(0.6, 0.6)), render_mode="rgb_array")
+    venv.reset(seed=0)
+    venv.world.reset_robots([0], [Episode((7.0, 3.0, 0.0), (1.5, 3.0), 0.0, 0.6, 20.0)])
+    steps = 0
+    while not venv.step([[0.5, 0.0]])[2][0]:
+        steps += 1
+    assert 10 < steps < 100 and len(venv._trace) == steps + 2  # the start and every step
+    venv.step([[0.5, 0.0]])  # the autoreset: the old episode's poses go
+    assert len(venv._trace) == 1 and venv._began[0] == 0
+    np.testing.assert_array_equal(venv._trace[0][0], venv.world.pose[0])

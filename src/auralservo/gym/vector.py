@@ -34,6 +34,10 @@ from .render import top_view
 
 __all__ = ["AuralServoVectorEnv"]
 
+#: When rendering, the poses of steps before every robot's current episode are dropped
+#: once there are this many.
+TRACE_TRIM = 256
+
 
 class AuralServoVectorEnv(VectorEnv):
     """``num_envs`` robots of one batched world (see the module doc).
@@ -127,6 +131,10 @@ class AuralServoVectorEnv(VectorEnv):
         if self.render_mode is not None and self._trace:
             self._trace.append(self.world.pose.copy())
             self._began[done] = len(self._trace) - 1
+            cut = int(self._began.min())
+            if cut >= TRACE_TRIM:  # steps that no episode in progress needs
+                del self._trace[:cut]
+                self._began -= cut
         return obs, reward, terminated, truncated, info
 
     def render(self) -> tuple[np.ndarray, ...] | None:
