@@ -3,10 +3,11 @@
 The policy is :class:`auralservo.gym.cem.MirrorPolicy`: ten numbers, u and omega as tanh
 of linear maps of ln rho, ln(E / E*), the energy's trend (its one memory) and the last
 command, mirror-symmetric in left and right. The search (:func:`auralservo.gym.cem.train`,
-NumPy only) starts at the policy fitted to the log-ILD law's commands on the training
-episodes (:func:`~auralservo.gym.cem.fit_to_law`), runs every candidate on the same
-training episodes of the vector environment (fast mode) and scores it by the comparison's
-own success criterion, smoothed (:func:`~auralservo.gym.cem.episode_score`).
+NumPy only) starts at the policy fitted to the log-ILD law's commands on its own rollouts
+of other episodes (:func:`~auralservo.gym.cem.fit_to_law`, 128 by default), runs every
+candidate on the same training episodes of the vector environment (fast mode) and scores
+it by the comparison's own success criterion, smoothed
+(:func:`~auralservo.gym.cem.episode_score`).
 
 Then, on the same held-out episodes (other seeds) in the full model, the script runs the
 learned policy, its starting point (the fit to the log-ILD law), the paper's law
@@ -83,6 +84,8 @@ def main() -> None:
     ap.add_argument("--iterations", type=int, default=8)
     ap.add_argument("--population", type=int, default=24)
     ap.add_argument("--episodes", type=int, default=24, help="training episodes per candidate")
+    ap.add_argument("--fit-episodes", type=int, default=128,
+                    help="episodes of the log-ILD law the start is fitted on")
     ap.add_argument("--held-out", type=int, default=512, help="evaluation episodes")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1, help="numba threads")
@@ -98,9 +101,11 @@ def main() -> None:
     load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
     train_eps = draw_episodes(args.episodes, args.seed)
-    fit = cem.fit_to_law(env(args.episodes, "fast"), train_eps, args.seed)
+    fit_eps = draw_episodes(args.fit_episodes, args.seed + 500)
+    fit = cem.fit_to_law(env(args.fit_episodes, "fast"), fit_eps, args.seed + 500)
     t_fit = time.perf_counter() - t0
-    print(f"fitted to the log-ILD law in {t_fit:.0f} s: {np.array2string(fit, precision=3)}")
+    print(f"fitted to the log-ILD law on {args.fit_episodes} episodes in {t_fit:.0f} s: "
+          f"{np.array2string(fit, precision=3)}")
     start = fit if args.start == "law" else np.zeros(cem.N_PARAMS)
     venv = env(args.population * args.episodes, "fast")
     t1 = time.perf_counter()
@@ -125,7 +130,8 @@ def main() -> None:
         ("log-ILD law (ln rho), full model", full, analytic(full, "log")),
     ]
     lines = [
-        f"Held-out: {args.held_out} episodes (seed {args.seed + 1000}); training: "
+        f"Held-out: {args.held_out} episodes (seed {args.seed + 1000}); the fit: "
+        f"{args.fit_episodes} episodes (seed {args.seed + 500}); training: "
         f"{args.episodes} episodes (seed {args.seed}), {args.population} candidates x "
         f"{args.iterations} iterations, objective {args.objective}, start {args.start}, "
         f"spread {args.spread}, "
