@@ -34,7 +34,8 @@ degrees)::
 so success counts first and the smooth term ranks the near misses; it is the criterion
 the comparison reports (:data:`~auralservo.simulation.results.DISTANCE_TOL`,
 :data:`~auralservo.simulation.results.BEARING_TOL_DEG`), not the environment's
-time-integrated reward, whose optimum includes circling at the right distance.
+time-integrated reward, which ranked a policy that stops short of the desired pose
+above ones that reach it (the README has the runs).
 """
 
 from __future__ import annotations
