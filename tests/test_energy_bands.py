@@ -162,3 +162,46 @@ def test_band_mode_against_pyroomacoustics_multiband_rirs():
     assert abs(band["level_mean"]) < 0.5 and band["level_max"] < 1.5
     assert band["ild_max"] < 0.8
     assert abs(band["level_mean"]) < abs(broad["level_mean"]) - 1.0
+    # the broadband mode with the materials weighted by the source's band shares is nearer
+    weighted = rep.weighted["pink"].stats()
+    assert abs(weighted["level_mean"]) < abs(broad["level_mean"]) - 0.5
+
+
+def test_broadband_materials_are_weighted_by_the_source_spectrum():
+    """Named materials averaged with the source's band shares: the dot product of the
+    shares with pyroomacoustics' resampled coefficients; a pink source weights the lows,
+    where carpet absorbs little; bad shares are refused."""
+    shares = signal_band_powers(PinkNoise())
+    room = ShoeboxRoom((5.0, 4.0, 2.8), materials="carpet_cotton", band_weights=tuple(shares))
+    coeffs = np.array(material_band_absorption("carpet_cotton"))
+    assert room.wall_absorption[0] == pytest.approx(float(shares @ coeffs), rel=1e-12)
+    white = ShoeboxRoom((5.0, 4.0, 2.8), materials="carpet_cotton",
+                        band_weights=tuple(signal_band_powers(WhiteNoise())))  # fmt: skip
+    assert room.wall_absorption[0] < white.wall_absorption[0]
+    # coefficients, and rt60 zones, do not depend on the weights
+    flat = ShoeboxRoom((5.0, 4.0, 2.8), materials=0.3, band_weights=tuple(shares))
+    assert flat.wall_absorption == (0.3,) * 6
+    for bad in ((1.0,) * 3, (-1.0,) + (1.0,) * 7, (0.0,) * 8, (float("nan"),) * 8):
+        with pytest.raises(ValueError, match="band_weights"):
+            ShoeboxRoom((5.0, 4.0, 2.8), materials="carpet_cotton", band_weights=bad)
+
+
+def test_scenario_weights_materials_by_its_source_and_reports_band_t30s():
+    """A scenario of named materials in the broadband mode weights them by its source's
+    band shares; the resolved scenario lists each band's T30 in the octave-band mode."""
+    from auralservo.experiments.build import build_environment
+    from auralservo.experiments.schema import zone_calibration_lines
+
+    zone = {"size": [5, 4, 2.8], "materials": "carpet_cotton"}
+    base = {"engine": "energy", "environment": {"zones": [zone]},
+            "source": {"signal": {"kind": "pink"}}}  # fmt: skip
+    room = build_environment(parse_scenario(base)).zones[0]
+    assert room.band_weights == pytest.approx(tuple(signal_band_powers(PinkNoise())))
+    octave = parse_scenario({**base, "environment": {"zones": [zone], "bands": "octave"}})
+    assert build_environment(octave).zones[0].band_weights is None  # the bands do it
+    lines = zone_calibration_lines(octave.data)
+    band_line = [ln for ln in lines if "octave-band T30" in ln]
+    assert len(band_line) == 1
+    t30s = [float(x.split()[-1]) for x in band_line[0].split(":", 2)[2].split(",")]
+    assert t30s == pytest.approx(room.band_rt60s, abs=5e-4)
+    assert not any("octave-band" in ln for ln in zone_calibration_lines(parse_scenario(base).data))

@@ -70,8 +70,13 @@ P_AIRAT = 29  # index in ``par`` of the air table's first value
 P_COHN = 30  # number of kernel-coherence table values
 P_COHDX = 31  # spacing (samples) of the coherence table, which starts at 0
 P_COHAT = 32  # index in ``par`` of the coherence table's first value
+P_LATEA = 33  # late level: ln of its energy factor at r = 0 (rir.RIRModel.pose_tail_factor)
+P_LATEB = 34  # its slope with distance (1/m)
+P_LATER = 35  # the distance (m) is clipped to this
+P_LATEG = 36  # gain of the coherent floor-ceiling images at equal heights
+P_LATEW = 37  # half-width (m) of that gain's triangle in the height difference
 #: Number of scalar parameters; the tables follow them in ``par``.
-N_PAR = 33
+N_PAR = 38
 
 #: Status codes of :func:`zone_stats`.
 OK = 0
@@ -245,6 +250,20 @@ def zone_geometry(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, par):  # pragma: no 
         extra = math.sqrt(dx * dx + dy * dy + dz * dz)
     return (True, x0, y0, z0, x1, y1, z1, r0x, r0y, r0z, r1x, r1y, r1z, px, py, pz,
             cx, cy, cz, extra)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def late_factor(px, py, pz, x0, y0, z0, x1, y1, z1, par):  # pragma: no cover - compiled
+    """Energy factor of the tail for a zone-local pose (source ``p``, microphones 0 and 1):
+    ``exp(A + B min(r, R)) (1 + G max(0, 1 - |dz| / W))`` for the distance ``r`` from the
+    source to the microphones' midpoint and the height difference ``dz``
+    (``rir.RIRModel.pose_tail_factor``; ``par[P_LATE*]``)."""
+    dx = px - 0.5 * (x0 + x1)
+    dy = py - 0.5 * (y0 + y1)
+    dz = pz - 0.5 * (z0 + z1)
+    r = min(math.sqrt(dx * dx + dy * dy + dz * dz), par[P_LATER])
+    tri = max(0.0, 1.0 - abs(dz) / par[P_LATEW])
+    return math.exp(par[P_LATEA] + par[P_LATEB] * r) * (1.0 + par[P_LATEG] * tri)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -429,11 +448,14 @@ def zone_stats_into(
             pair11 += 2.0 * w * c11
             pair01 += w * (c01 + c10)
 
+    # the tail's one scalar: source power / Q, a source outside the zone, the pose's late
+    # level (late_factor)
     if has_extra:
         r = par[P_OUTREF] / (par[P_OUTREF] + extra)
         tail_scale = par[P_TAILSCALE] * (r * r)
     else:
         tail_scale = par[P_TAILSCALE] * 1.0
+    tail_scale *= late_factor(px, py, pz, x0, y0, z0, x1, y1, z1, par)
     e_tail = par[P_ETAIL] * tail_scale
     noise_amb = par[P_NOISE]
     noise = noise_amb + par[P_SELF]

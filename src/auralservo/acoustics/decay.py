@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import functools
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pyroomacoustics as pra
@@ -42,6 +43,8 @@ __all__ = [
     "calibrate_absorption",
     "envelope_horizon",
     "ENVELOPE_BIN",
+    "LateFit",
+    "late_energy_fit",
 ]
 
 #: Width (s) of the arrival-time bins of the energy envelope.
@@ -338,3 +341,157 @@ def calibrate_absorption(
             f"model decays at T30 = {f_lo + rt60:.3g} s even with walls that absorb nothing"
         )
     return float(brentq(miss, lo, hi, xtol=1e-5, rtol=1e-6))
+
+
+#: Late energy fit (:func:`late_energy_fit`): source-receiver distances (m) of its pairs,
+#: clipped to the room, and the height differences (m) of its coherence profile.
+_LATE_DISTANCES = (0.5, 1.0, 1.6, 2.4, 3.4, 4.6, 6.0)
+_LATE_DZ = (0.0, 0.002, 0.004, 0.007, 0.012, 0.02)
+
+
+@dataclass(frozen=True)
+class LateFit:
+    """The late (order > ``max_order``) energy of a zone's full image lattice against the
+    pose (:func:`late_energy_fit`): ``exp(log_a + slope r) * (1 + gain tri(dz / width))``
+    for source-receiver distance ``r`` (m, clipped to ``r_max``) and source-minus-receiver
+    height ``dz`` (m), ``tri(x) = max(0, 1 - |x|)``."""
+
+    log_a: float
+    slope: float
+    r_max: float
+    gain: float
+    width: float
+
+    def energy(self, r: float, dz: float) -> float:
+        """The fitted late energy (pyroomacoustics' ``damping / r`` convention)."""
+        tri = max(0.0, 1.0 - abs(dz) / self.width) if self.width > 0 else 0.0
+        return math.exp(self.log_a + self.slope * min(r, self.r_max)) * (1.0 + self.gain * tri)
+
+
+def _axis_images(p: float, q: float, L: float, r_max: float):
+    """One axis of the lattice: cells, offsets ``image - receiver`` and the reflection
+    counts on the low and high walls (as :func:`_lattice`)."""
+    n_max = int(math.ceil(r_max / (2.0 * L))) + 1
+    n = np.arange(-n_max, n_max + 1)
+    cells = np.concatenate([2 * n, 2 * n - 1])
+    d = np.concatenate([p + 2.0 * n * L - q, -p + 2.0 * n * L - q])
+    keep = np.abs(d) <= r_max
+    cells, d = cells[keep], d[keep]
+    a_abs = np.abs(cells)
+    first, second = (a_abs + 1) // 2, a_abs // 2
+    high = np.where(cells > 0, first, second)
+    low = np.where(cells > 0, second, first)
+    return cells, d, low, high
+
+
+def _late_pair(p, q, L, r_max, logb, air, max_order, c, fs, dzs, coherence, kernel):
+    """Late energy of one source-receiver pair (incoherent) and the gain of its coherent
+    floor-ceiling partners (z cells ``2n`` and ``-2n``, which coincide at equal heights)
+    for each height difference in ``dzs`` (the source raised by it)."""
+    cx, dx, lx, hx = _axis_images(p[0], q[0], L[0], r_max)
+    cy, dy, ly, hy = _axis_images(p[1], q[1], L[1], r_max)
+    rho2 = dx[:, None] ** 2 + dy[None, :] ** 2
+    ix, iy = np.nonzero(rho2 <= r_max**2)
+    rho2 = rho2[ix, iy]
+    order_xy = np.abs(cx[ix]) + np.abs(cy[iy])
+    log_xy = (lx[ix] * logb[0] + hx[ix] * logb[1] + ly[iy] * logb[2] + hy[iy] * logb[3])
+    n_z = int(math.ceil(r_max / (2.0 * L[2]))) + 1
+    nz = np.arange(-n_z, n_z + 1)
+    gains = []
+    inc = 0.0
+    for k, dz in enumerate(dzs):
+        pz = p[2] + dz
+        # every z cell; the even ones (2n) first, in order of n, so partners are mirrored
+        d_even = pz + 2.0 * nz * L[2] - q[2]
+        d_odd = -pz + 2.0 * nz * L[2] - q[2]
+        cells = np.concatenate([2 * nz, 2 * nz - 1])
+        d_z = np.concatenate([d_even, d_odd])
+        a_abs = np.abs(cells)
+        first, second = (a_abs + 1) // 2, a_abs // 2
+        hz = np.where(cells > 0, first, second)
+        lz = np.where(cells > 0, second, first)
+        log_z = lz * logb[4] + hz * logb[5]
+        r2 = rho2[:, None] + d_z[None, :] ** 2
+        r = np.sqrt(np.maximum(r2, 1e-6))
+        late = (order_xy[:, None] + a_abs[None, :]) > max_order
+        ok = late & (r <= r_max)
+        e = np.where(ok, np.exp(log_xy[:, None] + log_z[None, :]) / r2, 0.0)
+        e = e * _air_factor(r, air, fs)
+        if k == 0:
+            inc = float(np.sum(e)) * kernel
+        m = nz.size
+        pos = nz > 0  # partners: column n and column -n of the even cells
+        i_plus = np.nonzero(pos)[0]
+        i_minus = m - 1 - i_plus  # nz is symmetric: nz[m - 1 - i] = -nz[i]
+        delta = np.abs(r[:, i_plus] - r[:, i_minus]) * (fs / c)
+        rho = np.interp(delta, np.arange(coherence.size) * _COH_STEP, coherence, right=0.0)
+        cross = 2.0 * np.sum(np.sqrt(e[:, i_plus] * e[:, i_minus]) * rho)
+        gains.append(float(cross) / max(inc, 1e-300))
+    return inc, gains
+
+
+_COH_STEP = 1.0 / 16.0  # the kernel coherence table's spacing (rir.COHERENCE_STEP)
+
+
+def _air_factor(r: np.ndarray, air, fs: int) -> np.ndarray | float:
+    if isinstance(air, bool | np.bool_):
+        if not air:
+            return 1.0
+        r_tab, g_tab = air_gain_table(fs)
+        return np.interp(r, r_tab, g_tab)
+    return np.exp(-float(air) * r)
+
+
+def late_energy_fit(
+    size: tuple[float, float, float],
+    wall_absorption: tuple[float, ...],
+    max_order: int,
+    rt60: float,
+    coherence: np.ndarray,
+    kernel_energy: float,
+    air: bool | float = True,
+    c: float = 343.0,
+    fs: int = SAMPLE_RATE,
+) -> LateFit | None:
+    """Fit the late energy of the full image lattice (reflection order above
+    ``max_order``, air included as in :func:`ism_energy_envelope`) against the pose.
+
+    Pairs at distances :data:`_LATE_DISTANCES` (those that fit in the room) about the
+    room's centre, at equal heights; ``ln E`` is fitted by a line in ``r`` (least
+    squares).  At equal heights the floor-ceiling images of cells ``2n`` and ``-2n``
+    coincide and add as amplitudes (``coherence``: the fractional-delay kernel's
+    cross-energy table, spacing 1/16 sample); their gain is measured at the height
+    differences :data:`_LATE_DZ` and summarised by a triangle of the same area.  The
+    lattice is summed to ``0.5 rt60 + 2 max(size) / c`` (the late energy left beyond is
+    below 0.1 %).  None when the lattice is too large to enumerate (:data:`MAX_IMAGES`).
+    """
+    L = np.asarray(size, dtype=np.float64)
+    t_max = 0.5 * float(rt60) + 2.0 * float(np.max(L)) / c
+    r_max = c * t_max
+    per_pair = 4.0 / 3.0 * math.pi * r_max**3 / float(np.prod(L))
+    dists = [r for r in _LATE_DISTANCES if r <= 0.8 * math.hypot(L[0], L[1])]
+    if per_pair * len(dists) > MAX_IMAGES or len(dists) < 2:
+        return None
+    with np.errstate(divide="ignore"):
+        logb = np.log(np.maximum(1.0 - np.asarray(wall_absorption, dtype=np.float64), 1e-300))
+    centre = 0.5 * L
+    height = min(0.4, 0.5 * L[2])
+    log_e, gains = [], []
+    for k, r in enumerate(dists):
+        ang = 0.7 + 2.4 * k  # directions spread over the plane
+        u = np.array([math.cos(ang), math.sin(ang)])
+        src = np.array([*np.clip(centre[:2] + 0.5 * r * u, 0.2, L[:2] - 0.2), height])
+        rec = np.array([*np.clip(centre[:2] - 0.5 * r * u, 0.2, L[:2] - 0.2), height])
+        r_true = float(np.linalg.norm(src - rec))
+        dzs = _LATE_DZ if k == 0 else _LATE_DZ[:1]
+        inc, g = _late_pair(src, rec, L, r_max, logb, air, max_order, c, fs, dzs, coherence,
+                            kernel_energy)  # fmt: skip
+        log_e.append((r_true, math.log(inc)))
+        gains.append(g)
+    rs = np.array([x[0] for x in log_e])
+    slope, log_a = np.polyfit(rs, np.array([x[1] for x in log_e]), 1)
+    g0 = float(np.mean([g[0] for g in gains]))
+    profile = np.mean([g for g in gains if len(g) == len(_LATE_DZ)], axis=0)
+    area = float(np.trapezoid(profile, _LATE_DZ))
+    width = 2.0 * area / profile[0] if profile[0] > 0 else 0.0
+    return LateFit(float(log_a), float(slope), float(rs.max()), g0, width)

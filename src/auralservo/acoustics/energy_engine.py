@@ -418,6 +418,14 @@ class EnergyEngine:
         par[k.P_GAIN] = self.gain
         par[k.P_MICINSET] = MIC_INSET
         par[k.P_TOL] = MIC_TOLERANCE
+        par[k.P_LATEW] = 1.0  # no late fit: factor exp(0) (1 + 0)
+        late = z.model.late
+        if late is not None and z.e_tail_omni > 0.0:  # rir.RIRModel.pose_tail_factor
+            par[k.P_LATEA] = late.log_a - math.log(z.e_tail_omni)
+            par[k.P_LATEB] = late.slope
+            par[k.P_LATER] = late.r_max
+            par[k.P_LATEG] = late.gain if late.width > 0.0 else 0.0
+            par[k.P_LATEW] = late.width if late.width > 0.0 else 1.0
         air = z.air_table()
         coh = _rir.coherence_table() if z.coherence is None else z.coherence
         par[k.P_AIRN] = air.size
@@ -715,6 +723,7 @@ def _zone_stats_reference(
     idx = np.minimum((t + z.delay).astype(np.int64), z.model.n_early)
     e_img = e.sum(axis=1) + cross
     tail_scale = eng._tail_scale * outside_tail_factor(extra)
+    tail_scale *= z.model.pose_tail_factor(src - z.offset3, local)
     e_tail = z.e_tail_omni * tail_scale
     noise_amb = z.noise
     noise = noise_amb + eng.self_noise_power

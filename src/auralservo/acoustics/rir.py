@@ -44,6 +44,7 @@ The late part (DESIGN.md section 5, after gpuRIR and Lehmann and Johansson
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 
@@ -54,7 +55,7 @@ from ..core.paper import SAMPLE_RATE
 from ..rng import as_rng
 from ._images import ImageStructure, image_energy_profile, image_structure
 from .bands import band_air_coefficients
-from .decay import air_gain_table
+from .decay import LateFit, air_gain_table, late_energy_fit
 from .directivity import Directivity, Omnidirectional
 from .rooms import ShoeboxRoom
 
@@ -69,6 +70,7 @@ __all__ = [
     "outside_tail_factor",
     "near_walls",
     "reflection_offsets",
+    "late_fit",
 ]
 
 log = logging.getLogger(__name__)
@@ -215,6 +217,22 @@ def coherent_cross_energy(
     return out
 
 
+@functools.lru_cache(maxsize=64)
+def late_fit(
+    size: tuple[float, float, float],
+    absorption: tuple[float, ...],
+    max_order: int,
+    rt60: float,
+    air: bool | float,
+    c: float,
+    fs: int,
+) -> LateFit | None:
+    """:func:`.decay.late_energy_fit` with the fractional-delay kernel's coherence and mean
+    energy, cached per zone."""
+    return late_energy_fit(size, absorption, max_order, rt60, _COHERENCE,
+                           float(np.mean(_KERNEL_ENERGY)), air, c, fs)  # fmt: skip
+
+
 def kernel_energy(frac: ArrayLike) -> np.ndarray:
     """Energy ``sum(k**2)`` of the windowed-sinc fractional-delay kernel (about 0.98-1)."""
     return np.interp(frac, _FRAC_GRID, _KERNEL_ENERGY)
@@ -310,6 +328,7 @@ class RIRModel:
         )
         #: octave band simulated (None: broadband), its walls and its RT60 (tail decay)
         self.band = band
+        late_air: bool | float = self.air is not None
         self.absorption = tuple(room.wall_absorption)
         self.rt60 = room.effective_rt60
         if band is not None:
@@ -324,6 +343,7 @@ class RIRModel:
                 m_air = float(band_air_coefficients(self.fs)[band])
                 grid = self.air[0]
                 self.air = (grid, np.exp(-m_air * grid))
+                late_air = m_air
         self.structure: ImageStructure = image_structure(
             room.size, self.absorption, self.max_order
         )
@@ -332,9 +352,14 @@ class RIRModel:
             raise RuntimeError("image structure must start with the direct path")
         self.n_early = self._early_length()
         self._tail: np.ndarray | None = None
+        #: the late level against the pose (None: the tail's own level everywhere)
+        self.late: LateFit | None = None
         if self.has_tail:
             self._density = self._tail_density()
             self.tail_energy_omni = float(np.sum(self._density))
+            self.late = late_fit(tuple(float(v) for v in room.size), self.absorption,
+                                 self.max_order, float(self.rt60), late_air, self.c,
+                                 self.fs)  # fmt: skip
         else:
             self._density = np.zeros(0)
             self.tail_energy_omni = 0.0
@@ -545,14 +570,32 @@ class RIRModel:
         out = np.zeros((2, self.n_taps))
         out[:, : self.n_early] = early
         if self.has_tail:
-            gain = self.tail_gain(directivity) * math.sqrt(self.source_tail_factor(source_xyz))
-            out[:, : self.n_tail] += gain * self.tail
+            factor = self.source_tail_factor(source_xyz, mic_xyz)
+            out[:, : self.n_tail] += self.tail_gain(directivity) * math.sqrt(factor) * self.tail
         return out
 
-    def source_tail_factor(self, source_xyz: ArrayLike) -> float:
-        """:func:`outside_tail_factor` for a world source position (1 inside the zone)."""
+    def source_tail_factor(self, source_xyz: ArrayLike, mic_xyz: ArrayLike | None = None) -> float:
+        """The tail's energy factor for a pose: :func:`outside_tail_factor` of the source's
+        world position (1 inside the zone) times :meth:`pose_tail_factor` when the
+        microphones ``(2, 3)`` are given."""
         local = self.room.to_local(np.asarray(source_xyz, dtype=np.float64))
-        return outside_tail_factor(self.image_positions(local)[1])
+        factor = outside_tail_factor(self.image_positions(local)[1])
+        if mic_xyz is not None:
+            mics = self.room.to_local(np.asarray(mic_xyz, dtype=np.float64))
+            factor *= self.pose_tail_factor(local, mics)
+        return factor
+
+    def pose_tail_factor(self, source_local: np.ndarray, mics_local: np.ndarray) -> float:
+        """Energy factor of the tail for a room-local pose: the full lattice's late energy
+        (:attr:`late`) at the distance from the source to the microphones' midpoint and
+        their height difference, over the tail's own energy (1 without a fit).  The same
+        scalar as the compiled kernel's (``_energy_kernels.late_factor``)."""
+        if self.late is None or self.tail_energy_omni <= 0.0:
+            return 1.0
+        mid = 0.5 * (mics_local[0] + mics_local[1])
+        d = source_local - mid
+        r = math.sqrt(float(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]))
+        return self.late.energy(r, float(d[2])) / self.tail_energy_omni
 
     def expected_energy_gains(
         self,
@@ -570,6 +613,7 @@ class RIRModel:
         src, fac, mics = self.check_pose(source_xyz, facing, mic_xyz)
         amp, dist = self._amplitudes(src, fac, mics, directivity)
         tail_factor = outside_tail_factor(self.image_positions(src)[1])
+        tail_factor *= self.pose_tail_factor(src, mics)
         return self.energy_from_amplitudes(amp, dist, directivity, tail_factor)
 
     def energy_from_amplitudes(

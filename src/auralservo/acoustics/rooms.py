@@ -38,7 +38,7 @@ import numpy as np
 import pyroomacoustics as pra
 from numpy.typing import ArrayLike
 
-from .bands import band_air_coefficients, material_band_absorption
+from .bands import band_air_coefficients, band_centers, material_band_absorption
 from .decay import (
     band_envelope_t30s,
     calibrate_absorption,
@@ -76,8 +76,12 @@ WALLS: tuple[str, ...] = ("west", "east", "south", "north", "floor", "ceiling")
 _SABINE = 24.0 * math.log(10.0)  # RT60 = _SABINE V / (c S alpha)
 
 
-def _wall_absorption(value: object, wall: str) -> float:
-    """Broadband energy absorption of one wall from a float or a pyroomacoustics name."""
+def _wall_absorption(
+    value: object, wall: str, band_weights: tuple[float, ...] | None = None
+) -> float:
+    """Broadband energy absorption of one wall from a float or a pyroomacoustics name;
+    a name's octave-band coefficients are averaged with ``band_weights`` (the source's
+    band shares, pyroomacoustics' bands) or, without them, with equal weights."""
     if isinstance(value, bool):
         raise ValueError(f"materials[{wall!r}] must be a float or a material name, got bool")
     if isinstance(value, int | float | np.number):
@@ -90,8 +94,14 @@ def _wall_absorption(value: object, wall: str) -> float:
                 f"materials[{wall!r}]: unknown pyroomacoustics material {value!r}"
             ) from exc
         # Frequency-dependent coefficients are averaged over the octave bands: the
-        # simulator is broadband (one band), which keeps the energy model exact.
-        a = float(np.mean(mat.energy_absorption["coeffs"]))
+        # simulator is broadband (one band), which keeps the energy model exact.  With
+        # the source's band shares, the average weights each band by its share of the
+        # power (resampled to pyroomacoustics' bands), so a pink or speech source hears
+        # the walls' low-frequency absorption.
+        if band_weights is None:
+            a = float(np.mean(mat.energy_absorption["coeffs"]))
+        else:
+            a = float(np.dot(band_weights, material_band_absorption(value)))
     else:
         raise ValueError(
             f"materials[{wall!r}] must be a float or a material name, got {type(value).__name__}"
@@ -130,6 +140,11 @@ class ShoeboxRoom:
     air_absorption
         Air absorbs sound along every path (pyroomacoustics' model, for white noise);
         the ``rt60`` calibration includes it.
+    band_weights
+        The source's power shares in pyroomacoustics' octave bands
+        (:func:`.bands.signal_band_powers`; normalised to sum 1): named materials are
+        averaged over the bands with these weights instead of equal ones.  No effect on
+        a zone given by ``rt60`` or by coefficients.
     """
 
     size: tuple[float, float, float]
@@ -139,6 +154,7 @@ class ShoeboxRoom:
     noise_db: float | None = None
     name: str = ""
     air_absorption: bool = True
+    band_weights: tuple[float, ...] | None = None
     wall_absorption: tuple[float, ...] = field(init=False, repr=False)
     full_order: int = field(init=False, repr=False)
     sabine_absorption: float | None = field(init=False, repr=False)
@@ -184,16 +200,17 @@ class ShoeboxRoom:
             object.__setattr__(self, "sabine_absorption", None if sabine is None else float(sabine))
         else:
             mats = self.materials
+            weights = self._check_band_weights()
             if isinstance(mats, Mapping):
                 keys = set(mats)
                 if keys != set(WALLS):
                     raise ValueError(
                         f"materials must have exactly the keys {WALLS}, got {sorted(keys)}"
                     )
-                absorption = tuple(_wall_absorption(mats[w], w) for w in WALLS)
+                absorption = tuple(_wall_absorption(mats[w], w, weights) for w in WALLS)
                 object.__setattr__(self, "materials", tuple((w, mats[w]) for w in WALLS))
             else:
-                absorption = (_wall_absorption(mats, "all walls"),) * 6
+                absorption = (_wall_absorption(mats, "all walls", weights),) * 6
             rt = self._sabine(absorption, c) if not all(a >= 1.0 for a in absorption) else 0.0
             if not rt <= MAX_RT60:
                 raise ValueError(
@@ -210,6 +227,21 @@ class ShoeboxRoom:
             )
         object.__setattr__(self, "wall_absorption", absorption)
         object.__setattr__(self, "full_order", int(order))
+
+    def _check_band_weights(self) -> tuple[float, ...] | None:
+        """``band_weights`` checked and normalised (stored so), or None."""
+        if self.band_weights is None:
+            return None
+        n = band_centers().size
+        w = np.asarray(self.band_weights, dtype=np.float64)
+        if w.shape != (n,) or not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
+            raise ValueError(
+                f"band_weights must be {n} finite shares >= 0, not all zero (one per octave "
+                f"band), got {self.band_weights!r}"
+            )
+        weights = tuple(float(v) for v in w / w.sum())
+        object.__setattr__(self, "band_weights", weights)
+        return weights
 
     def _order_for(self, absorption: tuple[float, ...], c: float) -> int:
         if all(a >= 1.0 for a in absorption):

@@ -510,9 +510,10 @@ class SignalEngine:
                 continue
             zs.parts = parts[z]
             if zs.model.has_tail:
-                # A source outside the zone feeds a weaker tail (rir.outside_tail_factor);
+                # The tail's level follows the pose (rir.RIRModel.source_tail_factor: a
+                # source outside the zone, the late level's distance and height terms);
                 # the factor moves linearly over the block so that it does not click.
-                amp = math.sqrt(zs.model.source_tail_factor(src))
+                amp = math.sqrt(zs.model.source_tail_factor(src, mics))
                 start = amp if zs.prev_tail_amp is None else zs.prev_tail_amp
                 ramp = start + (amp - start) * np.arange(1, n + 1) / n
                 zs.prev_tail_amp = amp

@@ -213,6 +213,7 @@ def zone_means_into(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, a
         tail_scale = par[_P_TAILSCALE] * (r * r)
     else:
         tail_scale = par[_P_TAILSCALE] * 1.0
+    tail_scale *= ek.late_factor(px, py, pz, x0, y0, z0, x1, y1, z1, par)
     e_tail = par[_P_ETAIL] * tail_scale
     noise = par[_P_NOISE] + par[_P_SELF]
     g1 = par[_P_GAIN]

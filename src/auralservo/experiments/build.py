@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
@@ -158,12 +158,15 @@ def source_kind(scenario: Scenario) -> str:
 
 def build_environment(scenario: Scenario, noise_powers: list[float] | None = None):
     """The scenario's zones as an :class:`~.acoustics.rooms.Environment`, or None in free
-    field. With ``noise_powers``, each zone carries its ambient noise as ``noise_db``."""
+    field. With ``noise_powers``, each zone carries its ambient noise as ``noise_db``.
+    Named materials are averaged over the octave bands weighted by the source's band
+    shares in the broadband mode (:func:`_material_band_weights`)."""
     from ..acoustics.rooms import Environment, ShoeboxRoom
 
     zones = scenario["environment"]["zones"]
     if not zones:
         return None
+    weights = _material_band_weights(scenario)
     rooms = []
     for i, zone in enumerate(zones):
         noise = None if noise_powers is None or noise_powers[i] <= 0 else noise_powers[i]
@@ -179,6 +182,7 @@ def build_environment(scenario: Scenario, noise_powers: list[float] | None = Non
                     noise_db=None if noise is None else 10.0 * math.log10(noise),
                     name=zone["name"],
                     air_absorption=bool(scenario["environment"]["air_absorption"]),
+                    band_weights=weights if "materials" in acoustic else None,
                     **acoustic,
                 )
             )
@@ -189,6 +193,24 @@ def build_environment(scenario: Scenario, noise_powers: list[float] | None = Non
         return Environment(rooms, crossfade=table["crossfade"], blend=table["blend"])
     except ValueError as exc:
         raise ScenarioError(f"environment: {exc}") from None
+
+
+def _material_band_weights(scenario: Scenario) -> tuple[float, ...] | None:
+    """The source's octave-band shares (:func:`.acoustics.bands.signal_band_powers`) when
+    a zone has named materials and the mode is broadband, else None."""
+    env = scenario["environment"]
+    if env["bands"] != "broadband":
+        return None
+    named = False
+    for zone in env["zones"]:
+        mats = zone["materials"] if zone["rt60"] <= 0 else None
+        values = mats.values() if isinstance(mats, Mapping) else [mats]
+        named = named or any(isinstance(v, str) and v != "" for v in values)
+    if not named:
+        return None
+    from ..acoustics.bands import signal_band_powers
+
+    return tuple(float(v) for v in signal_band_powers(build_source(scenario).signal, FS))
 
 
 ExpectedFn = Callable[[np.ndarray, np.ndarray, float], np.ndarray]

@@ -737,8 +737,10 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
 def zone_calibration_lines(data: dict[str, Any]) -> list[str]:
     """One line per zone: its RT60, the absorption calibrated so that its image model
     decays at that RT60 (and the inverse-Sabine absorption it replaces), its image
-    model's T30 and whether air absorbs (ShoeboxRoom.calibration)."""
+    model's T30 and whether air absorbs (ShoeboxRoom.calibration); in the octave-band
+    mode, each band's T30 too (ShoeboxRoom.band_rt60s)."""
     lines = []
+    octave = data["environment"].get("bands") == "octave"
     for i, room in enumerate(_zone_rooms(data)):
         if room.is_anechoic:
             lines.append(f"zone {i} ({room.name}): anechoic")
@@ -752,6 +754,12 @@ def zone_calibration_lines(data: dict[str, Any]) -> list[str]:
             + f", image-model T30 {c['model_t30_s']:.3f} s, air absorption "
             + ("on" if c["air_absorption"] else "off")
         )
+        if octave:
+            from ..acoustics.bands import band_centers
+
+            bands = ", ".join(f"{f:g} Hz {t:.3f}" for f, t in
+                              zip(band_centers(), room.band_rt60s, strict=True))  # fmt: skip
+            lines.append(f"zone {i} ({room.name}): octave-band T30 (s): {bands}")
     return lines
 
 

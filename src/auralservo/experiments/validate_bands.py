@@ -7,8 +7,9 @@ high-pass on), convolved with the source signal and windowed by the robot's esti
 (:class:`~auralservo.sensing.energies.StreamingEnergyEstimator`), averaged over
 ``windows`` windows, as ``auralservo validate`` does for the broadband mode.  The energy
 engine runs in both modes on the same poses: broadband (materials averaged over the
-bands with equal weights, air for white noise) and octave bands (the source's measured
-spectrum, :func:`~auralservo.acoustics.bands.signal_spectrum`).
+bands with equal weights, as before, and with the source's band shares as weights,
+:func:`~auralservo.acoustics.bands.signal_band_powers`; air for white noise) and octave
+bands (the source's measured spectrum, :func:`~auralservo.acoustics.bands.signal_spectrum`).
 
 The speech-shaped source has its syllabic modulation off here: a 4 Hz envelope makes a
 second of windows a sample of the envelope rather than of the spectrum, and it is the
@@ -24,7 +25,7 @@ import numpy as np
 import pyroomacoustics as pra
 from scipy.signal import fftconvolve
 
-from ..acoustics.bands import signal_spectrum
+from ..acoustics.bands import signal_band_powers, signal_spectrum
 from ..acoustics.energy_engine import EnergyEngine
 from ..acoustics.rooms import WALLS, ShoeboxRoom
 from ..acoustics.signals import PinkNoise, Signal, SpeechShapedNoise, WhiteNoise
@@ -68,6 +69,7 @@ class BandReport:
     band_rt60s: tuple[float, ...]
     distances: list[float] = field(default_factory=list)
     broadband: dict[str, Diffs] = field(default_factory=dict)
+    weighted: dict[str, Diffs] = field(default_factory=dict)
     octave: dict[str, Diffs] = field(default_factory=dict)
 
 
@@ -112,13 +114,17 @@ def validate_bands(
             x = sig.generate((n + length) / SAMPLE_RATE, SAMPLE_RATE, rng)
             power = float(np.mean(x**2))
             broad = EnergyEngine(room, signal_power=power)
+            weighted_room = ShoeboxRoom(size, materials=materials, name=name,
+                                        band_weights=tuple(signal_band_powers(sig)))  # fmt: skip
+            weighted = EnergyEngine(weighted_room, signal_power=power)
             octave = EnergyEngine(room, signal_power=power, spectrum=signal_spectrum(sig))
-            rep.broadband[kind], rep.octave[kind] = Diffs(), Diffs()
+            rep.broadband[kind], rep.weighted[kind], rep.octave[kind] = Diffs(), Diffs(), Diffs()
             for (src, mics, _), h_truth in zip(poses, truths, strict=True):
                 m = x.size
                 y = np.stack([fftconvolve(x, h)[m - n : m] for h in h_truth], 1)
                 e_truth = _windowed(y, windows)
                 rep.broadband[kind].add(broad.mean_energies(src, 0.0, mics), e_truth)
+                rep.weighted[kind].add(weighted.mean_energies(src, 0.0, mics), e_truth)
                 rep.octave[kind].add(octave.mean_energies(src, 0.0, mics), e_truth)
         reports.append(rep)
     return reports
@@ -134,10 +140,12 @@ def format_bands(reports: Sequence[BandReport]) -> str:
         lines.append(f"{r.room}: T30 {r.rt60:.2f} s (bands 125 Hz-16 kHz: {bands}), "
                      f"{len(r.distances)} poses {span}")  # fmt: skip
         for kind in r.octave:
-            for mode, d in (("broadband", r.broadband[kind]), ("octave", r.octave[kind])):
+            for mode, d in (("broadband, equal weights", r.broadband[kind]),
+                            ("broadband, spectrum-weighted", r.weighted[kind]),
+                            ("octave", r.octave[kind])):  # fmt: skip
                 s = d.stats()
                 lines.append(
-                    f"  {kind + ', ' + mode:<40}{s['level_mean']:+12.2f} {s['level_std']:6.2f} "
+                    f"  {kind + ', ' + mode:<44}{s['level_mean']:+8.2f} {s['level_std']:6.2f} "
                     f"{s['level_max']:6.2f} {s['ild_mean']:+11.2f} {s['ild_std']:6.2f} "
                     f"{s['ild_max']:6.2f}"
                 )
