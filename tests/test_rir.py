@@ -8,6 +8,7 @@ import pytest
 from scipy.signal import csd, welch
 
 from auralservo.acoustics._images import image_structure, pra_shoebox
+from auralservo.acoustics.decay import air_gain_table
 from auralservo.acoustics.directivity import Cardioid
 from auralservo.acoustics.rir import RIRModel
 from auralservo.acoustics.rooms import WALLS, ShoeboxRoom, free_field
@@ -131,13 +132,13 @@ def test_schroeder_rt60_of_full_rirs_within_10_percent(rt60):
 
 @pytest.mark.parametrize("rt60", [0.3, 0.58, 0.9])
 def test_direct_to_reverberant_ratio_follows_critical_distance(rt60):
-    """DRR ~ (r_c / r)^2 within 3 dB at 1 to 3 m (mean over 12 poses per distance).
+    """DRR within 3 dB of Barron's revised theory at 1 to 3 m (mean over 12 poses per
+    distance): ``(r_c / r)^2`` (Sabine's diffuse field) times ``exp(13.8 r / (c RT60))``,
+    the reflections arriving after the direct sound and already decayed.
 
-    The model sits a little above the Sabine line at short RT60 and far
-    distances: early reflections arrive after the direct sound and are already
-    decayed (Barron's revised theory), and the tail continues the ISM's
-    Eyring-like early decay.
-    """
+    The tail's level is the full image lattice's late energy (``RIRModel.late``), which
+    sits up to 1.5 dB below the diffuse-field level in the 0.88 s room; the early images
+    decay faster than the target at short RT60 (Eyring-like)."""
     room = ShoeboxRoom((8.0, 6.0, 3.0), rt60=rt60)
     model = RIRModel(room, rng=np.random.default_rng(1))
     rc = room.critical_distance()
@@ -158,7 +159,9 @@ def test_direct_to_reverberant_ratio_follows_critical_distance(rt60):
             h = model.rirs(src, 0.0, mics)
             direct = amp[0, 0] ** 2
             drr = 10 * np.log10(direct / (np.sum(h[0] ** 2) - direct))
-            errs.append(drr - 20 * np.log10(rc / dist[0, 0]))
+            barron = 20 * np.log10(rc / dist[0, 0]) + 10 * np.log10(
+                np.exp(13.8 * dist[0, 0] / (343.0 * rt60)))  # fmt: skip
+            errs.append(drr - barron)
         means.append(np.mean(errs))
         assert abs(np.mean(errs)) < 3.0, (rt60, r, np.mean(errs))
     # the reverberant energy must not depend strongly on distance: DRR falls ~ 20 dB/decade
@@ -260,3 +263,52 @@ def test_source_outside_the_zone_keeps_direct_path_and_no_image_lands_on_the_mic
     e = model.expected_energy_gains(outside, 0.0, mics)
     inside = model.expected_energy_gains(np.array([0.01, 2.5, 0.5]), 0.0, mics)
     assert np.all(e < inside)  # farther direct path, similar reverberation
+
+
+def _pra_late_energy(room: ShoeboxRoom, src: np.ndarray, mics: np.ndarray) -> float:
+    """Late energy (order > 3) of pyroomacoustics' full image set at these poses, mean of
+    the microphones: ``sum damping^2 G(r) / r^2``, with the floor-ceiling partners that
+    coincide at equal heights added as amplitudes (independent of decay.late_energy_fit's
+    own lattice)."""
+    pr = pra.ShoeBox(list(room.size), fs=48000, materials=pra.Material(room.wall_absorption[0]),
+                     max_order=room.full_order)  # fmt: skip
+    pr.add_source(src.tolist())
+    pr.add_microphone_array(mics.T)
+    pr.image_source_model()
+    s = pr.sources[0]
+    late = s.orders > 3
+    img = s.images[:, late]
+    damp = np.asarray(s.damping)[0, late]
+    out = []
+    for m in mics:
+        d = np.linalg.norm(img - m[:, None], axis=0)
+        amp = damp / d * np.sqrt(np.interp(d, *air_gain_table(48000)))
+        # coinciding images (the same distance to 0.1 mm, 0.014 samples: pyroomacoustics
+        # keeps its images in single precision) add as amplitudes
+        key = np.round(d * 1e4).astype(np.int64)
+        _, inv = np.unique(key, return_inverse=True)
+        out.append(float(np.sum(np.bincount(inv, weights=amp) ** 2)))
+    return float(np.mean(out))
+
+
+def test_tail_level_follows_the_image_lattice_at_each_pose():
+    """The tail's energy at a pose (RIRModel.tail_energy times the pose factor) equals the
+    late energy of pyroomacoustics' full image set within 0.3 dB, at equal heights (where
+    floor and ceiling images coincide, +1.5 dB) and unequal ones, near and far."""
+    room = ShoeboxRoom((8.0, 6.0, 3.0), rt60=0.3)
+    model = RIRModel(room, rng=0)
+    half = np.array([[0.0, 0.155, 0.0], [0.0, -0.155, 0.0]])
+    levels = {}
+    for name, src, mid in (("equal near", [3.1, 2.2, 0.4], [2.0, 2.5, 0.4]),
+                           ("equal far", [6.5, 4.5, 0.4], [2.5, 2.0, 0.4]),
+                           ("unequal near", [3.1, 2.2, 1.3], [2.0, 2.5, 0.4]),
+                           ("unequal far", [6.5, 4.5, 1.1], [2.5, 2.0, 0.4])):  # fmt: skip
+        src, mics = np.array(src), np.array(mid) + half
+        tail = model.tail_energy() * model.source_tail_factor(src, mics)
+        truth = _pra_late_energy(room, src, mics)
+        levels[name] = 10 * np.log10(tail)
+        assert 10 * np.log10(tail / truth) == pytest.approx(0.0, abs=0.3), name
+    assert levels["equal near"] - levels["unequal near"] == pytest.approx(1.5, abs=0.3)
+    # the fixed tail this replaces was 0.4 dB above the unequal-height lattice here
+    fixed = 10 * np.log10(model.tail_energy())
+    assert fixed - levels["unequal near"] > 0.25

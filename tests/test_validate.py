@@ -18,10 +18,12 @@ def quick_report():
 
 
 def test_quick_validation_meets_every_bar(quick_report):
-    """Motion bias (0.5 m/s, 1 rad/s), T30 of the simulated and ground-truth RIRs, and the
-    energy engine against the signal engine at equal heights and near walls."""
+    """Motion bias (0.5 m/s, 1 rad/s), T30 of the simulated and ground-truth RIRs, the
+    energy engine against the signal engine at equal heights and near walls, and the late
+    level: both engines' slope of level against distance within 1.5 dB/decade of the
+    ground truth's and their mean level within 0.5 dB."""
     checks = bars(quick_report)
-    assert len(checks) == 4 + 4 * len(quick_report.zones)
+    assert len(checks) == 4 + 8 * len(quick_report.zones)
     failed = [(name, figure) for name, ok, figure in checks if not ok]
     assert not failed, failed
 

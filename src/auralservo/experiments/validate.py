@@ -45,7 +45,7 @@ from ..sensing.energies import StreamingEnergyEstimator
 
 __all__ = [
     "Zone", "ZONES", "ZoneReport", "ValidationReport", "validate", "format_report", "bars",
-    "run_command",
+    "run_command", "SLOPE_BAR", "LEVEL_BAR",
 ]  # fmt: skip
 
 _HALF = np.array([[0.0, 0.155, 0.0], [0.0, -0.155, 0.0]])
@@ -108,6 +108,17 @@ class ZoneReport:
     truth_level_db: list[float]
     model_level_db: list[float]
     distances: list[float]
+    energy_level_db: list[float] = field(default_factory=list)
+
+    def slopes(self) -> dict[str, float] | None:
+        """Level against distance, dB per decade of distance (least squares on
+        ``log10 r``), of the ground truth and both engines; None with fewer than 3 poses."""
+        if len(self.distances) < 3:
+            return None
+        logd = np.log10(np.array(self.distances))
+        return {k: float(np.polyfit(logd, np.array(v), 1)[0]) for k, v in (
+            ("truth", self.truth_level_db), ("signal", self.model_level_db),
+            ("energy", self.energy_level_db))}  # fmt: skip
 
 
 @dataclass
@@ -227,6 +238,7 @@ def _zone_report(zone: Zone, n_poses: int, windows: int, calibrate: int, seed: i
             rep.energy_vs_signal_equal.add(e_energy, e_sig_expected)
         rep.truth_level_db.append(float(10 * np.log10(np.mean(e_truth))))
         rep.model_level_db.append(float(10 * np.log10(np.mean(e_sig))))
+        rep.energy_level_db.append(float(10 * np.log10(np.mean(e_energy))))
         rep.distances.append(float(np.linalg.norm(src - mics.mean(axis=0))))
     return rep
 
@@ -290,18 +302,23 @@ def format_report(report: ValidationReport) -> str:
         lines.append(_row("energy - signal engine (expected)", z.energy_vs_signal.stats()))
         if z.energy_vs_signal_equal.level:
             lines.append(_row("  of which equal heights", z.energy_vs_signal_equal.stats()))
-        if len(z.distances) > 2:
-            logd = np.log10(np.array(z.distances))
-            fit = [float(np.polyfit(logd, np.array(v), 1)[0]) for v in
-                   (z.truth_level_db, z.model_level_db)]  # fmt: skip
-            lines.append(f"  level against distance (dB per decade): ground truth {fit[0]:+.1f}, "
-                         f"signal engine {fit[1]:+.1f}")  # fmt: skip
+        fit = z.slopes()
+        if fit is not None:
+            lines.append(f"  level against distance (dB per decade): ground truth "
+                         f"{fit['truth']:+.1f}, signal engine {fit['signal']:+.1f}, energy "
+                         f"engine {fit['energy']:+.1f}")  # fmt: skip
     lines.append("")
     lines.append("motion (signal engine, 50 ms steps, against a 1 ms update): level bias, "
                  "ILD bias, ILD spread (dB)")  # fmt: skip
     for name, (lv, ild, sd) in report.motion.items():
         lines.append(f"  {name:<20}{lv:+7.3f} {ild:+7.3f} {sd:6.3f}")
     return "\n".join(lines)
+
+
+#: Bars of the late level: slope of level against log distance (dB per decade) and mean
+#: level (dB), each engine against the ground truth.
+SLOPE_BAR = 1.5
+LEVEL_BAR = 0.5
 
 
 def bars(report: ValidationReport) -> list[tuple[str, bool, str]]:
@@ -311,6 +328,21 @@ def bars(report: ValidationReport) -> list[tuple[str, bool, str]]:
         out.append((f"motion {name}: |level bias| < 0.1 dB", abs(lv) < 0.1, f"{lv:+.3f} dB"))
         out.append((f"motion {name}: |ILD bias| < 0.05 dB", abs(ild) < 0.05, f"{ild:+.3f} dB"))
     for z in report.zones:
+        # the late level: its slope against distance and the mean level (the tail decides
+        # both beyond a metre); the bars are a third of the 4.5 dB/decade and a third of
+        # the 1.5 dB that a tail fixed per zone missed by
+        fit = z.slopes()
+        if fit is not None:
+            for engine in ("signal", "energy"):
+                miss = fit[engine] - fit["truth"]
+                out.append((f"{z.zone.name}: {engine} engine's level slope within "
+                            f"{SLOPE_BAR} dB/decade of the ground truth's", abs(miss) < SLOPE_BAR,
+                            f"{fit[engine]:+.1f} against {fit['truth']:+.1f} "
+                            f"({miss:+.1f})"))  # fmt: skip
+        for engine, diffs in (("signal", z.signal_vs_truth), ("energy", z.energy_vs_truth)):
+            lv = diffs.stats()["level_mean"]
+            out.append((f"{z.zone.name}: {engine} engine's mean level within {LEVEL_BAR} dB of "
+                        f"the ground truth", abs(lv) < LEVEL_BAR, f"{lv:+.2f} dB"))  # fmt: skip
         dev = float(np.max(np.abs(np.array(z.model_t30) / z.zone.rt60 - 1.0)))
         out.append((f"{z.zone.name}: simulated T30 within 5 % of the target", dev < 0.05,
                     f"worst {100 * dev:.1f} %"))  # fmt: skip
