@@ -192,7 +192,7 @@ def test_scenario_weights_materials_by_its_source_and_reports_band_t30s():
     from auralservo.experiments.build import build_environment
     from auralservo.experiments.schema import zone_calibration_lines
 
-    zone = {"size": [5, 4, 2.8], "materials": "carpet_cotton"}
+    zone = {"size": [4, 3, 2.5], "materials": "ceiling_perforated_gypsum_board"}
     base = {"engine": "energy", "environment": {"zones": [zone]},
             "source": {"signal": {"kind": "pink"}}}  # fmt: skip
     room = build_environment(parse_scenario(base)).zones[0]
@@ -204,4 +204,7 @@ def test_scenario_weights_materials_by_its_source_and_reports_band_t30s():
     assert len(band_line) == 1
     t30s = [float(x.split()[-1]) for x in band_line[0].split(":", 2)[2].split(",")]
     assert t30s == pytest.approx(room.band_rt60s, abs=5e-4)
-    assert not any("octave-band" in ln for ln in zone_calibration_lines(parse_scenario(base).data))
+    broad_lines = zone_calibration_lines(parse_scenario(base).data)
+    assert not any("octave-band T30" in ln for ln in broad_lines)
+    assert "weighted by the source's octave-band shares" in broad_lines[0]
+    assert f"wall absorption {room.mean_absorption:.4f}" in broad_lines[0]

@@ -195,7 +195,7 @@ def build_environment(scenario: Scenario, noise_powers: list[float] | None = Non
         raise ScenarioError(f"environment: {exc}") from None
 
 
-def _material_band_weights(scenario: Scenario) -> tuple[float, ...] | None:
+def _material_band_weights(scenario: Scenario | dict[str, Any]) -> tuple[float, ...] | None:
     """The source's octave-band shares (:func:`.acoustics.bands.signal_band_powers`) when
     a zone has named materials and the mode is broadband, else None."""
     env = scenario["environment"]

@@ -514,8 +514,9 @@ def _wobble_seed(seed: int) -> int:
     return int(np.random.SeedSequence([seed, 1]).generate_state(1)[0])
 
 
-def _zone_rooms(data: dict[str, Any]) -> list[Any]:
-    """The zones as rooms: validates sizes, absorption and reverberation at parse time."""
+def _zone_rooms(data: dict[str, Any], band_weights: tuple[float, ...] | None = None) -> list[Any]:
+    """The zones as rooms: validates sizes, absorption and reverberation at parse time.
+    ``band_weights``: the source's band shares for named materials (as the run's)."""
     from ..acoustics.rooms import ShoeboxRoom
 
     rooms = []
@@ -526,9 +527,10 @@ def _zone_rooms(data: dict[str, Any]) -> list[Any]:
             acoustic = {"materials": zone["materials"] if zone["materials"] != "" else 1.0}
         air = bool(data["environment"]["air_absorption"])
         try:
+            weights = band_weights if "materials" in acoustic else None
             rooms.append(ShoeboxRoom(size=tuple(zone["size"]), origin=tuple(zone["origin"]),
                                      name=zone["name"], air_absorption=air,
-                                     **acoustic))  # fmt: skip
+                                     band_weights=weights, **acoustic))  # fmt: skip
         except ValueError as exc:
             raise _fail(f"environment.zones[{i}]", str(exc)) from None
     return rooms
@@ -739,9 +741,12 @@ def zone_calibration_lines(data: dict[str, Any]) -> list[str]:
     decays at that RT60 (and the inverse-Sabine absorption it replaces), its image
     model's T30 and whether air absorbs (ShoeboxRoom.calibration); in the octave-band
     mode, each band's T30 too (ShoeboxRoom.band_rt60s)."""
+    from .build import _material_band_weights
+
     lines = []
     octave = data["environment"].get("bands") == "octave"
-    for i, room in enumerate(_zone_rooms(data)):
+    weights = _material_band_weights(data)
+    for i, room in enumerate(_zone_rooms(data, weights)):
         if room.is_anechoic:
             lines.append(f"zone {i} ({room.name}): anechoic")
             continue
@@ -751,6 +756,8 @@ def zone_calibration_lines(data: dict[str, Any]) -> list[str]:
         lines.append(
             f"zone {i} ({room.name}): {target} -> wall absorption {c['absorption']:.4f}"
             + ("" if sabine is None else f" (inverse Sabine: {sabine:.4f})")
+            + ("" if room.band_weights is None else " (named materials weighted by the "
+               "source's octave-band shares)")
             + f", image-model T30 {c['model_t30_s']:.3f} s, air absorption "
             + ("on" if c["air_absorption"] else "off")
         )
