@@ -17,7 +17,7 @@ from auralservo.acoustics.bands import (
     spectrum_band_powers,
 )
 from auralservo.acoustics.energy_engine import EnergyEngine, _zone_stats_reference
-from auralservo.acoustics.rooms import ShoeboxRoom
+from auralservo.acoustics.rooms import WALLS, ShoeboxRoom
 from auralservo.acoustics.signals import PinkNoise, SpeechShapedNoise, WavFile, WhiteNoise
 from auralservo.core.paper import SAMPLE_RATE
 from auralservo.experiments.schema import ScenarioError, parse_scenario
@@ -168,16 +168,27 @@ def test_band_mode_against_pyroomacoustics_multiband_rirs():
 
 
 def test_broadband_materials_are_weighted_by_the_source_spectrum():
-    """Named materials averaged with the source's band shares: the dot product of the
-    shares with pyroomacoustics' resampled coefficients; a pink source weights the lows,
-    where carpet absorbs little; bad shares are refused."""
+    """Named materials averaged with the source's band shares (pyroomacoustics' resampled
+    coefficients), all walls scaled by one factor so that the broadband model's Sabine
+    reverberant energy with air equals the band-weighted one; a pink source weights the
+    lows, where carpet absorbs little; bad shares are refused."""
+    from auralservo.experiments.validate_bands import BAND_ROOMS
+
     shares = signal_band_powers(PinkNoise())
-    room = ShoeboxRoom((5.0, 4.0, 2.8), materials="carpet_cotton", band_weights=tuple(shares))
-    coeffs = np.array(material_band_absorption("carpet_cotton"))
-    assert room.wall_absorption[0] == pytest.approx(float(shares @ coeffs), rel=1e-12)
-    white = ShoeboxRoom((5.0, 4.0, 2.8), materials="carpet_cotton",
-                        band_weights=tuple(signal_band_powers(WhiteNoise())))  # fmt: skip
-    assert room.wall_absorption[0] < white.wall_absorption[0]
+    size, mats = BAND_ROOMS["office 5 x 4 x 2.8 m"]
+    room = ShoeboxRoom(size, materials=mats, band_weights=tuple(shares))
+    coeffs = np.array([material_band_absorption(mats[w]) for w in WALLS])  # (6, 8)
+    k = np.array(room.wall_absorption) / (coeffs @ shares)
+    assert np.allclose(k, k[0], rtol=1e-12)  # one factor for every wall
+    areas = np.array(room.wall_areas)
+    air = 4.0 * band_air_coefficients() * room.volume
+    white = spectrum_band_powers(np.array([0.0, 1e6]), np.array([1.0, 1.0]))
+    model = float(white @ (1.0 / (areas @ np.array(room.wall_absorption) + air)))
+    assert model == pytest.approx(float(shares @ (1.0 / (areas @ coeffs + air))), rel=1e-6)
+    carpet = ShoeboxRoom((5.0, 4.0, 2.8), materials="carpet_cotton", band_weights=tuple(shares))
+    white_carpet = ShoeboxRoom((5.0, 4.0, 2.8), materials="carpet_cotton",
+                               band_weights=tuple(signal_band_powers(WhiteNoise())))  # fmt: skip
+    assert carpet.wall_absorption[0] < white_carpet.wall_absorption[0]
     # coefficients, and rt60 zones, do not depend on the weights
     flat = ShoeboxRoom((5.0, 4.0, 2.8), materials=0.3, band_weights=tuple(shares))
     assert flat.wall_absorption == (0.3,) * 6

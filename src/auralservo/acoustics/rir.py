@@ -33,8 +33,17 @@ The late part (DESIGN.md section 5, after gpuRIR and Lehmann and Johansson
   early part's energy;
 * it is scaled by ``1 / Q`` for a source of directivity factor ``Q`` (the
   reverberant field is fed by the total radiated power);
-* it is fixed per episode (drawn once from ``rng``): late reverberation
-  barely depends on position;
+* its waveform is fixed per episode (drawn once from ``rng``), and its level follows the
+  pose (:meth:`RIRModel.pose_tail_factor`): the late energy (order > ``max_order``) of the
+  zone's full image lattice, fitted once per zone against the source-microphone distance
+  and their height difference (:func:`.decay.late_energy_fit`).  The lattice's late energy
+  barely depends on distance (less than 0.15 dB per metre: the late part starts long after
+  the direct sound, unlike Barron's ``exp(-13.8 r / (c T60))``, which
+  ``benchmarks/late_level.py`` measures farther from pyroomacoustics), but it lies 0.4-1.6
+  dB below the level the handover constant ``C`` gives, and at equal heights the floor and
+  ceiling images of cells ``2n`` and ``-2n`` coincide and add as amplitudes (+1.5 dB,
+  lost within a few millimetres of height difference).  Zones whose lattice is too large
+  to enumerate keep the handover level;
 * it is decorrelated between the two microphones with the coherence of a
   diffuse field, ``sinc(k d)``, by mixing two independent noises per
   frequency bin with the Cholesky factor of the 2x2 coherence matrix;

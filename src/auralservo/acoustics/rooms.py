@@ -37,8 +37,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import pyroomacoustics as pra
 from numpy.typing import ArrayLike
+from scipy.optimize import brentq
 
-from .bands import band_air_coefficients, band_centers, material_band_absorption
+from .bands import (
+    band_air_coefficients,
+    band_centers,
+    material_band_absorption,
+    spectrum_band_powers,
+)
 from .decay import (
     band_envelope_t30s,
     calibrate_absorption,
@@ -211,6 +217,8 @@ class ShoeboxRoom:
                 object.__setattr__(self, "materials", tuple((w, mats[w]) for w in WALLS))
             else:
                 absorption = (_wall_absorption(mats, "all walls", weights),) * 6
+            if weights is not None:
+                absorption = self._energy_matched(absorption, weights)
             rt = self._sabine(absorption, c) if not all(a >= 1.0 for a in absorption) else 0.0
             if not rt <= MAX_RT60:
                 raise ValueError(
@@ -227,6 +235,42 @@ class ShoeboxRoom:
             )
         object.__setattr__(self, "wall_absorption", absorption)
         object.__setattr__(self, "full_order", int(order))
+
+    def _energy_matched(
+        self, absorption: tuple[float, ...], weights: tuple[float, ...]
+    ) -> tuple[float, ...]:
+        """The spectrum-weighted wall absorption scaled by one factor so that the broadband
+        model's reverberant energy equals the source's band-weighted one (Sabine's steady
+        state with air, ``1 / (sum_w S_w a_w + 4 m V)``): the bands that air absorbs most
+        (a white source's highs) then count for less, as they do in each band."""
+        named = self.materials if isinstance(self.materials, tuple) else None
+        walls = [v for _, v in named] if named is not None else [self.materials] * 6
+        if not any(isinstance(v, str) for v in walls):  # coefficients: flat in frequency
+            return absorption
+        n = len(weights)
+        a_band = np.array([material_band_absorption(v) if isinstance(v, str) else (float(v),) * n
+                           for v in walls])  # (6, n)  # fmt: skip
+        areas = np.array(self.wall_areas)
+        m = band_air_coefficients() if self.air_absorption else np.zeros(n)
+        air_area = 4.0 * m * self.volume
+        target = float(np.dot(weights, 1.0 / (areas @ a_band + air_area)))
+        # the broadband air gain is white noise's: its band shares
+        white = spectrum_band_powers(np.array([0.0, 1e6]), np.array([1.0, 1.0]))
+        base = float(areas @ np.asarray(absorption))
+        if base <= 0.0:
+            return absorption
+        top = 1.0 / max(absorption)
+
+        def miss(k: float) -> float:
+            return float(np.dot(white, 1.0 / (k * base + air_area))) - target
+
+        if miss(top) > 0.0:  # even the most absorbing wall at 1 is not enough
+            k = top
+        elif miss(1e-6) < 0.0:
+            k = 1e-6
+        else:
+            k = brentq(miss, 1e-6, top, xtol=1e-9)
+        return tuple(float(min(1.0, k * a)) for a in absorption)
 
     def _check_band_weights(self) -> tuple[float, ...] | None:
         """``band_weights`` checked and normalised (stored so), or None."""
