@@ -18,6 +18,10 @@ model's own Schroeder T30 equals the target:
   T30 (Brent's method), cached per room.
 
 The same T30 is measured on the full-order pyroomacoustics RIR in ``auralservo validate``.
+
+:func:`late_energy_fit` sums the same lattice's late part (reflection order above the
+early model's) for pairs at 0.5-6 m and fits its energy against distance and height
+difference: the level of the diffuse tail at each pose (:mod:`.rir`).
 """
 
 from __future__ import annotations
@@ -493,5 +497,5 @@ def late_energy_fit(
     g0 = float(np.mean([g[0] for g in gains]))
     profile = np.mean([g for g in gains if len(g) == len(_LATE_DZ)], axis=0)
     area = float(np.trapezoid(profile, _LATE_DZ))
-    width = 2.0 * area / profile[0] if profile[0] > 0 else 0.0
-    return LateFit(float(log_a), float(slope), float(rs.max()), g0, width)
+    width = 2.0 * area / float(profile[0]) if profile[0] > 0 else 0.0
+    return LateFit(float(log_a), float(slope), float(rs.max()), g0, float(width))
