@@ -17,7 +17,7 @@ from auralservo.acoustics.bands import (
     spectrum_band_powers,
 )
 from auralservo.acoustics.energy_engine import EnergyEngine, _zone_stats_reference
-from auralservo.acoustics.rooms import ShoeboxRoom
+from auralservo.acoustics.rooms import WALLS, ShoeboxRoom
 from auralservo.acoustics.signals import PinkNoise, SpeechShapedNoise, WavFile, WhiteNoise
 from auralservo.core.paper import SAMPLE_RATE
 from auralservo.experiments.schema import ScenarioError, parse_scenario
@@ -162,3 +162,60 @@ def test_band_mode_against_pyroomacoustics_multiband_rirs():
     assert abs(band["level_mean"]) < 0.5 and band["level_max"] < 1.5
     assert band["ild_max"] < 0.8
     assert abs(band["level_mean"]) < abs(broad["level_mean"]) - 1.0
+    # the broadband mode with the materials weighted by the source's band shares is nearer
+    weighted = rep.weighted["pink"].stats()
+    assert abs(weighted["level_mean"]) < abs(broad["level_mean"]) - 0.5
+
+
+def test_broadband_materials_are_weighted_by_the_source_spectrum():
+    """Named materials averaged with the source's band shares (pyroomacoustics' resampled
+    coefficients), all walls scaled by one factor so that the broadband model's Sabine
+    reverberant energy with air equals the band-weighted one; a pink source weights the
+    lows, where carpet absorbs little; bad shares are refused."""
+    from auralservo.experiments.validate_bands import BAND_ROOMS
+
+    shares = signal_band_powers(PinkNoise())
+    size, mats = BAND_ROOMS["office 5 x 4 x 2.8 m"]
+    room = ShoeboxRoom(size, materials=mats, band_weights=tuple(shares))
+    coeffs = np.array([material_band_absorption(mats[w]) for w in WALLS])  # (6, 8)
+    k = np.array(room.wall_absorption) / (coeffs @ shares)
+    assert np.allclose(k, k[0], rtol=1e-12)  # one factor for every wall
+    areas = np.array(room.wall_areas)
+    air = 4.0 * band_air_coefficients() * room.volume
+    white = spectrum_band_powers(np.array([0.0, 1e6]), np.array([1.0, 1.0]))
+    model = float(white @ (1.0 / (areas @ np.array(room.wall_absorption) + air)))
+    assert model == pytest.approx(float(shares @ (1.0 / (areas @ coeffs + air))), rel=1e-6)
+    carpet = ShoeboxRoom((5.0, 4.0, 2.8), materials="carpet_cotton", band_weights=tuple(shares))
+    white_carpet = ShoeboxRoom((5.0, 4.0, 2.8), materials="carpet_cotton",
+                               band_weights=tuple(signal_band_powers(WhiteNoise())))  # fmt: skip
+    assert carpet.wall_absorption[0] < white_carpet.wall_absorption[0]
+    # coefficients, and rt60 zones, do not depend on the weights
+    flat = ShoeboxRoom((5.0, 4.0, 2.8), materials=0.3, band_weights=tuple(shares))
+    assert flat.wall_absorption == (0.3,) * 6
+    for bad in ((1.0,) * 3, (-1.0,) + (1.0,) * 7, (0.0,) * 8, (float("nan"),) * 8):
+        with pytest.raises(ValueError, match="band_weights"):
+            ShoeboxRoom((5.0, 4.0, 2.8), materials="carpet_cotton", band_weights=bad)
+
+
+def test_scenario_weights_materials_by_its_source_and_reports_band_t30s():
+    """A scenario of named materials in the broadband mode weights them by its source's
+    band shares; the resolved scenario lists each band's T30 in the octave-band mode."""
+    from auralservo.experiments.build import build_environment
+    from auralservo.experiments.schema import zone_calibration_lines
+
+    zone = {"size": [4, 3, 2.5], "materials": "ceiling_perforated_gypsum_board"}
+    base = {"engine": "energy", "environment": {"zones": [zone]},
+            "source": {"signal": {"kind": "pink"}}}  # fmt: skip
+    room = build_environment(parse_scenario(base)).zones[0]
+    assert room.band_weights == pytest.approx(tuple(signal_band_powers(PinkNoise())))
+    octave = parse_scenario({**base, "environment": {"zones": [zone], "bands": "octave"}})
+    assert build_environment(octave).zones[0].band_weights is None  # the bands do it
+    lines = zone_calibration_lines(octave.data)
+    band_line = [ln for ln in lines if "octave-band T30" in ln]
+    assert len(band_line) == 1
+    t30s = [float(x.split()[-1]) for x in band_line[0].split(":", 2)[2].split(",")]
+    assert t30s == pytest.approx(room.band_rt60s, abs=5e-4)
+    broad_lines = zone_calibration_lines(parse_scenario(base).data)
+    assert not any("octave-band T30" in ln for ln in broad_lines)
+    assert "weighted by the source's octave-band shares" in broad_lines[0]
+    assert f"wall absorption {room.mean_absorption:.4f}" in broad_lines[0]

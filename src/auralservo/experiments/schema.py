@@ -514,8 +514,9 @@ def _wobble_seed(seed: int) -> int:
     return int(np.random.SeedSequence([seed, 1]).generate_state(1)[0])
 
 
-def _zone_rooms(data: dict[str, Any]) -> list[Any]:
-    """The zones as rooms: validates sizes, absorption and reverberation at parse time."""
+def _zone_rooms(data: dict[str, Any], band_weights: tuple[float, ...] | None = None) -> list[Any]:
+    """The zones as rooms: validates sizes, absorption and reverberation at parse time.
+    ``band_weights``: the source's band shares for named materials (as the run's)."""
     from ..acoustics.rooms import ShoeboxRoom
 
     rooms = []
@@ -526,9 +527,10 @@ def _zone_rooms(data: dict[str, Any]) -> list[Any]:
             acoustic = {"materials": zone["materials"] if zone["materials"] != "" else 1.0}
         air = bool(data["environment"]["air_absorption"])
         try:
+            weights = band_weights if "materials" in acoustic else None
             rooms.append(ShoeboxRoom(size=tuple(zone["size"]), origin=tuple(zone["origin"]),
                                      name=zone["name"], air_absorption=air,
-                                     **acoustic))  # fmt: skip
+                                     band_weights=weights, **acoustic))  # fmt: skip
         except ValueError as exc:
             raise _fail(f"environment.zones[{i}]", str(exc)) from None
     return rooms
@@ -737,9 +739,14 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
 def zone_calibration_lines(data: dict[str, Any]) -> list[str]:
     """One line per zone: its RT60, the absorption calibrated so that its image model
     decays at that RT60 (and the inverse-Sabine absorption it replaces), its image
-    model's T30 and whether air absorbs (ShoeboxRoom.calibration)."""
+    model's T30 and whether air absorbs (ShoeboxRoom.calibration); in the octave-band
+    mode, each band's T30 too (ShoeboxRoom.band_rt60s)."""
+    from .build import _material_band_weights
+
     lines = []
-    for i, room in enumerate(_zone_rooms(data)):
+    octave = data["environment"].get("bands") == "octave"
+    weights = _material_band_weights(data)
+    for i, room in enumerate(_zone_rooms(data, weights)):
         if room.is_anechoic:
             lines.append(f"zone {i} ({room.name}): anechoic")
             continue
@@ -749,9 +756,17 @@ def zone_calibration_lines(data: dict[str, Any]) -> list[str]:
         lines.append(
             f"zone {i} ({room.name}): {target} -> wall absorption {c['absorption']:.4f}"
             + ("" if sabine is None else f" (inverse Sabine: {sabine:.4f})")
+            + ("" if room.band_weights is None else " (named materials weighted by the "
+               "source's octave-band shares)")
             + f", image-model T30 {c['model_t30_s']:.3f} s, air absorption "
             + ("on" if c["air_absorption"] else "off")
         )
+        if octave:
+            from ..acoustics.bands import band_centers
+
+            bands = ", ".join(f"{f:g} Hz {t:.3f}" for f, t in
+                              zip(band_centers(), room.band_rt60s, strict=True))  # fmt: skip
+            lines.append(f"zone {i} ({room.name}): octave-band T30 (s): {bands}")
     return lines
 
 
