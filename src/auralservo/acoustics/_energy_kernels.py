@@ -110,17 +110,18 @@ def tables(par):  # pragma: no cover - compiled
 @njit(cache=True, nogil=True)
 def scratch_sizes(n_images, n_bins):  # pragma: no cover - compiled
     """Lengths of the float and integer scratch arrays of :func:`zone_stats_into`."""
-    return 2 * n_bins + 4 * n_images, 2 * n_images + 512
+    return 2 * n_bins + 6 * n_images, 2 * n_images + 512
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def coherent_sum(a, t, n, coh, coh_dx, keys, order, cnt):  # pragma: no cover - compiled
+def coherent_sum(a, t, n, coh, coh_dx, keys, order, cnt, srt):  # pragma: no cover - compiled
     """``sum_{i<j} a_i a_j rho(|t_j - t_i|)`` over the pairs closer than the coherence span
     (``rho``: the table ``coh``, spacing ``coh_dx``; 0 beyond it).
 
     The images are bucketed by arrival time in buckets of the span's width (a counting
     sort into ``order``, with the integer scratch ``keys`` and ``cnt``), so only the pairs
     in the same or adjacent buckets are examined: linear in ``n`` instead of a sort.
+    ``srt``: float scratch of ``2 n`` values (the amplitudes and times in bucket order).
     """
     coh_n = coh.size
     span = (coh_n - 1) * coh_dx
@@ -150,27 +151,29 @@ def coherent_sum(a, t, n, coh, coh_dx, keys, order, cnt):  # pragma: no cover - 
         k = keys[j]
         order[cnt[k]] = j
         cnt[k] += 1
+    # after the counting sort, cnt[k] is where bucket k ends: a pair's partner lies in its
+    # own bucket after it or in the next bucket, so each inner loop has a known end
+    # (no exit test per pair), and the span and the table's last value are applied by
+    # selects, not branches (the same terms added in the same order: the same sum)
+    top = coh_n - 1.0
+    sa = srt[0:n]
+    st = srt[n : 2 * n]
+    for q in range(n):
+        sa[q] = a[order[q]]
+        st[q] = t[order[q]]
     total = 0.0
     for p in range(n):
-        ia = order[p]
-        ka = keys[ia] + 1
-        ta = t[ia]
-        aa = a[ia]
-        for q in range(p + 1, n):
-            ib = order[q]
-            if keys[ib] > ka:
-                break
-            dt = abs(t[ib] - ta)
-            if dt > span:
-                continue
-            u = dt * inv_dx
-            k_c = int(u)
-            if k_c >= coh_n - 1:
-                rho = coh[coh_n - 1]
-            else:
-                w_c = u - k_c
-                rho = (1.0 - w_c) * coh[k_c] + w_c * coh[k_c + 1]
-            total += aa * a[ib] * rho
+        end = cnt[min(keys[order[p]] + 1, nbk - 1)]
+        ta = st[p]
+        aa = sa[p]
+        for q in range(p + 1, end):
+            dt = abs(st[q] - ta)
+            u = min(dt * inv_dx, top)
+            k_c = min(int(u), coh_n - 2)
+            w_c = u - k_c
+            rho = (1.0 - w_c) * coh[k_c] + w_c * coh[k_c + 1]
+            term = aa * sa[q] * rho
+            total += term if dt <= span else 0.0
     return total
 
 
@@ -245,6 +248,18 @@ def zone_geometry(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, par):  # pragma: no 
         extra = math.sqrt(dx * dx + dy * dy + dz * dz)
     return (True, x0, y0, z0, x1, y1, z1, r0x, r0y, r0z, r1x, r1y, r1z, px, py, pz,
             cx, cy, cz, extra)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def tail_scale_at(par, extra, px, py, pz, x0, y0, z0, x1, y1, z1):  # pragma: no cover - compiled
+    """The diffuse tail's scale at one pose (zone-local source ``p*`` and microphones
+    ``x0..z1``, the source's ``extra`` path outside the zone): ``signal_power / Q``, times
+    the outside factor ``(r / (r + extra))^2`` for a source outside the zone. The one place
+    that computes it: the full kernel and the batched fast mode both call it."""
+    if extra > 0.0:
+        r = par[P_OUTREF] / (par[P_OUTREF] + extra)
+        return par[P_TAILSCALE] * (r * r)
+    return par[P_TAILSCALE] * 1.0
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -389,8 +404,9 @@ def zone_stats_into(
     keys = iscr[0:n]
     order = iscr[n : 2 * n]
     cnt = iscr[2 * n :]
-    cross0 = 2.0 * coherent_sum(amps0, times0, n, coh, coh_dx, keys, order, cnt)
-    cross1 = 2.0 * coherent_sum(amps1, times1, n, coh, coh_dx, keys, order, cnt)
+    srt = fs[base + 4 * n : base + 6 * n]
+    cross0 = 2.0 * coherent_sum(amps0, times0, n, coh, coh_dx, keys, order, cnt, srt)
+    cross1 = 2.0 * coherent_sum(amps1, times1, n, coh, coh_dx, keys, order, cnt, srt)
     e_img0 += cross0
     e_img1 += cross1
     # lag-weighted image pairs, sum_jl e_j e_l w(bin_j - bin_l), over the occupied bins
@@ -429,11 +445,7 @@ def zone_stats_into(
             pair11 += 2.0 * w * c11
             pair01 += w * (c01 + c10)
 
-    if has_extra:
-        r = par[P_OUTREF] / (par[P_OUTREF] + extra)
-        tail_scale = par[P_TAILSCALE] * (r * r)
-    else:
-        tail_scale = par[P_TAILSCALE] * 1.0
+    tail_scale = tail_scale_at(par, extra, px, py, pz, x0, y0, z0, x1, y1, z1)
     e_tail = par[P_ETAIL] * tail_scale
     noise_amb = par[P_NOISE]
     noise = noise_amb + par[P_SELF]

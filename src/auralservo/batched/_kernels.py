@@ -147,7 +147,7 @@ def _direct(ax, ay, az, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef, ai
 @njit(cache=True, nogil=True)
 def mean_scratch(n_images):  # pragma: no cover - compiled
     """Lengths of the float and integer scratch of :func:`zone_means_into`."""
-    return 4 * n_images, 2 * n_images + 512
+    return 6 * n_images, 2 * n_images + 512
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -194,6 +194,7 @@ def zone_means_into(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, a
     keys = iscr[0:n]
     order = iscr[n : 2 * n]
     cnt = iscr[2 * n :]
+    srt = fs[4 * n : 6 * n]
     air_dr = par[ek.P_AIRDR]
     coh_dx = par[ek.P_COHDX]
     d0 = power * _direct(x0, y0, z0, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef,
@@ -201,13 +202,13 @@ def zone_means_into(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, a
     e_img0 = d0 + power * _image_sum(cx, cy, cz, r0x, r0y, r0z, imt, extra, min_d2, spm,
                                      cardioid, p, q, fx, fy, fz, coef, air, air_dr, amp,
                                      tim)  # fmt: skip
-    e_img0 += 2.0 * power * ek.coherent_sum(amp, tim, n, coh, coh_dx, keys, order, cnt)
+    e_img0 += 2.0 * power * ek.coherent_sum(amp, tim, n, coh, coh_dx, keys, order, cnt, srt)
     d1 = power * _direct(x1, y1, z1, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef,
                          air, air_dr, amp, tim)  # fmt: skip
     e_img1 = d1 + power * _image_sum(cx, cy, cz, r1x, r1y, r1z, imt, extra, min_d2, spm,
                                      cardioid, p, q, fx, fy, fz, coef, air, air_dr, amp,
                                      tim)  # fmt: skip
-    e_img1 += 2.0 * power * ek.coherent_sum(amp, tim, n, coh, coh_dx, keys, order, cnt)
+    e_img1 += 2.0 * power * ek.coherent_sum(amp, tim, n, coh, coh_dx, keys, order, cnt, srt)
     if has_extra:
         r = par[_P_OUTREF] / (par[_P_OUTREF] + extra)
         tail_scale = par[_P_TAILSCALE] * (r * r)
