@@ -96,8 +96,8 @@ def bias(sc) -> dict:
         ek.zone_stats(*args, world.engine_par(i), img[img_off[r]:img_off[r + 1]],
                       g[g_off[r]:g_off[r + 1]], wbv[wbv_off[r]:wbv_off[r + 1]], world._kern,
                       full[i])  # fmt: skip
-        bk.zone_means(*args, world.par[i], t.air[t.air_off[r]:t.air_off[r + 1]], t.coh, imt[r],
-                      world._coef, fast[i])  # fmt: skip
+        bk.zone_means(*args, world.par[i], t.acoef[r], t.inv_dmax[r], t.coh, imt[r],
+                      t.pairs[r, :, : t.npair[r]], world._coef, fast[i])  # fmt: skip
         f0, f1 = fast[i, 0], fast[i, 1]
         rc = bk._relative(world.rel_cov[i], fast[i, 2])  # at this pose's direct share
         fast[i, 2:] = (rc[0] * f0 * f0, rc[1] * f0 * f1, rc[2] * f1 * f1)

@@ -154,8 +154,8 @@ def test_the_fast_modes_mean_energies_are_the_full_models(name):
         # the engine's own kernel, on the engine's packed parameters (scalars and tables)
         s_full = ek.zone_stats(*args, world.engine_par(i), img[sl], g[g_off[r]:g_off[r + 1]],
                                wbv[wbv_off[r]:wbv_off[r + 1]], world._kern, full)  # fmt: skip
-        s_fast = bk.zone_means(*args, world.par[i], t.air[t.air_off[r]:t.air_off[r + 1]],
-                               t.coh, imt[r], world._coef, fast)  # fmt: skip
+        s_fast = bk.zone_means(*args, world.par[i], t.acoef[r], t.inv_dmax[r], t.coh, imt[r],
+                               t.pairs[r, :, : t.npair[r]], world._coef, fast)  # fmt: skip
         assert s_full == s_fast
         if s_full == ek.OK:
             np.testing.assert_allclose(fast[:2], full[:2], rtol=2e-5)

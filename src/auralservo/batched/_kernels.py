@@ -47,6 +47,13 @@ _BIN = ek.BIN
 #: Degree of the polynomial that stands for the fractional-delay kernel-energy table in
 #: the fast mode (fitted to the engine's table: within 1e-5 of its linear interpolation).
 KERNEL_DEGREE = 8
+#: Degree of the polynomial in path length that stands for a room's air table in the fast
+#: mode (within 4e-5 of its linear interpolation in the built-in rooms).
+AIR_DEGREE = 6
+#: Two images are a coherent pair of the fast mode when they share their horizontal
+#: mirror part and their vertical path parts differ by less than this (m), at the room's
+#: source and microphone heights: the floor/ceiling images that coincide in pairs.
+PAIR_TOLERANCE = 0.05
 
 
 def kernel_polynomial(kern: np.ndarray) -> np.ndarray:
@@ -58,70 +65,103 @@ def kernel_polynomial(kern: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.polynomial.chebyshev.cheb2poly(cheb)[::-1])
 
 
+def air_polynomial(air: np.ndarray, spacing: float) -> tuple[np.ndarray, float]:
+    """Power-series coefficients in ``y = 2 d / d_max - 1`` (highest first; ``y`` held at
+    1 beyond ``d_max``, as the table is held at its last value) fitted to the piecewise-
+    linear air table ``air`` (spacing ``spacing`` m from 0 m), and ``d_max``."""
+    d_max = (air.size - 1) * spacing
+    d = np.linspace(0.0, d_max, 20001)
+    ref = np.interp(d, np.arange(air.size) * spacing, air)
+    cheb = np.polynomial.chebyshev.chebfit(2.0 * d / d_max - 1.0, ref, AIR_DEGREE)
+    return np.ascontiguousarray(np.polynomial.chebyshev.cheb2poly(cheb)[::-1]), float(d_max)
+
+
+def vertical_pairs(imt: np.ndarray, source_z: float, mic_z: float) -> np.ndarray:
+    """The fast mode's coherent pairs of a room, (2, k) image indices ``i < j``: images
+    with the same horizontal mirror part (signs and offsets in x and y) whose vertical
+    path parts ``|mic_z - z_image|`` differ by less than :data:`PAIR_TOLERANCE` (``imt``:
+    the image table transposed, (7, n); image 0 is the direct path)."""
+    key = np.round(imt[[0, 1, 3, 4]].T, 9)
+    dz = np.abs(mic_z - (imt[2] * source_z + imt[5]))
+    pairs = [(i, j) for i in range(imt.shape[1]) for j in range(i + 1, imt.shape[1])
+             if (key[i] == key[j]).all() and abs(dz[i] - dz[j]) < PAIR_TOLERANCE]  # fmt: skip
+    return np.ascontiguousarray(np.array(pairs, dtype=np.int64).reshape(-1, 2).T)
+
+
 @njit(cache=True, nogil=True, error_model="numpy", fastmath={"reassoc", "contract"})
-def _image_sum(cx, cy, cz, ax, ay, az, imt, extra, min_d2, spm, cardioid, p, q, fx, fy, fz,
-               coef, air, air_dr, amp, tim):  # fmt: skip  # pragma: no cover - compiled
-    """Sum over the reflections (images 1..n-1) of one microphone's energies, without the
-    source power: branch-free loops over the image table's rows ``imt`` ((7, n): signs,
-    offsets, squared damping), which the compiler vectorizes (sums reassociated). Each
-    image's amplitude (sqrt of its energy without the kernel's) goes to ``amp[j]``, its
-    arrival time (samples) to ``tim[j]``, for the coherent pairs; ``amp`` and ``tim`` hold
-    ``2 n`` values (their second halves are scratch). ``air``: the air table (at least 2
-    values, spacing ``air_dr``; held at its last value)."""
-    sgx = imt[0]
-    sgy = imt[1]
-    sgz = imt[2]
-    ofx = imt[3]
-    ofy = imt[4]
-    ofz = imt[5]
-    dmp = imt[6]
-    # the polynomial's coefficients as scalars: Horner's rule unrolled (KERNEL_DEGREE = 8)
+def _image_rows(cx, cy, cz, a0x, a0y, a0z, a1x, a1y, a1z, imt, extra, min_d2, spm, p, q, fx,
+                fy, fz, coef, acoef, inv_dmax, wk):  # fmt: skip  # pragma: no cover - compiled
+    """Both microphones' sums over the reflections (images 1..n-1), without the source
+    power: one branch-free loop over the image table's rows ``imt`` ((7, n): signs,
+    offsets, squared damping) that the compiler vectorizes (sums reassociated; no table
+    lookup: the kernel energy and the air's gain are polynomials, ``coef`` and ``acoef``).
+    Each image's energy without the kernel's goes to ``wk[0, j]`` (left) and ``wk[2, j]``
+    (right), its arrival time (samples) to ``wk[1, j]`` and ``wk[3, j]``, for the
+    coherent pairs. Omnidirectional: ``p = 1, q = 0``."""
     k0, k1, k2, k3, k4, k5, k6, k7, k8 = (coef[0], coef[1], coef[2], coef[3], coef[4],
                                           coef[5], coef[6], coef[7], coef[8])  # fmt: skip
-    n = sgx.size
-    na = air.size
-    inv_dr = 1.0 / air_dr
-    if not cardioid:
-        p = 1.0
-        q = 0.0
-    # first the branch-free, vectorized loop: energies without the air (to ``amp``), path
-    # lengths (to ``dst``), arrival times; then the air table's lookups, a short scalar loop
-    dst = amp[n:]
+    b0, b1, b2, b3, b4, b5, b6 = (acoef[0], acoef[1], acoef[2], acoef[3], acoef[4], acoef[5],
+                                  acoef[6])  # fmt: skip
+    n = imt.shape[1]
+    acc0 = 0.0
+    acc1 = 0.0
     for j in range(1, n):
-        dx = ax - (sgx[j] * cx + ofx[j])
-        dy = ay - (sgy[j] * cy + ofy[j])
-        dz = az - (sgz[j] * cz + ofz[j])
-        d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
-        geo = math.sqrt(d2)
+        sx = imt[0, j]
+        sy = imt[1, j]
+        sz = imt[2, j]
+        ix = sx * cx + imt[3, j]
+        iy = sy * cy + imt[4, j]
+        iz = sz * cz + imt[5, j]
+        ux = sx * fx
+        uy = sy * fy
+        uz = sz * fz
+        dmp = imt[6, j]
+        # left microphone
+        dx = a0x - ix
+        dy = a0y - iy
+        dz = a0z - iz
+        geo = math.sqrt(max(dx * dx + dy * dy + dz * dz, min_d2))
         dist = geo + extra
         inv = 1.0 / dist
-        cos = (dx * (sgx[j] * fx) + dy * (sgy[j] * fy) + dz * (sgz[j] * fz)) / geo
-        cos = min(max(cos, -1.0), 1.0)
+        cos = min(max((dx * ux + dy * uy + dz * uz) / geo, -1.0), 1.0)
         gain = abs(p + q * cos)
         t = dist * spm
         x = 2.0 * (t - math.floor(t)) - 1.0
         ke = (((((((k0 * x + k1) * x + k2) * x + k3) * x + k4) * x + k5) * x + k6) * x
               + k7) * x + k8
-        amp[j] = (dmp[j] * inv * inv) * (gain * gain)
-        dst[j] = dist
-        tim[j] = t
-        tim[n + j] = ke
-    acc = 0.0
-    for j in range(1, n):
-        u = dst[j] * inv_dr
-        ka = min(int(u), na - 2)
-        wa = min(u - ka, 1.0)
-        amp2 = amp[j] * ((1.0 - wa) * air[ka] + wa * air[ka + 1])
-        acc += tim[n + j] * amp2
-        amp[j] = math.sqrt(amp2)
-    return acc
+        y = min(2.0 * dist * inv_dmax - 1.0, 1.0)
+        ag = (((((b0 * y + b1) * y + b2) * y + b3) * y + b4) * y + b5) * y + b6
+        amp2 = (dmp * inv * inv) * (gain * gain) * ag
+        acc0 += ke * amp2
+        wk[0, j] = amp2
+        wk[1, j] = t
+        # right microphone
+        dx = a1x - ix
+        dy = a1y - iy
+        dz = a1z - iz
+        geo = math.sqrt(max(dx * dx + dy * dy + dz * dz, min_d2))
+        dist = geo + extra
+        inv = 1.0 / dist
+        cos = min(max((dx * ux + dy * uy + dz * uz) / geo, -1.0), 1.0)
+        gain = abs(p + q * cos)
+        t = dist * spm
+        x = 2.0 * (t - math.floor(t)) - 1.0
+        ke = (((((((k0 * x + k1) * x + k2) * x + k3) * x + k4) * x + k5) * x + k6) * x
+              + k7) * x + k8
+        y = min(2.0 * dist * inv_dmax - 1.0, 1.0)
+        ag = (((((b0 * y + b1) * y + b2) * y + b3) * y + b4) * y + b5) * y + b6
+        amp2 = (dmp * inv * inv) * (gain * gain) * ag
+        acc1 += ke * amp2
+        wk[2, j] = amp2
+        wk[3, j] = t
+    return acc0, acc1
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def _direct(ax, ay, az, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef, air, air_dr,
-            amp, tim):  # fmt: skip  # pragma: no cover - compiled
-    """The direct path's energy at one microphone, without the source power (its
-    amplitude and arrival time to ``amp[0]``, ``tim[0]``)."""
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _direct(ax, ay, az, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef, acoef, inv_dmax
+            ):  # fmt: skip  # pragma: no cover - compiled
+    """The direct path at one microphone, without the source power: (energy, energy
+    without the kernel's, arrival time in samples)."""
     dx = ax - px
     dy = ay - py
     dz = az - pz
@@ -130,96 +170,98 @@ def _direct(ax, ay, az, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef, ai
     cos = (dx * (imt[0, 0] * fx) + dy * (imt[1, 0] * fy) + dz * (imt[2, 0] * fz)) / geo
     cos = min(max(cos, -1.0), 1.0)
     gain = abs(p + q * cos)
-    u = geo / air_dr
-    ka = min(int(u), air.size - 2)
-    wa = min(u - ka, 1.0)
-    amp2 = (imt[6, 0] / d2) * ((1.0 - wa) * air[ka] + wa * air[ka + 1]) * (gain * gain)
+    y = min(2.0 * geo * inv_dmax - 1.0, 1.0)
+    ag = acoef[0]
+    for c in range(1, acoef.size):
+        ag = ag * y + acoef[c]
+    amp2 = (imt[6, 0] / d2) * ag * (gain * gain)
     t = geo * spm
     x = 2.0 * (t - math.floor(t)) - 1.0
     ke = coef[0]
     for c in range(1, coef.size):
         ke = ke * x + coef[c]
-    amp[0] = math.sqrt(amp2)
-    tim[0] = t
-    return ke * amp2
+    return ke * amp2, amp2, t
 
 
-@njit(cache=True, nogil=True)
-def mean_scratch(n_images):  # pragma: no cover - compiled
-    """Lengths of the float and integer scratch of :func:`zone_means_into`."""
-    return 6 * n_images, 2 * n_images + 512
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _pair_sum(wk, row, pairs, coh, inv_dx, span):  # pragma: no cover - compiled
+    """``sum a_i a_j rho(|t_i - t_j|)`` over the fixed ``pairs`` ((2, k)), from the energies
+    ``wk[row]`` (``a = sqrt``) and times ``wk[row + 1]``; the engine's coherence table."""
+    top = coh.size - 1.0
+    total = 0.0
+    for k in range(pairs.shape[1]):
+        i = pairs[0, k]
+        j = pairs[1, k]
+        dt = abs(wk[row + 1, i] - wk[row + 1, j])
+        u = min(dt * inv_dx, top)
+        k_c = min(int(u), coh.size - 2)
+        w_c = u - k_c
+        rho = (1.0 - w_c) * coh[k_c] + w_c * coh[k_c + 1]
+        term = math.sqrt(wk[row, i] * wk[row, j]) * rho
+        total += term if dt <= span else 0.0
+    return total
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def zone_means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, air, coh, imt, coef,
-               out):  # fmt: skip  # pragma: no cover - compiled
+def zone_means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, acoef, inv_dmax, coh,
+               imt, pairs, coef, out):  # fmt: skip  # pragma: no cover - compiled
     """:func:`zone_means_into` with its scratch allocated."""
-    nf, ni = mean_scratch(imt.shape[1])
-    return zone_means_into(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, air, coh,
-                           imt, coef, out, np.empty(nf),
-                           np.empty(ni, dtype=np.int64))  # fmt: skip
+    return zone_means_into(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, acoef,
+                           inv_dmax, coh, imt, pairs, coef, out,
+                           np.empty((4, imt.shape[1])))  # fmt: skip
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def zone_means_into(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, air, coh, imt,
-                    coef, out, fs, iscr):  # fmt: skip  # pragma: no cover - compiled
-    """The mean energies of ``zone_stats`` alone (``out[0:2]``): no bins, no tail lookups.
+def zone_means_into(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, acoef, inv_dmax,
+                    coh, imt, pairs, coef, out, wk):  # fmt: skip  # pragma: no cover - compiled
+    """The fast mode's mean energies (``out[0:2]``) and the direct path's share of the
+    energy (``out[2]``): no bins, no tail lookups.
 
-    The same model as the mean part of ``_energy_kernels.zone_stats`` (tested against it):
-    images, air absorption (``air``: at least 2 values) and the coherent pairs
-    (``_energy_kernels.coherent_sum`` on the table ``coh``), with two approximations that
-    let the image sum vectorize: the sums are reassociated, and the kernel-energy table is
-    replaced by the polynomial ``coef`` (:func:`kernel_polynomial`). ``par``: the scalars;
-    ``imt`` is the image table transposed, (7, n); ``fs``, ``iscr``: scratch
-    (:func:`mean_scratch`). Returns ``zone_stats``'s status codes. Fast mode only.
+    The mean part of ``_energy_kernels.zone_stats`` (tested against it), simplified: the
+    images and the air absorption as there, but the kernel-energy and air tables replaced
+    by the polynomials ``coef`` and ``acoef`` (:func:`kernel_polynomial`,
+    :func:`air_polynomial`; ``inv_dmax = 1 / d_max``) and the sums reassociated, so that
+    the image sum vectorizes; and of the coherent pairs only the room's fixed
+    :func:`vertical_pairs` (the engine's coherence table ``coh``), not the pairs that
+    come within the kernel's span at some poses only. The tail's scale is the engine's
+    (``_energy_kernels.tail_scale_at``). ``par``: the scalars; ``imt``: the image table
+    transposed, (7, n); ``wk``: (4, n) scratch. Returns ``zone_stats``'s status codes.
     """
     ok, x0, y0, z0, x1, y1, z1, r0x, r0y, r0z, r1x, r1y, r1z, px, py, pz, cx, cy, cz, extra = (
         ek.zone_geometry(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, par)
     )
     if not ok:
         return ek.MIC_OUTSIDE
-    has_extra = extra > 0.0
     spm = par[_P_SPM]
     min_d2 = par[_P_MIND2]
     power = par[_P_SIGNAL]
-    if par[_P_MODE] == 1.0:
-        p = par[_P_P]
-    else:
-        p = 1.0  # omnidirectional: gain |1 + 0 cos| = 1
-    q = 1.0 - p
     cardioid = par[_P_MODE] == 1.0
-    n = imt.shape[1]
-    amp = fs[0 : 2 * n]
-    tim = fs[2 * n : 4 * n]
-    keys = iscr[0:n]
-    order = iscr[n : 2 * n]
-    cnt = iscr[2 * n :]
-    srt = fs[4 * n : 6 * n]
-    air_dr = par[ek.P_AIRDR]
+    p = par[_P_P] if cardioid else 1.0  # omnidirectional: gain |1 + 0 cos| = 1
+    q = 1.0 - p
+    d0, a2, t = _direct(x0, y0, z0, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef,
+                        acoef, inv_dmax)  # fmt: skip
+    wk[0, 0] = a2
+    wk[1, 0] = t
+    d1, a2, t = _direct(x1, y1, z1, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef,
+                        acoef, inv_dmax)  # fmt: skip
+    wk[2, 0] = a2
+    wk[3, 0] = t
+    r0, r1 = _image_rows(cx, cy, cz, r0x, r0y, r0z, r1x, r1y, r1z, imt, extra, min_d2, spm, p, q,
+                         fx, fy, fz, coef, acoef, inv_dmax, wk)  # fmt: skip
     coh_dx = par[ek.P_COHDX]
-    d0 = power * _direct(x0, y0, z0, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef,
-                         air, air_dr, amp, tim)  # fmt: skip
-    e_img0 = d0 + power * _image_sum(cx, cy, cz, r0x, r0y, r0z, imt, extra, min_d2, spm,
-                                     cardioid, p, q, fx, fy, fz, coef, air, air_dr, amp,
-                                     tim)  # fmt: skip
-    e_img0 += 2.0 * power * ek.coherent_sum(amp, tim, n, coh, coh_dx, keys, order, cnt, srt)
-    d1 = power * _direct(x1, y1, z1, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef,
-                         air, air_dr, amp, tim)  # fmt: skip
-    e_img1 = d1 + power * _image_sum(cx, cy, cz, r1x, r1y, r1z, imt, extra, min_d2, spm,
-                                     cardioid, p, q, fx, fy, fz, coef, air, air_dr, amp,
-                                     tim)  # fmt: skip
-    e_img1 += 2.0 * power * ek.coherent_sum(amp, tim, n, coh, coh_dx, keys, order, cnt, srt)
-    if has_extra:
-        r = par[_P_OUTREF] / (par[_P_OUTREF] + extra)
-        tail_scale = par[_P_TAILSCALE] * (r * r)
-    else:
-        tail_scale = par[_P_TAILSCALE] * 1.0
+    span = (coh.size - 1) * coh_dx
+    inv_dx = 1.0 / coh_dx
+    c0 = _pair_sum(wk, 0, pairs, coh, inv_dx, span)
+    c1 = _pair_sum(wk, 2, pairs, coh, inv_dx, span)
+    e_img0 = power * (d0 + r0 + 2.0 * c0)
+    e_img1 = power * (d1 + r1 + 2.0 * c1)
+    tail_scale = ek.tail_scale_at(par, extra, px, py, pz, x0, y0, z0, x1, y1, z1)
     e_tail = par[_P_ETAIL] * tail_scale
     noise = par[_P_NOISE] + par[_P_SELF]
     g1 = par[_P_GAIN]
     out[0] = (e_img0 + e_tail) + noise
     out[1] = g1 * ((e_img1 + e_tail) + noise)
-    out[2] = (d0 + d1) / (e_img0 + e_img1 + 2.0 * (e_tail + noise))  # the direct share
+    out[2] = power * (d0 + d1) / (e_img0 + e_img1 + 2.0 * (e_tail + noise))  # the direct share
     return ek.OK
 
 
@@ -287,49 +329,20 @@ CHUNK = 64
 
 
 @njit(cache=True, nogil=True)
-def _scratch(img_all, wbv_all, wbv_off, imt_all):  # pragma: no cover - compiled
-    """Float and int64 scratch large enough for any room's full or fast kernel."""
+def _scratch(img_off, wbv_off):  # pragma: no cover - compiled
+    """Float and int64 scratch large enough for any room's full kernel."""
     nb = 0
+    n_img = 0
     for r in range(wbv_off.size - 1):
         nb = max(nb, wbv_off[r + 1] - wbv_off[r])
-    n_img = imt_all.shape[2]
+        n_img = max(n_img, img_off[r + 1] - img_off[r])
     nf, ni = ek.scratch_sizes(n_img, nb)
     return np.empty(nf), np.empty(ni, dtype=np.int64)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def _hear(
-    i, pose, source, facing, geom, room, par, img_all, img_off, g_all, g_off, wbv_all,
-    wbv_off, air_all, air_off, coh, kern, imt_all, coef, rel_cov, fast, normals, cursor, stats,
-    energies, fs, iscr,
-):  # fmt: skip  # pragma: no cover - compiled
-    """Robot ``i`` hears one window at its pose: statistics, then one draw."""
-    m = _mics(pose[i, 0], pose[i, 1], pose[i, 2], geom[0], geom[1], geom[2])
-    r = room[i]
-    fx = math.cos(facing[i])
-    fy = math.sin(facing[i])
-    air = air_all[air_off[r]:air_off[r + 1]]
-    if fast:
-        status = zone_means_into(source[i, 0], source[i, 1], source[i, 2], m[0], m[1], m[2],
-                                 m[3], m[4], m[5], fx, fy, 0.0, par[i], air, coh,
-                                 imt_all[r], coef, stats[i], fs, iscr)  # fmt: skip
-        m0 = stats[i, 0]
-        m1 = stats[i, 1]
-        r00, r01, r11 = _relative(rel_cov[i], stats[i, 2])
-        stats[i, 2] = r00 * m0 * m0
-        stats[i, 3] = r01 * m0 * m1
-        stats[i, 4] = r11 * m1 * m1
-    else:
-        status = ek.zone_stats_into(source[i, 0], source[i, 1], source[i, 2], m[0], m[1], m[2],
-                                    m[3], m[4], m[5], fx, fy, 0.0, par[i], air, coh,
-                                    img_all[img_off[r]:img_off[r + 1]],
-                                    g_all[g_off[r]:g_off[r + 1]],
-                                    wbv_all[wbv_off[r]:wbv_off[r + 1]], kern, stats[i], fs,
-                                    iscr)  # fmt: skip
-    if status != ek.OK:
-        energies[i, 0] = np.nan
-        energies[i, 1] = np.nan
-        return
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _heard(i, stats, normals, cursor, energies):  # pragma: no cover - compiled
+    """Robot ``i``'s window: one draw from its statistics ``stats[i]``."""
     c = cursor[i]
     st = stats[i]
     e0, e1 = _draw(st[0], st[1], st[2], st[3], st[4], normals[i, c], normals[i, c + 1])
@@ -339,8 +352,56 @@ def _hear(
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def _hear(
+    i, pose, source, facing, geom, room, par, img_all, img_off, g_all, g_off, wbv_all,
+    wbv_off, air_all, air_off, coh, kern, normals, cursor, stats, energies, fs, iscr,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Robot ``i`` hears one window at its pose (full model): statistics, then one draw."""
+    m = _mics(pose[i, 0], pose[i, 1], pose[i, 2], geom[0], geom[1], geom[2])
+    r = room[i]
+    status = ek.zone_stats_into(source[i, 0], source[i, 1], source[i, 2], m[0], m[1], m[2], m[3],
+                                m[4], m[5], math.cos(facing[i]), math.sin(facing[i]), 0.0,
+                                par[i], air_all[air_off[r]:air_off[r + 1]], coh,
+                                img_all[img_off[r]:img_off[r + 1]], g_all[g_off[r]:g_off[r + 1]],
+                                wbv_all[wbv_off[r]:wbv_off[r + 1]], kern, stats[i], fs,
+                                iscr)  # fmt: skip
+    if status != ek.OK:
+        energies[i, 0] = np.nan
+        energies[i, 1] = np.nan
+        return
+    _heard(i, stats, normals, cursor, energies)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _hear_fast(
+    i, pose, source, facing, geom, room, par, acoef, inv_dmax, pairs, npair, coh, imt_all, coef,
+    rel_cov, normals, cursor, stats, energies, wk,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Robot ``i`` hears one window at its pose (fast mode): means, the relative covariance
+    at their direct share, then one draw."""
+    m = _mics(pose[i, 0], pose[i, 1], pose[i, 2], geom[0], geom[1], geom[2])
+    r = room[i]
+    st = stats[i]
+    status = zone_means_into(source[i, 0], source[i, 1], source[i, 2], m[0], m[1], m[2], m[3],
+                             m[4], m[5], math.cos(facing[i]), math.sin(facing[i]), 0.0, par[i],
+                             acoef[r], inv_dmax[r], coh, imt_all[r], pairs[r, :, :npair[r]],
+                             coef, st, wk)  # fmt: skip
+    if status != ek.OK:
+        energies[i, 0] = np.nan
+        energies[i, 1] = np.nan
+        return
+    m0 = st[0]
+    m1 = st[1]
+    r00, r01, r11 = _relative(rel_cov[i], st[2])
+    st[2] = r00 * m0 * m0
+    st[3] = r01 * m0 * m1
+    st[4] = r11 * m1 * m1
+    _heard(i, stats, normals, cursor, energies)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv, kern, imt,
-                coef, tab):  # fmt: skip  # pragma: no cover - compiled
+                pairs, coef, acoef, inv_dmax, tab):  # fmt: skip  # pragma: no cover - compiled
     """The fast mode's table ``tab`` (K, 4) of one episode, sorted by direct share: at K
     microphone midpoints from ``near`` (the desired pose's) to ``far`` (the start's),
     facing the source, the last one the ``start`` pose itself, the direct share of the
@@ -352,6 +413,7 @@ def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv,
     nf, ni = ek.scratch_sizes(img.shape[0], wbv.size)
     fs = np.empty(nf)
     iscr = np.empty(ni, dtype=np.int64)
+    wk = np.empty((4, imt.shape[1]))
     for k in range(k_n):
         w = k / (k_n - 1)
         mx = (1.0 - w) * near[0] + w * far[0]
@@ -366,7 +428,8 @@ def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv,
                                fy, 0.0, par, air, coh, img, g, wbv, kern, full, fs,
                                iscr)  # fmt: skip
         b = zone_means_into(src[0], src[1], src[2], m[0], m[1], m[2], m[3], m[4], m[5], fx, fy,
-                            0.0, par, air, coh, imt, coef, means, fs, iscr)  # fmt: skip
+                            0.0, par, acoef, inv_dmax, coh, imt, pairs, coef, means,
+                            wk)  # fmt: skip
         if a != ek.OK or b != ek.OK:  # both ends are inside the workspace
             for c in range(4):
                 tab[k, c] = tab[k - 1, c] if k > 0 else 0.0
@@ -385,17 +448,31 @@ def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv,
 @njit(cache=True, parallel=True, nogil=True, error_model="numpy")
 def observe(
     which, pose, source, facing, geom, room, par, img_all, img_off, g_all, g_off, wbv_all,
-    wbv_off, air_all, air_off, coh, kern, imt_all, coef, rel_cov, fast, normals, cursor, stats,
-    energies,
+    wbv_off, air_all, air_off, coh, kern, normals, cursor, stats, energies,
 ):  # fmt: skip  # pragma: no cover - compiled
-    """Robots ``which`` hear one window at their current poses (after a reset)."""
+    """Robots ``which`` hear one window at their current poses (full model, after a reset)."""
     n_chunks = (which.size + CHUNK - 1) // CHUNK
     for ch in prange(n_chunks):
-        fs, iscr = _scratch(img_all, wbv_all, wbv_off, imt_all)
+        fs, iscr = _scratch(img_off, wbv_off)
         for k in range(ch * CHUNK, min(which.size, (ch + 1) * CHUNK)):
             _hear(which[k], pose, source, facing, geom, room, par, img_all, img_off, g_all,
-                  g_off, wbv_all, wbv_off, air_all, air_off, coh, kern, imt_all, coef, rel_cov,
-                  fast, normals, cursor, stats, energies, fs, iscr)  # fmt: skip
+                  g_off, wbv_all, wbv_off, air_all, air_off, coh, kern, normals, cursor, stats,
+                  energies, fs, iscr)  # fmt: skip
+
+
+@njit(cache=True, parallel=True, nogil=True, error_model="numpy")
+def observe_fast(
+    which, pose, source, facing, geom, room, par, acoef, inv_dmax, pairs, npair, coh, imt_all,
+    coef, rel_cov, normals, cursor, stats, energies,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Robots ``which`` hear one window at their current poses (fast mode, after a reset)."""
+    n_chunks = (which.size + CHUNK - 1) // CHUNK
+    for ch in prange(n_chunks):
+        wk = np.empty((4, imt_all.shape[2]))
+        for k in range(ch * CHUNK, min(which.size, (ch + 1) * CHUNK)):
+            _hear_fast(which[k], pose, source, facing, geom, room, par, acoef, inv_dmax, pairs,
+                       npair, coh, imt_all, coef, rel_cov, normals, cursor, stats, energies,
+                       wk)  # fmt: skip
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -434,10 +511,11 @@ def _move(i, command, dt, limit, steps, pose, geom, box, ring, room, energies, s
 @njit(cache=True, parallel=True, nogil=True, error_model="numpy")
 def step(
     command, dt, limit, steps, pose, source, facing, geom, box, ring, room, par, img_all, img_off,
-    g_all, g_off, wbv_all, wbv_off, air_all, air_off, coh, kern, imt_all, coef, rel_cov, fast,
-    normals, cursor, stats, energies, status,
+    g_all, g_off, wbv_all, wbv_off, air_all, air_off, coh, kern, normals, cursor, stats,
+    energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
-    """One control period for every robot: move along the arc, check the walls, hear.
+    """One control period for every robot (full model): move along the arc, check the
+    walls, hear.
 
     Robots whose ``status`` is not RUNNING are skipped. ``status`` gets RUNNING,
     COLLISION (the pose left the workspace: energies NaN, no draw) or TIMEOUT (``steps``
@@ -448,7 +526,7 @@ def step(
     n = pose.shape[0]
     n_chunks = (n + CHUNK - 1) // CHUNK
     for ch in prange(n_chunks):
-        fs, iscr = _scratch(img_all, wbv_all, wbv_off, imt_all)
+        fs, iscr = _scratch(img_off, wbv_off)
         for i in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
             if status[i] != RUNNING:
                 continue  # an episode that ended: left as it is until it is reset
@@ -456,8 +534,31 @@ def step(
                          status):  # fmt: skip
                 continue
             _hear(i, pose, source, facing, geom, room, par, img_all, img_off, g_all, g_off,
-                  wbv_all, wbv_off, air_all, air_off, coh, kern, imt_all, coef, rel_cov, fast,
-                  normals, cursor, stats, energies, fs, iscr)  # fmt: skip
+                  wbv_all, wbv_off, air_all, air_off, coh, kern, normals, cursor, stats,
+                  energies, fs, iscr)  # fmt: skip
+            status[i] = TIMEOUT if steps[i] >= limit else RUNNING
+
+
+@njit(cache=True, parallel=True, nogil=True, error_model="numpy")
+def step_fast(
+    command, dt, limit, steps, pose, source, facing, geom, box, ring, room, par, acoef, inv_dmax,
+    pairs, npair, coh, imt_all, coef, rel_cov, normals, cursor, stats, energies, status,
+):  # fmt: skip  # pragma: no cover - compiled
+    """:func:`step` in the fast mode (:func:`zone_means_into` and the episode's relative
+    covariance table ``rel_cov``)."""
+    n = pose.shape[0]
+    n_chunks = (n + CHUNK - 1) // CHUNK
+    for ch in prange(n_chunks):
+        wk = np.empty((4, imt_all.shape[2]))
+        for i in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
+            if status[i] != RUNNING:
+                continue
+            if not _move(i, command, dt, limit, steps, pose, geom, box, ring, room, energies,
+                         status):  # fmt: skip
+                continue
+            _hear_fast(i, pose, source, facing, geom, room, par, acoef, inv_dmax, pairs, npair,
+                       coh, imt_all, coef, rel_cov, normals, cursor, stats, energies,
+                       wk)  # fmt: skip
             status[i] = TIMEOUT if steps[i] >= limit else RUNNING
 
 
@@ -487,5 +588,5 @@ def _drop_stale_cache(*dispatchers) -> None:
             pass
 
 
-_drop_stale_cache(_scratch, _hear, observe, _move, step, share_table, zone_means,
-                  zone_means_into)
+_drop_stale_cache(_scratch, _heard, _hear, _hear_fast, observe, observe_fast, _move, step,
+                  step_fast, share_table, zone_means, zone_means_into)

@@ -66,6 +66,9 @@ class _Room(NamedTuple):
     box: np.ndarray
     imt: np.ndarray  # img transposed, (7, n): the fast mode's rows
     air: np.ndarray  # the air table, at least 2 values (ones without air absorption)
+    acoef: np.ndarray  # the fast mode's air polynomial (_kernels.air_polynomial)
+    inv_dmax: float  # 1 / its distance range
+    pairs: np.ndarray  # the fast mode's coherent pairs, (2, k) (_kernels.vertical_pairs)
 
 
 class Tables(NamedTuple):
@@ -82,6 +85,10 @@ class Tables(NamedTuple):
     air: np.ndarray
     air_off: np.ndarray
     coh: np.ndarray  # the kernel-coherence table, the same for every room
+    acoef: np.ndarray  # (rooms, AIR_DEGREE + 1): the fast mode's air polynomials
+    inv_dmax: np.ndarray  # (rooms,)
+    pairs: np.ndarray  # (rooms, 2, most pairs): the fast mode's coherent pairs, padded
+    npair: np.ndarray  # (rooms,): how many of them are each room's
 
 
 class BatchedWorld:
@@ -182,7 +189,10 @@ class BatchedWorld:
         if air.size < 2:  # the compiled kernels' air table: none is a gain of one
             air = np.full(2, air[0] if air.size else 1.0)
         self._coh = coh
-        self._rooms.append(_Room(par, img, g, wbv, box, np.ascontiguousarray(img.T), air))
+        imt = np.ascontiguousarray(img.T)
+        acoef, d_max = bk.air_polynomial(air, float(par[ek.P_AIRDR]) if air.size > 2 else 1.0)
+        pairs = bk.vertical_pairs(imt, self.height, self.mics.height)
+        self._rooms.append(_Room(par, img, g, wbv, box, imt, air, acoef, 1.0 / d_max, pairs))
         self._kern = kern
         self._coef = bk.kernel_polynomial(kern)
         self._room_of[rt60] = len(self._rooms) - 1
@@ -205,8 +215,14 @@ class BatchedWorld:
             # room has the scenario's image order, so the same number of images
             imt = np.ascontiguousarray(np.stack([r.imt for r in self._rooms]))
             air, air_off = cat([r.air for r in self._rooms])
+            acoef = np.ascontiguousarray(np.stack([r.acoef for r in self._rooms]))
+            inv_dmax = np.array([r.inv_dmax for r in self._rooms])
+            npair = np.array([r.pairs.shape[1] for r in self._rooms], dtype=np.int64)
+            pairs = np.zeros((len(self._rooms), 2, max(1, int(npair.max()))), dtype=np.int64)
+            for k, r in enumerate(self._rooms):
+                pairs[k, :, : npair[k]] = r.pairs
             self._packed = Tables(img, img_off, g, g_off, wbv, wbv_off, box, imt, air, air_off,
-                                  self._coh)  # fmt: skip
+                                  self._coh, acoef, inv_dmax, pairs, npair)  # fmt: skip
         return self._packed
 
     def engine_par(self, i: int) -> np.ndarray:
@@ -302,8 +318,8 @@ class BatchedWorld:
         tab = np.zeros((SHARES, 4))
         bk.share_table(src, math.cos(ep.heading), math.sin(ep.heading), near, far,
                        np.array(ep.start, dtype=float), self._geom, par, room.air, self._coh,
-                       room.img, room.g, room.wbv, self._kern, room.imt, self._coef,
-                       tab)  # fmt: skip
+                       room.img, room.g, room.wbv, self._kern, room.imt, room.pairs, self._coef,
+                       room.acoef, room.inv_dmax, tab)  # fmt: skip
         return tab
 
     def _refill(self) -> None:
@@ -314,11 +330,16 @@ class BatchedWorld:
     def _observe(self, which: np.ndarray) -> None:
         self._refill()
         t = self._tables()
-        bk.observe(which, self.pose, self.source, self.facing, self._geom, self.room, self.par,
-                   t.img, t.img_off, t.g, t.g_off, t.wbv, t.wbv_off, t.air, t.air_off, t.coh,
-                   self._kern, t.imt, self._coef, self.rel_cov,
-                   self.mode == "fast", self.normals, self.cursor, self.stats,
-                   self.energies)  # fmt: skip
+        if self.mode == "fast":
+            bk.observe_fast(which, self.pose, self.source, self.facing, self._geom, self.room,
+                            self.par, t.acoef, t.inv_dmax, t.pairs, t.npair, t.coh, t.imt,
+                            self._coef, self.rel_cov, self.normals, self.cursor, self.stats,
+                            self.energies)  # fmt: skip
+        else:
+            bk.observe(which, self.pose, self.source, self.facing, self._geom, self.room,
+                       self.par, t.img, t.img_off, t.g, t.g_off, t.wbv, t.wbv_off, t.air,
+                       t.air_off, t.coh, self._kern, self.normals, self.cursor, self.stats,
+                       self.energies)  # fmt: skip
 
     # -- stepping ---------------------------------------------------------------------
     def step(self, commands: np.ndarray) -> BatchStatus:
@@ -336,11 +357,18 @@ class BatchedWorld:
             raise ValueError("commands must be finite")
         self._refill()
         t = self._tables()
-        bk.step(cmd, self.dt, self.limit, self.steps, self.pose, self.source, self.facing,
-                self._geom, t.box, self._ring, self.room, self.par, t.img, t.img_off, t.g,
-                t.g_off, t.wbv, t.wbv_off, t.air, t.air_off, t.coh, self._kern, t.imt,
-                self._coef, self.rel_cov, self.mode == "fast",
-                self.normals, self.cursor, self.stats, self.energies, self.status)  # fmt: skip
+        if self.mode == "fast":
+            bk.step_fast(cmd, self.dt, self.limit, self.steps, self.pose, self.source,
+                         self.facing, self._geom, t.box, self._ring, self.room, self.par,
+                         t.acoef, t.inv_dmax, t.pairs, t.npair, t.coh, t.imt, self._coef,
+                         self.rel_cov, self.normals, self.cursor, self.stats, self.energies,
+                         self.status)  # fmt: skip
+        else:
+            bk.step(cmd, self.dt, self.limit, self.steps, self.pose, self.source, self.facing,
+                    self._geom, t.box, self._ring, self.room, self.par, t.img, t.img_off, t.g,
+                    t.g_off, t.wbv, t.wbv_off, t.air, t.air_off, t.coh, self._kern,
+                    self.normals, self.cursor, self.stats, self.energies,
+                    self.status)  # fmt: skip
         st = self.status
         return BatchStatus(st, st == COLLISION, st == TIMEOUT)
 
