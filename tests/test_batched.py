@@ -129,7 +129,10 @@ def test_the_batched_law_refuses_what_it_does_not_run():
                                   "paper-quadrotor"])  # fmt: skip
 def test_the_fast_modes_mean_energies_are_the_full_models(name):
     """The fast mode's own image sum must stay the engine's model: if the engine's physics
-    changes, this fails until ``batched._kernels.zone_means`` follows."""
+    changes, this fails until ``batched._kernels.zone_means`` follows. Without the coherent
+    pairs (a zero coherence table in both) they agree to the fitted polynomials' 1e-4;
+    with them, the fast mode keeps only the floor/ceiling pairs: within 2 dB at every pose
+    and 0.1 dB on average."""
     sc = load_scenario(name)
     traj = sc["source"]["trajectory"]
     if traj["kind"] != "static":  # the room is what matters: a static white source in it
@@ -144,6 +147,7 @@ def test_the_fast_modes_mean_energies_are_the_full_models(name):
     full, fast = np.zeros(5), np.zeros(5)
     zone = sc["environment"]["zones"][0]
     lx, ly = zone["size"][:2]
+    level = []
     for i in range(world.n):
         r = world.room[i]
         pose = (rng.uniform(0.05, lx - 0.05), rng.uniform(0.05, ly - 0.05), rng.uniform(-3, 3))
@@ -151,14 +155,42 @@ def test_the_fast_modes_mean_energies_are_the_full_models(name):
         args = (*world.source[i].tolist(), *mics.tolist(), math.cos(world.facing[i]),
                 math.sin(world.facing[i]), 0.0)  # fmt: skip
         sl = slice(img_off[r], img_off[r + 1])
+        tables = (img[sl], g[g_off[r]:g_off[r + 1]], wbv[wbv_off[r]:wbv_off[r + 1]], world._kern)
+        fast_rest = (t.acoef[r], t.inv_dmax[r])
+        pairs = t.pairs[r, :, : t.npair[r]]
         # the engine's own kernel, on the engine's packed parameters (scalars and tables)
-        s_full = ek.zone_stats(*args, world.engine_par(i), img[sl], g[g_off[r]:g_off[r + 1]],
-                               wbv[wbv_off[r]:wbv_off[r + 1]], world._kern, full)  # fmt: skip
-        s_fast = bk.zone_means(*args, world.par[i], t.acoef[r], t.inv_dmax[r], t.coh, imt[r],
-                               t.pairs[r, :, : t.npair[r]], world._coef, fast)  # fmt: skip
+        par = world.engine_par(i)
+        s_full = ek.zone_stats(*args, par, *tables, full)
+        s_fast = bk.zone_means(*args, world.par[i], *fast_rest, t.coh, imt[r], pairs, world._coef,
+                               fast)  # fmt: skip
         assert s_full == s_fast
-        if s_full == ek.OK:
-            np.testing.assert_allclose(fast[:2], full[:2], rtol=2e-5)
+        if s_full != ek.OK:
+            continue
+        level.append(10 * np.log10(fast[:2] / full[:2]))
+        at = int(par[ek.P_COHAT])
+        par[at : at + int(par[ek.P_COHN])] = 0.0  # no coherent pairs
+        ek.zone_stats(*args, par, *tables, full)
+        bk.zone_means(*args, world.par[i], *fast_rest, np.zeros_like(t.coh), imt[r], pairs,
+                      world._coef, fast)  # fmt: skip
+        np.testing.assert_allclose(fast[:2], full[:2], rtol=1e-4)
+    level = np.array(level)
+    assert len(level) > 40
+    assert np.abs(level).max() < 2.0 and np.abs(level.mean(axis=0)).max() < 0.1
+
+
+def test_the_fast_modes_coherent_pairs_are_the_coinciding_floor_and_ceiling_images():
+    sc = load_scenario("paper-positioning")  # source and microphones 0.4 m high: pairs
+    world = BatchedWorld(sc, 1)
+    world.reset(0)
+    room = world._rooms[0]
+    imt, pairs = room.imt, room.pairs
+    assert pairs.shape[0] == 2 and pairs.shape[1] >= 2 and (pairs[0] < pairs[1]).all()
+    for i, j in pairs.T.tolist():
+        assert np.array_equal(imt[[0, 1, 3, 4], i], imt[[0, 1, 3, 4], j])  # horizontal part
+        dz = np.abs(0.4 - (imt[2] * 0.4 + imt[5]))
+        assert abs(dz[i] - dz[j]) < bk.PAIR_TOLERANCE
+    higher = bk.vertical_pairs(imt, 1.3, 0.4)  # a source 0.9 m above the microphones
+    assert higher.shape[1] < pairs.shape[1]
 
 
 def test_the_fast_modes_relative_covariance_is_the_full_models_at_its_table_poses():
@@ -170,9 +202,14 @@ def test_the_fast_modes_relative_covariance_is_the_full_models_at_its_table_pose
     tab = fast.rel_cov  # (robots, poses, 4): direct share, then the relative covariance
     assert (np.diff(tab[:, :, 0], axis=1) >= 0).all() and (tab[:, :, 0] > 0).all()
     assert (tab[:, :, 0] < 1).all() and (tab[:, :, 1] > 0).all()
-    # at the start (the table's far end), the fast stats are the full model's
-    np.testing.assert_allclose(fast.stats[:, :2], full.stats[:, :2], rtol=2e-5)
-    np.testing.assert_allclose(fast.stats[:, 2:], full.stats[:, 2:], rtol=1e-4)
+    # at the start (the table's far end), the fast covariance relative to its means is the
+    # full model's; the means differ by the coherent pairs the fast mode leaves out
+    def relative(st):
+        m0, m1 = st[:, 0], st[:, 1]
+        return np.column_stack([st[:, 2] / m0**2, st[:, 3] / (m0 * m1), st[:, 4] / m1**2])
+
+    np.testing.assert_allclose(relative(fast.stats), relative(full.stats), rtol=1e-12)
+    assert np.abs(10 * np.log10(fast.stats[:, :2] / full.stats[:, :2])).max() < 2.0
 
 
 def test_rooms_are_built_once_per_rt60_value_and_shared_between_robots():

@@ -95,7 +95,9 @@ def _image_rows(cx, cy, cz, a0x, a0y, a0z, a1x, a1y, a1z, imt, extra, min_d2, sp
     power: one branch-free loop over the image table's rows ``imt`` ((7, n): signs,
     offsets, squared damping) that the compiler vectorizes (sums reassociated; no table
     lookup: the kernel energy and the air's gain are polynomials, ``coef`` and ``acoef``).
-    Each image's energy without the kernel's goes to ``wk[0, j]`` (left) and ``wk[2, j]``
+    One square root and one division per image and microphone (the gain's cosine is not
+    clamped: it lies in [-1, 1] but for rounding). Each image's energy without the
+    kernel's goes to ``wk[0, j]`` (left) and ``wk[2, j]``
     (right), its arrival time (samples) to ``wk[1, j]`` and ``wk[3, j]``, for the
     coherent pairs. Omnidirectional: ``p = 1, q = 0``."""
     k0, k1, k2, k3, k4, k5, k6, k7, k8 = (coef[0], coef[1], coef[2], coef[3], coef[4],
@@ -120,18 +122,17 @@ def _image_rows(cx, cy, cz, a0x, a0y, a0z, a1x, a1y, a1z, imt, extra, min_d2, sp
         dx = a0x - ix
         dy = a0y - iy
         dz = a0z - iz
-        geo = math.sqrt(max(dx * dx + dy * dy + dz * dz, min_d2))
+        d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
+        geo = math.sqrt(d2)
         dist = geo + extra
-        inv = 1.0 / dist
-        cos = min(max((dx * ux + dy * uy + dz * uz) / geo, -1.0), 1.0)
-        gain = abs(p + q * cos)
+        gg = p * geo + q * (dx * ux + dy * uy + dz * uz)  # the gain |p + q cos|, times geo
         t = dist * spm
         x = 2.0 * (t - math.floor(t)) - 1.0
         ke = (((((((k0 * x + k1) * x + k2) * x + k3) * x + k4) * x + k5) * x + k6) * x
               + k7) * x + k8
         y = min(2.0 * dist * inv_dmax - 1.0, 1.0)
         ag = (((((b0 * y + b1) * y + b2) * y + b3) * y + b4) * y + b5) * y + b6
-        amp2 = (dmp * inv * inv) * (gain * gain) * ag
+        amp2 = (dmp * ag) * (gg * gg) / (dist * dist * d2)  # one division
         acc0 += ke * amp2
         wk[0, j] = amp2
         wk[1, j] = t
@@ -139,18 +140,17 @@ def _image_rows(cx, cy, cz, a0x, a0y, a0z, a1x, a1y, a1z, imt, extra, min_d2, sp
         dx = a1x - ix
         dy = a1y - iy
         dz = a1z - iz
-        geo = math.sqrt(max(dx * dx + dy * dy + dz * dz, min_d2))
+        d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
+        geo = math.sqrt(d2)
         dist = geo + extra
-        inv = 1.0 / dist
-        cos = min(max((dx * ux + dy * uy + dz * uz) / geo, -1.0), 1.0)
-        gain = abs(p + q * cos)
+        gg = p * geo + q * (dx * ux + dy * uy + dz * uz)  # the gain |p + q cos|, times geo
         t = dist * spm
         x = 2.0 * (t - math.floor(t)) - 1.0
         ke = (((((((k0 * x + k1) * x + k2) * x + k3) * x + k4) * x + k5) * x + k6) * x
               + k7) * x + k8
         y = min(2.0 * dist * inv_dmax - 1.0, 1.0)
         ag = (((((b0 * y + b1) * y + b2) * y + b3) * y + b4) * y + b5) * y + b6
-        amp2 = (dmp * inv * inv) * (gain * gain) * ag
+        amp2 = (dmp * ag) * (gg * gg) / (dist * dist * d2)  # one division
         acc1 += ke * amp2
         wk[2, j] = amp2
         wk[3, j] = t
@@ -352,54 +352,6 @@ def _heard(i, stats, normals, cursor, energies):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _hear(
-    i, pose, source, facing, geom, room, par, img_all, img_off, g_all, g_off, wbv_all,
-    wbv_off, air_all, air_off, coh, kern, normals, cursor, stats, energies, fs, iscr,
-):  # fmt: skip  # pragma: no cover - compiled
-    """Robot ``i`` hears one window at its pose (full model): statistics, then one draw."""
-    m = _mics(pose[i, 0], pose[i, 1], pose[i, 2], geom[0], geom[1], geom[2])
-    r = room[i]
-    status = ek.zone_stats_into(source[i, 0], source[i, 1], source[i, 2], m[0], m[1], m[2], m[3],
-                                m[4], m[5], math.cos(facing[i]), math.sin(facing[i]), 0.0,
-                                par[i], air_all[air_off[r]:air_off[r + 1]], coh,
-                                img_all[img_off[r]:img_off[r + 1]], g_all[g_off[r]:g_off[r + 1]],
-                                wbv_all[wbv_off[r]:wbv_off[r + 1]], kern, stats[i], fs,
-                                iscr)  # fmt: skip
-    if status != ek.OK:
-        energies[i, 0] = np.nan
-        energies[i, 1] = np.nan
-        return
-    _heard(i, stats, normals, cursor, energies)
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _hear_fast(
-    i, pose, source, facing, geom, room, par, acoef, inv_dmax, pairs, npair, coh, imt_all, coef,
-    rel_cov, normals, cursor, stats, energies, wk,
-):  # fmt: skip  # pragma: no cover - compiled
-    """Robot ``i`` hears one window at its pose (fast mode): means, the relative covariance
-    at their direct share, then one draw."""
-    m = _mics(pose[i, 0], pose[i, 1], pose[i, 2], geom[0], geom[1], geom[2])
-    r = room[i]
-    st = stats[i]
-    status = zone_means_into(source[i, 0], source[i, 1], source[i, 2], m[0], m[1], m[2], m[3],
-                             m[4], m[5], math.cos(facing[i]), math.sin(facing[i]), 0.0, par[i],
-                             acoef[r], inv_dmax[r], coh, imt_all[r], pairs[r, :, :npair[r]],
-                             coef, st, wk)  # fmt: skip
-    if status != ek.OK:
-        energies[i, 0] = np.nan
-        energies[i, 1] = np.nan
-        return
-    m0 = st[0]
-    m1 = st[1]
-    r00, r01, r11 = _relative(rel_cov[i], st[2])
-    st[2] = r00 * m0 * m0
-    st[3] = r01 * m0 * m1
-    st[4] = r11 * m1 * m1
-    _heard(i, stats, normals, cursor, energies)
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
 def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv, kern, imt,
                 pairs, coef, acoef, inv_dmax, tab):  # fmt: skip  # pragma: no cover - compiled
     """The fast mode's table ``tab`` (K, 4) of one episode, sorted by direct share: at K
@@ -445,40 +397,59 @@ def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv,
     tab[:, :] = sorted_tab
 
 
-@njit(cache=True, parallel=True, nogil=True, error_model="numpy")
-def observe(
-    which, pose, source, facing, geom, room, par, img_all, img_off, g_all, g_off, wbv_all,
-    wbv_off, air_all, air_off, coh, kern, normals, cursor, stats, energies,
+@njit(cache=True, nogil=True, error_model="numpy")
+def _hear(
+    i, m, source, fxy, room, par, img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all,
+    air_off, coh, kern, normals, cursor, stats, energies, fs, iscr,
 ):  # fmt: skip  # pragma: no cover - compiled
-    """Robots ``which`` hear one window at their current poses (full model, after a reset)."""
-    n_chunks = (which.size + CHUNK - 1) // CHUNK
-    for ch in prange(n_chunks):
-        fs, iscr = _scratch(img_off, wbv_off)
-        for k in range(ch * CHUNK, min(which.size, (ch + 1) * CHUNK)):
-            _hear(which[k], pose, source, facing, geom, room, par, img_all, img_off, g_all,
-                  g_off, wbv_all, wbv_off, air_all, air_off, coh, kern, normals, cursor, stats,
-                  energies, fs, iscr)  # fmt: skip
-
-
-@njit(cache=True, parallel=True, nogil=True, error_model="numpy")
-def observe_fast(
-    which, pose, source, facing, geom, room, par, acoef, inv_dmax, pairs, npair, coh, imt_all,
-    coef, rel_cov, normals, cursor, stats, energies,
-):  # fmt: skip  # pragma: no cover - compiled
-    """Robots ``which`` hear one window at their current poses (fast mode, after a reset)."""
-    n_chunks = (which.size + CHUNK - 1) // CHUNK
-    for ch in prange(n_chunks):
-        wk = np.empty((4, imt_all.shape[2]))
-        for k in range(ch * CHUNK, min(which.size, (ch + 1) * CHUNK)):
-            _hear_fast(which[k], pose, source, facing, geom, room, par, acoef, inv_dmax, pairs,
-                       npair, coh, imt_all, coef, rel_cov, normals, cursor, stats, energies,
-                       wk)  # fmt: skip
+    """Robot ``i`` hears one window with its microphones at ``m`` (:func:`_mics`; full
+    model): statistics, then one draw. ``fxy[i]``: the cosine and sine of its source's
+    heading."""
+    r = room[i]
+    status = ek.zone_stats_into(source[i, 0], source[i, 1], source[i, 2], m[0], m[1], m[2], m[3],
+                                m[4], m[5], fxy[i, 0], fxy[i, 1], 0.0, par[i],
+                                air_all[air_off[r]:air_off[r + 1]], coh,
+                                img_all[img_off[r]:img_off[r + 1]], g_all[g_off[r]:g_off[r + 1]],
+                                wbv_all[wbv_off[r]:wbv_off[r + 1]], kern, stats[i], fs,
+                                iscr)  # fmt: skip
+    if status != ek.OK:
+        energies[i, 0] = np.nan
+        energies[i, 1] = np.nan
+        return
+    _heard(i, stats, normals, cursor, energies)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _move(i, command, dt, limit, steps, pose, geom, box, ring, room, energies, status
+def _hear_fast(
+    i, m, source, fxy, room, par, acoef, inv_dmax, pairs, npair, coh, imt_all, coef, rel_cov,
+    normals, cursor, stats, energies, wk,
+):  # fmt: skip  # pragma: no cover - compiled
+    """:func:`_hear` in the fast mode: means, the relative covariance at their direct
+    share, then one draw."""
+    r = room[i]
+    st = stats[i]
+    status = zone_means_into(source[i, 0], source[i, 1], source[i, 2], m[0], m[1], m[2], m[3],
+                             m[4], m[5], fxy[i, 0], fxy[i, 1], 0.0, par[i], acoef[r],
+                             inv_dmax[r], coh, imt_all[r], pairs[r, :, :npair[r]], coef, st,
+                             wk)  # fmt: skip
+    if status != ek.OK:
+        energies[i, 0] = np.nan
+        energies[i, 1] = np.nan
+        return
+    m0 = st[0]
+    m1 = st[1]
+    r00, r01, r11 = _relative(rel_cov[i], st[2])
+    st[2] = r00 * m0 * m0
+    st[3] = r01 * m0 * m1
+    st[4] = r11 * m1 * m1
+    _heard(i, stats, normals, cursor, energies)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _move(i, command, dt, steps, pose, geom, box, ring, room, energies, status
           ):  # fmt: skip  # pragma: no cover - compiled
-    """Robot ``i`` moves along its arc; False (and COLLISION) if it left the workspace."""
+    """Robot ``i`` moves along its arc: (False, and COLLISION) if it left the workspace,
+    and its microphones (:func:`_mics`) at the new pose."""
     u = command[i, 0]
     omega = command[i, 1]
     x = pose[i, 0]
@@ -504,62 +475,119 @@ def _move(i, command, dt, limit, steps, pose, geom, box, ring, room, energies, s
         energies[i, 0] = np.nan
         energies[i, 1] = np.nan
         status[i] = COLLISION
-        return False
-    return True
+        return False, m
+    return True, m
 
 
-@njit(cache=True, parallel=True, nogil=True, error_model="numpy")
-def step(
-    command, dt, limit, steps, pose, source, facing, geom, box, ring, room, par, img_all, img_off,
-    g_all, g_off, wbv_all, wbv_off, air_all, air_off, coh, kern, normals, cursor, stats,
-    energies, status,
+@njit(cache=True, nogil=True, error_model="numpy")
+def _chunk(
+    ch, n, which, moving, command, dt, limit, steps, pose, source, fxy, geom, box, ring, room,
+    par, img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all, air_off, coh, kern, normals,
+    cursor, stats, energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
-    """One control period for every robot (full model): move along the arc, check the
-    walls, hear.
-
-    Robots whose ``status`` is not RUNNING are skipped. ``status`` gets RUNNING,
-    COLLISION (the pose left the workspace: energies NaN, no draw) or TIMEOUT (``steps``
-    reached ``limit``); ``steps`` counts each robot's steps. ``geom`` is (offset D_x,
-    spacing d, microphone height); ``box[room]`` the workspace of a room. The robots are
-    taken in chunks of :data:`CHUNK`, each with one scratch allocation.
-    """
-    n = pose.shape[0]
-    n_chunks = (n + CHUNK - 1) // CHUNK
-    for ch in prange(n_chunks):
-        fs, iscr = _scratch(img_off, wbv_off)
-        for i in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
+    """Chunk ``ch`` of :data:`CHUNK` robots (full model): each moves (if ``moving``) and
+    hears; ``which`` (when not ``moving``): the robots to hear, ``n`` of them."""
+    fs, iscr = _scratch(img_off, wbv_off)
+    for k in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
+        if moving:
+            i = k
             if status[i] != RUNNING:
                 continue  # an episode that ended: left as it is until it is reset
-            if not _move(i, command, dt, limit, steps, pose, geom, box, ring, room, energies,
-                         status):  # fmt: skip
+            ok, m = _move(i, command, dt, steps, pose, geom, box, ring, room, energies, status)
+            if not ok:
                 continue
-            _hear(i, pose, source, facing, geom, room, par, img_all, img_off, g_all, g_off,
-                  wbv_all, wbv_off, air_all, air_off, coh, kern, normals, cursor, stats,
-                  energies, fs, iscr)  # fmt: skip
+        else:
+            i = which[k]
+            m = _mics(pose[i, 0], pose[i, 1], pose[i, 2], geom[0], geom[1], geom[2])
+        _hear(i, m, source, fxy, room, par, img_all, img_off, g_all, g_off, wbv_all, wbv_off,
+              air_all, air_off, coh, kern, normals, cursor, stats, energies, fs,
+              iscr)  # fmt: skip
+        if moving:
+            status[i] = TIMEOUT if steps[i] >= limit else RUNNING
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _chunk_fast(
+    ch, n, which, moving, command, dt, limit, steps, pose, source, fxy, geom, box, ring, room,
+    par, acoef, inv_dmax, pairs, npair, coh, imt_all, coef, rel_cov, normals, cursor, stats,
+    energies, status,
+):  # fmt: skip  # pragma: no cover - compiled
+    """:func:`_chunk` in the fast mode."""
+    wk = np.empty((4, imt_all.shape[2]))
+    for k in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
+        if moving:
+            i = k
+            if status[i] != RUNNING:
+                continue
+            ok, m = _move(i, command, dt, steps, pose, geom, box, ring, room, energies, status)
+            if not ok:
+                continue
+        else:
+            i = which[k]
+            m = _mics(pose[i, 0], pose[i, 1], pose[i, 2], geom[0], geom[1], geom[2])
+        _hear_fast(i, m, source, fxy, room, par, acoef, inv_dmax, pairs, npair, coh, imt_all,
+                   coef, rel_cov, normals, cursor, stats, energies, wk)  # fmt: skip
+        if moving:
             status[i] = TIMEOUT if steps[i] >= limit else RUNNING
 
 
 @njit(cache=True, parallel=True, nogil=True, error_model="numpy")
-def step_fast(
-    command, dt, limit, steps, pose, source, facing, geom, box, ring, room, par, acoef, inv_dmax,
-    pairs, npair, coh, imt_all, coef, rel_cov, normals, cursor, stats, energies, status,
+def run(
+    n, which, moving, command, dt, limit, steps, pose, source, fxy, geom, box, ring, room, par,
+    img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all, air_off, coh, kern, normals,
+    cursor, stats, energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
-    """:func:`step` in the fast mode (:func:`zone_means_into` and the episode's relative
-    covariance table ``rel_cov``)."""
-    n = pose.shape[0]
-    n_chunks = (n + CHUNK - 1) // CHUNK
-    for ch in prange(n_chunks):
-        wk = np.empty((4, imt_all.shape[2]))
-        for i in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
-            if status[i] != RUNNING:
-                continue
-            if not _move(i, command, dt, limit, steps, pose, geom, box, ring, room, energies,
-                         status):  # fmt: skip
-                continue
-            _hear_fast(i, pose, source, facing, geom, room, par, acoef, inv_dmax, pairs, npair,
-                       coh, imt_all, coef, rel_cov, normals, cursor, stats, energies,
-                       wk)  # fmt: skip
-            status[i] = TIMEOUT if steps[i] >= limit else RUNNING
+    """One control period for every robot (full model; ``moving``), or the first window
+    of the robots ``which`` (after a reset), in chunks of :data:`CHUNK` over the threads.
+
+    Moving: robots whose ``status`` is not RUNNING are skipped; ``status`` gets RUNNING,
+    COLLISION (the pose left the workspace: energies NaN, no draw) or TIMEOUT (``steps``
+    reached ``limit``); ``steps`` counts each robot's steps. ``geom`` is (offset D_x,
+    spacing d, microphone height); ``box[room]`` the workspace of a room.
+    """
+    for ch in prange((n + CHUNK - 1) // CHUNK):
+        _chunk(ch, n, which, moving, command, dt, limit, steps, pose, source, fxy, geom, box,
+               ring, room, par, img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all,
+               air_off, coh, kern, normals, cursor, stats, energies, status)  # fmt: skip
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def run_serial(
+    n, which, moving, command, dt, limit, steps, pose, source, fxy, geom, box, ring, room, par,
+    img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all, air_off, coh, kern, normals,
+    cursor, stats, energies, status,
+):  # fmt: skip  # pragma: no cover - compiled
+    """:func:`run` on the calling thread (one thread: no hand-over to a worker)."""
+    for ch in range((n + CHUNK - 1) // CHUNK):
+        _chunk(ch, n, which, moving, command, dt, limit, steps, pose, source, fxy, geom, box,
+               ring, room, par, img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all,
+               air_off, coh, kern, normals, cursor, stats, energies, status)  # fmt: skip
+
+
+@njit(cache=True, parallel=True, nogil=True, error_model="numpy")
+def run_fast(
+    n, which, moving, command, dt, limit, steps, pose, source, fxy, geom, box, ring, room, par,
+    acoef, inv_dmax, pairs, npair, coh, imt_all, coef, rel_cov, normals, cursor, stats,
+    energies, status,
+):  # fmt: skip  # pragma: no cover - compiled
+    """:func:`run` in the fast mode."""
+    for ch in prange((n + CHUNK - 1) // CHUNK):
+        _chunk_fast(ch, n, which, moving, command, dt, limit, steps, pose, source, fxy, geom,
+                    box, ring, room, par, acoef, inv_dmax, pairs, npair, coh, imt_all, coef,
+                    rel_cov, normals, cursor, stats, energies, status)  # fmt: skip
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def run_fast_serial(
+    n, which, moving, command, dt, limit, steps, pose, source, fxy, geom, box, ring, room, par,
+    acoef, inv_dmax, pairs, npair, coh, imt_all, coef, rel_cov, normals, cursor, stats,
+    energies, status,
+):  # fmt: skip  # pragma: no cover - compiled
+    """:func:`run_fast` on the calling thread."""
+    for ch in range((n + CHUNK - 1) // CHUNK):
+        _chunk_fast(ch, n, which, moving, command, dt, limit, steps, pose, source, fxy, geom,
+                    box, ring, room, par, acoef, inv_dmax, pairs, npair, coh, imt_all, coef,
+                    rel_cov, normals, cursor, stats, energies, status)  # fmt: skip
 
 
 def _drop_stale_cache(*dispatchers) -> None:
@@ -588,5 +616,5 @@ def _drop_stale_cache(*dispatchers) -> None:
             pass
 
 
-_drop_stale_cache(_scratch, _heard, _hear, _hear_fast, observe, observe_fast, _move, step,
-                  step_fast, share_table, zone_means, zone_means_into)
+_drop_stale_cache(_scratch, _heard, _hear, _hear_fast, _move, _chunk, _chunk_fast, run,
+                  run_serial, run_fast, run_fast_serial, share_table, zone_means, zone_means_into)

@@ -173,3 +173,12 @@ def law_batch(energies, rho_star, e_star, law, out):  # pragma: no cover - compi
         u, omega = law_one(energies[i, 0], energies[i, 1], rho_star[i], e_star[i], law)
         out[i, 0] = u
         out[i, 1] = omega
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def law_serial(energies, rho_star, e_star, law, out):  # pragma: no cover - compiled
+    """:func:`law_batch` on the calling thread (one thread: no hand-over to a worker)."""
+    for i in range(energies.shape[0]):
+        u, omega = law_one(energies[i, 0], energies[i, 1], rho_star[i], e_star[i], law)
+        out[i, 0] = u
+        out[i, 1] = omega

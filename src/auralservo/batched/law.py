@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from ..core.estimates import FixedEstimate
@@ -98,6 +99,6 @@ class BatchedServo:
             raise ValueError("desired_rho must be finite and > 0 for every robot")
         if out is None:
             out = np.empty((n, 2))
-        lk.law_batch(e, np.ascontiguousarray(rho_star), np.ascontiguousarray(e_star),
-                     self.params, out)  # fmt: skip
+        f = lk.law_serial if numba.get_num_threads() == 1 else lk.law_batch
+        f(e, np.ascontiguousarray(rho_star), np.ascontiguousarray(e_star), self.params, out)
         return out

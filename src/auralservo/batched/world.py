@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
 from ..acoustics import _energy_kernels as ek
@@ -155,6 +156,9 @@ class BatchedWorld:
         self.pose = np.zeros((n, 3))
         self.source = np.zeros((n, 3))
         self.facing = np.zeros(n)
+        self._fxy = np.zeros((n, 2))  # cos and sin of the source's heading
+        self._no_robots = np.zeros(0, dtype=np.int64)
+        self._no_command = np.zeros((1, 2))
         self.room = np.zeros(n, dtype=np.int64)
         self.par = np.zeros((n, ek.N_PAR))
         self.rel_cov = np.zeros((n, SHARES, 4))  # the fast mode's table per robot
@@ -270,6 +274,7 @@ class BatchedWorld:
         self.pose[i] = ep.start
         self.source[i] = (ep.source[0], ep.source[1], self.height)
         self.facing[i] = ep.heading
+        self._fxy[i] = (math.cos(ep.heading), math.sin(ep.heading))
         tp = teach_pose(np.array(ep.source), ep.heading, self.teach_distance, self.mics)
         m = np.array(bk._mics(tp.x, tp.y, tp.theta, *self._geom.tolist()))
         src = self.source[i]
@@ -327,19 +332,28 @@ class BatchedWorld:
             self.normals[i] = self._rngs[i].standard_normal(BUFFER)
             self.cursor[i] = 0
 
+    def _run(self, which: np.ndarray, moving: bool, cmd: np.ndarray) -> None:
+        """The compiled loop over robots: all of them moving one period (``moving``), or
+        the robots ``which`` hearing their first window. One thread: on the calling
+        thread (no hand-over to a worker), else parallel over chunks of robots."""
+        t = self._tables()
+        serial = numba.get_num_threads() == 1
+        n = self.n if moving else which.size
+        head = (n, which, moving, cmd, self.dt, self.limit, self.steps, self.pose, self.source,
+                self._fxy, self._geom, t.box, self._ring, self.room, self.par)  # fmt: skip
+        tail = (self.normals, self.cursor, self.stats, self.energies, self.status)
+        if self.mode == "fast":
+            f = bk.run_fast_serial if serial else bk.run_fast
+            f(*head, t.acoef, t.inv_dmax, t.pairs, t.npair, t.coh, t.imt, self._coef,
+              self.rel_cov, *tail)  # fmt: skip
+        else:
+            f = bk.run_serial if serial else bk.run
+            f(*head, t.img, t.img_off, t.g, t.g_off, t.wbv, t.wbv_off, t.air, t.air_off, t.coh,
+              self._kern, *tail)  # fmt: skip
+
     def _observe(self, which: np.ndarray) -> None:
         self._refill()
-        t = self._tables()
-        if self.mode == "fast":
-            bk.observe_fast(which, self.pose, self.source, self.facing, self._geom, self.room,
-                            self.par, t.acoef, t.inv_dmax, t.pairs, t.npair, t.coh, t.imt,
-                            self._coef, self.rel_cov, self.normals, self.cursor, self.stats,
-                            self.energies)  # fmt: skip
-        else:
-            bk.observe(which, self.pose, self.source, self.facing, self._geom, self.room,
-                       self.par, t.img, t.img_off, t.g, t.g_off, t.wbv, t.wbv_off, t.air,
-                       t.air_off, t.coh, self._kern, self.normals, self.cursor, self.stats,
-                       self.energies)  # fmt: skip
+        self._run(which, False, self._no_command)
 
     # -- stepping ---------------------------------------------------------------------
     def step(self, commands: np.ndarray) -> BatchStatus:
@@ -356,19 +370,7 @@ class BatchedWorld:
         if not np.isfinite(cmd).all():
             raise ValueError("commands must be finite")
         self._refill()
-        t = self._tables()
-        if self.mode == "fast":
-            bk.step_fast(cmd, self.dt, self.limit, self.steps, self.pose, self.source,
-                         self.facing, self._geom, t.box, self._ring, self.room, self.par,
-                         t.acoef, t.inv_dmax, t.pairs, t.npair, t.coh, t.imt, self._coef,
-                         self.rel_cov, self.normals, self.cursor, self.stats, self.energies,
-                         self.status)  # fmt: skip
-        else:
-            bk.step(cmd, self.dt, self.limit, self.steps, self.pose, self.source, self.facing,
-                    self._geom, t.box, self._ring, self.room, self.par, t.img, t.img_off, t.g,
-                    t.g_off, t.wbv, t.wbv_off, t.air, t.air_off, t.coh, self._kern,
-                    self.normals, self.cursor, self.stats, self.energies,
-                    self.status)  # fmt: skip
+        self._run(self._no_robots, True, cmd)
         st = self.status
         return BatchStatus(st, st == COLLISION, st == TIMEOUT)
 
