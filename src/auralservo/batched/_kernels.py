@@ -95,18 +95,26 @@ def _image_rows(cx, cy, cz, a0x, a0y, a0z, a1x, a1y, a1z, imt, extra, min_d2, sp
     power: one branch-free loop over the image table's rows ``imt`` ((7, n): signs,
     offsets, squared damping) that the compiler vectorizes (sums reassociated; no table
     lookup: the kernel energy and the air's gain are polynomials, ``coef`` and ``acoef``).
+    In single precision (``imt``, ``coef``, ``acoef`` and ``wk`` float32; the scalars are
+    converted): twice the lanes of double precision, and results within about 1e-6.
     One square root and one division per image and microphone (the gain's cosine is not
     clamped: it lies in [-1, 1] but for rounding). Each image's energy without the
     kernel's goes to ``wk[0, j]`` (left) and ``wk[2, j]``
     (right), its arrival time (samples) to ``wk[1, j]`` and ``wk[3, j]``, for the
     coherent pairs. Omnidirectional: ``p = 1, q = 0``."""
+    f4 = np.float32
+    cx, cy, cz, extra, min_d2, spm = f4(cx), f4(cy), f4(cz), f4(extra), f4(min_d2), f4(spm)
+    a0x, a0y, a0z, a1x, a1y, a1z = f4(a0x), f4(a0y), f4(a0z), f4(a1x), f4(a1y), f4(a1z)
+    p, q, fx, fy, fz, inv_dmax = f4(p), f4(q), f4(fx), f4(fy), f4(fz), f4(inv_dmax)
+    one = f4(1.0)
+    two = f4(2.0)
     k0, k1, k2, k3, k4, k5, k6, k7, k8 = (coef[0], coef[1], coef[2], coef[3], coef[4],
                                           coef[5], coef[6], coef[7], coef[8])  # fmt: skip
     b0, b1, b2, b3, b4, b5, b6 = (acoef[0], acoef[1], acoef[2], acoef[3], acoef[4], acoef[5],
                                   acoef[6])  # fmt: skip
     n = imt.shape[1]
-    acc0 = 0.0
-    acc1 = 0.0
+    acc0 = f4(0.0)
+    acc1 = f4(0.0)
     for j in range(1, n):
         sx = imt[0, j]
         sy = imt[1, j]
@@ -123,14 +131,14 @@ def _image_rows(cx, cy, cz, a0x, a0y, a0z, a1x, a1y, a1z, imt, extra, min_d2, sp
         dy = a0y - iy
         dz = a0z - iz
         d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
-        geo = math.sqrt(d2)
+        geo = np.sqrt(d2)
         dist = geo + extra
         gg = p * geo + q * (dx * ux + dy * uy + dz * uz)  # the gain |p + q cos|, times geo
         t = dist * spm
-        x = 2.0 * (t - math.floor(t)) - 1.0
+        x = two * (t - np.floor(t)) - one
         ke = (((((((k0 * x + k1) * x + k2) * x + k3) * x + k4) * x + k5) * x + k6) * x
               + k7) * x + k8
-        y = min(2.0 * dist * inv_dmax - 1.0, 1.0)
+        y = min(two * dist * inv_dmax - one, one)
         ag = (((((b0 * y + b1) * y + b2) * y + b3) * y + b4) * y + b5) * y + b6
         amp2 = (dmp * ag) * (gg * gg) / (dist * dist * d2)  # one division
         acc0 += ke * amp2
@@ -141,20 +149,20 @@ def _image_rows(cx, cy, cz, a0x, a0y, a0z, a1x, a1y, a1z, imt, extra, min_d2, sp
         dy = a1y - iy
         dz = a1z - iz
         d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
-        geo = math.sqrt(d2)
+        geo = np.sqrt(d2)
         dist = geo + extra
         gg = p * geo + q * (dx * ux + dy * uy + dz * uz)  # the gain |p + q cos|, times geo
         t = dist * spm
-        x = 2.0 * (t - math.floor(t)) - 1.0
+        x = two * (t - np.floor(t)) - one
         ke = (((((((k0 * x + k1) * x + k2) * x + k3) * x + k4) * x + k5) * x + k6) * x
               + k7) * x + k8
-        y = min(2.0 * dist * inv_dmax - 1.0, 1.0)
+        y = min(two * dist * inv_dmax - one, one)
         ag = (((((b0 * y + b1) * y + b2) * y + b3) * y + b4) * y + b5) * y + b6
         amp2 = (dmp * ag) * (gg * gg) / (dist * dist * d2)  # one division
         acc1 += ke * amp2
         wk[2, j] = amp2
         wk[3, j] = t
-    return acc0, acc1
+    return float(acc0), float(acc1)
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -192,12 +200,12 @@ def _pair_sum(wk, row, pairs, coh, inv_dx, span):  # pragma: no cover - compiled
     for k in range(pairs.shape[1]):
         i = pairs[0, k]
         j = pairs[1, k]
-        dt = abs(wk[row + 1, i] - wk[row + 1, j])
+        dt = abs(float(wk[row + 1, i]) - float(wk[row + 1, j]))
         u = min(dt * inv_dx, top)
         k_c = min(int(u), coh.size - 2)
         w_c = u - k_c
         rho = (1.0 - w_c) * coh[k_c] + w_c * coh[k_c + 1]
-        term = math.sqrt(wk[row, i] * wk[row, j]) * rho
+        term = math.sqrt(float(wk[row, i]) * float(wk[row, j])) * rho
         total += term if dt <= span else 0.0
     return total
 
@@ -208,7 +216,7 @@ def zone_means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, acoef,
     """:func:`zone_means_into` with its scratch allocated."""
     return zone_means_into(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, acoef,
                            inv_dmax, coh, imt, pairs, coef, out,
-                           np.empty((4, imt.shape[1])))  # fmt: skip
+                           np.empty((4, imt.shape[1]), dtype=np.float32))  # fmt: skip
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -365,7 +373,7 @@ def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv,
     nf, ni = ek.scratch_sizes(img.shape[0], wbv.size)
     fs = np.empty(nf)
     iscr = np.empty(ni, dtype=np.int64)
-    wk = np.empty((4, imt.shape[1]))
+    wk = np.empty((4, imt.shape[1]), dtype=np.float32)
     for k in range(k_n):
         w = k / (k_n - 1)
         mx = (1.0 - w) * near[0] + w * far[0]
@@ -513,7 +521,7 @@ def _chunk_fast(
     energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
     """:func:`_chunk` in the fast mode."""
-    wk = np.empty((4, imt_all.shape[2]))
+    wk = np.empty((4, imt_all.shape[2]), dtype=np.float32)
     for k in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
         if moving:
             i = k

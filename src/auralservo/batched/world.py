@@ -65,9 +65,9 @@ class _Room(NamedTuple):
     g: np.ndarray
     wbv: np.ndarray
     box: np.ndarray
-    imt: np.ndarray  # img transposed, (7, n): the fast mode's rows
+    imt: np.ndarray  # img transposed, (7, n), float32: the fast mode's rows
     air: np.ndarray  # the air table, at least 2 values (ones without air absorption)
-    acoef: np.ndarray  # the fast mode's air polynomial (_kernels.air_polynomial)
+    acoef: np.ndarray  # the fast mode's air polynomial (_kernels.air_polynomial), float32
     inv_dmax: float  # 1 / its distance range
     pairs: np.ndarray  # the fast mode's coherent pairs, (2, k) (_kernels.vertical_pairs)
 
@@ -193,12 +193,14 @@ class BatchedWorld:
         if air.size < 2:  # the compiled kernels' air table: none is a gain of one
             air = np.full(2, air[0] if air.size else 1.0)
         self._coh = coh
-        imt = np.ascontiguousarray(img.T)
+        pairs = bk.vertical_pairs(img.T, self.height, self.mics.height)
+        # the fast mode's image sum runs in single precision (``_kernels._image_rows``)
+        imt = np.ascontiguousarray(img.T, dtype=np.float32)
         acoef, d_max = bk.air_polynomial(air, float(par[ek.P_AIRDR]) if air.size > 2 else 1.0)
-        pairs = bk.vertical_pairs(imt, self.height, self.mics.height)
+        acoef = acoef.astype(np.float32)
         self._rooms.append(_Room(par, img, g, wbv, box, imt, air, acoef, 1.0 / d_max, pairs))
         self._kern = kern
-        self._coef = bk.kernel_polynomial(kern)
+        self._coef = bk.kernel_polynomial(kern).astype(np.float32)
         self._room_of[rt60] = len(self._rooms) - 1
         self._packed = None
         return self._room_of[rt60]
