@@ -278,3 +278,30 @@ def test_bad_input_is_refused_with_a_clear_error():
         world.step(np.zeros((3, 2)))
     with pytest.raises(ValueError, match="finite"):
         world.step(np.full((2, 2), np.nan))
+
+
+def test_the_fast_modes_unicycle_is_the_full_models_to_rounding():
+    rng = np.random.default_rng(0)
+    n = 400
+    omega = rng.choice([0.0, 1e-10, 1.0], n) * rng.uniform(-3.0, 3.0, n)
+    omega[:3] = (40.0, -40.0, 1e-12)  # turns beyond the polynomials' range, a near-straight
+    cmd = np.column_stack([rng.uniform(-0.5, 0.5, n), omega])
+    pose = np.column_stack([rng.uniform(1, 7, n), rng.uniform(1, 5, n), rng.uniform(-3.1, 3.1, n)])
+    pose[3, 2] = math.pi
+    geom = np.array([0.3, 0.31, 0.4])
+    box = np.array([[1.5, 1.5, 6.5, 4.5, 1.2, 1.2, 6.8, 4.8]])  # some poses leave it
+    ring = np.zeros((1, 2))
+    room = np.zeros(n, dtype=np.int64)
+    hits = 0
+    for i in range(n):
+        a, b = pose.copy(), pose.copy()
+        steps, e = np.zeros(n, dtype=np.int64), np.zeros((n, 2))
+        ok_a, m_a = bk._move(i, cmd, 0.05, steps, a, geom, box, ring, room, e, steps.copy())
+        ok_b, m_b = bk._move_fast(i, cmd, 0.05, steps, b, geom, box, ring, room, e, steps.copy())
+        assert ok_a == ok_b
+        hits += not ok_a
+        np.testing.assert_allclose(b[i, :2], a[i, :2], rtol=0, atol=1e-12)
+        assert abs(math.remainder(b[i, 2] - a[i, 2], 2 * math.pi)) < 1e-12
+        assert -math.pi < b[i, 2] <= math.pi
+        np.testing.assert_allclose(m_b, m_a, rtol=0, atol=1e-12)
+    assert 0 < hits < n

@@ -487,6 +487,69 @@ def _move(i, command, dt, steps, pose, geom, box, ring, room, energies, status
     return True, m
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _turn(a):  # pragma: no cover - compiled
+    """(cos a, sin a): Taylor polynomials for |a| <= 0.5 rad (error below 1e-16), else libm."""
+    if abs(a) > 0.5:
+        return math.cos(a), math.sin(a)
+    a2 = a * a
+    c = 1.0 - a2 / 2.0 * (1.0 - a2 / 12.0 * (1.0 - a2 / 30.0 * (1.0 - a2 / 56.0 * (
+        1.0 - a2 / 90.0 * (1.0 - a2 / 132.0 * (1.0 - a2 / 182.0))))))
+    sn = a * (1.0 - a2 / 6.0 * (1.0 - a2 / 20.0 * (1.0 - a2 / 42.0 * (1.0 - a2 / 72.0 * (
+        1.0 - a2 / 110.0 * (1.0 - a2 / 156.0 * (1.0 - a2 / 210.0)))))))
+    return c, sn
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _move_fast(i, command, dt, steps, pose, geom, box, ring, room, energies, status
+               ):  # fmt: skip  # pragma: no cover - compiled
+    """:func:`_move` with fewer transcendental calls (the fast mode): the same arc, the
+    turn's cosine and sine by :func:`_turn` and rotation, the heading wrapped by
+    arithmetic; the pose agrees with :func:`_move`'s to rounding (about 1e-16 per step)."""
+    u = command[i, 0]
+    omega = command[i, 1]
+    x = pose[i, 0]
+    y = pose[i, 1]
+    theta = pose[i, 2]
+    c = math.cos(theta)
+    s = math.sin(theta)
+    a = omega * dt
+    ca, sa = _turn(a)
+    c1 = c * ca - s * sa  # cos(theta + a)
+    s1 = s * ca + c * sa
+    if abs(omega) < 1e-9:
+        ch = 1.0 - a * a / 8.0  # the mid-heading's cosine and sine: a/2 is below 1e-9 rad
+        sh = 0.5 * a
+        x += u * dt * (c * ch - s * sh)
+        y += u * dt * (s * ch + c * sh)
+    else:
+        rr = u / omega
+        x += rr * (s1 - s)
+        y -= rr * (c1 - c)
+    theta += a
+    theta -= 2.0 * math.pi * math.floor((theta + math.pi) / (2.0 * math.pi))
+    if theta == -math.pi:
+        theta = math.pi  # atan2's range, (-pi, pi]
+    pose[i, 0] = x
+    pose[i, 1] = y
+    pose[i, 2] = theta
+    steps[i] += 1
+    off = geom[0]
+    mx = x + off * c1
+    my = y + off * s1
+    hx = -0.5 * geom[1] * s1
+    hy = 0.5 * geom[1] * c1
+    m = (mx + hx, my + hy, geom[2], mx - hx, my - hy, geom[2])
+    b = box[room[i]]
+    if not (_clear(x, y, b, ring) and _clear(m[0], m[1], b, ring)
+            and _clear(m[3], m[4], b, ring)):  # fmt: skip
+        energies[i, 0] = np.nan
+        energies[i, 1] = np.nan
+        status[i] = COLLISION
+        return False, m
+    return True, m
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def _chunk(
     ch, n, which, moving, command, dt, limit, steps, pose, source, fxy, geom, box, ring, room,
@@ -520,14 +583,15 @@ def _chunk_fast(
     par, acoef, inv_dmax, pairs, npair, coh, imt_all, coef, rel_cov, normals, cursor, stats,
     energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
-    """:func:`_chunk` in the fast mode."""
+    """:func:`_chunk` in the fast mode (:func:`_move_fast`, :func:`_hear_fast`)."""
     wk = np.empty((4, imt_all.shape[2]), dtype=np.float32)
     for k in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
         if moving:
             i = k
             if status[i] != RUNNING:
                 continue
-            ok, m = _move(i, command, dt, steps, pose, geom, box, ring, room, energies, status)
+            ok, m = _move_fast(i, command, dt, steps, pose, geom, box, ring, room, energies,
+                               status)  # fmt: skip
             if not ok:
                 continue
         else:
@@ -624,5 +688,5 @@ def _drop_stale_cache(*dispatchers) -> None:
             pass
 
 
-_drop_stale_cache(_scratch, _heard, _hear, _hear_fast, _move, _chunk, _chunk_fast, run,
+_drop_stale_cache(_scratch, _heard, _hear, _hear_fast, _move, _move_fast, _chunk, _chunk_fast, run,
                   run_serial, run_fast, run_fast_serial, share_table, zone_means, zone_means_into)
