@@ -1,19 +1,30 @@
 """Throughput of the batched world with the batched law, beside the scalar world.
 
-Prints robot-steps per second (one robot-step = the batched law's command plus one step
-of the world: the arc, the walls and one window heard) for N = 1, 64, 1024 and 4096
-robots, in the full and the fast mode, with 1 and 2 numba threads, and the scalar
-``SimulatedWorld`` + ``Servo`` through ``drive`` in the same run. The scene is the
-positioning scenario's room (8 x 6 x 3 m, RT60 0.58 s, image order 3 and the diffuse
-tail, a loudspeaker source), starts drawn in front of the source so that most episodes
-run their 800 steps. Medians of 3 repeats; ended robots are reset outside the timing,
-and the cost of a new episode is printed apart.
+Prints, in one run:
 
-It also times two floors in the same run: a minimal kernel with the irreducible work of
-the image sums (63 images x 2 microphones: a square root and a division each, summed),
-and the same loop with the fast mode's kernel-energy polynomial; each mode is reported as
-a multiple of the first. The load average is printed: the figures are this machine's
-at that load.
+- robot-steps per second (one robot-step = the batched law's command plus one step of the
+  world: the arc, the walls and one window heard) for N = 1, 64, 1024 and 4096 robots, in
+  the full and the fast mode, with 1 and 2 numba threads, beside the scalar
+  ``SimulatedWorld`` + ``Servo`` through ``drive``; each rate also as CPU time per
+  robot-step (the process's CPU time over the timed calls: less sensitive to other work
+  on the machine than the wall-clock rate, which is what the bars are stated in);
+- the cost of each stage per robot-step at N = 4096 on one thread (compiled loops over the
+  same robots' poses, thread CPU time): the geometry, the image sums, the coherent pairs,
+  the rest of the statistics (tail, bins), the relative covariance and the draw, the law,
+  the unicycle and its wall check, and the Python and dispatch overhead of a batch step;
+- the limit estimate: the image sums' irreducible arithmetic, 63 images x 2 microphones,
+  one square root and one division each (the rest of a robot-step is a few hundred
+  flops of scalar code), timed as a vectorized kernel in double and in single precision
+  in the same run; each mode's CPU time per robot-step as a multiple of it. The memory
+  traffic per robot-step (its per-robot arrays, read and written once; the room tables
+  are shared and stay in cache) against the streaming bandwidth measured by a copy, for
+  the memory-bound estimate.
+
+The scene is the positioning scenario's room (8 x 6 x 3 m, RT60 0.58 s, image order 3 and
+the diffuse tail, a loudspeaker source), starts drawn in front of the source so that most
+episodes run their 800 steps. Medians of the repeats; ended robots are reset outside the
+timing, and the cost of a new episode is printed apart. The load average is printed: the
+figures are this machine's at that load.
 
     python benchmarks/bench_batched.py [--quick]
 """
@@ -30,8 +41,10 @@ import numba
 import numpy as np
 from numba import njit, prange
 
+from auralservo.acoustics import _energy_kernels as ek
 from auralservo.batched import RUNNING, BatchedServo, BatchedWorld
 from auralservo.batched import _kernels as bk
+from auralservo.batched import _law_kernel as lk
 from auralservo.experiments.build import ScenarioBuild
 from auralservo.experiments.schema import load_scenario
 from auralservo.loop import drive
@@ -66,27 +79,230 @@ def reset_cost(mode: str, n: int = 256) -> float:
     return (time.perf_counter() - t) / n
 
 
-def batched_rate(world: BatchedWorld, law: BatchedServo, steps: int, repeats: int) -> float:
+def batched_rate(world: BatchedWorld, law: BatchedServo, steps: int, repeats: int
+                 ) -> tuple[float, float]:  # fmt: skip
+    """(robot-steps per second of wall time, CPU seconds per robot-step), medians."""
     cmd = np.zeros((world.n, 2))
-    rates = []
+    rates, cpus = [], []
     for _ in range(repeats):
         done = np.flatnonzero(world.status != RUNNING)
         if done.size:
             world.reset_robots(done)
         stepped = 0
         elapsed = 0.0
+        cpu = 0.0
         for _ in range(steps):
             running = int(np.count_nonzero(world.status == RUNNING))
             t = time.perf_counter()
+            c = time.process_time()
             law.commands(world.energies, world.desired_energy, out=cmd)
             world.step(cmd)
+            cpu += time.process_time() - c
             elapsed += time.perf_counter() - t
             stepped += running
             done = np.flatnonzero(world.status != RUNNING)
             if done.size:
                 world.reset_robots(done)  # not timed
         rates.append(stepped / elapsed)
-    return statistics.median(rates)
+        cpus.append(cpu / stepped)
+    return statistics.median(rates), statistics.median(cpus)
+
+
+# -- the stages, one at a time, over the robots' poses (one thread) ---------------------
+@njit(cache=True)
+def _t_geometry(src, mics, par, reps):  # pragma: no cover - compiled
+    s = 0.0
+    for _ in range(reps):
+        for i in range(mics.shape[0]):
+            m = mics[i]
+            g = ek.zone_geometry(src[i, 0], src[i, 1], src[i, 2], m[0], m[1], m[2], m[3], m[4],
+                                 m[5], par[i])  # fmt: skip
+            s += g[7] + g[16]
+    return s
+
+
+@njit(cache=True)
+def _t_rows(mics, src, fxy, par, imt, coef, acoef, inv_dmax, reps):  # pragma: no cover
+    wk = np.empty((4, imt.shape[1]), dtype=np.float32)
+    s = 0.0
+    for _ in range(reps):
+        for i in range(mics.shape[0]):
+            m = mics[i]
+            a, b = bk._image_rows(src[i, 0] - par[i, ek.P_OX], src[i, 1] - par[i, ek.P_OY],
+                                  src[i, 2], m[0] - par[i, ek.P_OX], m[1] - par[i, ek.P_OY],
+                                  m[2], m[3] - par[i, ek.P_OX], m[4] - par[i, ek.P_OY], m[5],
+                                  imt, 0.0, par[i, ek.P_MIND2], par[i, ek.P_SPM],
+                                  par[i, ek.P_P], 1.0 - par[i, ek.P_P], fxy[i, 0], fxy[i, 1],
+                                  0.0, coef, acoef, inv_dmax, wk)  # fmt: skip
+            s += a + b
+    return s
+
+
+@njit(cache=True)
+def _t_means(mics, src, fxy, par, acoef, inv_dmax, coh, imt, pairs, coef, reps):
+    wk = np.empty((4, imt.shape[1]), dtype=np.float32)
+    out = np.zeros(5)
+    s = 0.0
+    for _ in range(reps):
+        for i in range(mics.shape[0]):
+            m = mics[i]
+            bk.zone_means_into(src[i, 0], src[i, 1], src[i, 2], m[0], m[1], m[2], m[3], m[4],
+                               m[5], fxy[i, 0], fxy[i, 1], 0.0, par[i], acoef, inv_dmax, coh,
+                               imt, pairs, coef, out, wk)  # fmt: skip
+            s += out[0]
+    return s
+
+
+@njit(cache=True)
+def _t_pairs(wk_all, pairs, coh, coh_dx, reps):  # pragma: no cover - compiled
+    span = (coh.size - 1) * coh_dx
+    s = 0.0
+    for _ in range(reps):
+        for i in range(wk_all.shape[0]):
+            s += bk._pair_sum(wk_all[i], 0, pairs, coh, 1.0 / coh_dx, span)
+            s += bk._pair_sum(wk_all[i], 2, pairs, coh, 1.0 / coh_dx, span)
+    return s
+
+
+@njit(cache=True)
+def _t_full(mics, src, fxy, par, air, coh, img, g, wbv, kern, reps):  # pragma: no cover
+    nf, ni = ek.scratch_sizes(img.shape[0], wbv.size)
+    fs = np.empty(nf)
+    iscr = np.empty(ni, dtype=np.int64)
+    out = np.zeros(5)
+    s = 0.0
+    for _ in range(reps):
+        for i in range(mics.shape[0]):
+            m = mics[i]
+            ek.zone_stats_into(src[i, 0], src[i, 1], src[i, 2], m[0], m[1], m[2], m[3], m[4],
+                               m[5], fxy[i, 0], fxy[i, 1], 0.0, par[i], air, coh, img, g, wbv,
+                               kern, out, fs, iscr)  # fmt: skip
+            s += out[2]
+    return s
+
+
+@njit(cache=True)
+def _t_coherent(amps, times, coh, coh_dx, reps):  # pragma: no cover - compiled
+    n = amps.shape[2]
+    keys = np.empty(n, dtype=np.int64)
+    order = np.empty(n, dtype=np.int64)
+    cnt = np.empty(512, dtype=np.int64)
+    srt = np.empty(2 * n)
+    s = 0.0
+    for _ in range(reps):
+        for i in range(amps.shape[0]):
+            for m in range(2):
+                s += ek.coherent_sum(amps[i, m], times[i, m], n, coh, coh_dx, keys, order, cnt,
+                                     srt)  # fmt: skip
+    return s
+
+
+@njit(cache=True)
+def _t_draw(stats, rel_cov, normals, out, reps):  # pragma: no cover - compiled
+    for _ in range(reps):
+        for i in range(stats.shape[0]):
+            st = stats[i]
+            r0, r1, r2 = bk._relative(rel_cov[i], 0.5 * st[2] + 0.01)
+            out[i, 0], out[i, 1] = bk._draw(st[0], st[1], r0 * st[0] * st[0],
+                                            r1 * st[0] * st[1], r2 * st[1] * st[1],
+                                            normals[i, 0], normals[i, 1])  # fmt: skip
+
+
+@njit(cache=True)
+def _t_law(e, e_star, law, out, reps):  # pragma: no cover - compiled
+    for _ in range(reps):
+        for i in range(e.shape[0]):
+            out[i, 0], out[i, 1] = lk.law_one(e[i, 0], e[i, 1], 1.0, e_star[i], law)
+
+
+@njit(cache=True)
+def _t_move(fast, cmd, pose, geom, box, ring, room, energies, status, steps, reps):
+    for _ in range(reps):
+        for i in range(pose.shape[0]):
+            if fast:
+                bk._move_fast(i, cmd, 0.0, steps, pose, geom, box, ring, room, energies, status)
+            else:
+                bk._move(i, cmd, 0.0, steps, pose, geom, box, ring, room, energies, status)
+
+
+def _cpu(f, *args, reps: int, n: int, repeats: int = 3) -> float:
+    """Thread CPU seconds per robot of ``f(*args, reps)``, best of ``repeats``."""
+    f(*args, 1)
+    best = math.inf
+    for _ in range(repeats):
+        t = time.thread_time()
+        f(*args, reps)
+        best = min(best, time.thread_time() - t)
+    return best / (reps * n)
+
+
+def stages(repeats: int) -> dict[str, float]:
+    """Seconds per robot-step of each stage, N = 4096, one thread (module doc)."""
+    n = 4096
+    sc = load_scenario(SCENARIO)
+    world = BatchedWorld(sc, n, ranges=RANGES, mode="fast")
+    world.reset(0)
+    t = world._tables()
+    room = world._rooms[0]
+    par = world.par
+    mics = np.array([bk._mics(*p, *world._geom.tolist()) for p in world.pose.tolist()])
+    src, fxy = world.source, world._fxy
+    pairs = t.pairs[0, :, : t.npair[0]]
+    out: dict[str, float] = {}
+    out["geometry (zone_geometry)"] = _cpu(_t_geometry, src, mics, par, reps=40, n=n,
+                                           repeats=repeats)  # fmt: skip
+    out["fast: image sums (126 images x mics, float32)"] = _cpu(
+        _t_rows, mics, src, fxy, par, t.imt[0], world._coef, t.acoef[0], t.inv_dmax[0],
+        reps=10, n=n, repeats=repeats)  # fmt: skip
+    wk_all = np.zeros((n, 4, t.imt.shape[2]), dtype=np.float32)
+    for i in range(n):  # the image rows of each robot, for the pairs alone
+        m = mics[i]
+        bk.zone_means_into(*src[i], *m, *fxy[i], 0.0, par[i], t.acoef[0], t.inv_dmax[0], t.coh,
+                           t.imt[0], pairs, world._coef, np.zeros(5), wk_all[i])  # fmt: skip
+    out["fast: coherent floor/ceiling pairs"] = _cpu(_t_pairs, wk_all, pairs, t.coh,
+                                                     float(par[0, ek.P_COHDX]), reps=20, n=n,
+                                                     repeats=repeats)  # fmt: skip
+    out["fast: all means (zone_means_into)"] = _cpu(
+        _t_means, mics, src, fxy, par, t.acoef[0], t.inv_dmax[0], t.coh, t.imt[0], pairs,
+        world._coef, reps=10, n=n, repeats=repeats)  # fmt: skip
+    out["full: statistics (zone_stats_into)"] = _cpu(
+        _t_full, mics, src, fxy, par, room.air, t.coh, room.img, room.g, room.wbv, world._kern,
+        reps=2, n=n, repeats=repeats)  # fmt: skip
+    n_img = room.img.shape[0]
+    amps = np.zeros((n, 2, n_img))
+    times = np.zeros((n, 2, n_img))
+    for i in range(n):  # the full model's amplitudes and times: the fast rows, in float64
+        for m in range(2):
+            amps[i, m] = np.sqrt(wk_all[i, 2 * m])
+            times[i, m] = wk_all[i, 2 * m + 1]
+    out["full: coherent pairs (coherent_sum, 2 mics)"] = _cpu(
+        _t_coherent, amps, times, t.coh, float(par[0, ek.P_COHDX]), reps=3, n=n,
+        repeats=repeats)  # fmt: skip
+    world.step(np.zeros((n, 2)))
+    e = np.ascontiguousarray(world.energies)
+    cmdo = np.zeros((n, 2))
+    out["relative covariance + draw"] = _cpu(_t_draw, world.stats, world.rel_cov, world.normals,
+                                             cmdo, reps=40, n=n, repeats=repeats)  # fmt: skip
+    law = BatchedServo(ScenarioBuild(world.scenario).servo())
+    out["law (law_one)"] = _cpu(_t_law, e, world.desired_energy, law.params, cmdo, reps=40, n=n,
+                                repeats=repeats)  # fmt: skip
+    cmd = np.column_stack([np.full(n, 0.01), np.full(n, 0.3)])
+    for fast in (False, True):
+        name = "fast" if fast else "full"
+        out[f"{name}: unicycle + walls"] = _cpu(
+            _t_move, fast, cmd, world.pose.copy(), world._geom, t.box, world._ring, world.room,
+            world.energies.copy(), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64),
+            reps=40, n=n, repeats=repeats)  # fmt: skip
+    # the Python and dispatch cost of one batch step (law + step), no robot running
+    world.status[:] = 2
+    small = np.zeros((n, 2))
+    best = math.inf
+    for _ in range(20):
+        c = time.perf_counter()
+        world.step(small)
+        best = min(best, time.perf_counter() - c)
+    out["Python + dispatch of world.step (per robot at N = 4096)"] = best / n
+    return out
 
 
 @njit(cache=True, parallel=True, fastmath={"reassoc", "contract"})
@@ -95,52 +311,58 @@ def _floor_kernel(pos, img, out):  # pragma: no cover - compiled
     for i in prange(pos.shape[0]):
         for m in range(2):
             ax, ay, az = pos[i, 3 * m], pos[i, 3 * m + 1], pos[i, 3 * m + 2]
-            acc = 0.0
+            acc = pos[i, 0] * 0.0
             for j in range(img.shape[1]):
                 dx = ax - img[0, j]
                 dy = ay - img[1, j]
                 dz = az - img[2, j]
-                d = math.sqrt(dx * dx + dy * dy + dz * dz)
+                d = np.sqrt(dx * dx + dy * dy + dz * dz)
                 acc += img[3, j] / d
             out[i, m] = acc
 
 
-@njit(cache=True, parallel=True)
-def _poly_kernel(pos, imt, coef, out):  # pragma: no cover - compiled
-    """The fast mode's image sum alone (``_image_sum``, with an air table), per robot."""
-    air = np.ones(2)
-    n_chunks = (pos.shape[0] + bk.CHUNK - 1) // bk.CHUNK
-    for ch in prange(n_chunks):
-        amp = np.empty(2 * imt.shape[1])
-        tim = np.empty(2 * imt.shape[1])
-        for i in range(ch * bk.CHUNK, min(pos.shape[0], (ch + 1) * bk.CHUNK)):
-            for m in range(2):
-                out[i, m] = bk._image_sum(2.0, 3.0, 0.4, pos[i, 3 * m], pos[i, 3 * m + 1],
-                                          pos[i, 3 * m + 2], imt, 0.0, 1e-4, 140.0, True, 0.6,
-                                          0.4, 1.0, 0.0, 0.0, coef, air, 0.25, amp,
-                                          tim)  # fmt: skip
-
-
 def floors(n: int, repeats: int) -> tuple[float, float]:
+    """Seconds per robot of the floor kernel in float64 and float32 (this thread count)."""
     rng = np.random.default_rng(0)
-    pos = rng.uniform(0.5, 2.5, size=(n, 6))
-    img = rng.uniform(-10, 10, size=(4, 63))
-    img[3] = 1.0
-    imt = np.ascontiguousarray(rng.uniform(-1, 1, size=(7, 63)))
-    coef = np.zeros(9)
-    coef[-1] = 1.0
-    out = np.zeros((n, 2))
     res = []
-    for f, args in ((_floor_kernel, (pos, img, out)), (_poly_kernel, (pos, imt, coef, out))):
-        f(*args)
+    for dtype in (np.float64, np.float32):
+        pos = rng.uniform(0.5, 2.5, size=(n, 6)).astype(dtype)
+        img = rng.uniform(-10, 10, size=(4, 63)).astype(dtype)
+        img[3] = 1.0
+        out = np.zeros((n, 2), dtype=dtype)
+        _floor_kernel(pos, img, out)
         times = []
         for _ in range(repeats):
             t = time.perf_counter()
             for _ in range(20):
-                f(*args)
+                _floor_kernel(pos, img, out)
             times.append((time.perf_counter() - t) / 20 / n)
         res.append(statistics.median(times))
     return res[0], res[1]
+
+
+def bandwidth() -> float:
+    """Streaming bandwidth (bytes/s) of a 64 MB copy, read + write, best of 5."""
+    a = np.ones(8 << 20)
+    b = np.empty_like(a)
+    best = math.inf
+    for _ in range(5):
+        t = time.perf_counter()
+        np.copyto(b, a)
+        best = min(best, time.perf_counter() - t)
+    return 2 * a.nbytes / best
+
+
+def bytes_per_robot_step(mode: str) -> int:
+    """The per-robot arrays a step reads or writes (the room tables are shared)."""
+    w = BatchedWorld(load_scenario(SCENARIO), 1, ranges=RANGES, mode=mode)
+    per = [w.pose, w.source, w._fxy, w.room, w.par, w.stats, w.energies, w.status, w.steps,
+           w.cursor]  # fmt: skip
+    total = sum(a.nbytes for a in per) + 64  # + one cache line of the normal deviates
+    total += 16 + 16  # the command in, the law's energies and E* in
+    if mode == "fast":
+        total += w.rel_cov.nbytes
+    return total
 
 
 def main() -> None:
@@ -156,6 +378,7 @@ def main() -> None:
     scalar = scalar_steps_per_second(repeats)
     print(f"scalar SimulatedWorld + Servo (drive, energy engine): {scalar:,.0f} steps/s")
     rows = []
+    floor = {}
     for threads in (1, 2):
         numba.set_num_threads(threads)
         for mode in ("full", "fast"):
@@ -165,20 +388,36 @@ def main() -> None:
                 if law is None:
                     servo = ScenarioBuild(world.scenario).servo()
                     law = BatchedServo(servo)
-                steps = max(10, min(200, (100_000 if args.quick else 400_000) // n))
+                budget = (100_000 if mode == "full" else 400_000) * (1 if args.quick else 4)
+                steps = max(10, min(200, budget // n))
                 batched_rate(world, law, 3, 1)  # warm: compile, first rooms
-                rate = batched_rate(world, law, steps, repeats)
-                rows.append((threads, mode, n, rate))
+                rate, cpu = batched_rate(world, law, steps, repeats)
+                rows.append((threads, mode, n, rate, cpu))
                 print(f"threads {threads}  {mode:4s}  N = {n:5d}: {rate:12,.0f} robot-steps/s"
-                      f"  ({rate / scalar:6.1f} x scalar, {1e9 / rate * threads:7.0f} ns x "
-                      f"threads per robot-step)")  # fmt: skip
-        floor_t, poly_t = floors(4096, repeats)
-        print(f"threads {threads}  floor kernel (126 sqrt + div): {floor_t * 1e9:6.0f} ns/robot"
-              f"; fast mode's image sum alone: {poly_t * 1e9:6.0f} ns/robot")  # fmt: skip
-        for t_, mode, n, rate in rows:
-            if t_ == threads and n == 4096:
-                print(f"threads {threads}  {mode} at N = 4096: {1 / rate / floor_t:5.1f} x the "
-                      f"floor kernel")  # fmt: skip
+                      f"  ({rate / scalar:7.1f} x scalar; CPU {cpu * 1e9:7.0f} ns per "
+                      f"robot-step)")  # fmt: skip
+        floor[threads] = floors(4096, repeats)
+        f64, f32 = floor[threads]
+        print(f"threads {threads}  floor kernel (126 sqrt + div per robot): {f64 * 1e9:5.0f} ns "
+              f"(float64), {f32 * 1e9:5.0f} ns (float32) per robot, wall")  # fmt: skip
+    print(f"load average after the rates: {os.getloadavg()[0]:.2f}")
+    numba.set_num_threads(1)
+    print("stages, N = 4096, one thread (thread CPU time per robot-step, best of the repeats):")
+    for name, sec in stages(repeats).items():
+        print(f"  {name:58s} {sec * 1e9:8.0f} ns")
+    bw = bandwidth()
+    f64, f32 = floor[1]
+    print(f"limit estimates (one thread): the image sums' arithmetic floor {f64 * 1e9:.0f} ns "
+          f"(float64) / {f32 * 1e9:.0f} ns (float32) per robot-step, measured above; "
+          f"memory: streaming copy {bw / 1e9:.1f} GB/s")  # fmt: skip
+    for mode, fl, prec in (("full", f64, "float64"), ("fast", f32, "float32")):
+        b = bytes_per_robot_step(mode)
+        for t_, m_, n, _rate, cpu in rows:
+            if t_ == 1 and m_ == mode and n == 4096:
+                print(f"  {mode} at N = 4096, 1 thread: CPU {cpu * 1e9:.0f} ns per robot-step ="
+                      f" {cpu / fl:.1f} x its arithmetic floor ({prec});"
+                      f" {b} bytes per robot-step, {b / bw * 1e9:.1f} ns at the copy's bandwidth"
+                      f" ({cpu / (b / bw):.0f} x)")  # fmt: skip
     for mode in ("full", "fast"):
         cost = reset_cost(mode)
         print(f"a new episode ({mode}): {cost * 1e6:,.0f} us per robot, not in the rates above;"
