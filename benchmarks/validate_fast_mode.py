@@ -6,8 +6,9 @@ anywhere, each with an episode's source, anywhere in the room and facing anywher
 that episode's fast-mode table, built between its own start and desired pose):
 
 - the bias of the mean level (E_M, dB) and of the mean ILD (dB) of the fast mode's
-  energies against the full model's (its mean energies: the fitted kernel-energy
-  polynomial and reassociated sums);
+  energies against the full model's (its mean energies: single precision, the fitted
+  kernel-energy and air polynomials, and of the coherent pairs only the floor/ceiling
+  pairs);
 - the bias of the level and ILD of the draws (mean of the dB values over 4000 draws per
   pose, the same normal deviates for both modes), and the ratio of the ILD draws' spread
   (the fast mode interpolates the relative covariance in the direct path's share of the

@@ -2,23 +2,28 @@
 
 The full model calls the energy engine's own per-pose kernel
 (:func:`auralservo.acoustics._energy_kernels.zone_stats_into`, the body of ``zone_stats``)
-once per robot, inside a ``prange`` loop over chunks of robots (one scratch allocation per
-chunk), on the engine's packed arrays of the robot's room: the image table, the tail's
+once per robot, in chunks of :data:`CHUNK` robots (one scratch allocation per chunk;
+:func:`run` parallel over chunks, :func:`run_serial` on the calling thread for one
+thread), on the engine's packed arrays of the robot's room: the image table, the tail's
 lag-weighted density, the bin lag weights, the air table and the kernel-coherence table
 are shared by every robot in a room (one copy per room, indexed through offsets), only
 the ``N_PAR`` scalar parameters are per robot (its noise floor). So the physics has one
 source of truth: the engine's kernel.
 
-Around it, the per-robot scalar code is written once here and runs over all robots in the
-same loop: the unicycle's exact arc (:class:`~auralservo.simulation.robot.Unicycle`), the
-microphone positions, the wall check of the scenario's workspace, and the engine's draw
-(gamma marginals by Wilson-Hilferty, joined by a Gaussian copula:
-``EnergyEngine._draw``), fed with each robot's own normal deviates.
+Around it, the per-robot scalar code is written once here: the unicycle's exact arc
+(:class:`~auralservo.simulation.robot.Unicycle`), the microphone positions, the wall check
+of the scenario's workspace, and the engine's draw (gamma marginals by Wilson-Hilferty,
+joined by a Gaussian copula: ``EnergyEngine._draw``), fed with each robot's own normal
+deviates.
 
-The fast mode evaluates only the mean energies (:func:`zone_means`, the mean part of
-``zone_stats``: images, air absorption, coherent pairs) and takes the covariance
-relative to the mean from a per-episode table against the direct path's share of the
-energy (:func:`_relative`).
+The fast mode (:func:`run_fast`) evaluates only the mean energies (:func:`zone_means`):
+the images and the air absorption as the engine, in single precision, with the
+kernel-energy and air tables as fitted polynomials so that the image sum vectorizes; of
+the coherent pairs only the room's fixed floor/ceiling pairs (:func:`vertical_pairs`); the
+tail's scale from the engine's ``tail_scale_at``. The covariance relative to the mean
+comes from a per-episode table against the direct path's share of the energy
+(:func:`_relative`), and the unicycle takes two transcendental calls instead of seven
+(:func:`_move_fast`).
 """
 
 from __future__ import annotations

@@ -12,13 +12,21 @@ Modes:
 - ``"full"`` (the default): each window's mean and covariance come from the energy
   engine's own kernel at the robot's pose, on the engine's tables of its room, shared by
   all robots in that room.
-- ``"fast"``: the mean energies are computed per pose as in the full model (with the
-  kernel-energy table as a fitted polynomial, within 1e-5), but the window fluctuation's
-  covariance relative to the mean is not: it is tabulated once per episode, by the full
-  model at 8 poses from the desired pose to the start, against the direct path's share
-  of the energy, and interpolated in that share at each step. It skips the arrival bins
-  and the tail lookups; its bias against the full model is measured by
-  ``benchmarks/validate_fast_mode.py``.
+- ``"fast"``: the mean energies are computed per pose from the same images and air
+  absorption, in single precision, with the kernel-energy and air tables as fitted
+  polynomials (within 4e-5), so that the image sum vectorizes; of the coherent image pairs
+  it keeps only the floor/ceiling images that coincide in pairs (the same horizontal mirror
+  image, equal vertical paths: a fixed list per room), and drops the pairs that come within
+  the kernel's span at particular poses only. The window fluctuation's covariance relative
+  to the mean is tabulated once per episode, by the full model at 8 poses from the desired
+  pose to the start, against the direct path's share of the energy, and interpolated in
+  that share at each step. It skips the arrival bins and the tail lookups. Its bias against
+  the full model is measured by ``benchmarks/validate_fast_mode.py`` (about -0.03 dB in
+  level and below 0.01 dB in ILD on average; up to 1-2 dB at poses where the dropped pairs
+  interfere).
+
+With one numba thread the compiled loops run on the calling thread; with more, in
+parallel over chunks of robots.
 
 Rooms: RT60 draws are rounded to a grid (``EpisodeRanges.rt60_step``) and one engine is
 built per grid value, on the first episode that needs it.
