@@ -39,7 +39,7 @@ import time
 
 import numba
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from auralservo.acoustics import _energy_kernels as ek
 from auralservo.batched import RUNNING, BatchedServo, BatchedWorld
@@ -305,24 +305,38 @@ def stages(repeats: int) -> dict[str, float]:
     return out
 
 
-@njit(cache=True, parallel=True, fastmath={"reassoc", "contract"})
-def _floor_kernel(pos, img, out):  # pragma: no cover - compiled
+@njit(cache=True, error_model="numpy", fastmath={"reassoc", "contract"})
+def _floor_rows(ax, ay, az, bx, by, bz, img):  # pragma: no cover - compiled
+    """Both microphones' sums over 63 images of one square root and one division each:
+    one loop, as the fast mode's image sum (the compiler vectorizes it)."""
+    acc0 = img[3, 0] - img[3, 0]  # zero, in img's precision (the positions are in it too)
+    acc1 = acc0
+    for j in range(img.shape[1]):
+        dx = ax - img[0, j]
+        dy = ay - img[1, j]
+        dz = az - img[2, j]
+        acc0 += img[3, j] / np.sqrt(dx * dx + dy * dy + dz * dz)
+        dx = bx - img[0, j]
+        dy = by - img[1, j]
+        dz = bz - img[2, j]
+        acc1 += img[3, j] / np.sqrt(dx * dx + dy * dy + dz * dz)
+    return acc0, acc1
+
+
+@njit(cache=True)
+def _floor_kernel(pos, img, out, reps):  # pragma: no cover - compiled
     """The image sums' irreducible work: per robot, 2 mics x 63 images, sqrt + division."""
-    for i in prange(pos.shape[0]):
-        for m in range(2):
-            ax, ay, az = pos[i, 3 * m], pos[i, 3 * m + 1], pos[i, 3 * m + 2]
-            acc = pos[i, 0] * 0.0
-            for j in range(img.shape[1]):
-                dx = ax - img[0, j]
-                dy = ay - img[1, j]
-                dz = az - img[2, j]
-                d = np.sqrt(dx * dx + dy * dy + dz * dz)
-                acc += img[3, j] / d
-            out[i, m] = acc
+    for _ in range(reps):
+        for i in range(pos.shape[0]):
+            a, b = _floor_rows(pos[i, 0], pos[i, 1], pos[i, 2], pos[i, 3], pos[i, 4], pos[i, 5],
+                               img)  # fmt: skip
+            out[i, 0] = a
+            out[i, 1] = b
 
 
 def floors(n: int, repeats: int) -> tuple[float, float]:
-    """Seconds per robot of the floor kernel in float64 and float32 (this thread count)."""
+    """Thread CPU seconds per robot of the floor kernel in float64 and float32 (one
+    thread, as the stages are timed)."""
     rng = np.random.default_rng(0)
     res = []
     for dtype in (np.float64, np.float32):
@@ -330,14 +344,7 @@ def floors(n: int, repeats: int) -> tuple[float, float]:
         img = rng.uniform(-10, 10, size=(4, 63)).astype(dtype)
         img[3] = 1.0
         out = np.zeros((n, 2), dtype=dtype)
-        _floor_kernel(pos, img, out)
-        times = []
-        for _ in range(repeats):
-            t = time.perf_counter()
-            for _ in range(20):
-                _floor_kernel(pos, img, out)
-            times.append((time.perf_counter() - t) / 20 / n)
-        res.append(statistics.median(times))
+        res.append(_cpu(_floor_kernel, pos, img, out, reps=20, n=n, repeats=max(3, repeats)))
     return res[0], res[1]
 
 
@@ -378,7 +385,6 @@ def main() -> None:
     scalar = scalar_steps_per_second(repeats)
     print(f"scalar SimulatedWorld + Servo (drive, energy engine): {scalar:,.0f} steps/s")
     rows = []
-    floor = {}
     for threads in (1, 2):
         numba.set_num_threads(threads)
         for mode in ("full", "fast"):
@@ -396,20 +402,17 @@ def main() -> None:
                 print(f"threads {threads}  {mode:4s}  N = {n:5d}: {rate:12,.0f} robot-steps/s"
                       f"  ({rate / scalar:7.1f} x scalar; CPU {cpu * 1e9:7.0f} ns per "
                       f"robot-step)")  # fmt: skip
-        floor[threads] = floors(4096, repeats)
-        f64, f32 = floor[threads]
-        print(f"threads {threads}  floor kernel (126 sqrt + div per robot): {f64 * 1e9:5.0f} ns "
-              f"(float64), {f32 * 1e9:5.0f} ns (float32) per robot, wall")  # fmt: skip
     print(f"load average after the rates: {os.getloadavg()[0]:.2f}")
     numba.set_num_threads(1)
     print("stages, N = 4096, one thread (thread CPU time per robot-step, best of the repeats):")
     for name, sec in stages(repeats).items():
         print(f"  {name:58s} {sec * 1e9:8.0f} ns")
     bw = bandwidth()
-    f64, f32 = floor[1]
-    print(f"limit estimates (one thread): the image sums' arithmetic floor {f64 * 1e9:.0f} ns "
-          f"(float64) / {f32 * 1e9:.0f} ns (float32) per robot-step, measured above; "
-          f"memory: streaming copy {bw / 1e9:.1f} GB/s")  # fmt: skip
+    f64, f32 = floors(4096, repeats)
+    print(f"limit estimates (one thread, thread CPU time): the image sums' arithmetic floor "
+          f"(126 sqrt + div per robot, vectorized) {f64 * 1e9:.0f} ns (float64) / "
+          f"{f32 * 1e9:.0f} ns (float32) per robot-step; memory: streaming copy "
+          f"{bw / 1e9:.1f} GB/s")  # fmt: skip
     for mode, fl, prec in (("full", f64, "float64"), ("fast", f32, "float32")):
         b = bytes_per_robot_step(mode)
         for t_, m_, n, _rate, cpu in rows:

@@ -50,11 +50,11 @@ _BIN = ek.BIN
 
 
 #: Degree of the polynomial that stands for the fractional-delay kernel-energy table in
-#: the fast mode (fitted to the engine's table: within 1e-5 of its linear interpolation).
-KERNEL_DEGREE = 8
+#: the fast mode (fitted to the engine's table: within 4e-5 of its linear interpolation).
+KERNEL_DEGREE = 6
 #: Degree of the polynomial in path length that stands for a room's air table in the fast
 #: mode (within 4e-5 of its linear interpolation in the built-in rooms).
-AIR_DEGREE = 6
+AIR_DEGREE = 5
 #: Two images are a coherent pair of the fast mode when they share their horizontal
 #: mirror part and their vertical path parts differ by less than this (m), at the room's
 #: source and microphone heights: the floor/ceiling images that coincide in pairs.
@@ -113,10 +113,10 @@ def _image_rows(cx, cy, cz, a0x, a0y, a0z, a1x, a1y, a1z, imt, extra, min_d2, sp
     p, q, fx, fy, fz, inv_dmax = f4(p), f4(q), f4(fx), f4(fy), f4(fz), f4(inv_dmax)
     one = f4(1.0)
     two = f4(2.0)
-    k0, k1, k2, k3, k4, k5, k6, k7, k8 = (coef[0], coef[1], coef[2], coef[3], coef[4],
-                                          coef[5], coef[6], coef[7], coef[8])  # fmt: skip
-    b0, b1, b2, b3, b4, b5, b6 = (acoef[0], acoef[1], acoef[2], acoef[3], acoef[4], acoef[5],
-                                  acoef[6])  # fmt: skip
+    # the polynomials' coefficients as scalars: Horner's rule unrolled (KERNEL_DEGREE = 6,
+    # AIR_DEGREE = 5)
+    k0, k1, k2, k3, k4, k5, k6 = coef[0], coef[1], coef[2], coef[3], coef[4], coef[5], coef[6]
+    b0, b1, b2, b3, b4, b5 = acoef[0], acoef[1], acoef[2], acoef[3], acoef[4], acoef[5]
     n = imt.shape[1]
     acc0 = f4(0.0)
     acc1 = f4(0.0)
@@ -141,10 +141,9 @@ def _image_rows(cx, cy, cz, a0x, a0y, a0z, a1x, a1y, a1z, imt, extra, min_d2, sp
         gg = p * geo + q * (dx * ux + dy * uy + dz * uz)  # the gain |p + q cos|, times geo
         t = dist * spm
         x = two * (t - np.floor(t)) - one
-        ke = (((((((k0 * x + k1) * x + k2) * x + k3) * x + k4) * x + k5) * x + k6) * x
-              + k7) * x + k8
+        ke = (((((k0 * x + k1) * x + k2) * x + k3) * x + k4) * x + k5) * x + k6
         y = min(two * dist * inv_dmax - one, one)
-        ag = (((((b0 * y + b1) * y + b2) * y + b3) * y + b4) * y + b5) * y + b6
+        ag = ((((b0 * y + b1) * y + b2) * y + b3) * y + b4) * y + b5
         amp2 = (dmp * ag) * (gg * gg) / (dist * dist * d2)  # one division
         acc0 += ke * amp2
         wk[0, j] = amp2
@@ -159,10 +158,9 @@ def _image_rows(cx, cy, cz, a0x, a0y, a0z, a1x, a1y, a1z, imt, extra, min_d2, sp
         gg = p * geo + q * (dx * ux + dy * uy + dz * uz)  # the gain |p + q cos|, times geo
         t = dist * spm
         x = two * (t - np.floor(t)) - one
-        ke = (((((((k0 * x + k1) * x + k2) * x + k3) * x + k4) * x + k5) * x + k6) * x
-              + k7) * x + k8
+        ke = (((((k0 * x + k1) * x + k2) * x + k3) * x + k4) * x + k5) * x + k6
         y = min(two * dist * inv_dmax - one, one)
-        ag = (((((b0 * y + b1) * y + b2) * y + b3) * y + b4) * y + b5) * y + b6
+        ag = ((((b0 * y + b1) * y + b2) * y + b3) * y + b4) * y + b5
         amp2 = (dmp * ag) * (gg * gg) / (dist * dist * d2)  # one division
         acc1 += ke * amp2
         wk[2, j] = amp2
