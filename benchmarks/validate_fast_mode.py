@@ -6,8 +6,9 @@ anywhere, each with an episode's source, anywhere in the room and facing anywher
 that episode's fast-mode table, built between its own start and desired pose):
 
 - the bias of the mean level (E_M, dB) and of the mean ILD (dB) of the fast mode's
-  energies against the full model's (its mean energies: the fitted kernel-energy
-  polynomial and reassociated sums);
+  energies against the full model's (its mean energies: single precision, the fitted
+  kernel-energy and air polynomials, and of the coherent pairs only the floor/ceiling
+  pairs);
 - the bias of the level and ILD of the draws (mean of the dB values over 4000 draws per
   pose, the same normal deviates for both modes), and the ratio of the ILD draws' spread
   (the fast mode interpolates the relative covariance in the direct path's share of the
@@ -96,8 +97,8 @@ def bias(sc) -> dict:
         ek.zone_stats(*args, world.engine_par(i), img[img_off[r]:img_off[r + 1]],
                       g[g_off[r]:g_off[r + 1]], wbv[wbv_off[r]:wbv_off[r + 1]], world._kern,
                       full[i])  # fmt: skip
-        bk.zone_means(*args, world.par[i], t.air[t.air_off[r]:t.air_off[r + 1]], t.coh, imt[r],
-                      world._coef, fast[i])  # fmt: skip
+        bk.zone_means(*args, world.par[i], t.acoef[r], t.inv_dmax[r], t.coh, imt[r],
+                      t.pairs[r, :, : t.npair[r]], world._coef, fast[i])  # fmt: skip
         f0, f1 = fast[i, 0], fast[i, 1]
         rc = bk._relative(world.rel_cov[i], fast[i, 2])  # at this pose's direct share
         fast[i, 2:] = (rc[0] * f0 * f0, rc[1] * f0 * f1, rc[2] * f1 * f1)

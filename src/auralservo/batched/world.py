@@ -12,13 +12,21 @@ Modes:
 - ``"full"`` (the default): each window's mean and covariance come from the energy
   engine's own kernel at the robot's pose, on the engine's tables of its room, shared by
   all robots in that room.
-- ``"fast"``: the mean energies are computed per pose as in the full model (with the
-  kernel-energy table as a fitted polynomial, within 1e-5), but the window fluctuation's
-  covariance relative to the mean is not: it is tabulated once per episode, by the full
-  model at 8 poses from the desired pose to the start, against the direct path's share
-  of the energy, and interpolated in that share at each step. It skips the arrival bins
-  and the tail lookups; its bias against the full model is measured by
-  ``benchmarks/validate_fast_mode.py``.
+- ``"fast"``: the mean energies are computed per pose from the same images and air
+  absorption, in single precision, with the kernel-energy and air tables as fitted
+  polynomials (within 4e-5), so that the image sum vectorizes; of the coherent image pairs
+  it keeps only the floor/ceiling images that coincide in pairs (the same horizontal mirror
+  image, equal vertical paths: a fixed list per room), and drops the pairs that come within
+  the kernel's span at particular poses only. The window fluctuation's covariance relative
+  to the mean is tabulated once per episode, by the full model at 8 poses from the desired
+  pose to the start, against the direct path's share of the energy, and interpolated in
+  that share at each step. It skips the arrival bins and the tail lookups. Its bias against
+  the full model is measured by ``benchmarks/validate_fast_mode.py`` (about -0.03 dB in
+  level and below 0.01 dB in ILD on average; up to 1-2 dB at poses where the dropped pairs
+  interfere).
+
+With one numba thread the compiled loops run on the calling thread; with more, in
+parallel over chunks of robots.
 
 Rooms: RT60 draws are rounded to a grid (``EpisodeRanges.rt60_step``) and one engine is
 built per grid value, on the first episode that needs it.
@@ -29,6 +37,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
 from ..acoustics import _energy_kernels as ek
@@ -64,8 +73,11 @@ class _Room(NamedTuple):
     g: np.ndarray
     wbv: np.ndarray
     box: np.ndarray
-    imt: np.ndarray  # img transposed, (7, n): the fast mode's rows
+    imt: np.ndarray  # img transposed, (7, n), float32: the fast mode's rows
     air: np.ndarray  # the air table, at least 2 values (ones without air absorption)
+    acoef: np.ndarray  # the fast mode's air polynomial (_kernels.air_polynomial), float32
+    inv_dmax: float  # 1 / its distance range
+    pairs: np.ndarray  # the fast mode's coherent pairs, (2, k) (_kernels.vertical_pairs)
 
 
 class Tables(NamedTuple):
@@ -82,6 +94,10 @@ class Tables(NamedTuple):
     air: np.ndarray
     air_off: np.ndarray
     coh: np.ndarray  # the kernel-coherence table, the same for every room
+    acoef: np.ndarray  # (rooms, AIR_DEGREE + 1): the fast mode's air polynomials
+    inv_dmax: np.ndarray  # (rooms,)
+    pairs: np.ndarray  # (rooms, 2, most pairs): the fast mode's coherent pairs, padded
+    npair: np.ndarray  # (rooms,): how many of them are each room's
 
 
 class BatchedWorld:
@@ -148,6 +164,9 @@ class BatchedWorld:
         self.pose = np.zeros((n, 3))
         self.source = np.zeros((n, 3))
         self.facing = np.zeros(n)
+        self._fxy = np.zeros((n, 2))  # cos and sin of the source's heading
+        self._no_robots = np.zeros(0, dtype=np.int64)
+        self._no_command = np.zeros((1, 2))
         self.room = np.zeros(n, dtype=np.int64)
         self.par = np.zeros((n, ek.N_PAR))
         self.rel_cov = np.zeros((n, SHARES, 4))  # the fast mode's table per robot
@@ -182,9 +201,14 @@ class BatchedWorld:
         if air.size < 2:  # the compiled kernels' air table: none is a gain of one
             air = np.full(2, air[0] if air.size else 1.0)
         self._coh = coh
-        self._rooms.append(_Room(par, img, g, wbv, box, np.ascontiguousarray(img.T), air))
+        pairs = bk.vertical_pairs(img.T, self.height, self.mics.height)
+        # the fast mode's image sum runs in single precision (``_kernels._image_rows``)
+        imt = np.ascontiguousarray(img.T, dtype=np.float32)
+        acoef, d_max = bk.air_polynomial(air, float(par[ek.P_AIRDR]) if air.size > 2 else 1.0)
+        acoef = acoef.astype(np.float32)
+        self._rooms.append(_Room(par, img, g, wbv, box, imt, air, acoef, 1.0 / d_max, pairs))
         self._kern = kern
-        self._coef = bk.kernel_polynomial(kern)
+        self._coef = bk.kernel_polynomial(kern).astype(np.float32)
         self._room_of[rt60] = len(self._rooms) - 1
         self._packed = None
         return self._room_of[rt60]
@@ -205,8 +229,14 @@ class BatchedWorld:
             # room has the scenario's image order, so the same number of images
             imt = np.ascontiguousarray(np.stack([r.imt for r in self._rooms]))
             air, air_off = cat([r.air for r in self._rooms])
+            acoef = np.ascontiguousarray(np.stack([r.acoef for r in self._rooms]))
+            inv_dmax = np.array([r.inv_dmax for r in self._rooms])
+            npair = np.array([r.pairs.shape[1] for r in self._rooms], dtype=np.int64)
+            pairs = np.zeros((len(self._rooms), 2, max(1, int(npair.max()))), dtype=np.int64)
+            for k, r in enumerate(self._rooms):
+                pairs[k, :, : npair[k]] = r.pairs
             self._packed = Tables(img, img_off, g, g_off, wbv, wbv_off, box, imt, air, air_off,
-                                  self._coh)  # fmt: skip
+                                  self._coh, acoef, inv_dmax, pairs, npair)  # fmt: skip
         return self._packed
 
     def engine_par(self, i: int) -> np.ndarray:
@@ -254,6 +284,7 @@ class BatchedWorld:
         self.pose[i] = ep.start
         self.source[i] = (ep.source[0], ep.source[1], self.height)
         self.facing[i] = ep.heading
+        self._fxy[i] = (math.cos(ep.heading), math.sin(ep.heading))
         tp = teach_pose(np.array(ep.source), ep.heading, self.teach_distance, self.mics)
         m = np.array(bk._mics(tp.x, tp.y, tp.theta, *self._geom.tolist()))
         src = self.source[i]
@@ -302,8 +333,8 @@ class BatchedWorld:
         tab = np.zeros((SHARES, 4))
         bk.share_table(src, math.cos(ep.heading), math.sin(ep.heading), near, far,
                        np.array(ep.start, dtype=float), self._geom, par, room.air, self._coh,
-                       room.img, room.g, room.wbv, self._kern, room.imt, self._coef,
-                       tab)  # fmt: skip
+                       room.img, room.g, room.wbv, self._kern, room.imt, room.pairs, self._coef,
+                       room.acoef, room.inv_dmax, tab)  # fmt: skip
         return tab
 
     def _refill(self) -> None:
@@ -311,14 +342,28 @@ class BatchedWorld:
             self.normals[i] = self._rngs[i].standard_normal(BUFFER)
             self.cursor[i] = 0
 
+    def _run(self, which: np.ndarray, moving: bool, cmd: np.ndarray) -> None:
+        """The compiled loop over robots: all of them moving one period (``moving``), or
+        the robots ``which`` hearing their first window. One thread: on the calling
+        thread (no hand-over to a worker), else parallel over chunks of robots."""
+        t = self._tables()
+        serial = numba.get_num_threads() == 1
+        n = self.n if moving else which.size
+        head = (n, which, moving, cmd, self.dt, self.limit, self.steps, self.pose, self.source,
+                self._fxy, self._geom, t.box, self._ring, self.room, self.par)  # fmt: skip
+        tail = (self.normals, self.cursor, self.stats, self.energies, self.status)
+        if self.mode == "fast":
+            f = bk.run_fast_serial if serial else bk.run_fast
+            f(*head, t.acoef, t.inv_dmax, t.pairs, t.npair, t.coh, t.imt, self._coef,
+              self.rel_cov, *tail)  # fmt: skip
+        else:
+            f = bk.run_serial if serial else bk.run
+            f(*head, t.img, t.img_off, t.g, t.g_off, t.wbv, t.wbv_off, t.air, t.air_off, t.coh,
+              self._kern, *tail)  # fmt: skip
+
     def _observe(self, which: np.ndarray) -> None:
         self._refill()
-        t = self._tables()
-        bk.observe(which, self.pose, self.source, self.facing, self._geom, self.room, self.par,
-                   t.img, t.img_off, t.g, t.g_off, t.wbv, t.wbv_off, t.air, t.air_off, t.coh,
-                   self._kern, t.imt, self._coef, self.rel_cov,
-                   self.mode == "fast", self.normals, self.cursor, self.stats,
-                   self.energies)  # fmt: skip
+        self._run(which, False, self._no_command)
 
     # -- stepping ---------------------------------------------------------------------
     def step(self, commands: np.ndarray) -> BatchStatus:
@@ -335,12 +380,7 @@ class BatchedWorld:
         if not np.isfinite(cmd).all():
             raise ValueError("commands must be finite")
         self._refill()
-        t = self._tables()
-        bk.step(cmd, self.dt, self.limit, self.steps, self.pose, self.source, self.facing,
-                self._geom, t.box, self._ring, self.room, self.par, t.img, t.img_off, t.g,
-                t.g_off, t.wbv, t.wbv_off, t.air, t.air_off, t.coh, self._kern, t.imt,
-                self._coef, self.rel_cov, self.mode == "fast",
-                self.normals, self.cursor, self.stats, self.energies, self.status)  # fmt: skip
+        self._run(self._no_robots, True, cmd)
         st = self.status
         return BatchStatus(st, st == COLLISION, st == TIMEOUT)
 
