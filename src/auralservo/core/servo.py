@@ -37,6 +37,7 @@ from .gains import Gain, paper_gain
 from .geometry import MicPair
 from .interaction import apply_robot_jacobian
 from .law import SATURATIONS, Command, VelocityLimits, solve
+from .silence import SilencePrediction
 
 __all__ = [
     "Task",
@@ -198,7 +199,7 @@ _STOPS = frozenset(
 )
 _ZERO = Command(0.0, 0.0)
 #: The servo's attributes that hold mutable state beyond the desired features.
-_STATE_ATTRS = ("_ff", "_act", "_fb")
+_STATE_ATTRS = ("_ff", "_act", "_fb", "_pred")
 
 
 @dataclass(frozen=True)
@@ -396,6 +397,10 @@ class Servo:
         self._fb: FrontBackState | None = (
             None if config.frontback is None else config.frontback.start()
         )
+        self._pred: SilencePrediction | None = (
+            SilencePrediction()
+            if getattr(config.activity, "silence", "hold") == "predict" else None
+        )  # fmt: skip
 
     def reset(self) -> None:
         """Forget what was heard (filters, trackers) and keep the desired features."""
@@ -405,6 +410,8 @@ class Servo:
             self._act.reset()
         if self._fb is not None:
             self._fb.reset()
+        if self._pred is not None:
+            self._pred.reset()
 
     @property
     def noise_floor(self) -> tuple[float, float] | None:
@@ -440,6 +447,8 @@ class Servo:
             state["activity"] = self._act
         if self._fb is not None:
             state["frontback"] = self._fb
+        if self._pred is not None:
+            state["prediction"] = self._pred
         return state
 
     # -- configuration, read-only -------------------------------------------------------
@@ -587,6 +596,8 @@ class Servo:
         config = self._config
         ff = self._ff
         robot_rate = ff.take() if ff is not None else ()
+        pred = self._pred
+        own_rate = pred.take() if pred is not None else ()
         m = Measurement(check_energy("left", left), check_energy("right", right),
                         math.nan if itd is None else _check_itd(itd))  # fmt: skip
         floor = config.min_energy
@@ -601,7 +612,10 @@ class Servo:
             if act.subtract:
                 m = Measurement(*self._act.floor.subtract(m.e_left, m.e_right, act.keep), m.itd)
             if act.hold and not heard:
-                cmd = _ZERO if ff is None else self._coast(ff, robot_rate)
+                if pred is not None:
+                    cmd = self._predict(pred, ff, robot_rate, own_rate)
+                else:
+                    cmd = _ZERO if ff is None else self._coast(ff, robot_rate)
                 return ServoStep(cmd, ServoStatus.INACTIVE, names=names)
         if self._fb is not None:
             turn = self._fb.step(config.frontback, m.rho, m.mean_energy,  # type: ignore[arg-type]
@@ -609,6 +623,8 @@ class Servo:
             if turn is not None:
                 if ff is not None:
                     ff.reset()  # the robot turns on the spot: what the filter knew is moot
+                if pred is not None:
+                    pred.reset()
                 return ServoStep(Command(*turn), ServoStatus.PROBING, names=names)
         values = tuple([f.value(m) for f in features])
         if m.itd != m.itd and any(v != v for v in values):  # the ITD feature, unmeasured
@@ -662,6 +678,10 @@ class Servo:
         cmd, saturated = self._saturate(u, omega, config.limits)
         if ff is not None:
             ff.commanded(jac, tuple(cmd[_DOFS.index(q)] for q in dofs), lam)
+        if pred is not None:
+            act = config.activity
+            pred.heard(errors, jac, tuple(cmd[_DOFS.index(q)] for q in dofs), own_rate,
+                       act.period, act.predict_tau)  # fmt: skip
         if sol.damped:
             status = ServoStatus.SINGULAR
         elif lam < VANISHING_GAIN_RATIO * self._gain_at_zero and norm > 0.0:
@@ -713,6 +733,40 @@ class Servo:
             return _ZERO
         cmd, _ = self._saturate(u, omega, self._config.limits)
         ff.commanded(jac, tuple(cmd[_DOFS.index(d)] for d in self._dofs), lam)
+        return cmd
+
+    def _predict(
+        self,
+        pred: SilencePrediction,
+        ff: FeedForwardState | None,
+        robot_rate: tuple[float, ...],
+        own_rate: tuple[float, ...],
+    ) -> Command:
+        """Through a silence (``activity.silence = "predict"``): the law on the error
+        predicted from the robot's own commands, e-hat += J-hat q_dot dt, with the last
+        J-hat heard, for at most ``max_silence`` s; with the feed-forward, its coast (the
+        same prediction plus the filtered source rate). Then zero (core.silence)."""
+        act = self._config.activity
+        if not pred.can_predict(act.period, act.max_silence):
+            return _ZERO
+        if ff is not None:
+            pred.silent += act.period
+            return self._coast(ff, robot_rate)
+        errors = pred.advance(act.period, own_rate)
+        jac = pred.jacobian
+        sol = solve(jac, errors)
+        norm = max([abs(e) for e in errors]) if self._on_error else max([abs(q) for q in sol.q])
+        lam = self._gain(norm)
+        if self._dofs == _DOFS:
+            u, omega = -lam * sol.q[0], -lam * sol.q[1]
+        elif self._dofs[0] == "u":
+            u, omega = -lam * sol.q[0], 0.0
+        else:
+            u, omega = 0.0, -lam * sol.q[0]
+        if not (math.isfinite(u) and math.isfinite(omega)):
+            return _ZERO
+        cmd, _ = self._saturate(u, omega, self._config.limits)
+        pred.predicted(tuple(cmd[_DOFS.index(d)] for d in self._dofs))
         return cmd
 
     def _rows(

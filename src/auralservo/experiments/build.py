@@ -101,7 +101,9 @@ def _activity(scenario: Scenario):
     return ActivityDetector(period=scenario["dt"], on_db=act["on_db"], off_db=act["off_db"],
                             hangover=act["hangover"], attack=act["attack"], tau=act["tau"],
                             drop_db=act["drop_db"], subtract=act["subtract"],
-                            start_silent=act["start_silent"])  # fmt: skip
+                            start_silent=act["start_silent"], silence=act["silence"],
+                            max_silence=act["max_silence"],
+                            predict_tau=act["predict_tau"])  # fmt: skip
 
 
 def _feedforward(scenario: Scenario) -> FeedForward | None:

@@ -314,6 +314,16 @@ SCHEMA: dict[str, Any] = {
                           "servoed on (it straddles a burst's end), dB", bounds=(0.0, 60.0)),
             "tau": _k("number", 2.0, "time constant of the noise floor, s", positive=True,
                       bounds=(0.0, 1e6)),  # fmt: skip
+            "silence": _k(
+                "str", "hold", "through silences: hold still, or predict the features from "
+                "the robot's own motion (e += J-hat q_dot dt) and keep servoing on them",
+                choices=("hold", "predict"),
+            ),  # fmt: skip
+            "max_silence": _k("number", 2.0, "predict through at most this much of one "
+                              "silence, s; then hold", bounds=(0.0, 1e6)),  # fmt: skip
+            "predict_tau": _k("number", 0.5, "the prediction starts from the heard errors "
+                              "filtered over this long, s (0: the last window's)",
+                              bounds=(0.0, 1e6)),  # fmt: skip
         },
     },
     "teach": {

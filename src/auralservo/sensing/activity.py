@@ -28,7 +28,11 @@ from dataclasses import dataclass, field
 
 from .noise_floor import NoiseFloor
 
-__all__ = ["ActivityDetector", "ActivityState"]
+__all__ = ["ActivityDetector", "ActivityState", "SILENCES"]
+
+#: What the servo does through a silence: hold still, or act on the features predicted
+#: from its own motion (:mod:`auralservo.core.silence`) for at most ``max_silence`` s.
+SILENCES = ("hold", "predict")
 
 
 def _number(name: str, value: object, lo: float, hi: float = math.inf) -> float:
@@ -47,6 +51,12 @@ class ActivityDetector:
     zero (it holds still) instead of servoing on the noise. ``subtract``: the floor is
     subtracted from both channels before the features, at teaching and at run time.
     ``keep`` is the fraction of a window's energy kept at least after subtraction.
+    ``silence``: ``"hold"`` (the robot holds still through silences; with the
+    feed-forward it coasts on the filter's prediction) or ``"predict"`` (the law acts on
+    the error predicted from the robot's own commands, e-hat += J-hat q_dot dt, plus the
+    feed-forward's source rate when it is on) for at most ``max_silence`` seconds of one
+    silence, then holds. The prediction starts from the heard errors filtered with the
+    same model over ``predict_tau`` seconds (0: the last window's error).
     """
 
     period: float = 0.05
@@ -60,6 +70,9 @@ class ActivityDetector:
     subtract: bool = False
     keep: float = 0.01
     start_silent: bool = False
+    silence: str = "hold"
+    max_silence: float = 2.0
+    predict_tau: float = 0.5
 
     def __post_init__(self) -> None:
         init = object.__setattr__
@@ -76,6 +89,12 @@ class ActivityDetector:
         init(self, "keep", _number("keep", self.keep, 1e-9, 1.0))
         if isinstance(self.attack, bool) or not isinstance(self.attack, int) or self.attack < 1:
             raise ValueError(f"activity attack must be an integer >= 1, got {self.attack!r}")
+        if self.silence not in SILENCES:
+            raise ValueError(
+                f"activity silence must be one of {', '.join(SILENCES)}, got {self.silence!r}"
+            )
+        init(self, "max_silence", _number("max_silence", self.max_silence, 0.0, 1e6))
+        init(self, "predict_tau", _number("predict_tau", self.predict_tau, 0.0, 1e6))
         for name in ("hold", "subtract", "start_silent"):
             value = getattr(self, name)
             if not isinstance(value, bool):
