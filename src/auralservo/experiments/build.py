@@ -103,7 +103,7 @@ def _activity(scenario: Scenario):
                             drop_db=act["drop_db"], subtract=act["subtract"],
                             start_silent=act["start_silent"], silence=act["silence"],
                             max_silence=act["max_silence"],
-                            predict_tau=act["predict_tau"])  # fmt: skip
+                            predict_tau=act["predict_tau"], average=act["average"])  # fmt: skip
 
 
 def _feedforward(scenario: Scenario) -> FeedForward | None:

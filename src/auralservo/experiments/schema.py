@@ -324,6 +324,10 @@ SCHEMA: dict[str, Any] = {
             "predict_tau": _k("number", 0.5, "the prediction starts from the heard errors "
                               "filtered over this long, s (0: the last window's)",
                               bounds=(0.0, 1e6)),  # fmt: skip
+            "average": _k("number", 0.0, "the features read the energies averaged over the "
+                          "heard windows of the last this-many seconds (0.25 cancels "
+                          "speech's 4 Hz syllables; 0: each window alone)",
+                          bounds=(0.0, 60.0)),  # fmt: skip
         },
     },
     "teach": {

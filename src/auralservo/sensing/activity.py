@@ -57,6 +57,12 @@ class ActivityDetector:
     feed-forward's source rate when it is on) for at most ``max_silence`` seconds of one
     silence, then holds. The prediction starts from the heard errors filtered with the
     same model over ``predict_tau`` seconds (0: the last window's error).
+    ``average``: the features read each channel's energy averaged over the heard windows
+    of the last ``average`` seconds of the current burst (a box average; 0: the window
+    alone). Over a whole period of a source's amplitude modulation (speech's syllables,
+    about 4 Hz: 0.25 s) the box average cancels it, so the energy error is the source's
+    mean level, not the phase of its syllable. With it, ``drop_db`` is best disabled
+    (set large): the modulation moves consecutive windows by several dB.
     """
 
     period: float = 0.05
@@ -73,6 +79,7 @@ class ActivityDetector:
     silence: str = "hold"
     max_silence: float = 2.0
     predict_tau: float = 0.5
+    average: float = 0.0
 
     def __post_init__(self) -> None:
         init = object.__setattr__
@@ -95,6 +102,7 @@ class ActivityDetector:
             )
         init(self, "max_silence", _number("max_silence", self.max_silence, 0.0, 1e6))
         init(self, "predict_tau", _number("predict_tau", self.predict_tau, 0.0, 1e6))
+        init(self, "average", _number("average", self.average, 0.0, 60.0))
         for name in ("hold", "subtract", "start_silent"):
             value = getattr(self, name)
             if not isinstance(value, bool):
@@ -115,17 +123,30 @@ class ActivityState:
     quiet: float = 0.0  # seconds below off_db while active
     steps: int = 0
     last_db: float = -math.inf  # the previous window, dB above the floor
+    recent: tuple[tuple[float, float], ...] = ()  # heard windows of this burst (``average``)
 
     def reset(self) -> None:
         self.active, self.heard, self.above, self.quiet, self.steps = False, False, 0, 0.0, 0
         self.last_db = -math.inf
+        self.recent = ()
         self.floor.reset()
+
+    def averaged(self, config: ActivityDetector, left: float, right: float) -> tuple[float, float]:
+        """A heard window's energies averaged with the burst's last heard windows over
+        ``average`` seconds (the module; the window alone when ``average`` is 0)."""
+        n = max(1, int(round(config.average / config.period)))
+        if not (math.isfinite(left) and math.isfinite(right)):
+            return left, right
+        self.recent = (*self.recent[-(n - 1):], (left, right)) if n > 1 else ((left, right),)
+        k = len(self.recent)
+        return sum(v[0] for v in self.recent) / k, sum(v[1] for v in self.recent) / k
 
     def restart(self, config: ActivityDetector) -> None:
         """Teaching is over: the run's first silence replaces the floor (or, with
         ``start_silent``, its first window sets it)."""
         self.active, self.heard, self.above, self.quiet = False, False, 0, 0.0
         self.last_db = -math.inf
+        self.recent = ()
         if config.start_silent:
             self.floor.reset()
         else:
@@ -149,6 +170,7 @@ class ActivityState:
                 self.quiet += config.period
                 if self.quiet >= config.hangover:
                     self.active, self.above, self.quiet = False, 0, 0.0
+                    self.recent = ()  # the next burst is averaged afresh
             else:
                 self.quiet = 0.0
         else:
