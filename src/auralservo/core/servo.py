@@ -609,10 +609,10 @@ class Servo:
         if self._act is not None:
             act = config.activity
             heard = self._act.update(act, m.e_left, m.e_right)
+            if heard and getattr(act, "average", 0.0) > 0.0:
+                m = Measurement(*self._act.mean_recent(), m.itd)
             if act.subtract:
                 m = Measurement(*self._act.floor.subtract(m.e_left, m.e_right, act.keep), m.itd)
-            if heard and getattr(act, "average", 0.0) > 0.0:
-                m = Measurement(*self._act.averaged(act, m.e_left, m.e_right), m.itd)
             if act.hold and not heard:
                 if pred is not None:
                     cmd = self._predict(pred, ff, robot_rate, own_rate)

@@ -103,7 +103,9 @@ def _activity(scenario: Scenario):
                             drop_db=act["drop_db"], subtract=act["subtract"],
                             start_silent=act["start_silent"], silence=act["silence"],
                             max_silence=act["max_silence"],
-                            predict_tau=act["predict_tau"], average=act["average"])  # fmt: skip
+                            predict_tau=act["predict_tau"], average=act["average"],
+                            floor=act["floor"], span=act["span"], smoothing=act["smoothing"],
+                            bias=act["bias"], gated=act["gated"])  # fmt: skip
 
 
 def _feedforward(scenario: Scenario) -> FeedForward | None:
@@ -495,11 +497,41 @@ class ScenarioBuild:
         if not heard:
             raise ScenarioError("teach: the source was never heard above the noise floor "
                                 "at the teaching pose")  # fmt: skip
+        act = servo.config.activity
+        if getattr(act, "average", 0.0) > 0.0:
+            self._teach_averaged(servo, listener, rng, floor)
+            return
         # A window that straddles a pause holds part silence: keep those near the median.
         heard_arr = np.array(heard)
         level = heard_arr.mean(axis=1)
         near = level >= np.median(level) * 10 ** (-servo.config.activity.drop_db / 10)
         left, right = heard_arr[near].mean(axis=0)
+        servo.teach(left=float(left), right=float(right),
+                    rho=None if teach["rho"] == 0 else teach["rho"])  # fmt: skip
+
+    def _teach_averaged(self, servo: Servo, listener: Listener, rng: np.random.Generator,
+                        floor: tuple[float, float]) -> None:  # fmt: skip
+        """E* and rho* as the run will read them with ``activity.average``: the windows
+        the detector hears, box-averaged as the servo averages them (a syllabic
+        modulation cancels; a pause's tail is left out), then averaged."""
+        teach = self.scenario["teach"]
+        act = servo.config.activity
+        mics_xyz, src, facing = self.teach_geometry()
+        listener.reset(rng)
+        state = act.start()
+        state.floor.left, state.floor.right = floor
+        span = max(1, int(round(act.average / act.period)))
+        means = []
+        for _ in range(TEACH_TRIES * teach["windows"]):
+            left, right = listener.hear(0.0, mics_xyz, src, facing)
+            if state.update(act, float(left), float(right)) and len(state.recent) >= span:
+                means.append(state.mean_recent())
+                if len(means) == teach["windows"] * span:
+                    break
+        if not means:
+            raise ScenarioError("teach: the source was never heard above the noise floor "
+                                "at the teaching pose")  # fmt: skip
+        left, right = np.mean(np.array(means), axis=0)
         servo.teach(left=float(left), right=float(right),
                     rho=None if teach["rho"] == 0 else teach["rho"])  # fmt: skip
 

@@ -328,6 +328,19 @@ SCHEMA: dict[str, Any] = {
                           "heard windows of the last this-many seconds (0.25 cancels "
                           "speech's 4 Hz syllables; 0: each window alone)",
                           bounds=(0.0, 60.0)),  # fmt: skip
+            "floor": _k(
+                "str", "silence", "the noise floor: the average of the windows judged silent, "
+                "or minimum statistics (the minimum of the smoothed energy over span, "
+                "needing no known silence)", choices=("silence", "minimum"),
+            ),  # fmt: skip
+            "span": _k("number", 3.0, "minimum statistics: the sliding span, s",
+                       positive=True, bounds=(0.0, 1e6)),  # fmt: skip
+            "smoothing": _k("number", 0.15, "minimum statistics: the energy's smoothing "
+                            "time constant, s", positive=True, bounds=(0.0, 1e6)),  # fmt: skip
+            "bias": _k("bool", True, "minimum statistics: divide the minimum by its expected "
+                       "shortfall below the mean (bias compensation)"),  # fmt: skip
+            "gated": _k("bool", True, "minimum statistics: take in only the windows the "
+                        "detector does not call active"),  # fmt: skip
         },
     },
     "teach": {

@@ -26,13 +26,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .noise_floor import NoiseFloor
+from .noise_floor import MinimumStatistics, NoiseFloor
 
-__all__ = ["ActivityDetector", "ActivityState", "SILENCES"]
+__all__ = ["ActivityDetector", "ActivityState", "SILENCES", "FLOORS"]
 
 #: What the servo does through a silence: hold still, or act on the features predicted
 #: from its own motion (:mod:`auralservo.core.silence`) for at most ``max_silence`` s.
 SILENCES = ("hold", "predict")
+#: Where the noise floor comes from: the windows judged silent, or minimum statistics.
+FLOORS = ("silence", "minimum")
 
 
 def _number(name: str, value: object, lo: float, hi: float = math.inf) -> float:
@@ -61,8 +63,18 @@ class ActivityDetector:
     of the last ``average`` seconds of the current burst (a box average; 0: the window
     alone). Over a whole period of a source's amplitude modulation (speech's syllables,
     about 4 Hz: 0.25 s) the box average cancels it, so the energy error is the source's
-    mean level, not the phase of its syllable. With it, ``drop_db`` is best disabled
-    (set large): the modulation moves consecutive windows by several dB.
+    mean level, not the phase of its syllable. With it, ``drop_db`` applies to the
+    average: a window that would pull the burst's average down by more than ``drop_db``
+    (a reverberant tail, a burst's end) is not heard, while a syllable's trough, which
+    moves one window by several dB, hardly moves the average.
+    ``floor``: ``"silence"`` (the floor averages the windows judged silent) or
+    ``"minimum"`` (minimum statistics: the minimum of each channel's energy, smoothed
+    over ``smoothing`` seconds, over the last ``span`` seconds, divided by its expected
+    shortfall when ``bias``; :class:`~auralservo.sensing.noise_floor.MinimumStatistics`),
+    which needs no known silence, only a pause of the source within each span. The run
+    finds its own floor from its first window on. With ``gated`` the tracker takes in only
+    the windows the detector does not call active, so a source that sounds on for longer
+    than the span does not become the floor once a pause has set it.
     """
 
     period: float = 0.05
@@ -80,6 +92,11 @@ class ActivityDetector:
     max_silence: float = 2.0
     predict_tau: float = 0.5
     average: float = 0.0
+    floor: str = "silence"
+    span: float = 3.0
+    smoothing: float = 0.15
+    bias: bool = True
+    gated: bool = True
 
     def __post_init__(self) -> None:
         init = object.__setattr__
@@ -103,7 +120,13 @@ class ActivityDetector:
         init(self, "max_silence", _number("max_silence", self.max_silence, 0.0, 1e6))
         init(self, "predict_tau", _number("predict_tau", self.predict_tau, 0.0, 1e6))
         init(self, "average", _number("average", self.average, 0.0, 60.0))
-        for name in ("hold", "subtract", "start_silent"):
+        if self.floor not in FLOORS:
+            raise ValueError(
+                f"activity floor must be one of {', '.join(FLOORS)}, got {self.floor!r}"
+            )
+        init(self, "span", _number("span", self.span, 1e-6, 1e6))
+        init(self, "smoothing", _number("smoothing", self.smoothing, 1e-6, 1e6))
+        for name in ("hold", "subtract", "start_silent", "bias", "gated"):
             value = getattr(self, name)
             if not isinstance(value, bool):
                 raise TypeError(f"activity {name} must be true or false, got {value!r}")
@@ -124,22 +147,35 @@ class ActivityState:
     steps: int = 0
     last_db: float = -math.inf  # the previous window, dB above the floor
     recent: tuple[tuple[float, float], ...] = ()  # heard windows of this burst (``average``)
+    minimum: MinimumStatistics = field(default_factory=MinimumStatistics)
 
     def reset(self) -> None:
         self.active, self.heard, self.above, self.quiet, self.steps = False, False, 0, 0.0, 0
         self.last_db = -math.inf
         self.recent = ()
         self.floor.reset()
+        self.minimum.reset()
 
-    def averaged(self, config: ActivityDetector, left: float, right: float) -> tuple[float, float]:
-        """A heard window's energies averaged with the burst's last heard windows over
-        ``average`` seconds (the module; the window alone when ``average`` is 0)."""
-        n = max(1, int(round(config.average / config.period)))
-        if not (math.isfinite(left) and math.isfinite(right)):
-            return left, right
-        self.recent = (*self.recent[-(n - 1):], (left, right)) if n > 1 else ((left, right),)
+    def mean_recent(self) -> tuple[float, float]:
+        """The heard windows of this burst over the last ``average`` seconds, averaged
+        (each channel; the current window included once it is heard)."""
         k = len(self.recent)
         return sum(v[0] for v in self.recent) / k, sum(v[1] for v in self.recent) / k
+
+    def _averaging(self, config: ActivityDetector, left: float, right: float) -> bool:
+        """With ``average``: whether the window keeps the burst's average within
+        ``drop_db`` of what it was (a window of a reverberant tail or a burst's end pulls
+        it down; a syllable's trough, averaged over its period, hardly moves it); if so it
+        joins the average."""
+        n = max(1, int(round(config.average / config.period)))
+        recent = (*self.recent[-(n - 1):], (left, right)) if n > 1 else ((left, right),)
+        if len(self.recent) >= n:  # a full span (a partial one cannot judge a trough)
+            before = sum(a + b for a, b in self.recent)
+            after = sum(a + b for a, b in recent)
+            if after * len(self.recent) < before * len(recent) * 10 ** (-config.drop_db / 10):
+                return False
+        self.recent = recent
+        return True
 
     def restart(self, config: ActivityDetector) -> None:
         """Teaching is over: the run's first silence replaces the floor (or, with
@@ -147,6 +183,7 @@ class ActivityState:
         self.active, self.heard, self.above, self.quiet = False, False, 0, 0.0
         self.last_db = -math.inf
         self.recent = ()
+        self.minimum.reset()
         if config.start_silent:
             self.floor.reset()
         else:
@@ -156,8 +193,12 @@ class ActivityState:
         """Take one window's energies; return whether it is heard (see the module)."""
         self.steps += 1
         floor = self.floor
-        if not floor.known:
-            floor.learn(left, right, 1.0)
+        tracking = config.floor == "minimum"
+        if not floor.known or (tracking and self.minimum.floor is None):
+            if tracking:
+                self._track(config, left, right)
+            else:
+                floor.learn(left, right, 1.0)
             self.heard = False
             return False
         level = 0.5 * (left + right)
@@ -177,13 +218,24 @@ class ActivityState:
             self.above = self.above + 1 if ratio_db > config.on_db else 0
             if self.above >= config.attack:
                 self.active, self.quiet = True, 0.0
-        if not self.active and self.above == 0:
+        if tracking:
+            if not (config.gated and self.active):
+                self._track(config, left, right)
+        elif not self.active and self.above == 0:
             floor.learn(left, right, config.period / config.tau)
         last, self.last_db = self.last_db, ratio_db
-        self.heard = (
-            self.active
-            and ratio_db >= config.off_db
-            and last >= config.off_db
-            and ratio_db >= last - config.drop_db
-        )
+        self.heard = self.active and ratio_db >= config.off_db and last >= config.off_db
+        if self.heard:
+            if config.average > 0.0:
+                self.heard = self._averaging(config, left, right)
+            else:
+                self.heard = ratio_db >= last - config.drop_db
         return self.heard
+
+    def _track(self, config: ActivityDetector, left: float, right: float) -> None:
+        """One window into the minimum-statistics tracker; its value becomes the floor."""
+        value = self.minimum.update(left, right, config.period, config.smoothing,
+                                    config.span, config.bias)  # fmt: skip
+        if value is not None:
+            self.floor.left, self.floor.right = value
+            self.floor.windows += 1
