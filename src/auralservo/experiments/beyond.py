@@ -6,9 +6,13 @@ errors, with and without each option), the tables and ``report.md``:
 1. following a walking source: the feed-forward (``servo.feedforward``);
 2. the source behind: the clipped saturation in free field (``servo.saturation``), and
    the active front/back probe in the 8 x 6 m room (``servo.frontback``);
-3. intermittent sources: activity detection (``servo.activity``);
+3. intermittent sources: activity detection (``servo.activity``), the features
+   predicted through silences (``servo.activity.silence``) and speech's syllables
+   averaged out (``servo.activity.average``);
 4. noise that differs from the teaching: noise-floor subtraction
-   (``servo.activity.subtract``).
+   (``servo.activity.subtract``), the floor from known silences or from minimum
+   statistics (``servo.activity.floor``);
+5. re-probing front and back when the energy falls (``servo.frontback.reprobe``).
 
 Every configuration runs on the paper's microphone pair and on a second one (spacing
 0.18 m, mid-point 0.12 m behind the wheel axis). Nothing is printed.
@@ -291,44 +295,72 @@ def _active(out: Path, quick: bool, report: Report) -> int:
 # -- 3. intermittent sources -------------------------------------------------------------------
 BURSTS = {"kind": "intermittent", "burst": [0.5, 1.0], "silence": [0.5, 1.0],
           "start_silent": True, "carrier": {"kind": "white"}}  # fmt: skip
+#: The same bursts of speech-shaped noise (the default carrier: its 4 Hz syllables).
+SPEECH_BURSTS = {"kind": "intermittent", "burst": [0.5, 1.0], "silence": [0.5, 1.0],
+                 "start_silent": True}  # fmt: skip
+PREDICT = {"servo.activity.silence": "predict"}
+#: The syllable average (one period of the 4 Hz modulation) and the prediction.
+SPEECH_FIX = {"servo.activity.average": 0.25, **PREDICT}
 
 
-def _static_speech(signal: dict, activity: bool, seed: int, mics: dict, onset: float = 0.0):
+def _static_speech(signal: dict, activity: bool, seed: int, mics: dict, onset: float = 0.0,
+                   **overrides):  # fmt: skip
     return load_scenario("paper-positioning").with_overrides(
         seed=seed, duration=20.0,
         **{"acoustics.max_order": 1, "robot.start": [3.3, 3.6, 3.0],
            "source.directivity": {"kind": "omni"}, "source.signal": signal,
-           "source.gate.onset": onset, "servo.activity.enabled": activity, **mics},
+           "source.gate.onset": onset, "servo.activity.enabled": activity, **mics,
+           **overrides},
     )  # fmt: skip
+
+
+#: (case, source, activity, overrides) of the walking speaker (energy engine).
+WALKING = (
+    ("continuous", True, {"source.gate.on": 0.0, "source.gate.off": 0.0}),
+    ("half the time", True, {}),
+    ("half the time", False, {}),
+    ("continuous, no feed-forward", True, {"source.gate.on": 0.0, "source.gate.off": 0.0,
+                                           "servo.feedforward.enabled": False}),
+    ("half the time, no feed-forward, hold", True, {"servo.feedforward.enabled": False}),
+    ("half the time, no feed-forward, predict", True, {"servo.feedforward.enabled": False,
+                                                       **PREDICT}),
+)  # fmt: skip
+#: (case, signal, activity, onset, overrides) of the static speaker (signal engine).
+STATIC = (
+    ("continuous", {"kind": "white"}, True, 1.0, {}),
+    ("half the time", BURSTS, True, 0.0, {}),
+    ("half the time", BURSTS, False, 0.0, {}),
+    ("half the time, predict", BURSTS, True, 0.0, PREDICT),
+    ("speech-shaped, continuous", {"kind": "speech_shaped"}, True, 1.0, {}),
+    ("speech-shaped, continuous, average", {"kind": "speech_shaped"}, True, 1.0,
+     {"servo.activity.average": 0.25}),
+    ("speech-shaped half the time", SPEECH_BURSTS, True, 0.0, {}),
+    ("speech-shaped half the time, average + predict", SPEECH_BURSTS, True, 0.0, SPEECH_FIX),
+)  # fmt: skip
 
 
 def _intermittent(out: Path, quick: bool, report: Report) -> int:
     rows, n, shown = [], 0, []
     seeds = (2,) if quick else (2, 3, 4)
     for pair, mics in PAIRS.items():
-        for talk, vad in (("continuous", True), ("half the time", True),
-                          ("half the time", False)):  # fmt: skip
+        for talk, vad, extra in WALKING:
             errs = []
             for seed in seeds:
-                over = {"servo.activity.enabled": vad, **mics}
-                if talk == "continuous":
-                    over.update({"source.gate.on": 0.0, "source.gate.off": 0.0})
+                over = {"servo.activity.enabled": vad, **mics, **extra}
                 sc = load_scenario("intermittent-following").with_overrides(seed=seed, **over)
                 r = run_scenario(sc)
                 n += 1
                 errs.append(_second_half(r)["mean_distance_error_m"])
-                if seed == seeds[0] and not mics:
+                if seed == seeds[0] and not mics and "feed-forward" not in talk:
                     shown.append((sc, r, f"{talk}, detection {vad}"))
             rows.append({"case": "walking 0.1 m/s (energy engine)", "pair": pair,
                          "source": talk, "activity": vad,
                          "mean_distance_error_m": float(np.mean(errs))})  # fmt: skip
-        for talk, signal, vad in (("continuous", {"kind": "white"}, True),
-                                  ("half the time", BURSTS, True),
-                                  ("half the time", BURSTS, False)):  # fmt: skip
+        static = STATIC[:4] if quick else STATIC
+        for talk, signal, vad, onset, extra in static:
             errs = []
             for seed in (1, 2):
-                onset = 1.0 if talk == "continuous" else 0.0
-                r = run_scenario(_static_speech(signal, vad, seed, mics, onset))
+                r = run_scenario(_static_speech(signal, vad, seed, mics, onset, **extra))
                 n += 1
                 errs.append(_final_error(r) if r.end_reason != "collision" else math.inf)
             rows.append({"case": "static (signal engine)", "pair": pair, "source": talk,
@@ -338,28 +370,54 @@ def _intermittent(out: Path, quick: bool, report: Report) -> int:
     report.tables["3. intermittent sources (mean |distance - 0.8| m)"] = rows
     by = {(r["case"], r["pair"], r["source"], r["activity"]): r["mean_distance_error_m"]
           for r in rows}  # fmt: skip
-    ok = all(by[(c, p, "half the time", True)] <= 1.5 * by[(c, p, "continuous", True)]
-             for c in ("walking 0.1 m/s (energy engine)", "static (signal engine)")
-             for p in PAIRS)  # fmt: skip
+    w, st = "walking 0.1 m/s (energy engine)", "static (signal engine)"
+    ok = all(by[(w, p, "half the time", True)] <= 1.5 * by[(w, p, "continuous", True)]
+             and by[(st, p, "half the time, predict", True)]
+             <= 1.5 * by[(st, p, "continuous", True)] for p in PAIRS)  # fmt: skip
     report.figures["intermittent_bar_met"] = ok
-    w = "walking 0.1 m/s (energy engine)"
     report.comparison.append((
         "3. a speaker talking 50 % of the time, static or walking 0.1 m/s",
         "within 1.5 times the continuous source's distance error",
         f"{'met' if ok else 'NOT met'}: walking, paper mics "
         f"{by[(w, 'paper mics', 'half the time', True)]:.3f} m vs continuous "
         f"{by[(w, 'paper mics', 'continuous', True)]:.3f} m (without detection "
-        f"{by[(w, 'paper mics', 'half the time', False)]:.2f} m); see the table",
+        f"{by[(w, 'paper mics', 'half the time', False)]:.2f} m); static, predicted "
+        f"through silences {by[(st, 'paper mics', 'half the time, predict', True)]:.3f} m "
+        f"vs {by[(st, 'paper mics', 'continuous', True)]:.3f} m (held "
+        f"{by[(st, 'paper mics', 'half the time', True)]:.3f} m); see the table",
     ))  # fmt: skip
+    if not quick:
+        sp = "speech-shaped half the time, average + predict"
+        ok_speech = all(by[(st, p, sp, True)] <= 1.5 * by[(st, p, "continuous", True)]
+                        for p in PAIRS)  # fmt: skip
+        report.figures["speech_bar_met"] = ok_speech
+        report.comparison.append((
+            "3. speech-shaped bursts (4 Hz syllables), static, signal engine",
+            "within 1.5 times the continuous (white) source's distance error",
+            f"{'met' if ok_speech else 'NOT met'}: " + ", ".join(
+                f"{p} {by[(st, p, sp, True)]:.3f} m vs {by[(st, p, 'continuous', True)]:.3f}"
+                f" m (continuous speech-shaped, averaged: "
+                f"{by[(st, p, 'speech-shaped, continuous, average', True)]:.3f} m; without "
+                f"the average {by[(st, p, 'speech-shaped half the time', True)]:.3f} m)"
+                for p in PAIRS),
+        ))  # fmt: skip
     return n
 
 
 # -- 4. noise ----------------------------------------------------------------------------------
 def _noise(out: Path, quick: bool, report: Report) -> int:
     plain = {"servo.activity.enabled": False, "servo.activity.subtract": False}
+    unknown = {"servo.activity.start_silent": False}  # no known silence
+    minimum = {**unknown, "servo.activity.floor": "minimum"}
     cases = {"run at 30 dB, paper's law": {"acoustics.snr_db": 30.0, **plain},
              "run at 10 dB, paper's law": plain,
-             "run at 10 dB, floor subtracted": {}}  # fmt: skip
+             "run at 10 dB, floor subtracted": {},
+             "run at 10 dB, silence floor, no known silence": unknown,
+             "run at 10 dB, minimum statistics": minimum,
+             "run at 10 dB, minimum statistics, no bias compensation":
+                 {**minimum, "servo.activity.bias": False},
+             "run at 10 dB, minimum statistics, ungated":
+                 {**minimum, "servo.activity.gated": False}}  # fmt: skip
     seeds = (1,) if quick else (1, 2, 3)
     rows, n, shown = [], 0, []
     for pair, mics in PAIRS.items():
@@ -381,6 +439,18 @@ def _noise(out: Path, quick: bool, report: Report) -> int:
     ok = all(by[(p, "run at 10 dB, floor subtracted")]
              <= 1.5 * by[(p, "run at 30 dB, paper's law")] for p in PAIRS)  # fmt: skip
     report.figures["noise_bar_met"] = ok
+    ms = "run at 10 dB, minimum statistics"
+    ok_ms = all(by[(p, ms)] <= 1.5 * by[(p, "run at 30 dB, paper's law")] for p in PAIRS)
+    report.figures["minimum_statistics_bar_met"] = ok_ms
+    report.comparison.append((
+        "4. the same with minimum statistics (no known silence: start_silent off)",
+        "final distance error within 1.5 times that of a run at 30 dB",
+        f"{'met' if ok_ms else 'NOT met'}: " + ", ".join(
+            f"{p} {by[(p, ms)]:.3f} m vs {by[(p, 'run at 30 dB, paper' + chr(39) + 's law')]:.3f}"
+            f" m (no bias compensation {by[(p, ms + ', no bias compensation')]:.3f} m; "
+            f"silence floor {by[(p, 'run at 10 dB, silence floor, no known silence')]:.3f} m)"
+            for p in PAIRS),
+    ))  # fmt: skip
     report.comparison.append((
         "4. taught at 30 dB, run at 10 dB, paper's room",
         "final distance error within 1.5 times that of a run at 30 dB",
@@ -392,18 +462,76 @@ def _noise(out: Path, quick: bool, report: Report) -> int:
     return n
 
 
+# -- 5. re-probing ------------------------------------------------------------------------------
+def passing(speed: float, mics: dict, seed: int, probe: bool | None) -> Scenario:
+    """The 8 x 6 m room (RT60 0.58 s, 20 dB SNR): a source walking past the robot at
+    ``speed`` m/s, from 2.8 m ahead to behind it; ``probe`` None: no front/back probe."""
+    return load_scenario("paper-positioning").with_overrides(
+        engine="energy", duration=40.0, seed=seed,
+        **{"environment.zones": [{"name": "room", "size": [8.0, 6.0, 3.0], "rt60": 0.58}],
+           "source.directivity": {"kind": "omni"}, "acoustics.snr_db": 20.0,
+           "robot.start": [3.0, 2.2, 0.0],
+           "source.trajectory": {"kind": "line", "start": [6.0, 3.0], "end": [0.5, 3.0],
+                                 "speed": speed, "start_time": 2.0},
+           "servo.frontback.enabled": probe is not None,
+           "servo.frontback.reprobe": bool(probe), **mics},
+    )  # fmt: skip
+
+
+def _probes(result: RunResult) -> int:
+    st = np.array(result.status)
+    return int(np.sum((st[1:] == "probing") & (st[:-1] != "probing")) + (st[0] == "probing"))
+
+
+def _reprobe(out: Path, quick: bool, report: Report) -> int:
+    rows, n = [], 0
+    seeds = (1,) if quick else (1, 2, 3)
+    labels = {None: "no probe", False: "probe", True: "probe + reprobe"}
+    for speed in (0.25, 0.4):
+        for pair, mics in PAIRS.items():
+            for probe in (None, False, True):
+                errs, walls, count = [], 0, 0
+                for seed in seeds:
+                    sc = passing(speed, mics, seed, probe)
+                    r = run_scenario(sc)
+                    n += 1
+                    errs.append(_second_half(r)["mean_distance_error_m"])
+                    walls += wall_clearance(r, sc) < WALL_CLEARANCE
+                    count += _probes(r)
+                rows.append({"case": f"source walking past at {speed} m/s", "pair": pair,
+                             "servo": labels[probe], "runs": len(seeds),
+                             "mean_distance_error_m": float(np.mean(errs)),
+                             "within_0.3m_of_a_wall": walls,
+                             "probes_per_run": count / len(seeds)})  # fmt: skip
+    names = ("paper-following", "paper-positioning", "hall-following")
+    for name in names[:1] if quick else names:
+        for probe in (False, True):
+            sc = load_scenario(name).with_overrides(
+                engine="energy", **{"servo.frontback.enabled": True,
+                                    "servo.frontback.reprobe": probe})  # fmt: skip
+            r = run_scenario(sc)
+            n += 1
+            rows.append({"case": name, "pair": "paper mics", "servo": labels[probe],
+                         "runs": 1,
+                         "mean_distance_error_m": _second_half(r)["mean_distance_error_m"],
+                         "within_0.3m_of_a_wall": "", "probes_per_run": _probes(r)})
+    report.tables["5. re-probing (second half: mean |distance - 0.8| m)"] = rows
+    return n
+
+
 def beyond(out: Path, engine: str, quick: bool, workers: int) -> Report:
     """All four parts (see the module docstring). ``engine`` is not used: each part runs on
     the engine its bar names (the energy engine; the signal engine for speech)."""
     t0 = time.perf_counter()
     report = Report("beyond", "", 0, 0.0)
     episodes = 0
-    for part in (_following, _passive, _active, _intermittent, _noise):
+    for part in (_following, _passive, _active, _intermittent, _noise, _reprobe):
         episodes += part(out, quick, report)
     report.episodes = episodes
     report.seconds = time.perf_counter() - t0
     for i, rows in enumerate(report.tables.values()):
         _write_csv(out / f"beyond_table{i + 1}.csv", rows)
     met = [k for k, v in report.figures.items() if k.endswith("_bar_met") and v]
-    report.headline = f"beyond: {len(met)} of 5 bars met ({', '.join(met)})"
+    bars = [k for k in report.figures if k.endswith("_bar_met")]
+    report.headline = f"beyond: {len(met)} of {len(bars)} bars met ({', '.join(met)})"
     return report
