@@ -35,6 +35,18 @@ def test_a_walking_speaker_talking_half_the_time_is_followed_as_well(mics):
 
 
 @pytest.mark.parametrize("mics", [{}, OTHER_MICS], ids=["paper-mics", "other-mics"])
+def test_predicting_through_silences_follows_without_the_feed_forward(mics):
+    """Without the feed-forward, the prediction from the robot's own motion keeps the law
+    acting through the silences: within 1.5 times the continuous source's error under the
+    same law (seed 2; holding still instead: 0.66 m against 0.19 m, README)."""
+    plain = {"servo.feedforward.enabled": False, **mics}
+    runs = [run_scenario(load_scenario("intermittent-following").with_overrides(seed=2, **o))
+            for o in ({**CONTINUOUS, **plain}, {"servo.activity.silence": "predict", **plain})]
+    cont, pred = (float(np.mean(np.abs(r.distance[r.t >= 30.0] - 0.8))) for r in runs)
+    assert pred <= 1.5 * cont
+
+
+@pytest.mark.parametrize("mics", [{}, OTHER_MICS], ids=["paper-mics", "other-mics"])
 def test_without_detection_the_robot_servos_on_the_silences(mics):
     sc = load_scenario("intermittent-following").with_overrides(**OFF, **mics)
     r = run_scenario(sc)
@@ -58,22 +70,49 @@ BURSTS = {"kind": "intermittent", "burst": [0.5, 1.0], "silence": [0.5, 1.0],
           "start_silent": True, "carrier": {"kind": "white"}}  # fmt: skip
 
 
+def _final_error(r) -> float:
+    return abs(float(np.median(r.distance[r.t >= r.t[-1] - 1.0])) - 0.8)
+
+
 @pytest.mark.parametrize("mics", [{}, OTHER_MICS], ids=["paper-mics", "other-mics"])
-def test_a_static_speaker_on_the_signal_engine_is_reached_but_later(mics):
-    """The speaker is reached, holding still through its silences; but not yet as well as
-    a continuous source at the same time. The bar of 1.5 times the continuous error at
-    19 s is NOT met on the calibrated acoustics (README, beyond the paper, part 3):
-    0.024 against 0.005 m (paper mics), 0.010 against 0.005 m (other mics), since the
-    robot is heard, and servoes, through half the time. This pins what holds: it
-    converges and is still closing in."""
+def test_a_static_speaker_is_reached_as_well_when_its_silences_are_predicted(mics):
+    """Through each silence the law acts on the features predicted from the robot's own
+    motion (activity.silence = "predict"), instead of holding still: the speaker talking
+    half the time is reached within 1.5 times the continuous source's final error. Seed 1
+    here; over seeds 1-2 (README, beyond the paper) 0.006 against 0.011 m (paper mics),
+    0.003 against 0.004 m (other mics); holding still, 0.028 and 0.013 m."""
     c = _static_speech({"kind": "white"}, True, 1, **{"source.gate.onset": 1.0}, **mics)
-    i = _static_speech(BURSTS, True, 1, **mics)
-    assert c.converged() and i.converged()
-    cont = abs(float(np.median(c.distance[c.t >= 19.0])) - 0.8)
-    inter = abs(float(np.median(i.distance[i.t >= 19.0])) - 0.8)
-    midway = abs(float(np.median(i.distance[(i.t >= 9.0) & (i.t < 10.0)])) - 0.8)
-    assert cont < 0.01 and inter < 0.05
-    assert inter < midway  # still approaching, not stalled short
+    p = _static_speech(BURSTS, True, 1, **{"servo.activity.silence": "predict"}, **mics)
+    assert c.converged() and p.converged()
+    assert _final_error(p) <= 1.5 * _final_error(c)
+    assert np.mean(np.array(p.status) == "inactive") > 0.3  # half the time is silence
+
+
+#: Bursts of speech-shaped noise: the default carrier, with its 4 Hz syllables.
+SPEECH_BURSTS = {"kind": "intermittent", "burst": [0.5, 1.0], "silence": [0.5, 1.0],
+                 "start_silent": True}  # fmt: skip
+#: One period of the syllables averaged out, and the silences predicted through.
+SPEECH_FIX = {"servo.activity.average": 0.25, "servo.activity.silence": "predict"}
+
+
+@pytest.mark.parametrize("mics", [{}, OTHER_MICS], ids=["paper-mics", "other-mics"])
+def test_speech_shaped_bursts_are_reached_with_the_syllable_average(mics):
+    """With the energies averaged over a syllable's period (a burst's reverberant tail
+    left out) and the silences predicted through, speech-shaped bursts are reached
+    within 1.5 times the final error of the continuous speech-shaped source (averaged
+    alike). Against continuous white noise the other pair does not meet it (README)."""
+    c = _static_speech({"kind": "speech_shaped"}, True, 1,
+                       **{"source.gate.onset": 1.0, "servo.activity.average": 0.25}, **mics)
+    b = _static_speech(SPEECH_BURSTS, True, 1, **SPEECH_FIX, **mics)
+    assert c.converged() and b.converged()
+    assert _final_error(b) <= 1.5 * _final_error(c) and _final_error(b) < 0.03
+
+
+def test_without_the_average_speech_bursts_are_held_short():
+    """Window by window, the 1 dB straddle rule drops most of the syllables' falling
+    halves and the rest pull the robot about: 0.30 m off after 20 s (seed 1)."""
+    r = _static_speech(SPEECH_BURSTS, True, 1)
+    assert _final_error(r) > 0.1
 
 
 def test_without_detection_the_static_speaker_is_driven_past():
@@ -81,13 +120,52 @@ def test_without_detection_the_static_speaker_is_driven_past():
     assert plain.end_reason == "collision"  # servoing on the silences, it drives on at speed
 
 
-def test_a_wav_of_bursts_is_followed(tmp_path):
-    from auralservo.acoustics.signals import make_signal
+VOWELS = ((730, 1090, 2440), (270, 2290, 3010), (530, 1840, 2480), (570, 840, 2410),
+          (300, 870, 2240), (660, 1720, 2410))  # (F1, F2, F3) of /a i e o u ae/, Hz
 
-    bursts = make_signal("intermittent", burst=(0.5, 1.0), silence=(0.5, 1.0),
-                         start_silent=True, carrier=make_signal("white"))  # fmt: skip
-    audio = bursts.generate(22.0, 48_000 // 3, np.random.default_rng(4))
-    path = tmp_path / "talk.wav"
-    soundfile.write(path, audio.astype(np.float32), 16_000)
-    r = _static_speech({"kind": "wav", "path": str(path)}, True, 1)
-    assert r.end_reason == "timeout" and abs(r.final_distance - 0.8) < 0.1
+
+def synth_speech(duration: float, fs: int, rng: np.random.Generator) -> np.ndarray:
+    """A small synthetic speech recording: words of 2-4 syllables (0.12-0.3 s each: a
+    fricative onset, then a vowel from a glottal pulse train at 95-145 Hz through three
+    formant resonators), separated by pauses of 0.15-0.8 s; syllables at 3-6 Hz."""
+    from scipy.signal import butter, lfilter
+
+    n = int(round(duration * fs))
+    out = np.zeros(n)
+    pos = int(rng.uniform(0.2, 0.5) * fs)
+    b_hp, a_hp = butter(2, 3000 / (fs / 2), "high")
+    while pos < n:
+        for _ in range(int(rng.integers(2, 5))):
+            length = int(rng.uniform(0.12, 0.3) * fs)
+            if pos + length >= n:
+                break
+            t = np.arange(length) / fs
+            f0 = rng.uniform(95, 145) * (1 + 0.05 * np.sin(2 * np.pi * 3 * t))
+            voiced = np.diff(np.floor(np.cumsum(f0 / fs)), prepend=0.0)
+            voiced = voiced + 0.02 * rng.standard_normal(length)
+            for formant, bw in zip(VOWELS[int(rng.integers(len(VOWELS)))], (80, 100, 120)):
+                r = np.exp(-np.pi * bw / fs)
+                voiced = lfilter([1 - r], [1, -2 * r * np.cos(2 * np.pi * formant / fs), r * r],
+                                 voiced)  # fmt: skip
+            seg = voiced * np.hanning(length)
+            seg /= np.std(seg) + 1e-12
+            fric = int(rng.uniform(0.02, 0.06) * fs)
+            seg[:fric] += 0.3 * lfilter(b_hp, a_hp, rng.standard_normal(fric)) * np.hanning(fric)
+            out[pos:pos + length] += seg
+            pos += length
+        pos += int(rng.uniform(0.15, 0.8) * fs)
+    return out / np.sqrt(np.mean(out[out != 0] ** 2))
+
+
+def test_a_wav_of_synthetic_speech_is_approached_but_not_to_the_bar(tmp_path):
+    """Speech written to a WAV (voiced syllables, fricatives, pauses between words; about
+    60 % of the windows hold speech) and read by the signal engine through soundfile.
+    With the syllable average and the prediction the robot ends 0.15 m off (seed 1),
+    without them 0.32 m: approached, not reached to the 1.5x bar (README). This pins
+    what holds."""
+    audio = synth_speech(24.0, 16_000, np.random.default_rng(4))
+    path = tmp_path / "speech.wav"
+    soundfile.write(path, (0.5 * audio / np.max(np.abs(audio))).astype(np.float32), 16_000)
+    r = _static_speech({"kind": "wav", "path": str(path)}, True, 1, **SPEECH_FIX)
+    assert r.end_reason == "timeout" and _final_error(r) < 0.2
+    assert r.distance[0] - 0.8 > 1.0  # it started more than 1 m farther

@@ -1,6 +1,7 @@
 """Noise that differs from the teaching (issue: beyond the paper, part 4): E* taught at
 30 dB SNR, run at 10 dB in the paper's room; the noise floor learned in silences is
-subtracted from both channels at teaching and at run time."""
+subtracted from both channels at teaching and at run time; or, without a known silence,
+found by minimum statistics."""
 
 from __future__ import annotations
 
@@ -30,7 +31,11 @@ def test_compensation_at_10_db_is_within_1_5_times_the_30_db_run(mics):
     at_30 = final_error(**{"acoustics.snr_db": 30.0, **PLAIN, **mics})
     compensated = final_error(**mics)  # the scenario: taught at 30 dB, run at 10 dB
     uncompensated = final_error(**PLAIN, **mics)
+    # minimum statistics: no known silence (the run is not told it starts silent)
+    minimum = final_error(**{"servo.activity.start_silent": False,
+                             "servo.activity.floor": "minimum", **mics})  # fmt: skip
     assert compensated <= 1.5 * at_30
+    assert minimum <= 1.5 * at_30
     assert uncompensated > 2.0 * at_30  # without it, E* is reached too far away
 
 

@@ -139,3 +139,30 @@ def test_the_probe_configuration_is_checked():
         asv.Servo(asv.MicPair(), frontback=True)  # type: ignore[arg-type]
     with pytest.raises(ScenarioError, match="servo.frontback"):
         run_scenario(room(0.3, True, **{"servo.frontback.duration": 0.05}))
+
+
+def test_reprobe_probes_again_when_the_energy_falls():
+    probe = FrontBackProbe(period=0.05, duration=0.5, settle=1, reprobe=True, fall_db=3.0)
+    state = probe.start()
+    steps = [state.step(probe, 1.0 + 0.01 * k, 1.0, 1.0) for k in range(14)]
+    assert steps[0] is not None and steps[-1] is None and state.probes == 1  # probed: front
+    assert state.step(probe, 1.0, 0.8, 1.0) is None  # -1 dB: still servoing
+    assert state.step(probe, 1.0, 0.4, 1.0) is not None  # -4 dB: probing again
+    assert state.probes == 2 and state.phase == "probe"
+
+
+@pytest.mark.parametrize("reprobe", [False, True])
+def test_reprobe_recovers_a_source_that_walks_past(reprobe):
+    """The 8 x 6 m room: a source walking past the robot at 0.4 m/s ends behind it. After
+    the start's probe the law alone (other mics) drives into a wall (3 seeds of 3, README);
+    probing again when the energy falls by 3 dB turns it round (3 of 3)."""
+    from auralservo.experiments.beyond import OTHER_MICS as OTHER
+    from auralservo.experiments.beyond import passing, wall_clearance
+
+    sc = passing(0.4, OTHER, 2, reprobe)
+    r = run_scenario(sc)
+    if reprobe:
+        assert r.end_reason == "timeout" and wall_clearance(r, sc) > 0.3
+        assert np.mean(np.abs(r.distance[r.t >= 20.0] - 0.8)) < 0.4
+    else:
+        assert r.end_reason == "collision"
