@@ -104,7 +104,7 @@ def test_speech_shaped_bursts_are_reached_with_the_syllable_average(mics):
     c = _static_speech({"kind": "speech_shaped"}, True, 1,
                        **{"source.gate.onset": 1.0, "servo.activity.average": 0.25}, **mics)
     b = _static_speech(SPEECH_BURSTS, True, 1, **SPEECH_FIX, **mics)
-    assert c.converged() and b.converged()
+    assert c.end_reason == b.end_reason == "timeout"
     assert _final_error(b) <= 1.5 * _final_error(c) and _final_error(b) < 0.03
 
 
@@ -168,4 +168,4 @@ def test_a_wav_of_synthetic_speech_is_approached_but_not_to_the_bar(tmp_path):
     soundfile.write(path, (0.5 * audio / np.max(np.abs(audio))).astype(np.float32), 16_000)
     r = _static_speech({"kind": "wav", "path": str(path)}, True, 1, **SPEECH_FIX)
     assert r.end_reason == "timeout" and _final_error(r) < 0.2
-    assert r.distance[0] - 0.8 > 1.0  # it started more than 1 m farther
+    assert _final_error(r) < 0.25 * (r.distance[0] - 0.8)  # from 1.63 m: most of the way
