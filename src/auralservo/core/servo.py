@@ -323,7 +323,9 @@ class Servo:
         through silences the servo holds still (status ``inactive``) instead of servoing
         on the noise, and with its ``subtract`` the noise floor it learns in silences is
         subtracted from both channels before the features, at teaching (:meth:`teach`,
-        after :meth:`learn_noise`) and at run time. None (the default): the paper's law.
+        after :meth:`learn_noise`) and at run time. With its ``silence = "predict"`` the
+        law acts through silences on the error predicted from the robot's own commands
+        (:mod:`auralservo.core.silence`). None (the default): the paper's law.
     frontback:
         A :class:`~auralservo.core.frontback.FrontBackProbe`: before the law drives, a
         short rotation tells front from back by the sense in which the ILD changes, and a
