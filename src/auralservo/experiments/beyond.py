@@ -484,7 +484,7 @@ def _probes(result: RunResult) -> int:
 
 
 def _reprobe(out: Path, quick: bool, report: Report) -> int:
-    rows, n = [], 0
+    rows, n, shown = [], 0, []
     seeds = (1,) if quick else (1, 2, 3)
     labels = {None: "no probe", False: "probe", True: "probe + reprobe"}
     for speed in (0.25, 0.4):
@@ -498,6 +498,8 @@ def _reprobe(out: Path, quick: bool, report: Report) -> int:
                     errs.append(_second_half(r)["mean_distance_error_m"])
                     walls += wall_clearance(r, sc) < WALL_CLEARANCE
                     count += _probes(r)
+                    if speed == 0.4 and mics and seed == seeds[0]:
+                        shown.append((sc, r, labels[probe]))
                 rows.append({"case": f"source walking past at {speed} m/s", "pair": pair,
                              "servo": labels[probe], "runs": len(seeds),
                              "mean_distance_error_m": float(np.mean(errs)),
@@ -515,6 +517,8 @@ def _reprobe(out: Path, quick: bool, report: Report) -> int:
                          "runs": 1,
                          "mean_distance_error_m": _second_half(r)["mean_distance_error_m"],
                          "within_0.3m_of_a_wall": "", "probes_per_run": _probes(r)})
+    _figures(out, "reprobe", shown[0][0], [r for _, r, _ in shown], [lab for *_, lab in shown],
+             "a source walking past at 0.4 m/s (other mics)")
     report.tables["5. re-probing (second half: mean |distance - 0.8| m)"] = rows
     return n
 
