@@ -100,18 +100,19 @@ def test_speech_shaped_bursts_are_reached_with_the_syllable_average(mics):
     """With the energies averaged over a syllable's period (a burst's reverberant tail
     left out) and the silences predicted through, speech-shaped bursts are reached
     within 1.5 times the final error of the continuous speech-shaped source (averaged
-    alike). Against continuous white noise the other pair does not meet it (README)."""
-    c = _static_speech({"kind": "speech_shaped"}, True, 1,
+    alike). 16 s here (the experiment: 20 s, seeds 1-2). Against continuous white noise
+    the other pair does not meet it (README)."""
+    c = _static_speech({"kind": "speech_shaped"}, True, 1, 16.0,
                        **{"source.gate.onset": 1.0, "servo.activity.average": 0.25}, **mics)
-    b = _static_speech(SPEECH_BURSTS, True, 1, **SPEECH_FIX, **mics)
+    b = _static_speech(SPEECH_BURSTS, True, 1, 16.0, **SPEECH_FIX, **mics)
     assert c.end_reason == b.end_reason == "timeout"
     assert _final_error(b) <= 1.5 * _final_error(c) and _final_error(b) < 0.03
 
 
 def test_without_the_average_speech_bursts_are_held_short():
     """Window by window, the 1 dB straddle rule drops most of the syllables' falling
-    halves and the rest pull the robot about: 0.30 m off after 20 s (seed 1)."""
-    r = _static_speech(SPEECH_BURSTS, True, 1)
+    halves and the rest pull the robot about: 0.32 m off after 20 s (seeds 1-2, README)."""
+    r = _static_speech(SPEECH_BURSTS, True, 1, 16.0)
     assert _final_error(r) > 0.1
 
 
