@@ -314,6 +314,33 @@ SCHEMA: dict[str, Any] = {
                           "servoed on (it straddles a burst's end), dB", bounds=(0.0, 60.0)),
             "tau": _k("number", 2.0, "time constant of the noise floor, s", positive=True,
                       bounds=(0.0, 1e6)),  # fmt: skip
+            "silence": _k(
+                "str", "hold", "through silences: hold still, or predict the features from "
+                "the robot's own motion (e += J-hat q_dot dt) and keep servoing on them",
+                choices=("hold", "predict"),
+            ),  # fmt: skip
+            "max_silence": _k("number", 2.0, "predict through at most this much of one "
+                              "silence, s; then hold", bounds=(0.0, 1e6)),  # fmt: skip
+            "predict_tau": _k("number", 0.5, "the prediction starts from the heard errors "
+                              "filtered over this long, s (0: the last window's)",
+                              bounds=(0.0, 1e6)),  # fmt: skip
+            "average": _k("number", 0.0, "the features read the energies averaged over the "
+                          "heard windows of the last this-many seconds (0.25 cancels "
+                          "speech's 4 Hz syllables; 0: each window alone)",
+                          bounds=(0.0, 60.0)),  # fmt: skip
+            "floor": _k(
+                "str", "silence", "the noise floor: the average of the windows judged silent, "
+                "or minimum statistics (the minimum of the smoothed energy over span, "
+                "needing no known silence)", choices=("silence", "minimum"),
+            ),  # fmt: skip
+            "span": _k("number", 3.0, "minimum statistics: the sliding span, s",
+                       positive=True, bounds=(0.0, 1e6)),  # fmt: skip
+            "smoothing": _k("number", 0.15, "minimum statistics: the energy's smoothing "
+                            "time constant, s", positive=True, bounds=(0.0, 1e6)),  # fmt: skip
+            "bias": _k("bool", True, "minimum statistics: divide the minimum by its expected "
+                       "shortfall below the mean (bias compensation)"),  # fmt: skip
+            "gated": _k("bool", True, "minimum statistics: take in only the windows the "
+                        "detector does not call active"),  # fmt: skip
         },
     },
     "teach": {
