@@ -56,6 +56,7 @@ from scipy.signal import welch
 
 from ..core.paper import SAMPLE_RATE
 from .directivity import Directivity, Omnidirectional
+from .fixed_filter import ChunkedFilter
 from .rir import MIC_TOLERANCE, RIRModel, as_rng
 from .rooms import (
     Environment,
@@ -137,6 +138,7 @@ class _Noise:
         if self.coherent:
             self.g_a, self.g_b, self.delay = diffuse_noise_filters(spacing, fs, c)
             self.hist = self.rng.standard_normal((2, self.g_a.size - 1))
+            self._spectra: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def draw(self, n: int) -> np.ndarray:
         new = self.rng.standard_normal((2, n))
@@ -147,8 +149,10 @@ class _Noise:
         self.hist = x[:, -(m - 1) :]
         nf = sfft.next_fast_len(x.shape[1], real=True)
         spec = sfft.rfft(x, nf, axis=1)
-        ga = sfft.rfft(self.g_a, nf)
-        gb = sfft.rfft(self.g_b, nf)
+        filters = self._spectra.get(nf)
+        if filters is None:
+            filters = self._spectra[nf] = (sfft.rfft(self.g_a, nf), sfft.rfft(self.g_b, nf))
+        ga, gb = filters
         ch1 = sfft.irfft(spec[0] * ga + spec[1] * gb, nf)[m - 1 : m - 1 + n]
         ch0 = x[0, m - 1 - self.delay : m - 1 - self.delay + n]
         return np.stack([ch0, ch1], axis=1)
@@ -162,7 +166,9 @@ class _ZoneState:
     prev_refl: np.ndarray | None = None  # last reflections-only RIR (while zones blend)
     parts: tuple[np.ndarray, np.ndarray] | None = None  # last image amplitudes, distances
     prev_tail_amp: float | None = None  # tail amplitude factor of the last block
-    tail_fft: dict[int, np.ndarray] = field(default_factory=dict)
+    tail_stream: ChunkedFilter | None = None  # the signal through the fixed tail
+    # spectra of the last RIR per attribute: (rir, fft length, its rfft)
+    spectra: dict[str, tuple[np.ndarray, int, np.ndarray]] = field(default_factory=dict)
 
 
 class SignalEngine:
@@ -285,6 +291,7 @@ class SignalEngine:
         for z in self._zones:
             z.prev_early = z.prev_refl = z.parts = None
             z.prev_tail_amp = None
+            z.spectra.clear()
         self._direct = _ZoneState(model=self._zones[0].model, power=0.0)
         self._fader.reset()
         self._next = None
@@ -317,21 +324,6 @@ class SignalEngine:
             out[lo - a : hi - a] = self.signal[lo:hi]
         return out
 
-    def _filter(
-        self, i0: int, n: int, h: np.ndarray, spectra: bool = False
-    ) -> np.ndarray | tuple[np.ndarray, np.ndarray, int]:
-        """Samples ``[i0, i0+n)`` of the signal through fixed FIRs ``h (k, L)``: ``(k, n)``.
-
-        With ``spectra``, also the FIRs' spectra ``(k, nf // 2 + 1)`` and ``nf``.
-        """
-        L = h.shape[1]
-        seg = self._segment(i0 - L + 1, i0 + n)
-        nf = sfft.next_fast_len(seg.size, real=True)
-        x = sfft.rfft(seg, nf)
-        H = sfft.rfft(h, nf, axis=1)
-        y = sfft.irfft(x[None, :] * H, nf, axis=1)[:, L - 1 : L - 1 + n]
-        return (y, H, nf) if spectra else y
-
     def _spectral_weights(self, nf: int) -> np.ndarray:
         """Weights of rfft bins for expected output powers, ``(2 (nf // 2 + 1),)``: the
         source signal's power spectrum (Welch estimate, once per engine) times the rfft's
@@ -353,30 +345,45 @@ class SignalEngine:
         return w
 
     def _tail_out(self, zs: _ZoneState, i0: int, n: int) -> np.ndarray:
+        """Samples ``[i0, i0+n)`` of the signal through the zone's fixed omni tail, at unit
+        gain (:meth:`_tail_amplitude` scales it): ``(2, n)``, from precomputed chunks."""
+        if zs.tail_stream is None:
+            zs.tail_stream = ChunkedFilter(self._segment, zs.model.tail)
+        return zs.tail_stream.block(i0, n)
+
+    def _tail_amplitude(self, zs: _ZoneState, src: np.ndarray) -> float:
+        """The tail's amplitude factor at this pose: ``1 / sqrt(Q)`` for the source's
+        directivity times the square root of the outside-source factor
+        (:func:`.rir.outside_tail_factor`).  The one place the tail's gain is set."""
         model = zs.model
-        L = model.n_tail
-        seg = self._segment(i0 - L + 1, i0 + n)
-        nf = sfft.next_fast_len(seg.size, real=True)
-        H = zs.tail_fft.get(nf)
-        if H is None:
-            H = sfft.rfft(model.tail * model.tail_gain(), nf, axis=1)
-            zs.tail_fft[nf] = H
-        y = sfft.irfft(sfft.rfft(seg, nf)[None, :] * H, nf, axis=1)
-        return y[:, L - 1 : L - 1 + n]
+        return model.tail_gain() * math.sqrt(model.source_tail_factor(src))
 
     def _early_out(
         self, zs: _ZoneState, i0: int, n: int, h_new: np.ndarray, attr: str = "prev_early"
     ) -> np.ndarray:
-        """The block through the RIR moving from ``zs.<attr>`` to ``h_new`` (crossfade)."""
+        """The block through the RIR moving from ``zs.<attr>`` to ``h_new`` (crossfade).
+
+        The new RIR's spectrum is kept: the next block's old RIR is this one, and its
+        spectrum is reused when the FFT length is the same."""
         h_old = getattr(zs, attr)
         setattr(zs, attr, h_new)
-        if h_old is None or self.interpolation == "switch" or h_old is h_new:
-            return self._filter(i0, n, h_new)
-        if h_old.shape != h_new.shape:  # zones differ in early length
-            m = max(h_old.shape[1], h_new.shape[1])
-            h_old = np.pad(h_old, ((0, 0), (0, m - h_old.shape[1])))
-            h_new = np.pad(h_new, ((0, 0), (0, m - h_new.shape[1])))
-        both, H, nf = self._filter(i0, n, np.vstack([h_old, h_new]), spectra=True)
+        if self.interpolation == "switch" or h_old is h_new:
+            h_old = None
+        L = h_new.shape[1] if h_old is None else max(h_old.shape[1], h_new.shape[1])
+        seg = self._segment(i0 - L + 1, i0 + n)
+        nf = sfft.next_fast_len(seg.size, real=True)
+        x = sfft.rfft(seg, nf)
+        H_new = sfft.rfft(h_new, nf, axis=1)
+        cached = zs.spectra.get(attr)
+        zs.spectra[attr] = (h_new, nf, H_new)
+        if h_old is None:
+            return sfft.irfft(x[None, :] * H_new, nf, axis=1)[:, L - 1 : L - 1 + n]
+        if cached is not None and cached[0] is h_old and cached[1] == nf:
+            H_old = cached[2]
+        else:
+            H_old = sfft.rfft(h_old, nf, axis=1)
+        H = np.vstack([H_old, H_new])
+        both = sfft.irfft(x[None, :] * H, nf, axis=1)[:, L - 1 : L - 1 + n]
         ramp = np.arange(1, n + 1) / n
         out = both[:2] + ramp * (both[2:] - both[:2])
         if self.interpolation == "crossfade":
@@ -512,7 +519,7 @@ class SignalEngine:
             if zs.model.has_tail:
                 # A source outside the zone feeds a weaker tail (rir.outside_tail_factor);
                 # the factor moves linearly over the block so that it does not click.
-                amp = math.sqrt(zs.model.source_tail_factor(src))
+                amp = self._tail_amplitude(zs, src)
                 start = amp if zs.prev_tail_amp is None else zs.prev_tail_amp
                 ramp = start + (amp - start) * np.arange(1, n + 1) / n
                 zs.prev_tail_amp = amp
