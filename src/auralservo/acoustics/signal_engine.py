@@ -55,6 +55,7 @@ from numpy.typing import ArrayLike
 from scipy.signal import welch
 
 from ..core.paper import SAMPLE_RATE
+from ._rir_kernel import build_early
 from .directivity import Directivity, Omnidirectional
 from .fixed_filter import ChunkedFilter
 from .rir import MIC_TOLERANCE, RIRModel, as_rng
@@ -426,14 +427,14 @@ class SignalEngine:
         if self._direct.prev_early is None:  # entering the blend: continue the direct path
             last = next((zs.parts for zs in self._zones if zs.parts is not None), None)
             if last is not None:
-                self._direct.prev_early = model.build(last[0][:, :1], last[1][:, :1])
-        out = self._early_out(self._direct, i0, n, model.build(amp[:, :1], dist[:, :1]))
+                self._direct.prev_early = build_early(model, last[0][:, :1], last[1][:, :1])
+        out = self._early_out(self._direct, i0, n, build_early(model, amp[:, :1], dist[:, :1]))
         for z, (amp, dist) in parts.items():
             zs = self._zones[z]
             if zs.prev_refl is None and zs.parts is not None and zs.prev_early is not None:
                 old_amp, old_dist = zs.parts  # entering the blend: continue from the last RIR
-                zs.prev_refl = zs.model.build(old_amp[:, 1:], old_dist[:, 1:])
-            refl = zs.model.build(amp[:, 1:], dist[:, 1:])
+                zs.prev_refl = build_early(zs.model, old_amp[:, 1:], old_dist[:, 1:])
+            refl = build_early(zs.model, amp[:, 1:], dist[:, 1:])
             out = out + gains[:, z] * self._early_out(zs, i0, n, refl, "prev_refl")
             zs.prev_early = None  # rebuilt from ``parts`` when the blend ends
         return out
@@ -482,7 +483,7 @@ class SignalEngine:
         weights = self._fader.advance(target, (i0 + n) / self.fs, times)  # (n, n_zones)
         self.zone = zone
         out = np.zeros((2, n))
-        power = np.zeros(n)
+        power: float | np.ndarray = 0.0
         parts: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         for z, zs in enumerate(self._zones):
             if not np.any(weights[:, z] > 0):
@@ -498,36 +499,42 @@ class SignalEngine:
         # amplitudes are their square roots (rooms.energy_weights).
         heard = sorted(parts)
         gains = np.zeros_like(weights)
-        if heard:
+        single = len(heard) == 1 and bool(np.all(weights[:, heard[0]] > 0))
+        if single:  # one zone heard alone: its share is 1 (scalar gains, the same values)
+            gains[:, heard[0]] = 1.0
+        elif heard:
             gains[:, heard] = np.sqrt(energy_weights(weights[:, heard]))
         if len(parts) == 1:
             ((z, (amp, dist)),) = parts.items()
             zs = self._zones[z]
             if zs.prev_early is None and zs.prev_refl is not None and zs.parts is not None:
                 old_amp, old_dist = zs.parts  # leaving a blend: continue from the last RIR
-                zs.prev_early = zs.model.build(old_amp, old_dist)
+                zs.prev_early = build_early(zs.model, old_amp, old_dist)
             zs.prev_refl = None
             self._direct.prev_early = None
-            out += self._early_out(zs, i0, n, zs.model.build(amp, dist))
+            out += self._early_out(zs, i0, n, build_early(zs.model, amp, dist))
         elif parts:
             out += self._blended_early(i0, n, gains, parts, zone)
         for z, zs in enumerate(self._zones):
-            g = gains[:, z]
             if z not in parts:
                 continue
+            g = 1.0 if single else gains[:, z]
             zs.parts = parts[z]
             if zs.model.has_tail:
                 # A source outside the zone feeds a weaker tail (rir.outside_tail_factor);
                 # the factor moves linearly over the block so that it does not click.
                 amp = self._tail_amplitude(zs, src)
                 start = amp if zs.prev_tail_amp is None else zs.prev_tail_amp
-                ramp = start + (amp - start) * np.arange(1, n + 1) / n
+                if start == amp:
+                    ramp = amp
+                else:
+                    ramp = start + (amp - start) * np.arange(1, n + 1) / n
                 zs.prev_tail_amp = amp
                 out += (g * ramp) * self._tail_out(zs, i0, n)
-            power += g * g * zs.power
+            power = power + g * g * zs.power
         y = out.T
         if np.any(power > 0):
-            y = y + self._noise.draw(n) * np.sqrt(power)[:, None]
+            y = y + self._noise.draw(n) * np.sqrt(power)[..., None]
         if self.self_noise_power > 0:
             y = y + math.sqrt(self.self_noise_power) * self._self_noise_rng.standard_normal((n, 2))
         if self.gain_mismatch_db != 0.0:
