@@ -17,7 +17,7 @@ from numba import njit
 
 from .rir import _FDL2, _SIGNED_HANN, RIRModel
 
-__all__ = ["build_early"]
+__all__ = ["build_early", "build_band_early"]
 
 
 @njit(cache=True, nogil=True)
@@ -40,6 +40,40 @@ def build_early(model: RIRModel, amp: np.ndarray, dist: np.ndarray) -> np.ndarra
     """Early RIRs ``(2, model.n_early)`` from image amplitudes and distances ``(2, n)``,
     as ``model.build(amp, dist)``."""
     return _build(
+        np.ascontiguousarray(amp, dtype=np.float64),
+        np.ascontiguousarray(dist, dtype=np.float64),
+        model.fs / model.c,
+        float(model.delay),
+        int(model.n_early),
+        _SIGNED_HANN,
+        _FDL2,
+    )
+
+
+@njit(cache=True, nogil=True)
+def _build_bands(amp, dist, samples_per_metre, delay, n, signed_hann, half):  # pragma: no cover
+    n_bands = amp.shape[0]
+    out = np.zeros((n_bands, 2, n))
+    for m in range(2):
+        for i in range(amp.shape[2]):
+            t = dist[m, i] * samples_per_metre + delay
+            ip = math.floor(t)
+            frac = min(max(t - ip, 1e-9), 1.0 - 1e-9)
+            unit = math.sin(math.pi * frac) / math.pi
+            for j in range(2 * half + 1):
+                idx = ip + j - half
+                if idx < n:
+                    v = unit * signed_hann[j] / ((j - half) - frac)
+                    for b in range(n_bands):
+                        out[b, m, idx] += amp[b, m, i] * v
+    return out
+
+
+def build_band_early(model: RIRModel, amp: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """One early RIR per band, ``(n_bands, 2, model.n_early)``, from per-band image
+    amplitudes ``(n_bands, 2, n)`` and the images' distances ``(2, n)`` (same kernel as
+    :func:`build_early`, the sinc evaluated once for every band)."""
+    return _build_bands(
         np.ascontiguousarray(amp, dtype=np.float64),
         np.ascontiguousarray(dist, dtype=np.float64),
         model.fs / model.c,

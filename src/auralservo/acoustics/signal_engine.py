@@ -21,8 +21,16 @@ passes the source signal through them by time-varying convolution:
   updated RIR, and the gain is 1 at both ends of the block (smooth, no click).
   ``interpolation="linear"`` keeps the plain crossfade and ``"switch"`` a
   hard switch, for comparison;
-* the tail is fixed per episode: its FFT is computed once per block size and
-  reused;
+* the tail is fixed per episode: the signal's convolution with it is computed ahead
+  in large chunks (:class:`.fixed_filter.ChunkedFilter`) and each block is read from
+  them; the early RIRs are built by a compiled kernel (:mod:`._rir_kernel`), and the
+  last block's RIR spectrum is reused as the next block's old one;
+* ``bands="octave"`` simulates each octave band with its own walls, air and tail, as
+  pyroomacoustics' multi-band RIRs (:mod:`.band_rirs`): per-band image gains, each
+  band's RIR through pyroomacoustics' octave filter bank, summed.  The bank's filters
+  are zero-phase, so the summed RIRs start ``lead`` samples early and the engine reads
+  the signal that far ahead.  Bands with almost none of the source's power (below
+  :data:`.energy_engine.MIN_BAND_SHARE`, measured by Welch's method) are skipped;
 * zone changes crossfade over the environment's ``crossfade`` time (early
   parts linearly, since they share the direct sound; independent tails with
   equal-power weights);
@@ -56,6 +64,8 @@ from scipy.signal import welch
 
 from ..core.paper import SAMPLE_RATE
 from ._rir_kernel import build_early
+from .band_rirs import BandRIRs
+from .bands import BAND_MODES, spectrum_band_powers
 from .directivity import Directivity, Omnidirectional
 from .fixed_filter import ChunkedFilter
 from .rir import MIC_TOLERANCE, RIRModel, as_rng
@@ -163,6 +173,7 @@ class _Noise:
 class _ZoneState:
     model: RIRModel
     power: float  # ambient noise power of the zone
+    bands: BandRIRs | None = None  # octave-band mode: the zone's band RIRs
     prev_early: np.ndarray | None = None  # (2, n_early), last RIR used (direct + reflections)
     prev_refl: np.ndarray | None = None  # last reflections-only RIR (while zones blend)
     parts: tuple[np.ndarray, np.ndarray] | None = None  # last image amplitudes, distances
@@ -212,6 +223,9 @@ class SignalEngine:
     zone_noise_power
         Ambient noise power of each zone whose ``noise_db`` is None, one value per zone
         (overrides ``noise_power``).
+    bands
+        ``"broadband"`` (default) or ``"octave"``: each octave band with its own wall
+        absorption, air and tail (module doc).
     """
 
     def __init__(
@@ -232,6 +246,7 @@ class SignalEngine:
         c: float = 343.0,
         rng: np.random.Generator | int | None = None,
         zone_noise_power: Sequence[float] | None = None,
+        bands: str = "broadband",
     ):
         self.environment = as_environment(environment)
         zone_noise = noise_per_zone(zone_noise_power, len(self.environment.zones), noise_power)
@@ -249,6 +264,8 @@ class SignalEngine:
             raise ValueError(
                 f"noise_coherence must be 'diffuse' or 'independent', got {noise_coherence!r}"
             )
+        if bands not in BAND_MODES:
+            raise ValueError(f"bands must be one of {BAND_MODES}, got {bands!r}")
         if interpolation not in INTERPOLATIONS:
             raise ValueError(
                 f"interpolation must be one of {INTERPOLATIONS}, got {interpolation!r}"
@@ -265,6 +282,8 @@ class SignalEngine:
         self._weights: dict[int, np.ndarray] = {}
         root = as_rng(rng)
         streams = root.spawn(len(self.environment) + 2)
+        self.bands = bands
+        active = self._active_bands() if bands == "octave" else ()
         self._zones = []
         for z, room in enumerate(self.environment.zones):
             model = RIRModel(
@@ -278,7 +297,10 @@ class SignalEngine:
                 rng=streams[z],
             )
             p = 10.0 ** (room.noise_db / 10.0) if room.noise_db is not None else zone_noise[z]
-            self._zones.append(_ZoneState(model=model, power=p))
+            band = BandRIRs(model, active, streams[z], tail) if active else None
+            self._zones.append(_ZoneState(model=model, power=p, bands=band))
+        #: samples the RIRs start before lag 0 (the octave filters' reach; 0 in broadband)
+        self.lead = max((zs.bands.lead for zs in self._zones if zs.bands is not None), default=0)
         self._noise = _Noise(streams[-2], noise_coherence, mic_spacing, self.fs, c)
         self._self_noise_rng = streams[-1]
         self._fader = ZoneFader(len(self._zones), self.environment.crossfade)
@@ -311,6 +333,34 @@ class SignalEngine:
         """Ambient noise power of each zone."""
         return np.array([z.power for z in self._zones])
 
+    def _signal_psd(self) -> tuple[np.ndarray, np.ndarray]:
+        """The source signal's power spectrum (Welch estimate, once per engine)."""
+        if self._psd is None:
+            seg = min(self.signal.size, 4096)
+            f, p = welch(self.signal, fs=self.fs, nperseg=seg, detrend=False)
+            self._psd = (f, np.maximum(p, 0.0))
+        return self._psd
+
+    def _active_bands(self) -> tuple[int, ...]:
+        """Octave bands that hold at least MIN_BAND_SHARE of the signal's power."""
+        from .energy_engine import MIN_BAND_SHARE
+
+        shares = spectrum_band_powers(*self._signal_psd(), self.fs)
+        return tuple(int(b) for b in np.flatnonzero(shares >= MIN_BAND_SHARE))
+
+    def _amplitudes(self, zs: _ZoneState, src: np.ndarray, facing: ArrayLike, mics: np.ndarray):
+        """Image amplitudes (``(2, n)``, or ``(n_bands, 2, n)`` in band mode) and paths."""
+        if zs.bands is not None:
+            return zs.bands.amplitudes(src, facing, mics)
+        return zs.model.early_amplitudes(src, facing, mics)
+
+    def _build(self, zs: _ZoneState, amp: np.ndarray, dist: np.ndarray) -> np.ndarray:
+        """The early RIR ``(2, n)`` from :meth:`_amplitudes` (lags from ``-lead``)."""
+        if zs.bands is not None:
+            return zs.bands.build(amp, dist)
+        h = build_early(zs.model, amp, dist)
+        return np.pad(h, ((0, 0), (self.lead, 0))) if self.lead else h
+
     # -- signal access ------------------------------------------------------------------------
     def _segment(self, a: int, b: int) -> np.ndarray:
         """Signal samples ``[a, b)`` (looped or zero-padded)."""
@@ -333,11 +383,7 @@ class SignalEngine:
         of the signal through ``h``."""
         w = self._weights.get(nf)
         if w is None:
-            if self._psd is None:
-                seg = min(self.signal.size, 4096)
-                f, p = welch(self.signal, fs=self.fs, nperseg=seg, detrend=False)
-                self._psd = (f, np.maximum(p, 0.0))
-            f_psd, p_psd = self._psd
+            f_psd, p_psd = self._signal_psd()
             f = np.fft.rfftfreq(nf, 1.0 / self.fs)
             w = np.interp(f, f_psd, p_psd)
             w[1 : (nf + 1) // 2] *= 2.0
@@ -349,7 +395,11 @@ class SignalEngine:
         """Samples ``[i0, i0+n)`` of the signal through the zone's fixed omni tail, at unit
         gain (:meth:`_tail_amplitude` scales it): ``(2, n)``, from precomputed chunks."""
         if zs.tail_stream is None:
-            zs.tail_stream = ChunkedFilter(self._segment, zs.model.tail)
+            lead = self.lead
+            tail = zs.model.tail if zs.bands is None else zs.bands.tail
+            if lead and zs.bands is None:
+                tail = np.pad(tail, ((0, 0), (lead, 0)))
+            zs.tail_stream = ChunkedFilter(lambda a, b: self._segment(a + lead, b + lead), tail)
         return zs.tail_stream.block(i0, n)
 
     def _tail_amplitude(self, zs: _ZoneState, src: np.ndarray) -> float:
@@ -371,7 +421,7 @@ class SignalEngine:
         if self.interpolation == "switch" or h_old is h_new:
             h_old = None
         L = h_new.shape[1] if h_old is None else max(h_old.shape[1], h_new.shape[1])
-        seg = self._segment(i0 - L + 1, i0 + n)
+        seg = self._segment(i0 - L + 1 + self.lead, i0 + n + self.lead)
         nf = sfft.next_fast_len(seg.size, real=True)
         x = sfft.rfft(seg, nf)
         H_new = sfft.rfft(h_new, nf, axis=1)
@@ -423,18 +473,20 @@ class SignalEngine:
         """
         first = primary if primary in parts else next(iter(parts))
         amp, dist = parts[first]
-        model = self._zones[first].model
+        first_zs = self._zones[first]
         if self._direct.prev_early is None:  # entering the blend: continue the direct path
             last = next((zs.parts for zs in self._zones if zs.parts is not None), None)
             if last is not None:
-                self._direct.prev_early = build_early(model, last[0][:, :1], last[1][:, :1])
-        out = self._early_out(self._direct, i0, n, build_early(model, amp[:, :1], dist[:, :1]))
+                direct = self._build(first_zs, last[0][..., :1], last[1][:, :1])
+                self._direct.prev_early = direct
+        direct = self._build(first_zs, amp[..., :1], dist[:, :1])
+        out = self._early_out(self._direct, i0, n, direct)
         for z, (amp, dist) in parts.items():
             zs = self._zones[z]
             if zs.prev_refl is None and zs.parts is not None and zs.prev_early is not None:
                 old_amp, old_dist = zs.parts  # entering the blend: continue from the last RIR
-                zs.prev_refl = build_early(zs.model, old_amp[:, 1:], old_dist[:, 1:])
-            refl = build_early(zs.model, amp[:, 1:], dist[:, 1:])
+                zs.prev_refl = self._build(zs, old_amp[..., 1:], old_dist[:, 1:])
+            refl = self._build(zs, amp[..., 1:], dist[:, 1:])
             out = out + gains[:, z] * self._early_out(zs, i0, n, refl, "prev_refl")
             zs.prev_early = None  # rebuilt from ``parts`` when the blend ends
         return out
@@ -491,7 +543,7 @@ class SignalEngine:
                 zs.prev_tail_amp = None
                 continue
             if z == zone or bool(np.all(zs.model.room.contains(mics, margin=-MIC_TOLERANCE))):
-                parts[z] = zs.model.early_amplitudes(src, source_facing, mics)
+                parts[z] = self._amplitudes(zs, src, source_facing, mics)
             elif zs.parts is not None:
                 # the robot has left this zone during the fade-out: hold its last RIR
                 parts[z] = zs.parts
@@ -509,10 +561,10 @@ class SignalEngine:
             zs = self._zones[z]
             if zs.prev_early is None and zs.prev_refl is not None and zs.parts is not None:
                 old_amp, old_dist = zs.parts  # leaving a blend: continue from the last RIR
-                zs.prev_early = build_early(zs.model, old_amp, old_dist)
+                zs.prev_early = self._build(zs, old_amp, old_dist)
             zs.prev_refl = None
             self._direct.prev_early = None
-            out += self._early_out(zs, i0, n, build_early(zs.model, amp, dist))
+            out += self._early_out(zs, i0, n, self._build(zs, amp, dist))
         elif parts:
             out += self._blended_early(i0, n, gains, parts, zone)
         for z, zs in enumerate(self._zones):
