@@ -143,10 +143,10 @@ def test_the_scenario_key():
         parse_scenario({**base, "environment": {**base["environment"], "bands": "third"}})
     from auralservo.experiments.build import ScenarioBuild
 
-    sig = parse_scenario({**base, "engine": "signal",
-                          "environment": {**base["environment"], "bands": "octave"}})  # fmt: skip
-    with pytest.raises(ScenarioError, match="energy engine only"):
-        _ = ScenarioBuild(sig).spectrum
+    free = parse_scenario({**base, "engine": "freefield",
+                           "environment": {**base["environment"], "bands": "octave"}})  # fmt: skip
+    with pytest.raises(ScenarioError, match="energy and signal engines"):
+        _ = ScenarioBuild(free).spectrum
     sc = parse_scenario({**base, "environment": {**base["environment"], "bands": "octave"},
                          "source": {"signal": {"kind": "pink"}}})  # fmt: skip
     spectrum = ScenarioBuild(sc).spectrum

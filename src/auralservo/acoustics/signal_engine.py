@@ -361,6 +361,35 @@ class SignalEngine:
         h = build_early(zs.model, amp, dist)
         return np.pad(h, ((0, 0), (self.lead, 0))) if self.lead else h
 
+    def rirs(self, source_xyz: ArrayLike, source_facing: ArrayLike, mic_xyz: ArrayLike,
+             zone: int = 0) -> np.ndarray:  # fmt: skip
+        """Zone ``zone``'s full RIRs ``(2, n)`` at a static pose, as :meth:`render`
+        applies them (early part, band-summed in band mode, plus the scaled tail); sample
+        ``j`` is lag ``j - lead``."""
+        zs = self._zones[zone]
+        src = np.asarray(source_xyz, dtype=np.float64)
+        early = self._build(zs, *self._amplitudes(zs, src, source_facing, mic_xyz))
+        if not zs.model.has_tail:
+            return early
+        tail = zs.model.tail if zs.bands is None else zs.bands.tail
+        if zs.bands is None and self.lead:
+            tail = np.pad(tail, ((0, 0), (self.lead, 0)))
+        out = np.zeros((2, max(early.shape[1], tail.shape[1])))
+        out[:, : early.shape[1]] = early
+        out[:, : tail.shape[1]] += self._tail_amplitude(zs, src) * tail
+        return out
+
+    def expected_energies(
+        self, source_xyz: ArrayLike, source_facing: ArrayLike, mic_xyz: ArrayLike, zone: int = 0
+    ) -> np.ndarray:
+        """Expected power per microphone ``(2,)`` of the source through :meth:`rirs` (no
+        noise): the signal's power spectrum (Welch) weighted by ``|H(f)|^2``."""
+        h = self.rirs(source_xyz, source_facing, mic_xyz, zone)
+        nf = sfft.next_fast_len(h.shape[1], real=True)
+        w = self._spectral_weights(nf)
+        v = np.ascontiguousarray(sfft.rfft(h, nf, axis=1)).view(np.float64)
+        return float(np.mean(self.signal**2)) * ((v * v) @ w) / float(np.sum(w[::2]))
+
     # -- signal access ------------------------------------------------------------------------
     def _segment(self, a: int, b: int) -> np.ndarray:
         """Signal samples ``[a, b)`` (looped or zero-padded)."""

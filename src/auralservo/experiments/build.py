@@ -275,13 +275,14 @@ class ScenarioBuild:
     @cached_property
     def spectrum(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The source's measured spectrum for the energy engine's octave-band mode
-        (``environment.bands = "octave"``), else None."""
+        (``environment.bands = "octave"``; the signal engine's band mode filters the signal
+        itself, its expected energies come from the energy engine's), else None."""
         sc = self.scenario
         if sc["environment"]["bands"] != "octave":
             return None
-        if sc["engine"] != "energy":
+        if sc["engine"] not in ("energy", "signal"):
             raise ScenarioError(
-                f"environment.bands: 'octave' is simulated by the energy engine only, "
+                f"environment.bands: 'octave' is simulated by the energy and signal engines, "
                 f"got engine {sc['engine']!r}"
             )
         from ..acoustics.bands import signal_spectrum
@@ -427,7 +428,8 @@ class ScenarioBuild:
             signal = sound.generate(total, FS, signal_rng)
             if mask is not None:
                 signal = signal * mask[: len(signal)]
-            return SignalEngine(env, signal, fs=FS, mic_spacing=spacing, rng=engine_rng, **common)
+            return SignalEngine(env, signal, fs=FS, mic_spacing=spacing, rng=engine_rng,
+                                bands=sc["environment"]["bands"], **common)  # fmt: skip
 
         return SignalListener(make, int(round(sc["dt"] * FS)), expected=self.expected)
 

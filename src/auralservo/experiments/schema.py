@@ -171,9 +171,9 @@ SCHEMA: dict[str, Any] = {
             "zone's rt60 calibration includes it",
         ),  # fmt: skip
         "bands": _k(
-            "str", "broadband", "energy engine: 'broadband' (materials averaged over the "
-            "octave bands, air for white noise) or 'octave' (each octave band with its own "
-            "walls, air and tail, weighted by the source signal's measured spectrum)",
+            "str", "broadband", "energy and signal engines: 'broadband' (materials averaged "
+            "over the octave bands, air for white noise) or 'octave' (each octave band with "
+            "its own walls, air and tail, weighted by the source signal's measured spectrum)",
             choices=BAND_MODES,
         ),  # fmt: skip
     },

@@ -8,7 +8,11 @@ high-pass on), convolved with the source signal and windowed by the robot's esti
 ``windows`` windows, as ``auralservo validate`` does for the broadband mode.  The energy
 engine runs in both modes on the same poses: broadband (materials averaged over the
 bands with equal weights, air for white noise) and octave bands (the source's measured
-spectrum, :func:`~auralservo.acoustics.bands.signal_spectrum`).
+spectrum, :func:`~auralservo.acoustics.bands.signal_spectrum`).  With ``signal=True`` the
+signal engine's octave-band mode runs too: rendered from the same source samples as the
+ground truth and windowed alike, and its expected energies (the source's spectrum
+through its band-summed RIRs) compared with the energy engine's band mode, as
+``auralservo validate`` compares the broadband engines.
 
 The speech-shaped source has its syllabic modulation off here: a 4 Hz envelope makes a
 second of windows a sample of the envelope rather than of the spectrum, and it is the
@@ -27,6 +31,7 @@ from scipy.signal import fftconvolve
 from ..acoustics.bands import signal_spectrum
 from ..acoustics.energy_engine import EnergyEngine
 from ..acoustics.rooms import WALLS, ShoeboxRoom
+from ..acoustics.signal_engine import SignalEngine
 from ..acoustics.signals import PinkNoise, Signal, SpeechShapedNoise, WhiteNoise
 from ..core.paper import SAMPLE_RATE, WINDOW_LENGTH
 from .validate import Diffs, Zone, _poses, _windowed
@@ -69,6 +74,10 @@ class BandReport:
     distances: list[float] = field(default_factory=list)
     broadband: dict[str, Diffs] = field(default_factory=dict)
     octave: dict[str, Diffs] = field(default_factory=dict)
+    #: the signal engine's band mode against the ground truth (``signal=True``)
+    signal_octave: dict[str, Diffs] = field(default_factory=dict)
+    #: the energy engine's band mode against the signal engine's (expected energies)
+    energy_vs_signal: dict[str, Diffs] = field(default_factory=dict)
 
 
 def _truth_rirs(room: ShoeboxRoom, materials: Mapping[str, str], src, mics) -> list:
@@ -92,8 +101,10 @@ def validate_bands(
     n_poses: int = 6,
     windows: int = 20,
     seed: int = 0,
+    signal: bool = False,
 ) -> list[BandReport]:
-    """Both modes against the multi-band ground truth (module doc), per room and signal."""
+    """Both modes against the multi-band ground truth (module doc), per room and signal;
+    ``signal``: the signal engine's band mode too."""
     names = list(BAND_ROOMS) if rooms is None else list(rooms)
     kinds = list(BAND_SIGNALS) if signals is None else list(signals)
     reports = []
@@ -114,19 +125,29 @@ def validate_bands(
             broad = EnergyEngine(room, signal_power=power)
             octave = EnergyEngine(room, signal_power=power, spectrum=signal_spectrum(sig))
             rep.broadband[kind], rep.octave[kind] = Diffs(), Diffs()
+            engine = SignalEngine(room, x, bands="octave", rng=seed + 1) if signal else None
+            if engine is not None:
+                rep.signal_octave[kind], rep.energy_vs_signal[kind] = Diffs(), Diffs()
             for (src, mics, _), h_truth in zip(poses, truths, strict=True):
                 m = x.size
                 y = np.stack([fftconvolve(x, h)[m - n : m] for h in h_truth], 1)
                 e_truth = _windowed(y, windows)
+                e_octave = octave.mean_energies(src, 0.0, mics)
                 rep.broadband[kind].add(broad.mean_energies(src, 0.0, mics), e_truth)
-                rep.octave[kind].add(octave.mean_energies(src, 0.0, mics), e_truth)
+                rep.octave[kind].add(e_octave, e_truth)
+                if engine is not None:  # the same source samples as the ground truth
+                    engine.reset()
+                    y_sig = engine.render((m - n) / SAMPLE_RATE, n, src, 0.0, mics)
+                    rep.signal_octave[kind].add(_windowed(y_sig, windows), e_truth)
+                    rep.energy_vs_signal[kind].add(e_octave,
+                                                   engine.expected_energies(src, 0.0, mics))
         reports.append(rep)
     return reports
 
 
 def format_bands(reports: Sequence[BandReport]) -> str:
     """The reports as text tables."""
-    lines = [f"  {'energy engine - ground truth (dB)':<40}{'level: mean':>12}{'std':>7}"
+    lines = [f"  {'engine - ground truth (dB)':<40}{'level: mean':>12}{'std':>7}"
              f"{'max':>7}{'ILD: mean':>12}{'std':>7}{'max':>7}"]  # fmt: skip
     for r in reports:
         bands = " ".join(f"{t:.2f}" for t in r.band_rt60s)
@@ -134,7 +155,11 @@ def format_bands(reports: Sequence[BandReport]) -> str:
         lines.append(f"{r.room}: T30 {r.rt60:.2f} s (bands 125 Hz-16 kHz: {bands}), "
                      f"{len(r.distances)} poses {span}")  # fmt: skip
         for kind in r.octave:
-            for mode, d in (("broadband", r.broadband[kind]), ("octave", r.octave[kind])):
+            rows = [("energy, broadband", r.broadband[kind]), ("energy, octave", r.octave[kind])]
+            if kind in r.signal_octave:
+                rows += [("signal, octave", r.signal_octave[kind]),
+                         ("energy - signal engine, octave", r.energy_vs_signal[kind])]  # fmt: skip
+            for mode, d in rows:
                 s = d.stats()
                 lines.append(
                     f"  {kind + ', ' + mode:<40}{s['level_mean']:+12.2f} {s['level_std']:6.2f} "
@@ -152,8 +177,9 @@ def run_command(args) -> int:
         return 2
     rooms = list(BAND_ROOMS)[:1] if args.quick else None
     n = args.poses if args.poses is not None else (3 if args.quick else 6)
-    reports = validate_bands(rooms, n_poses=n, windows=10 if args.quick else 20, seed=args.seed)
-    print("energy engine against pyroomacoustics' multi-band full-order RIRs "
+    reports = validate_bands(rooms, n_poses=n, windows=10 if args.quick else 20, seed=args.seed,
+                             signal=True)  # fmt: skip
+    print("energy and signal engines against pyroomacoustics' multi-band full-order RIRs "
           "(named materials, air on)")  # fmt: skip
     print(format_bands(reports))
     return 0
