@@ -170,8 +170,10 @@ class BandRIRs:
     @property
     def tail(self) -> np.ndarray:
         """The summed band tails for an omni source, ``(2, n_tail + 2 lead)`` (lag ``j -
-        lead``); each band's tail is renormalised per channel to its analytic energy
-        before its band filter.  Drawn once from the rng."""
+        lead``).  Each band's tail, through its band filter, is renormalised per channel to
+        the share of its analytic energy that a flat spectrum puts in that band (the
+        realisation's own in-band energy would vary by tenths of a dB in the low bands,
+        which have few degrees of freedom).  Drawn once from the rng."""
         if self._tail is None:
             self._tail = self._draw_tail()
         return self._tail
@@ -188,12 +190,17 @@ class BandRIRs:
         noise = _diffuse_noise(self._rng, n, model.fs, model.mic_spacing, model.c)
         nfft = sfft.next_fast_len(n + 2 * self.lead, real=True)
         responses = band_responses(model.fs, nfft)[list(self.bands)]
+        mult = np.full(nfft // 2 + 1, 2.0)  # rfft bins' multiplicities (Parseval)
+        mult[0] = 1.0
+        if nfft % 2 == 0:
+            mult[-1] = 1.0
         summed = np.zeros((2, nfft // 2 + 1), dtype=np.complex128)
         for r, m in zip(responses, self.models, strict=True):
             dens = np.zeros(n)
             dens[: m.n_tail] = m.tail_density
-            t = noise * np.sqrt(dens)[None, :]
-            energy = np.sum(t**2, axis=1, keepdims=True)
-            t *= np.sqrt(m.tail_energy_omni / np.maximum(energy, 1e-300))
-            summed += r[None, :] * sfft.rfft(t, nfft, axis=1)
+            spec = r[None, :] * sfft.rfft(noise * np.sqrt(dens)[None, :], nfft, axis=1)
+            # the band's share of a flat spectrum of energy E_b, exactly, per channel
+            energy = (np.abs(spec) ** 2 @ mult)[:, None] / nfft
+            expected = m.tail_energy_omni * float(mult @ r**2) / nfft
+            summed += spec * np.sqrt(expected / np.maximum(energy, 1e-300))
         return self._unwrap(sfft.irfft(summed, nfft, axis=1), n)

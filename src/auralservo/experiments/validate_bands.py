@@ -158,7 +158,7 @@ def format_bands(reports: Sequence[BandReport]) -> str:
             rows = [("energy, broadband", r.broadband[kind]), ("energy, octave", r.octave[kind])]
             if kind in r.signal_octave:
                 rows += [("signal, octave", r.signal_octave[kind]),
-                         ("energy - signal engine, octave", r.energy_vs_signal[kind])]  # fmt: skip
+                         ("energy - signal, octave", r.energy_vs_signal[kind])]  # fmt: skip
             for mode, d in rows:
                 s = d.stats()
                 lines.append(
