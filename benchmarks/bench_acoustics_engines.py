@@ -5,7 +5,9 @@ Setting (DESIGN.md sections 5 and 8): 8 x 6 x 3 m room, RT60 = 0.58 s, 48 kHz,
 moving source.  Measured side by side in one run, medians per step:
 
 * the signal-level engine (early image sources per step + fixed diffuse tail,
-  crossfaded time-varying convolution, noise), including the RIR computation;
+  crossfaded time-varying convolution, noise), including the RIR computation: median and
+  mean wall-clock time per step (the mean counts the steps that compute the tail's next
+  chunk) and the thread's CPU time (less sensitive to other processes' load);
 * full-order pyroomacoustics: a fresh ShoeBox at the ``inverse_sabine`` order
   (74), ``compute_rir`` and the block convolution, for a few steps only;
 * the energy-domain engine (``energies()``, with fluctuation, for an omni and the
@@ -64,13 +66,21 @@ def engine_steps(args: argparse.Namespace) -> dict[str, float]:
     signal = np.random.default_rng(0).standard_normal(FS * 20)
     sig_engine = SignalEngine(room, signal, max_order=args.order, rng=1)
     path = poses(args.steps)
-    times = []
+    times, cpu = [], []
     for k in range(args.steps):
         src, facing, mics = path[k]
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.thread_time()
         sig_engine.render(k * PERIOD, STEP, src, facing, mics)
+        cpu.append(time.thread_time() - c)
         times.append(time.perf_counter() - t)
-    out = {"signal_step_ms": float(np.median(times)) * 1e3}
+    # the mean counts the steps that compute the tail's next chunk; the CPU time of the
+    # thread is less sensitive than the wall clock to other processes on the machine
+    out = {
+        "signal_step_ms": float(np.median(times)) * 1e3,
+        "signal_step_mean_ms": float(np.mean(times[1:])) * 1e3,
+        "signal_step_cpu_ms": float(np.median(cpu)) * 1e3,
+        "signal_step_cpu_mean_ms": float(np.mean(cpu[1:])) * 1e3,
+    }
     for name, kw in (
         ("energy_omni_us", {}),
         ("energy_loudspeaker_us", {"directivity": Loudspeaker()}),
@@ -128,13 +138,16 @@ def main() -> None:
     )
 
     path = poses(max(args.steps, args.pra_steps))
-    times = []
+    times, cpu = [], []
     for k in range(args.steps):
         src, facing, mics = path[k]
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.thread_time()
         sig_engine.render(k * PERIOD, STEP, src, facing, mics)
+        cpu.append(time.thread_time() - c)
         times.append(time.perf_counter() - t)
     sig_med = float(np.median(times))
+    sig_mean = float(np.mean(times[1:]))
+    sig_cpu, sig_cpu_mean = float(np.median(cpu)), float(np.mean(cpu[1:]))
 
     rir_times = []
     for k in range(min(args.steps, 400)):
@@ -191,6 +204,9 @@ def main() -> None:
     print(f"{'engine':<46}{'median/step':>14}{'x real time':>14}")
     rows = [
         ("signal engine (render, incl. RIRs)", sig_med),
+        ("  mean over the steps (tail chunks included)", sig_mean),
+        ("  thread CPU time, median", sig_cpu),
+        ("  thread CPU time, mean", sig_cpu_mean),
         ("  of which early RIRs (image sources + sinc)", float(np.median(rir_times))),
         (f"full-order pyroomacoustics ({room.full_order}) + conv", pra_med),
         ("  of which compute_rir", float(np.median(pra_rir_times))),
@@ -203,6 +219,8 @@ def main() -> None:
         print(f"{name:<46}{unit:>14}{PERIOD / v:>13.0f}x")
     print()
     print(f"signal engine vs real time        : {PERIOD / sig_med:8.1f}x  (target >= 20x)")
+    print(f"  on the mean step                : {PERIOD / sig_mean:8.1f}x")
+    print(f"  on the thread's CPU time (mean) : {PERIOD / sig_cpu_mean:8.1f}x")
     print(f"signal engine vs full-order pra   : {pra_med / sig_med:8.1f}x  (target >= 50x)")
     print(f"energy engine vs real time        : {PERIOD / e_med:8.0f}x  (target >= 1000x)")
     print(f"  loudspeaker source              : {PERIOD / l_med:8.0f}x")
