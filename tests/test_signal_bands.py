@@ -20,7 +20,7 @@ from auralservo.acoustics.rir import RIRModel
 from auralservo.acoustics.rooms import ShoeboxRoom
 from auralservo.acoustics.signal_engine import SignalEngine
 from auralservo.acoustics.signals import PinkNoise, WhiteNoise
-from auralservo.core.paper import SAMPLE_RATE
+from auralservo.core.paper import SAMPLE_RATE, WINDOW_LENGTH
 
 FS = SAMPLE_RATE
 MICS = np.array([[2.0, 1.655, 0.4], [2.0, 1.345, 0.4]])
@@ -139,8 +139,8 @@ def test_band_mode_agrees_with_the_energy_engines(signal, bars):
     assert np.max(np.abs(ilds)) < bars[2], ilds
     assert np.mean(gaps) > 1.0, gaps
     # and what it renders is what it expects
-    y = octave.render(0.0, 12 * 2560, SRC, 0.0, MICS)
-    e = np.mean(y[2560:] ** 2, axis=0)
+    y = octave.render(0.0, 12 * WINDOW_LENGTH, SRC, 0.0, MICS)
+    e = np.mean(y[WINDOW_LENGTH:] ** 2, axis=0)
     np.testing.assert_allclose(10 * np.log10(e / octave.expected_energies(SRC, 0.0, MICS)), 0.0,
                                atol=0.5)  # fmt: skip
 
