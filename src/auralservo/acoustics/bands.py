@@ -3,7 +3,8 @@
 The optional octave-band mode of the energy engine (``bands="octave"``) simulates each of
 pyroomacoustics' octave bands (125 Hz ... 16 kHz at 48 kHz) with that band's wall
 absorption and air absorption and sums the bands weighted by the source's own band
-powers (DESIGN.md section 5).  Here:
+powers (DESIGN.md section 5); the signal engine's (:mod:`.band_rirs`) filters each band's
+RIR by pyroomacoustics' octave filter bank instead.  Here:
 
 * :func:`band_centers` and :func:`band_air_coefficients` (energy attenuation ``m_b`` in
   1/m: a path of ``r`` m keeps ``exp(-m_b r)`` of band ``b``'s energy), pyroomacoustics'

@@ -376,7 +376,8 @@ class SignalEngine:
             tail = np.pad(tail, ((0, 0), (self.lead, 0)))
         out = np.zeros((2, max(early.shape[1], tail.shape[1])))
         out[:, : early.shape[1]] = early
-        out[:, : tail.shape[1]] += self._tail_amplitude(zs, src) * tail
+        mics = np.asarray(mic_xyz, dtype=np.float64)
+        out[:, : tail.shape[1]] += self._tail_amplitude(zs, src, mics) * tail
         return out
 
     def expected_energies(
@@ -431,10 +432,11 @@ class SignalEngine:
             zs.tail_stream = ChunkedFilter(lambda a, b: self._segment(a + lead, b + lead), tail)
         return zs.tail_stream.block(i0, n)
 
-    def _tail_amplitude(self, zs: _ZoneState, src: np.ndarray) -> float:
-        """The tail's amplitude factor at this pose: ``1 / sqrt(Q)`` for the source's
-        directivity times the square root of the outside-source factor
-        (:func:`.rir.outside_tail_factor`).  The one place the tail's gain is set."""
+    def _tail_amplitude(self, zs: _ZoneState, src: np.ndarray, mics: np.ndarray) -> float:
+        """The tail's amplitude factor at this pose (source ``src``, microphones ``mics``,
+        world frame): ``1 / sqrt(Q)`` for the source's directivity times the square root of
+        the outside-source factor (:func:`.rir.outside_tail_factor`).  The one place the
+        tail's gain is set, for :meth:`render` and :meth:`rirs` alike."""
         model = zs.model
         return model.tail_gain() * math.sqrt(model.source_tail_factor(src))
 
@@ -604,7 +606,7 @@ class SignalEngine:
             if zs.model.has_tail:
                 # A source outside the zone feeds a weaker tail (rir.outside_tail_factor);
                 # the factor moves linearly over the block so that it does not click.
-                amp = self._tail_amplitude(zs, src)
+                amp = self._tail_amplitude(zs, src, mics)
                 start = amp if zs.prev_tail_amp is None else zs.prev_tail_amp
                 if start == amp:
                     ramp = amp
