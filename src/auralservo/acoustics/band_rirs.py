@@ -158,7 +158,7 @@ class BandRIRs:
         """The summed band RIRs ``(2, n_early + 2 lead)``; sample ``j`` is lag ``j - lead``."""
         per_band = build_band_early(self.model, amp, dist)  # (n_bands, 2, n_early)
         spectra = sfft.rfft(per_band, self.nfft, axis=2)
-        summed = np.einsum("bf,bmf->mf", self._responses, spectra)
+        summed = (self._responses[:, None, :] * spectra).sum(axis=0)
         return self._unwrap(sfft.irfft(summed, self.nfft, axis=1), self.model.n_early)
 
     def _unwrap(self, h: np.ndarray, n: int) -> np.ndarray:
