@@ -13,7 +13,7 @@ the bands.  :class:`BandRIRs` does the same per pose for one zone:
   band's response ``R_b(f)`` (the FFT of pyroomacoustics' own analysis of an impulse)
   and summed, in the frequency domain;
 * the band filters are zero-phase, so the summed RIR starts :attr:`BandRIRs.lead`
-  samples before the broadband one (the 125 Hz band's filter reaches about 10 ms both
+  samples before the broadband one (the 125 Hz band's filter reaches about 12 ms both
   ways); the signal engine reads the signal that far ahead;
 * the tail: each band's own tail (``RIRModel(band=b).tail_density``: the band's T30 and
   air), drawn from one diffuse noise shared by the bands (so that the bands add
