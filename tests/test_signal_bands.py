@@ -11,13 +11,13 @@ import pytest
 from scipy.signal import fftconvolve
 
 from auralservo.acoustics._rir_kernel import build_band_early, build_early
-from auralservo.acoustics.band_rirs import BandRIRs, band_lead, band_responses
+from auralservo.acoustics.band_rirs import BandRIRs, band_lead, band_responses, merged_responses
 from auralservo.acoustics.bands import signal_spectrum
 from auralservo.acoustics.directivity import Cardioid
 from auralservo.acoustics.energy_engine import EnergyEngine
 from auralservo.acoustics.fixed_filter import ChunkedFilter
 from auralservo.acoustics.rir import RIRModel
-from auralservo.acoustics.rooms import ShoeboxRoom
+from auralservo.acoustics.rooms import Environment, ShoeboxRoom
 from auralservo.acoustics.signal_engine import SignalEngine
 from auralservo.acoustics.signals import PinkNoise, WhiteNoise
 from auralservo.core.paper import SAMPLE_RATE, WINDOW_LENGTH
@@ -164,3 +164,28 @@ def test_a_scenario_runs_the_signal_engine_in_band_mode():
     assert listener.engine.lead == band_lead(FS)
     left, right = listener.hear(0.0, MICS, SRC, 0.0)
     assert np.isfinite(left) and np.isfinite(right) and left > 0 and right > 0
+
+
+def test_skipped_bands_keep_the_bank_whole_across_a_zone_change():
+    """A 200 Hz sine feeds only the 250 Hz band, whose filter passes 200 Hz only in part:
+    the skipped bands' responses go to the simulated one, so that with walls the same in
+    every band the band mode renders the broadband mode, here through a zone change."""
+    r = band_responses(FS, 2048)
+    np.testing.assert_allclose(merged_responses(r, (1, 5)).sum(axis=0), 1.0, atol=1e-9)
+    dry = ShoeboxRoom((4.0, 3.0, 2.5), materials=0.6, air_absorption=False, name="dry")
+    wet = ShoeboxRoom((4.0, 3.0, 2.5), materials=0.3, air_absorption=False, origin=(4.0, 0.0),
+                      name="wet")  # fmt: skip
+    env = Environment([dry, wet], crossfade=0.2)
+    sine = np.sin(2 * np.pi * 200.0 * np.arange(FS) / FS)
+    outs = []
+    for bands in ("broadband", "octave"):
+        eng = SignalEngine(env, sine, bands=bands, tail=False, interpolation="linear", rng=2)
+        ys = []
+        for k in range(40):
+            x = 3.5 + 0.03 * k  # crosses into the wet zone
+            mics = np.array([[x, 1.655, 0.5], [x, 1.345, 0.5]])
+            ys.append(eng.render(k * 480 / FS, 480, np.array([4.0, 0.8, 1.2]), 0.0, mics))
+        outs.append(np.concatenate(ys))
+        assert eng.zone == 1
+    assert len(SignalEngine(env, sine, bands="octave", rng=2)._zones[0].bands.bands) == 1
+    np.testing.assert_allclose(outs[1], outs[0], atol=1e-9 * np.max(np.abs(outs[0])))

@@ -21,7 +21,10 @@ the bands.  :class:`BandRIRs` does the same per pose for one zone:
   3 dB there), filtered by its band and summed once per episode.
 
 Bands that hold less than :data:`.energy_engine.MIN_BAND_SHARE` of the source's power are
-skipped, as in the energy engine's band mode.
+skipped, as in the energy engine's band mode; a skipped band's filter response is given to
+the nearest simulated band, so that the responses still sum to one at every frequency
+(the filters overlap: a 200 Hz sine, all in the 250 Hz band, also passes the 125 Hz
+band's filter).
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ from .decay import _air_bands
 from .directivity import Directivity, Omnidirectional
 from .rir import RIRModel, near_walls, reflection_offsets
 
-__all__ = ["BandRIRs", "band_responses", "band_lead", "LEAD_ENERGY"]
+__all__ = ["BandRIRs", "band_responses", "band_lead", "merged_responses", "LEAD_ENERGY"]
 
 #: The band filters are cut where less than this share of a band's energy lies beyond.
 LEAD_ENERGY = 1e-4
@@ -73,6 +76,17 @@ def band_lead(fs: int) -> int:
         beyond = np.cumsum(e[::-1])[::-1]  # energy at |lag| >= k
         reach = max(reach, int(np.argmax(beyond < LEAD_ENERGY * e.sum())))
     return reach
+
+
+def merged_responses(responses: np.ndarray, bands: Sequence[int]) -> np.ndarray:
+    """``(len(bands), n_freqs)``: the responses of ``bands``, each skipped band's added to
+    the nearest of ``bands`` (the lower one on a tie); the rows sum as all the bands do."""
+    kept = list(bands)
+    out = responses[kept].copy()
+    for b in range(responses.shape[0]):
+        if b not in kept:
+            out[int(np.argmin([abs(k - b) for k in kept]))] += responses[b]
+    return out
 
 
 def _diffuse_noise(rng: np.random.Generator, n: int, fs: int, spacing: float, c: float):
@@ -125,7 +139,7 @@ class BandRIRs:
         self.lead = band_lead(model.fs)
         self.n_early = model.n_early + 2 * self.lead
         self.nfft = sfft.next_fast_len(self.n_early, real=True)
-        self._responses = band_responses(model.fs, self.nfft)[list(self.bands)]
+        self._responses = merged_responses(band_responses(model.fs, self.nfft), self.bands)
         self._rng = rng
         self._tail: np.ndarray | None = None
 
@@ -189,7 +203,7 @@ class BandRIRs:
             return np.zeros((2, 0))
         noise = _diffuse_noise(self._rng, n, model.fs, model.mic_spacing, model.c)
         nfft = sfft.next_fast_len(n + 2 * self.lead, real=True)
-        responses = band_responses(model.fs, nfft)[list(self.bands)]
+        responses = merged_responses(band_responses(model.fs, nfft), self.bands)
         mult = np.full(nfft // 2 + 1, 2.0)  # rfft bins' multiplicities (Parseval)
         mult[0] = 1.0
         if nfft % 2 == 0:
