@@ -21,8 +21,16 @@ passes the source signal through them by time-varying convolution:
   updated RIR, and the gain is 1 at both ends of the block (smooth, no click).
   ``interpolation="linear"`` keeps the plain crossfade and ``"switch"`` a
   hard switch, for comparison;
-* the tail is fixed per episode: its FFT is computed once per block size and
-  reused;
+* the tail is fixed per episode: the signal's convolution with it is computed ahead
+  in large chunks (:class:`.fixed_filter.ChunkedFilter`) and each block is read from
+  them; the early RIRs are built by a compiled kernel (:mod:`._rir_kernel`), and the
+  last block's RIR spectrum is reused as the next block's old one;
+* ``bands="octave"`` simulates each octave band with its own walls, air and tail, as
+  pyroomacoustics' multi-band RIRs (:mod:`.band_rirs`): per-band image gains, each
+  band's RIR through pyroomacoustics' octave filter bank, summed.  The bank's filters
+  are zero-phase, so the summed RIRs start ``lead`` samples early and the engine reads
+  the signal that far ahead.  Bands with almost none of the source's power (below
+  :data:`.energy_engine.MIN_BAND_SHARE`, measured by Welch's method) are skipped;
 * zone changes crossfade over the environment's ``crossfade`` time (early
   parts linearly, since they share the direct sound; independent tails with
   equal-power weights);
@@ -55,7 +63,11 @@ from numpy.typing import ArrayLike
 from scipy.signal import welch
 
 from ..core.paper import SAMPLE_RATE
+from ._rir_kernel import build_early
+from .band_rirs import BandRIRs
+from .bands import BAND_MODES, spectrum_band_powers
 from .directivity import Directivity, Omnidirectional
+from .fixed_filter import ChunkedFilter
 from .rir import MIC_TOLERANCE, RIRModel, as_rng
 from .rooms import (
     Environment,
@@ -137,6 +149,7 @@ class _Noise:
         if self.coherent:
             self.g_a, self.g_b, self.delay = diffuse_noise_filters(spacing, fs, c)
             self.hist = self.rng.standard_normal((2, self.g_a.size - 1))
+            self._spectra: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def draw(self, n: int) -> np.ndarray:
         new = self.rng.standard_normal((2, n))
@@ -147,8 +160,10 @@ class _Noise:
         self.hist = x[:, -(m - 1) :]
         nf = sfft.next_fast_len(x.shape[1], real=True)
         spec = sfft.rfft(x, nf, axis=1)
-        ga = sfft.rfft(self.g_a, nf)
-        gb = sfft.rfft(self.g_b, nf)
+        filters = self._spectra.get(nf)
+        if filters is None:
+            filters = self._spectra[nf] = (sfft.rfft(self.g_a, nf), sfft.rfft(self.g_b, nf))
+        ga, gb = filters
         ch1 = sfft.irfft(spec[0] * ga + spec[1] * gb, nf)[m - 1 : m - 1 + n]
         ch0 = x[0, m - 1 - self.delay : m - 1 - self.delay + n]
         return np.stack([ch0, ch1], axis=1)
@@ -158,11 +173,14 @@ class _Noise:
 class _ZoneState:
     model: RIRModel
     power: float  # ambient noise power of the zone
+    bands: BandRIRs | None = None  # octave-band mode: the zone's band RIRs
     prev_early: np.ndarray | None = None  # (2, n_early), last RIR used (direct + reflections)
     prev_refl: np.ndarray | None = None  # last reflections-only RIR (while zones blend)
     parts: tuple[np.ndarray, np.ndarray] | None = None  # last image amplitudes, distances
     prev_tail_amp: float | None = None  # tail amplitude factor of the last block
-    tail_fft: dict[int, np.ndarray] = field(default_factory=dict)
+    tail_stream: ChunkedFilter | None = None  # the signal through the fixed tail
+    # spectra of the last RIR per attribute: (rir, fft length, its rfft)
+    spectra: dict[str, tuple[np.ndarray, int, np.ndarray]] = field(default_factory=dict)
 
 
 class SignalEngine:
@@ -205,6 +223,9 @@ class SignalEngine:
     zone_noise_power
         Ambient noise power of each zone whose ``noise_db`` is None, one value per zone
         (overrides ``noise_power``).
+    bands
+        ``"broadband"`` (default) or ``"octave"``: each octave band with its own wall
+        absorption, air and tail (module doc).
     """
 
     def __init__(
@@ -225,6 +246,7 @@ class SignalEngine:
         c: float = 343.0,
         rng: np.random.Generator | int | None = None,
         zone_noise_power: Sequence[float] | None = None,
+        bands: str = "broadband",
     ):
         self.environment = as_environment(environment)
         zone_noise = noise_per_zone(zone_noise_power, len(self.environment.zones), noise_power)
@@ -242,6 +264,8 @@ class SignalEngine:
             raise ValueError(
                 f"noise_coherence must be 'diffuse' or 'independent', got {noise_coherence!r}"
             )
+        if bands not in BAND_MODES:
+            raise ValueError(f"bands must be one of {BAND_MODES}, got {bands!r}")
         if interpolation not in INTERPOLATIONS:
             raise ValueError(
                 f"interpolation must be one of {INTERPOLATIONS}, got {interpolation!r}"
@@ -258,6 +282,8 @@ class SignalEngine:
         self._weights: dict[int, np.ndarray] = {}
         root = as_rng(rng)
         streams = root.spawn(len(self.environment) + 2)
+        self.bands = bands
+        active = self._active_bands() if bands == "octave" else ()
         self._zones = []
         for z, room in enumerate(self.environment.zones):
             model = RIRModel(
@@ -271,7 +297,10 @@ class SignalEngine:
                 rng=streams[z],
             )
             p = 10.0 ** (room.noise_db / 10.0) if room.noise_db is not None else zone_noise[z]
-            self._zones.append(_ZoneState(model=model, power=p))
+            band = BandRIRs(model, active, streams[z], tail) if active else None
+            self._zones.append(_ZoneState(model=model, power=p, bands=band))
+        #: samples the RIRs start before lag 0 (the octave filters' reach; 0 in broadband)
+        self.lead = max((zs.bands.lead for zs in self._zones if zs.bands is not None), default=0)
         self._noise = _Noise(streams[-2], noise_coherence, mic_spacing, self.fs, c)
         self._self_noise_rng = streams[-1]
         self._fader = ZoneFader(len(self._zones), self.environment.crossfade)
@@ -285,6 +314,7 @@ class SignalEngine:
         for z in self._zones:
             z.prev_early = z.prev_refl = z.parts = None
             z.prev_tail_amp = None
+            z.spectra.clear()
         self._direct = _ZoneState(model=self._zones[0].model, power=0.0)
         self._fader.reset()
         self._next = None
@@ -303,6 +333,64 @@ class SignalEngine:
         """Ambient noise power of each zone."""
         return np.array([z.power for z in self._zones])
 
+    def _signal_psd(self) -> tuple[np.ndarray, np.ndarray]:
+        """The source signal's power spectrum (Welch estimate, once per engine)."""
+        if self._psd is None:
+            seg = min(self.signal.size, 4096)
+            f, p = welch(self.signal, fs=self.fs, nperseg=seg, detrend=False)
+            self._psd = (f, np.maximum(p, 0.0))
+        return self._psd
+
+    def _active_bands(self) -> tuple[int, ...]:
+        """Octave bands that hold at least MIN_BAND_SHARE of the signal's power."""
+        from .energy_engine import MIN_BAND_SHARE
+
+        shares = spectrum_band_powers(*self._signal_psd(), self.fs)
+        return tuple(int(b) for b in np.flatnonzero(shares >= MIN_BAND_SHARE))
+
+    def _amplitudes(self, zs: _ZoneState, src: np.ndarray, facing: ArrayLike, mics: np.ndarray):
+        """Image amplitudes (``(2, n)``, or ``(n_bands, 2, n)`` in band mode) and paths."""
+        if zs.bands is not None:
+            return zs.bands.amplitudes(src, facing, mics)
+        return zs.model.early_amplitudes(src, facing, mics)
+
+    def _build(self, zs: _ZoneState, amp: np.ndarray, dist: np.ndarray) -> np.ndarray:
+        """The early RIR ``(2, n)`` from :meth:`_amplitudes` (lags from ``-lead``)."""
+        if zs.bands is not None:
+            return zs.bands.build(amp, dist)
+        h = build_early(zs.model, amp, dist)
+        return np.pad(h, ((0, 0), (self.lead, 0))) if self.lead else h
+
+    def rirs(self, source_xyz: ArrayLike, source_facing: ArrayLike, mic_xyz: ArrayLike,
+             zone: int = 0) -> np.ndarray:  # fmt: skip
+        """Zone ``zone``'s full RIRs ``(2, n)`` at a static pose, as :meth:`render`
+        applies them (early part, band-summed in band mode, plus the scaled tail); sample
+        ``j`` is lag ``j - lead``."""
+        zs = self._zones[zone]
+        src = np.asarray(source_xyz, dtype=np.float64)
+        early = self._build(zs, *self._amplitudes(zs, src, source_facing, mic_xyz))
+        if not zs.model.has_tail:
+            return early
+        tail = zs.model.tail if zs.bands is None else zs.bands.tail
+        if zs.bands is None and self.lead:
+            tail = np.pad(tail, ((0, 0), (self.lead, 0)))
+        out = np.zeros((2, max(early.shape[1], tail.shape[1])))
+        out[:, : early.shape[1]] = early
+        mics = np.asarray(mic_xyz, dtype=np.float64)
+        out[:, : tail.shape[1]] += self._tail_amplitude(zs, src, mics) * tail
+        return out
+
+    def expected_energies(
+        self, source_xyz: ArrayLike, source_facing: ArrayLike, mic_xyz: ArrayLike, zone: int = 0
+    ) -> np.ndarray:
+        """Expected power per microphone ``(2,)`` of the source through :meth:`rirs` (no
+        noise): the signal's power spectrum (Welch) weighted by ``|H(f)|^2``."""
+        h = self.rirs(source_xyz, source_facing, mic_xyz, zone)
+        nf = sfft.next_fast_len(h.shape[1], real=True)
+        w = self._spectral_weights(nf)
+        v = np.ascontiguousarray(sfft.rfft(h, nf, axis=1)).view(np.float64)
+        return float(np.mean(self.signal**2)) * ((v * v) @ w) / float(np.sum(w[::2]))
+
     # -- signal access ------------------------------------------------------------------------
     def _segment(self, a: int, b: int) -> np.ndarray:
         """Signal samples ``[a, b)`` (looped or zero-padded)."""
@@ -317,21 +405,6 @@ class SignalEngine:
             out[lo - a : hi - a] = self.signal[lo:hi]
         return out
 
-    def _filter(
-        self, i0: int, n: int, h: np.ndarray, spectra: bool = False
-    ) -> np.ndarray | tuple[np.ndarray, np.ndarray, int]:
-        """Samples ``[i0, i0+n)`` of the signal through fixed FIRs ``h (k, L)``: ``(k, n)``.
-
-        With ``spectra``, also the FIRs' spectra ``(k, nf // 2 + 1)`` and ``nf``.
-        """
-        L = h.shape[1]
-        seg = self._segment(i0 - L + 1, i0 + n)
-        nf = sfft.next_fast_len(seg.size, real=True)
-        x = sfft.rfft(seg, nf)
-        H = sfft.rfft(h, nf, axis=1)
-        y = sfft.irfft(x[None, :] * H, nf, axis=1)[:, L - 1 : L - 1 + n]
-        return (y, H, nf) if spectra else y
-
     def _spectral_weights(self, nf: int) -> np.ndarray:
         """Weights of rfft bins for expected output powers, ``(2 (nf // 2 + 1),)``: the
         source signal's power spectrum (Welch estimate, once per engine) times the rfft's
@@ -340,11 +413,7 @@ class SignalEngine:
         of the signal through ``h``."""
         w = self._weights.get(nf)
         if w is None:
-            if self._psd is None:
-                seg = min(self.signal.size, 4096)
-                f, p = welch(self.signal, fs=self.fs, nperseg=seg, detrend=False)
-                self._psd = (f, np.maximum(p, 0.0))
-            f_psd, p_psd = self._psd
+            f_psd, p_psd = self._signal_psd()
             f = np.fft.rfftfreq(nf, 1.0 / self.fs)
             w = np.interp(f, f_psd, p_psd)
             w[1 : (nf + 1) // 2] *= 2.0
@@ -353,30 +422,51 @@ class SignalEngine:
         return w
 
     def _tail_out(self, zs: _ZoneState, i0: int, n: int) -> np.ndarray:
+        """Samples ``[i0, i0+n)`` of the signal through the zone's fixed omni tail, at unit
+        gain (:meth:`_tail_amplitude` scales it): ``(2, n)``, from precomputed chunks."""
+        if zs.tail_stream is None:
+            lead = self.lead
+            tail = zs.model.tail if zs.bands is None else zs.bands.tail
+            if lead and zs.bands is None:
+                tail = np.pad(tail, ((0, 0), (lead, 0)))
+            zs.tail_stream = ChunkedFilter(lambda a, b: self._segment(a + lead, b + lead), tail)
+        return zs.tail_stream.block(i0, n)
+
+    def _tail_amplitude(self, zs: _ZoneState, src: np.ndarray, mics: np.ndarray) -> float:
+        """The tail's amplitude factor at this pose (source ``src``, microphones ``mics``,
+        world frame): ``1 / sqrt(Q)`` for the source's directivity times the square root of
+        the pose's tail factor (:meth:`.rir.RIRModel.source_tail_factor`: a source outside
+        the zone, the late level's distance and height terms).  The one place the tail's
+        gain is set, for :meth:`render` and :meth:`rirs` alike."""
         model = zs.model
-        L = model.n_tail
-        seg = self._segment(i0 - L + 1, i0 + n)
-        nf = sfft.next_fast_len(seg.size, real=True)
-        H = zs.tail_fft.get(nf)
-        if H is None:
-            H = sfft.rfft(model.tail * model.tail_gain(), nf, axis=1)
-            zs.tail_fft[nf] = H
-        y = sfft.irfft(sfft.rfft(seg, nf)[None, :] * H, nf, axis=1)
-        return y[:, L - 1 : L - 1 + n]
+        return model.tail_gain() * math.sqrt(model.source_tail_factor(src, mics))
 
     def _early_out(
         self, zs: _ZoneState, i0: int, n: int, h_new: np.ndarray, attr: str = "prev_early"
     ) -> np.ndarray:
-        """The block through the RIR moving from ``zs.<attr>`` to ``h_new`` (crossfade)."""
+        """The block through the RIR moving from ``zs.<attr>`` to ``h_new`` (crossfade).
+
+        The new RIR's spectrum is kept: the next block's old RIR is this one, and its
+        spectrum is reused when the FFT length is the same."""
         h_old = getattr(zs, attr)
         setattr(zs, attr, h_new)
-        if h_old is None or self.interpolation == "switch" or h_old is h_new:
-            return self._filter(i0, n, h_new)
-        if h_old.shape != h_new.shape:  # zones differ in early length
-            m = max(h_old.shape[1], h_new.shape[1])
-            h_old = np.pad(h_old, ((0, 0), (0, m - h_old.shape[1])))
-            h_new = np.pad(h_new, ((0, 0), (0, m - h_new.shape[1])))
-        both, H, nf = self._filter(i0, n, np.vstack([h_old, h_new]), spectra=True)
+        if self.interpolation == "switch" or h_old is h_new:
+            h_old = None
+        L = h_new.shape[1] if h_old is None else max(h_old.shape[1], h_new.shape[1])
+        seg = self._segment(i0 - L + 1 + self.lead, i0 + n + self.lead)
+        nf = sfft.next_fast_len(seg.size, real=True)
+        x = sfft.rfft(seg, nf)
+        H_new = sfft.rfft(h_new, nf, axis=1)
+        cached = zs.spectra.get(attr)
+        zs.spectra[attr] = (h_new, nf, H_new)
+        if h_old is None:
+            return sfft.irfft(x[None, :] * H_new, nf, axis=1)[:, L - 1 : L - 1 + n]
+        if cached is not None and cached[0] is h_old and cached[1] == nf:
+            H_old = cached[2]
+        else:
+            H_old = sfft.rfft(h_old, nf, axis=1)
+        H = np.vstack([H_old, H_new])
+        both = sfft.irfft(x[None, :] * H, nf, axis=1)[:, L - 1 : L - 1 + n]
         ramp = np.arange(1, n + 1) / n
         out = both[:2] + ramp * (both[2:] - both[:2])
         if self.interpolation == "crossfade":
@@ -415,18 +505,20 @@ class SignalEngine:
         """
         first = primary if primary in parts else next(iter(parts))
         amp, dist = parts[first]
-        model = self._zones[first].model
+        first_zs = self._zones[first]
         if self._direct.prev_early is None:  # entering the blend: continue the direct path
             last = next((zs.parts for zs in self._zones if zs.parts is not None), None)
             if last is not None:
-                self._direct.prev_early = model.build(last[0][:, :1], last[1][:, :1])
-        out = self._early_out(self._direct, i0, n, model.build(amp[:, :1], dist[:, :1]))
+                direct = self._build(first_zs, last[0][..., :1], last[1][:, :1])
+                self._direct.prev_early = direct
+        direct = self._build(first_zs, amp[..., :1], dist[:, :1])
+        out = self._early_out(self._direct, i0, n, direct)
         for z, (amp, dist) in parts.items():
             zs = self._zones[z]
             if zs.prev_refl is None and zs.parts is not None and zs.prev_early is not None:
                 old_amp, old_dist = zs.parts  # entering the blend: continue from the last RIR
-                zs.prev_refl = zs.model.build(old_amp[:, 1:], old_dist[:, 1:])
-            refl = zs.model.build(amp[:, 1:], dist[:, 1:])
+                zs.prev_refl = self._build(zs, old_amp[..., 1:], old_dist[:, 1:])
+            refl = self._build(zs, amp[..., 1:], dist[:, 1:])
             out = out + gains[:, z] * self._early_out(zs, i0, n, refl, "prev_refl")
             zs.prev_early = None  # rebuilt from ``parts`` when the blend ends
         return out
@@ -475,7 +567,7 @@ class SignalEngine:
         weights = self._fader.advance(target, (i0 + n) / self.fs, times)  # (n, n_zones)
         self.zone = zone
         out = np.zeros((2, n))
-        power = np.zeros(n)
+        power: float | np.ndarray = 0.0
         parts: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         for z, zs in enumerate(self._zones):
             if not np.any(weights[:, z] > 0):
@@ -483,7 +575,7 @@ class SignalEngine:
                 zs.prev_tail_amp = None
                 continue
             if z == zone or bool(np.all(zs.model.room.contains(mics, margin=-MIC_TOLERANCE))):
-                parts[z] = zs.model.early_amplitudes(src, source_facing, mics)
+                parts[z] = self._amplitudes(zs, src, source_facing, mics)
             elif zs.parts is not None:
                 # the robot has left this zone during the fade-out: hold its last RIR
                 parts[z] = zs.parts
@@ -491,37 +583,43 @@ class SignalEngine:
         # amplitudes are their square roots (rooms.energy_weights).
         heard = sorted(parts)
         gains = np.zeros_like(weights)
-        if heard:
+        single = len(heard) == 1 and bool(np.all(weights[:, heard[0]] > 0))
+        if single:  # one zone heard alone: its share is 1 (scalar gains, the same values)
+            gains[:, heard[0]] = 1.0
+        elif heard:
             gains[:, heard] = np.sqrt(energy_weights(weights[:, heard]))
         if len(parts) == 1:
             ((z, (amp, dist)),) = parts.items()
             zs = self._zones[z]
             if zs.prev_early is None and zs.prev_refl is not None and zs.parts is not None:
                 old_amp, old_dist = zs.parts  # leaving a blend: continue from the last RIR
-                zs.prev_early = zs.model.build(old_amp, old_dist)
+                zs.prev_early = self._build(zs, old_amp, old_dist)
             zs.prev_refl = None
             self._direct.prev_early = None
-            out += self._early_out(zs, i0, n, zs.model.build(amp, dist))
+            out += self._early_out(zs, i0, n, self._build(zs, amp, dist))
         elif parts:
             out += self._blended_early(i0, n, gains, parts, zone)
         for z, zs in enumerate(self._zones):
-            g = gains[:, z]
             if z not in parts:
                 continue
+            g = 1.0 if single else gains[:, z]
             zs.parts = parts[z]
             if zs.model.has_tail:
                 # The tail's level follows the pose (rir.RIRModel.source_tail_factor: a
                 # source outside the zone, the late level's distance and height terms);
                 # the factor moves linearly over the block so that it does not click.
-                amp = math.sqrt(zs.model.source_tail_factor(src, mics))
+                amp = self._tail_amplitude(zs, src, mics)
                 start = amp if zs.prev_tail_amp is None else zs.prev_tail_amp
-                ramp = start + (amp - start) * np.arange(1, n + 1) / n
+                if start == amp:
+                    ramp = amp
+                else:
+                    ramp = start + (amp - start) * np.arange(1, n + 1) / n
                 zs.prev_tail_amp = amp
                 out += (g * ramp) * self._tail_out(zs, i0, n)
-            power += g * g * zs.power
+            power = power + g * g * zs.power
         y = out.T
         if np.any(power > 0):
-            y = y + self._noise.draw(n) * np.sqrt(power)[:, None]
+            y = y + self._noise.draw(n) * np.sqrt(power)[..., None]
         if self.self_noise_power > 0:
             y = y + math.sqrt(self.self_noise_power) * self._self_noise_rng.standard_normal((n, 2))
         if self.gain_mismatch_db != 0.0:
