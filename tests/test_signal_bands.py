@@ -118,10 +118,10 @@ def test_band_amplitudes_are_each_band_models():
                          ids=["white", "pink"])  # fmt: skip
 def test_band_mode_agrees_with_the_energy_engines(signal, bars):
     """Named materials, air on: expected window energies of the two engines' band modes
-    agree (bars: level mean, level max, ILD max, dB; measured -0.03 / 0.05 / 0.06 for
-    white noise, -0.17 / 0.26 / 0.12 for pink); the broadband signal engine, with the
-    walls' absorption averaged over the bands, is 1-2 dB off (the chipboard and the
-    brick reflect the highs)."""
+    agree (bars: level mean, level max, ILD max, dB; measured -0.02 / 0.03 / 0.05 for
+    white noise, -0.11 / 0.19 / 0.09 for pink), the band tails each at their own late
+    level; the broadband signal engine, with the walls' absorption averaged over the
+    bands, is 0.5-1.8 dB off (the chipboard and the brick reflect the highs)."""
     x = signal.generate(2.0, FS, np.random.default_rng(2))
     power = float(np.mean(x**2))
     octave = SignalEngine(MIXED, x, bands="octave", rng=4)
@@ -137,7 +137,7 @@ def test_band_mode_agrees_with_the_energy_engines(signal, bars):
         gaps.append(10 * np.log10(e_sig.mean() / broad.expected_energies(SRC, 0.0, mics).mean()))
     assert abs(np.mean(levels)) < bars[0] and np.max(np.abs(levels)) < bars[1], levels
     assert np.max(np.abs(ilds)) < bars[2], ilds
-    assert np.mean(gaps) > 1.0, gaps
+    assert np.mean(gaps) > 0.5 and min(gaps) > 0.3, gaps
     # and what it renders is what it expects
     y = octave.render(0.0, 12 * WINDOW_LENGTH, SRC, 0.0, MICS)
     e = np.mean(y[WINDOW_LENGTH:] ** 2, axis=0)

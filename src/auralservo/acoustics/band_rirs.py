@@ -181,6 +181,22 @@ class BandRIRs:
         return np.concatenate([h[:, h.shape[1] - lead :], h[:, : n + lead]], axis=1)
 
     # -- tail ---------------------------------------------------------------------------
+    def source_tail_factor(
+        self, source_xyz: ArrayLike, mic_xyz: ArrayLike, shares: np.ndarray
+    ) -> float:
+        """The summed band tails' energy factor for a pose: each band's
+        :meth:`.rir.RIRModel.source_tail_factor` (its own late-level fit), weighted by the
+        tail energy that band carries for a source whose band power shares are ``shares``
+        (indexed like :func:`.bands.band_centers`), as the energy engine's band mode sums
+        them."""
+        w = np.array([shares[b] * m.tail_energy_omni for b, m in zip(self.bands, self.models,
+                                                                      strict=True)])  # fmt: skip
+        total = float(w.sum())
+        if not total > 0.0:
+            return self.model.source_tail_factor(source_xyz, mic_xyz)
+        f = [m.source_tail_factor(source_xyz, mic_xyz) for m in self.models]
+        return float(np.dot(w, f)) / total
+
     @property
     def tail(self) -> np.ndarray:
         """The summed band tails for an omni source, ``(2, n_tail + 2 lead)`` (lag ``j -

@@ -279,6 +279,7 @@ class SignalEngine:
         self.interpolation = interpolation
         self.loop = bool(loop)
         self._psd: tuple[np.ndarray, np.ndarray] | None = None
+        self._shares: np.ndarray | None = None
         self._weights: dict[int, np.ndarray] = {}
         root = as_rng(rng)
         streams = root.spawn(len(self.environment) + 2)
@@ -439,7 +440,16 @@ class SignalEngine:
         the zone, the late level's distance and height terms).  The one place the tail's
         gain is set, for :meth:`render` and :meth:`rirs` alike."""
         model = zs.model
+        if zs.bands is not None:  # each band's own late level, weighted as the bands sum
+            shares = self._band_shares()
+            return model.tail_gain() * math.sqrt(zs.bands.source_tail_factor(src, mics, shares))
         return model.tail_gain() * math.sqrt(model.source_tail_factor(src, mics))
+
+    def _band_shares(self) -> np.ndarray:
+        """The source signal's power share per octave band (once per engine)."""
+        if self._shares is None:
+            self._shares = spectrum_band_powers(*self._signal_psd(), self.fs)
+        return self._shares
 
     def _early_out(
         self, zs: _ZoneState, i0: int, n: int, h_new: np.ndarray, attr: str = "prev_early"
