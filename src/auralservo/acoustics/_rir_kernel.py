@@ -39,7 +39,12 @@ def _build(amp, dist, samples_per_metre, delay, n, signed_hann, half):  # pragma
 def build_early(model: RIRModel, amp: np.ndarray, dist: np.ndarray) -> np.ndarray:
     """Early RIRs ``(2, model.n_early)`` from image amplitudes and distances ``(2, n)``,
     as ``model.build(amp, dist)``."""
-    return _build(
+    return _build(*_arguments(model, amp, dist))
+
+
+def _arguments(model: RIRModel, amp: np.ndarray, dist: np.ndarray) -> tuple:
+    """The compiled builders' arguments: amplitudes, distances, the model's constants."""
+    return (
         np.ascontiguousarray(amp, dtype=np.float64),
         np.ascontiguousarray(dist, dtype=np.float64),
         model.fs / model.c,
@@ -73,12 +78,4 @@ def build_band_early(model: RIRModel, amp: np.ndarray, dist: np.ndarray) -> np.n
     """One early RIR per band, ``(n_bands, 2, model.n_early)``, from per-band image
     amplitudes ``(n_bands, 2, n)`` and the images' distances ``(2, n)`` (same kernel as
     :func:`build_early`, the sinc evaluated once for every band)."""
-    return _build_bands(
-        np.ascontiguousarray(amp, dtype=np.float64),
-        np.ascontiguousarray(dist, dtype=np.float64),
-        model.fs / model.c,
-        float(model.delay),
-        int(model.n_early),
-        _SIGNED_HANN,
-        _FDL2,
-    )
+    return _build_bands(*_arguments(model, amp, dist))

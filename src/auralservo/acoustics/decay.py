@@ -129,21 +129,7 @@ def _lattice(size: tuple[float, float, float], t_max: float, c: float, n_pairs: 
     for src_f, mic_f in _PAIRS[:n_pairs]:
         p = L * np.asarray(src_f)
         q = L * np.asarray(mic_f)
-        axes = []
-        for a in range(3):
-            n_max = int(math.ceil(r_max / (2.0 * L[a]))) + 1
-            n = np.arange(-n_max, n_max + 1)
-            d_plus = p[a] + 2.0 * n * L[a] - q[a]  # image s = +1: cell 2n
-            d_minus = -p[a] + 2.0 * n * L[a] - q[a]  # image s = -1: cell 2n - 1
-            cells = np.concatenate([2 * n, 2 * n - 1])
-            d = np.concatenate([d_plus, d_minus])
-            keep = np.abs(d) <= r_max
-            cells, d = cells[keep], d[keep]
-            a_abs = np.abs(cells)
-            first, second = (a_abs + 1) // 2, a_abs // 2
-            high = np.where(cells > 0, first, second)
-            low = np.where(cells > 0, second, first)
-            axes.append((d, low, high))
+        axes = [_axis_images(float(p[a]), float(q[a]), float(L[a]), r_max)[1:] for a in range(3)]
         (dx, lx, hx), (dy, ly, hy), (dz, lz, hz) = axes
         r2xy = dx[:, None] ** 2 + dy[None, :] ** 2
         ix, iy = np.nonzero(r2xy <= r_max**2)
@@ -373,8 +359,8 @@ class LateFit:
 
 
 def _axis_images(p: float, q: float, L: float, r_max: float):
-    """One axis of the lattice: cells, offsets ``image - receiver`` and the reflection
-    counts on the low and high walls (as :func:`_lattice`)."""
+    """One axis of the lattice: cells (image s = +1: cell 2n; s = -1: cell 2n - 1),
+    offsets ``image - receiver`` and the reflection counts on the low and high walls."""
     n_max = int(math.ceil(r_max / (2.0 * L))) + 1
     n = np.arange(-n_max, n_max + 1)
     cells = np.concatenate([2 * n, 2 * n - 1])
