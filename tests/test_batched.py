@@ -193,6 +193,30 @@ def test_the_fast_modes_coherent_pairs_are_the_coinciding_floor_and_ceiling_imag
     assert higher.shape[1] < pairs.shape[1]
 
 
+def test_the_fast_modes_padded_image_rows_change_neither_the_means_nor_the_pairs():
+    sc = load_scenario("paper-positioning")
+    world = BatchedWorld(sc, 4, ranges={k: v for k, v in ROOMY.items() if k != "rt60"})
+    world.reset(3)
+    room = world._rooms[0]
+    plain = np.ascontiguousarray(room.img.T, dtype=np.float32)
+    padded = room.imt
+    assert (padded.shape[1] - 1) % bk.LANES == 0 and padded.shape[1] > plain.shape[1]
+    np.testing.assert_array_equal(padded[:, : plain.shape[1]], plain)
+    np.testing.assert_array_equal(bk.vertical_pairs(padded, world.height, world.mics.height),
+                                  room.pairs)  # fmt: skip
+    assert np.array_equal(bk.pad_rows(padded), padded)  # already whole vectors
+    a, b = np.zeros(5), np.zeros(5)
+    for i in range(world.n):
+        mics = bk._mics(*world.pose[i].tolist(), *world._geom.tolist())
+        args = (*world.source[i].tolist(), *mics, math.cos(world.facing[i]),
+                math.sin(world.facing[i]), 0.0, world.par[i], room.acoef, room.inv_dmax,
+                world._coh)  # fmt: skip
+        assert bk.zone_means(*args, plain, room.pairs, world._coef, a) == ek.OK
+        assert bk.zone_means(*args, padded, room.pairs, world._coef, b) == ek.OK
+        assert np.all(a[:3] > 0.0)
+        np.testing.assert_allclose(b[:3], a[:3], rtol=1e-6)  # float32 sums, reordered
+
+
 def test_the_fast_modes_relative_covariance_is_the_full_models_at_its_table_poses():
     sc = load_scenario("paper-positioning")
     full = BatchedWorld(sc, 8, ranges=ROOMY)

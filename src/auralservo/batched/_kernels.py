@@ -93,6 +93,28 @@ def vertical_pairs(imt: np.ndarray, source_z: float, mic_z: float) -> np.ndarray
     return np.ascontiguousarray(np.array(pairs, dtype=np.int64).reshape(-1, 2).T)
 
 
+#: The fast mode's image sum runs in vectors of this many single-precision lanes (AVX2);
+#: :func:`pad_rows` makes the reflections a multiple of it, so no scalar remainder is left.
+LANES = 8
+#: Where the padding images lie (m, x offset of the first; each next one this much further):
+#: far from any room, so that no two of them are alike and none forms a coherent pair.
+PAD_OFFSET = 1000.0
+
+
+def pad_rows(imt: np.ndarray, lanes: int = LANES) -> np.ndarray:
+    """The image rows ``imt`` ((7, n): image 0 the direct path, then the reflections),
+    with zero-damping columns appended until the reflections are a multiple of ``lanes``:
+    their energy is exactly zero, so the sums are unchanged (but for the order of the
+    additions), and :func:`_image_rows`'s loop runs in whole vectors. Each pad has a
+    distinct offset far outside the room, so :func:`vertical_pairs` never pairs them."""
+    k = (-(imt.shape[1] - 1)) % lanes
+    pad = np.zeros((imt.shape[0], k), dtype=imt.dtype)
+    pad[3] = PAD_OFFSET * (1.0 + np.arange(k))
+    pad[4] = PAD_OFFSET
+    pad[5] = PAD_OFFSET
+    return np.ascontiguousarray(np.concatenate([imt, pad], axis=1))
+
+
 @njit(cache=True, nogil=True, error_model="numpy", fastmath={"reassoc", "contract"})
 def _image_rows(cx, cy, cz, a0x, a0y, a0z, a1x, a1y, a1z, imt, extra, min_d2, spm, p, q, fx,
                 fy, fz, coef, acoef, inv_dmax, wk):  # fmt: skip  # pragma: no cover - compiled
