@@ -27,15 +27,27 @@ timing, and the cost of a new episode is printed apart. The load average is prin
 figures are this machine's at that load.
 
     python benchmarks/bench_batched.py [--quick]
+    python benchmarks/bench_batched.py --baseline REV [--rounds K] [--modes fast,full]
+
+``--baseline REV`` measures, instead, this tree against the revision ``REV`` (its ``src``
+exported with ``git archive``) side by side: N = 4096, one thread, each mode, in
+alternating child processes (``--rounds`` of each), and prints the medians and their
+ratio with the load average: a before/after figure that holds under load.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import statistics
+import subprocess
+import sys
+import tarfile
+import tempfile
 import time
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -372,10 +384,66 @@ def bytes_per_robot_step(mode: str) -> int:
     return total
 
 
+def one_rate(mode: str, threads: int, n: int) -> tuple[float, float]:
+    """(robot-steps/s, CPU s per robot-step) of one mode, as in :func:`main` (quick)."""
+    numba.set_num_threads(threads)
+    world = BatchedWorld(load_scenario(SCENARIO), n, ranges=RANGES, mode=mode)
+    world.reset(n)
+    law = BatchedServo(ScenarioBuild(world.scenario).servo())
+    budget = 100_000 if mode == "full" else 400_000
+    steps = max(10, min(200, budget // n))
+    batched_rate(world, law, 3, 1)  # warm: compile, first rooms
+    return batched_rate(world, law, steps, 3)
+
+
+def against_baseline(rev: str, rounds: int, modes: list[str], n: int = 4096) -> None:
+    """This tree against revision ``rev``, alternating child processes (module doc)."""
+    here = Path(__file__).resolve()
+    repo = here.parents[1]
+    with tempfile.TemporaryDirectory() as tmp:
+        blob = subprocess.run(["git", "-C", str(repo), "archive", rev, "src"], check=True,
+                              capture_output=True).stdout  # fmt: skip
+        tar = Path(tmp) / "src.tar"
+        tar.write_bytes(blob)
+        with tarfile.open(tar) as tf:
+            tf.extractall(tmp, filter="data")
+        trees = {"this tree": str(repo / "src"), f"baseline {rev}": str(Path(tmp) / "src")}
+        print(f"N = {n}, one thread; load average {os.getloadavg()[0]:.2f} at the start")
+        for mode in modes:
+            got: dict[str, list[tuple[float, float]]] = {k: [] for k in trees}
+            for _ in range(rounds):
+                for label, path in trees.items():
+                    env = dict(os.environ, PYTHONPATH=path)
+                    out = subprocess.run([sys.executable, str(here), "--rate", mode, str(n)],
+                                         check=True, capture_output=True, text=True,
+                                         env=env).stdout  # fmt: skip
+                    got[label].append(tuple(json.loads(out.strip().splitlines()[-1])))
+            med = {k: (statistics.median(r for r, _ in v), statistics.median(c for _, c in v))
+                   for k, v in got.items()}  # fmt: skip
+            for label, (rate, cpu) in med.items():
+                print(f"  {mode:4s} {label:24s} {rate:12,.0f} robot-steps/s  CPU "
+                      f"{cpu * 1e9:6.0f} ns per robot-step  (rounds: "
+                      f"{', '.join(f'{r:,.0f}' for r, _ in got[label])})")  # fmt: skip
+            (r_new, c_new), (r_old, c_old) = med.values()
+            print(f"  {mode:4s} ratio this / baseline: rate {r_new / r_old:.2f}x, CPU per "
+                  f"robot-step {c_old / c_new:.2f}x less")  # fmt: skip
+        print(f"load average at the end {os.getloadavg()[0]:.2f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer steps and repeats")
+    ap.add_argument("--baseline", metavar="REV", help="compare this tree with revision REV")
+    ap.add_argument("--rounds", type=int, default=3, help="child processes per tree and mode")
+    ap.add_argument("--modes", default="fast,full", help="modes for --baseline")
+    ap.add_argument("--rate", nargs=2, metavar=("MODE", "N"), help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.rate:
+        print(json.dumps(one_rate(args.rate[0], 1, int(args.rate[1]))))
+        return
+    if args.baseline:
+        against_baseline(args.baseline, args.rounds, args.modes.split(","))
+        return
     repeats = 1 if args.quick else 3
     print(f"numba {numba.__version__}, threading layer requested "
           f"{numba.config.THREADING_LAYER}, OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY')}, "
