@@ -244,7 +244,7 @@ def zone_means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, acoef,
                            np.empty((4, imt.shape[1]), dtype=np.float32))  # fmt: skip
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def zone_means_into(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, acoef, inv_dmax,
                     coh, imt, pairs, coef, out, wk):  # fmt: skip  # pragma: no cover - compiled
     """The fast mode's mean energies (``out[0:2]``) and the direct path's share of the
@@ -298,7 +298,7 @@ def zone_means_into(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, a
     return ek.OK
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _relative(tab, share):  # pragma: no cover - compiled
     """The relative covariance (3 values) at this direct share, interpolated linearly in
     the table ``tab`` ((K, 4): share ascending, then var_l/m_l^2, cov/(m_l m_r),
@@ -317,7 +317,7 @@ def _relative(tab, share):  # pragma: no cover - compiled
             (1.0 - w) * tab[j, 3] + w * tab[j + 1, 3])  # fmt: skip
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _draw(m0, m1, c00, c01, c11, g0, g1):  # pragma: no cover - compiled
     """``EnergyEngine._draw`` with the deviates given: gamma-like marginals, correlated."""
     v0 = max(c00, 1e-300)
@@ -452,7 +452,7 @@ def _hear(
     _heard(i, stats, normals, cursor, energies)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _hear_fast(
     i, m, source, fxy, room, par, acoef, inv_dmax, pairs, npair, coh, imt_all, coef, rel_cov,
     normals, cursor, stats, energies, wk,
@@ -525,7 +525,7 @@ def _turn(a):  # pragma: no cover - compiled
     return c, sn
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _move_fast(i, command, dt, steps, pose, geom, box, ring, room, energies, status
                ):  # fmt: skip  # pragma: no cover - compiled
     """:func:`_move` with fewer transcendental calls (the fast mode): the same arc, the
