@@ -217,6 +217,19 @@ def test_the_fast_modes_padded_image_rows_change_neither_the_means_nor_the_pairs
         np.testing.assert_allclose(b[:3], a[:3], rtol=1e-6)  # float32 sums, reordered
 
 
+def test_the_fast_modes_draw_is_the_engines_draw_to_rounding():
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        m0, m1 = rng.uniform(1e-6, 1.0, 2)
+        c00, c11 = (rng.uniform(0.01, 2.0) * m * m for m in (m0, m1))
+        c01 = rng.uniform(-0.9, 0.9) * math.sqrt(c00 * c11)
+        g0, g1 = rng.standard_normal(2) * 3.0
+        ref = bk._draw(m0, m1, c00, c01, c11, g0, g1)
+        got = bk._draw_fast(m0, m1, c00, c01, c11, g0, g1)
+        np.testing.assert_allclose(got, ref, rtol=1e-14, atol=0.0)
+    assert bk._draw_fast(1.0, 1.0, 100.0, 0.0, 100.0, -5.0, -5.0) == (0.0, 0.0)  # clipped
+
+
 def test_the_fast_modes_relative_covariance_is_the_full_models_at_its_table_poses():
     sc = load_scenario("paper-positioning")
     full = BatchedWorld(sc, 8, ranges=ROOMY)

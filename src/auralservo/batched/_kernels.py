@@ -320,6 +320,21 @@ def _relative(tab, share):  # pragma: no cover - compiled
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _draw(m0, m1, c00, c01, c11, g0, g1):  # pragma: no cover - compiled
     """``EnergyEngine._draw`` with the deviates given: gamma-like marginals, correlated."""
+    b0, b1 = _draw_bases(m0, m1, c00, c01, c11, g0, g1)
+    return m0 * b0**3.0, m1 * b1**3.0
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _draw_fast(m0, m1, c00, c01, c11, g0, g1):  # pragma: no cover - compiled
+    """:func:`_draw` with the cubes as two multiplications (the fast mode): ``pow`` costs
+    about 19 ns a call; the energies agree with :func:`_draw`'s to rounding (1e-16)."""
+    b0, b1 = _draw_bases(m0, m1, c00, c01, c11, g0, g1)
+    return m0 * (b0 * b0 * b0), m1 * (b1 * b1 * b1)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _draw_bases(m0, m1, c00, c01, c11, g0, g1):  # pragma: no cover - compiled
+    """The bases of :func:`_draw`'s Wilson-Hilferty cubes, clipped at zero."""
     v0 = max(c00, 1e-300)
     v1 = max(c11, 1e-300)
     rho = min(max(c01 / math.sqrt(v0 * v1), -0.999), 0.999)
@@ -328,7 +343,7 @@ def _draw(m0, m1, c00, c01, c11, g0, g1):  # pragma: no cover - compiled
     z1 = rho * g0 + math.sqrt(1.0 - rho * rho) * g1
     b0 = max(1.0 - a0 + g0 * math.sqrt(a0), 0.0)
     b1 = max(1.0 - a1 + z1 * math.sqrt(a1), 0.0)
-    return m0 * b0**3.0, m1 * b1**3.0
+    return b0, b1
 
 
 @njit(cache=True, nogil=True)
@@ -379,6 +394,17 @@ def _heard(i, stats, normals, cursor, energies):  # pragma: no cover - compiled
     c = cursor[i]
     st = stats[i]
     e0, e1 = _draw(st[0], st[1], st[2], st[3], st[4], normals[i, c], normals[i, c + 1])
+    energies[i, 0] = e0
+    energies[i, 1] = e1
+    cursor[i] = c + 2
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _heard_fast(i, stats, normals, cursor, energies):  # pragma: no cover - compiled
+    """:func:`_heard` with :func:`_draw_fast` (the fast mode)."""
+    c = cursor[i]
+    st = stats[i]
+    e0, e1 = _draw_fast(st[0], st[1], st[2], st[3], st[4], normals[i, c], normals[i, c + 1])
     energies[i, 0] = e0
     energies[i, 1] = e1
     cursor[i] = c + 2
@@ -475,7 +501,7 @@ def _hear_fast(
     st[2] = r00 * m0 * m0
     st[3] = r01 * m0 * m1
     st[4] = r11 * m1 * m1
-    _heard(i, stats, normals, cursor, energies)
+    _heard_fast(i, stats, normals, cursor, energies)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -713,5 +739,6 @@ def _drop_stale_cache(*dispatchers) -> None:
             pass
 
 
-_drop_stale_cache(_scratch, _heard, _hear, _hear_fast, _move, _move_fast, _chunk, _chunk_fast, run,
-                  run_serial, run_fast, run_fast_serial, share_table, zone_means, zone_means_into)
+_drop_stale_cache(_scratch, _heard, _heard_fast, _hear, _hear_fast, _move, _move_fast, _chunk,
+                  _chunk_fast, run, run_serial, run_fast, run_fast_serial, share_table, zone_means,
+                  zone_means_into)
