@@ -93,6 +93,28 @@ def vertical_pairs(imt: np.ndarray, source_z: float, mic_z: float) -> np.ndarray
     return np.ascontiguousarray(np.array(pairs, dtype=np.int64).reshape(-1, 2).T)
 
 
+#: The fast mode's image sum runs in vectors of this many single-precision lanes (AVX2);
+#: :func:`pad_rows` makes the reflections a multiple of it, so no scalar remainder is left.
+LANES = 8
+#: Where the padding images lie (m, x offset of the first; each next one this much further):
+#: far from any room, so that no two of them are alike and none forms a coherent pair.
+PAD_OFFSET = 1000.0
+
+
+def pad_rows(imt: np.ndarray, lanes: int = LANES) -> np.ndarray:
+    """The image rows ``imt`` ((7, n): image 0 the direct path, then the reflections),
+    with zero-damping columns appended until the reflections are a multiple of ``lanes``:
+    their energy is exactly zero, so the sums are unchanged (but for the order of the
+    additions), and :func:`_image_rows`'s loop runs in whole vectors. Each pad has a
+    distinct offset far outside the room, so :func:`vertical_pairs` never pairs them."""
+    k = (-(imt.shape[1] - 1)) % lanes
+    pad = np.zeros((imt.shape[0], k), dtype=imt.dtype)
+    pad[3] = PAD_OFFSET * (1.0 + np.arange(k))
+    pad[4] = PAD_OFFSET
+    pad[5] = PAD_OFFSET
+    return np.ascontiguousarray(np.concatenate([imt, pad], axis=1))
+
+
 @njit(cache=True, nogil=True, error_model="numpy", fastmath={"reassoc", "contract"})
 def _image_rows(cx, cy, cz, a0x, a0y, a0z, a1x, a1y, a1z, imt, extra, min_d2, spm, p, q, fx,
                 fy, fz, coef, acoef, inv_dmax, wk):  # fmt: skip  # pragma: no cover - compiled
@@ -222,7 +244,7 @@ def zone_means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, acoef,
                            np.empty((4, imt.shape[1]), dtype=np.float32))  # fmt: skip
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def zone_means_into(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, acoef, inv_dmax,
                     coh, imt, pairs, coef, out, wk):  # fmt: skip  # pragma: no cover - compiled
     """The fast mode's mean energies (``out[0:2]``) and the direct path's share of the
@@ -276,7 +298,7 @@ def zone_means_into(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, a
     return ek.OK
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _relative(tab, share):  # pragma: no cover - compiled
     """The relative covariance (3 values) at this direct share, interpolated linearly in
     the table ``tab`` ((K, 4): share ascending, then var_l/m_l^2, cov/(m_l m_r),
@@ -295,9 +317,24 @@ def _relative(tab, share):  # pragma: no cover - compiled
             (1.0 - w) * tab[j, 3] + w * tab[j + 1, 3])  # fmt: skip
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _draw(m0, m1, c00, c01, c11, g0, g1):  # pragma: no cover - compiled
     """``EnergyEngine._draw`` with the deviates given: gamma-like marginals, correlated."""
+    b0, b1 = _draw_bases(m0, m1, c00, c01, c11, g0, g1)
+    return m0 * b0**3.0, m1 * b1**3.0
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _draw_fast(m0, m1, c00, c01, c11, g0, g1):  # pragma: no cover - compiled
+    """:func:`_draw` with the cubes as two multiplications (the fast mode): ``pow`` costs
+    about 19 ns a call; the energies agree with :func:`_draw`'s to rounding (1e-16)."""
+    b0, b1 = _draw_bases(m0, m1, c00, c01, c11, g0, g1)
+    return m0 * (b0 * b0 * b0), m1 * (b1 * b1 * b1)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _draw_bases(m0, m1, c00, c01, c11, g0, g1):  # pragma: no cover - compiled
+    """The bases of :func:`_draw`'s Wilson-Hilferty cubes, clipped at zero."""
     v0 = max(c00, 1e-300)
     v1 = max(c11, 1e-300)
     rho = min(max(c01 / math.sqrt(v0 * v1), -0.999), 0.999)
@@ -306,7 +343,7 @@ def _draw(m0, m1, c00, c01, c11, g0, g1):  # pragma: no cover - compiled
     z1 = rho * g0 + math.sqrt(1.0 - rho * rho) * g1
     b0 = max(1.0 - a0 + g0 * math.sqrt(a0), 0.0)
     b1 = max(1.0 - a1 + z1 * math.sqrt(a1), 0.0)
-    return m0 * b0**3.0, m1 * b1**3.0
+    return b0, b1
 
 
 @njit(cache=True, nogil=True)
@@ -357,6 +394,17 @@ def _heard(i, stats, normals, cursor, energies):  # pragma: no cover - compiled
     c = cursor[i]
     st = stats[i]
     e0, e1 = _draw(st[0], st[1], st[2], st[3], st[4], normals[i, c], normals[i, c + 1])
+    energies[i, 0] = e0
+    energies[i, 1] = e1
+    cursor[i] = c + 2
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _heard_fast(i, stats, normals, cursor, energies):  # pragma: no cover - compiled
+    """:func:`_heard` with :func:`_draw_fast` (the fast mode)."""
+    c = cursor[i]
+    st = stats[i]
+    e0, e1 = _draw_fast(st[0], st[1], st[2], st[3], st[4], normals[i, c], normals[i, c + 1])
     energies[i, 0] = e0
     energies[i, 1] = e1
     cursor[i] = c + 2
@@ -430,7 +478,7 @@ def _hear(
     _heard(i, stats, normals, cursor, energies)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _hear_fast(
     i, m, source, fxy, room, par, acoef, inv_dmax, pairs, npair, coh, imt_all, coef, rel_cov,
     normals, cursor, stats, energies, wk,
@@ -453,7 +501,7 @@ def _hear_fast(
     st[2] = r00 * m0 * m0
     st[3] = r01 * m0 * m1
     st[4] = r11 * m1 * m1
-    _heard(i, stats, normals, cursor, energies)
+    _heard_fast(i, stats, normals, cursor, energies)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -503,7 +551,7 @@ def _turn(a):  # pragma: no cover - compiled
     return c, sn
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _move_fast(i, command, dt, steps, pose, geom, box, ring, room, energies, status
                ):  # fmt: skip  # pragma: no cover - compiled
     """:func:`_move` with fewer transcendental calls (the fast mode): the same arc, the
@@ -691,5 +739,6 @@ def _drop_stale_cache(*dispatchers) -> None:
             pass
 
 
-_drop_stale_cache(_scratch, _heard, _hear, _hear_fast, _move, _move_fast, _chunk, _chunk_fast, run,
-                  run_serial, run_fast, run_fast_serial, share_table, zone_means, zone_means_into)
+_drop_stale_cache(_scratch, _heard, _heard_fast, _hear, _hear_fast, _move, _move_fast, _chunk,
+                  _chunk_fast, run, run_serial, run_fast, run_fast_serial, share_table, zone_means,
+                  zone_means_into)
