@@ -125,10 +125,12 @@ VOWELS = ((730, 1090, 2440), (270, 2290, 3010), (530, 1840, 2480), (570, 840, 24
           (300, 870, 2240), (660, 1720, 2410))  # (F1, F2, F3) of /a i e o u ae/, Hz
 
 
-def synth_speech(duration: float, fs: int, rng: np.random.Generator) -> np.ndarray:
+def synth_speech(duration: float, fs: int, rng: np.random.Generator,
+                 pauses: bool = True) -> np.ndarray:  # fmt: skip
     """A small synthetic speech recording: words of 2-4 syllables (0.12-0.3 s each: a
     fricative onset, then a vowel from a glottal pulse train at 95-145 Hz through three
-    formant resonators), separated by pauses of 0.15-0.8 s; syllables at 3-6 Hz."""
+    formant resonators), separated by pauses of 0.15-0.8 s; syllables at 3-6 Hz. Without
+    ``pauses`` the words follow one another (the same speech, continuous)."""
     from scipy.signal import butter, lfilter
 
     n = int(round(duration * fs))
@@ -154,8 +156,31 @@ def synth_speech(duration: float, fs: int, rng: np.random.Generator) -> np.ndarr
             seg[:fric] += 0.3 * lfilter(b_hp, a_hp, rng.standard_normal(fric)) * np.hanning(fric)
             out[pos:pos + length] += seg
             pos += length
-        pos += int(rng.uniform(0.15, 0.8) * fs)
+        gap = int(rng.uniform(0.15, 0.8) * fs)
+        pos += gap if pauses else (n if pos + int(0.3 * fs) >= n else 0)
     return out / np.sqrt(np.mean(out[out != 0] ** 2))
+
+
+def _speech_wav(tmp_path, pauses: bool) -> str:
+    audio = synth_speech(24.0, 16_000, np.random.default_rng(4), pauses)
+    path = tmp_path / ("speech.wav" if pauses else "speech-continuous.wav")
+    soundfile.write(path, (0.5 * audio / np.max(np.abs(audio))).astype(np.float32), 16_000)
+    return str(path)
+
+
+@pytest.mark.parametrize("mics", [{}, OTHER_MICS], ids=["paper-mics", "other-mics"])
+def test_the_same_speech_without_pauses_is_not_reached_either(tmp_path, mics):
+    """Why the WAV case ends far: not its silences. The same synthetic speech with its
+    pauses removed (about 97 % of the windows hold speech), read continuously with the
+    same average and prediction, is not reached either (seed 1: 0.83 m off on the
+    paper's pair, 0.26 m on the other; continuous white noise: 0.002 and 0.010 m,
+    README). Its voiced syllables put their energy in a few harmonics below 1 kHz, whose
+    ILD in the room varies from vowel to vowel by more than a source 10-30 degrees off
+    axis moves it."""
+    path = _speech_wav(tmp_path, pauses=False)
+    r = _static_speech({"kind": "wav", "path": path}, True, 1,
+                       **{"source.gate.onset": 1.0, **SPEECH_FIX}, **mics)  # fmt: skip
+    assert _final_error(r) > 0.2
 
 
 def test_a_wav_of_synthetic_speech_is_approached_but_not_to_the_bar(tmp_path):
@@ -164,9 +189,7 @@ def test_a_wav_of_synthetic_speech_is_approached_but_not_to_the_bar(tmp_path):
     With the syllable average and the prediction the robot ends 0.15 m off (seed 1),
     without them 0.32 m: approached, not reached to the 1.5x bar (README). This pins
     what holds."""
-    audio = synth_speech(24.0, 16_000, np.random.default_rng(4))
-    path = tmp_path / "speech.wav"
-    soundfile.write(path, (0.5 * audio / np.max(np.abs(audio))).astype(np.float32), 16_000)
-    r = _static_speech({"kind": "wav", "path": str(path)}, True, 1, **SPEECH_FIX)
+    r = _static_speech({"kind": "wav", "path": _speech_wav(tmp_path, True)}, True, 1,
+                       **SPEECH_FIX)  # fmt: skip
     assert r.end_reason == "timeout" and _final_error(r) < 0.2
     assert _final_error(r) < 0.25 * (r.distance[0] - 0.8)  # from 1.63 m: most of the way
