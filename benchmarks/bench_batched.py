@@ -285,8 +285,8 @@ def stages(repeats: int) -> dict[str, float]:
     times = np.zeros((n, 2, n_img))
     for i in range(n):  # the full model's amplitudes and times: the fast rows, in float64
         for m in range(2):
-            amps[i, m] = np.sqrt(wk_all[i, 2 * m])
-            times[i, m] = wk_all[i, 2 * m + 1]
+            amps[i, m] = np.sqrt(wk_all[i, 2 * m, :n_img])  # the padding's zero rows left out
+            times[i, m] = wk_all[i, 2 * m + 1, :n_img]
     out["full: coherent pairs (coherent_sum, 2 mics)"] = _cpu(
         _t_coherent, amps, times, t.coh, float(par[0, ek.P_COHDX]), reps=3, n=n,
         repeats=repeats)  # fmt: skip
