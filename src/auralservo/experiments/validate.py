@@ -168,8 +168,14 @@ def _truth_rirs(zone: Zone, absorption: float, src: np.ndarray, mics: np.ndarray
     order = pra.inverse_sabine(zone.rt60, list(zone.size))[1]
     room = pra.ShoeBox(list(zone.size), fs=SAMPLE_RATE, materials=pra.Material(absorption),
                        max_order=order, air_absorption=True)  # fmt: skip
-    room.add_source(src.tolist())
-    room.add_microphone_array(mics.T)
+    return pra_rirs(room, src, mics)
+
+
+def pra_rirs(room: pra.ShoeBox, src: np.ndarray, mics: np.ndarray) -> list[np.ndarray]:
+    """The two microphones' RIRs of the source in a pyroomacoustics room, computed with
+    its RIR high-pass on (image sources share a sign and pile up energy below 10 Hz)."""
+    room.add_source(np.asarray(src).tolist())
+    room.add_microphone_array(np.asarray(mics).T)
     old = pra.constants.get("rir_hpf_enable")
     pra.constants.set("rir_hpf_enable", True)
     try:

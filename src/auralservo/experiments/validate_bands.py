@@ -35,7 +35,7 @@ from ..acoustics.rooms import WALLS, ShoeboxRoom
 from ..acoustics.signal_engine import SignalEngine
 from ..acoustics.signals import PinkNoise, Signal, SpeechShapedNoise, WhiteNoise
 from ..core.paper import SAMPLE_RATE, WINDOW_LENGTH
-from .validate import Diffs, Zone, _poses, _windowed
+from .validate import Diffs, Zone, _poses, _windowed, pra_rirs
 
 __all__ = [
     "BAND_ROOMS", "BAND_SIGNALS", "BandReport", "validate_bands", "format_bands", "run_command",
@@ -86,15 +86,7 @@ def _truth_rirs(room: ShoeboxRoom, materials: Mapping[str, str], src, mics) -> l
     pr = pra.ShoeBox(list(room.size), fs=SAMPLE_RATE,
                      materials={w: pra.Material(materials[w]) for w in WALLS},
                      max_order=room.full_order, air_absorption=room.air_absorption)  # fmt: skip
-    pr.add_source(np.asarray(src).tolist())
-    pr.add_microphone_array(np.asarray(mics).T)
-    old = pra.constants.get("rir_hpf_enable")
-    pra.constants.set("rir_hpf_enable", True)
-    try:
-        pr.compute_rir()
-    finally:
-        pra.constants.set("rir_hpf_enable", old)
-    return [np.asarray(pr.rir[m][0], dtype=np.float64) for m in range(2)]
+    return pra_rirs(pr, src, mics)
 
 
 def validate_bands(
