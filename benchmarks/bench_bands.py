@@ -28,26 +28,15 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+# the same moving poses and step as the engines' benchmark (this directory is on the path)
+from bench_acoustics_engines import PERIOD, STEP, poses  # noqa: E402
+
 from auralservo.acoustics.bands import signal_spectrum  # noqa: E402
 from auralservo.acoustics.energy_engine import EnergyEngine  # noqa: E402
 from auralservo.acoustics.rooms import ShoeboxRoom  # noqa: E402
 from auralservo.acoustics.signal_engine import SignalEngine  # noqa: E402
 from auralservo.acoustics.signals import PinkNoise, SpeechShapedNoise, WhiteNoise  # noqa: E402
 from auralservo.experiments.validate_bands import format_bands, validate_bands  # noqa: E402
-
-HALF = np.array([[0.0, 0.155, 0.0], [0.0, -0.155, 0.0]])
-PERIOD = 0.05
-
-
-def poses(n: int) -> list[tuple[np.ndarray, float, np.ndarray]]:
-    """A robot at 0.3 m/s driving towards a source moving at 0.2 m/s."""
-    out = []
-    for k in range(n):
-        t = k * PERIOD
-        src = np.array([6.5 - 0.2 * (t % 10.0) * 0.3, 4.5, 1.0])
-        mid = np.array([1.5 + 0.3 * (t % 10.0) * 0.4, 2.5, 0.5])
-        out.append((src, np.pi, mid + HALF))
-    return out
 
 
 def timing(steps: int) -> None:
@@ -103,7 +92,7 @@ def signal_timing(steps: int) -> None:
     for k, (src, fac, mics) in enumerate(ps):  # interleaved: the modes share the machine
         for name, eng in engines.items():
             t0, c0 = time.perf_counter(), time.thread_time()
-            eng.render(k * PERIOD, 2400, src, fac, mics)
+            eng.render(k * PERIOD, STEP, src, fac, mics)
             cpu[name].append(time.thread_time() - c0)
             wall[name].append(time.perf_counter() - t0)
     base = float(np.mean(wall["broadband, white"][1:]))
