@@ -115,7 +115,7 @@ def tables(par):  # pragma: no cover - compiled
 @njit(cache=True, nogil=True)
 def scratch_sizes(n_images, n_bins):  # pragma: no cover - compiled
     """Lengths of the float and integer scratch arrays of :func:`zone_stats_into`."""
-    return 2 * n_bins + 6 * n_images, 2 * n_images + 512
+    return 2 * n_bins + 12 * n_images, 2 * n_images + 512
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -285,6 +285,45 @@ def tail_scale_at(par, extra, px, py, pz, x0, y0, z0, x1, y1, z1):  # pragma: no
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def _image_paths(px, py, pz, ax, ay, az, cx, cy, cz, rx, ry, rz, img, extra, min_d2, spm,
+                 cardioid, p, q, fx, fy, fz, air_dr, pre, gg, ua, times
+                 ):  # fmt: skip  # pragma: no cover - compiled
+    """One microphone's paths, elementwise over the images (image 0: the direct path from
+    the true source to the true microphone ``a``; the others from the reflections' start
+    ``c`` to ``r``): ``pre`` the squared damping over the squared path, ``gg`` the
+    directivity's energy gain ``|p + q cos|^2`` (1 when omnidirectional), ``ua`` the path
+    over the air table's spacing, ``times`` the arrival time (samples). Branch-free but for
+    the loop-invariant choices, so that the compiler vectorizes it."""
+    n = img.shape[0]
+    has_extra = extra > 0.0
+    for j in range(n):
+        direct = j == 0
+        ix = px if direct else img[j, 0] * cx + img[j, 3]
+        iy = py if direct else img[j, 1] * cy + img[j, 4]
+        iz = pz if direct else img[j, 2] * cz + img[j, 5]
+        mx = ax if direct else rx
+        my = ay if direct else ry
+        mz = az if direct else rz
+        dx = mx - ix
+        dy = my - iy
+        dz = mz - iz
+        d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
+        geo = math.sqrt(d2)
+        dist = geo + extra if (has_extra and not direct) else geo
+        den = dist * dist if has_extra else d2
+        pre[j] = img[j, 6] / den
+        if cardioid:
+            cos = (dx * (img[j, 0] * fx) + dy * (img[j, 1] * fy) + dz * (img[j, 2] * fz)) / geo
+            cos = min(max(cos, -1.0), 1.0)
+            gain = abs(p + q * cos)
+            gg[j] = gain * gain
+        else:
+            gg[j] = 1.0
+        ua[j] = dist / air_dr if air_dr > 0.0 else 0.0
+        times[j] = dist * spm
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def zone_stats_into(
     sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, air, coh, img, g, wbv, kern,
     out, fs, iscr,
@@ -299,8 +338,6 @@ def zone_stats_into(
     )
     if not ok:
         return MIC_OUTSIDE
-    has_extra = extra > 0.0
-
     spm = par[P_SPM]
     delay = par[P_DELAY]
     n_early = int(par[P_NEARLY])
@@ -334,41 +371,36 @@ def zone_stats_into(
     amps1 = fs[base + n : base + 2 * n]
     times0 = fs[base + 2 * n : base + 3 * n]  # arrival times (samples)
     times1 = fs[base + 3 * n : base + 4 * n]
+    # pass 1, elementwise over the images (no reduction, no lookup: the compiler
+    # vectorizes it): each image's path at both microphones, its energy before the air
+    # and the kernel, the directivity's gain, the air table's abscissa and the arrival time
+    pre0 = fs[base + 4 * n : base + 5 * n]  # damp2 / d2
+    pre1 = fs[base + 5 * n : base + 6 * n]
+    gg0 = fs[base + 6 * n : base + 7 * n]  # the directivity's energy gain (1: omni)
+    gg1 = fs[base + 7 * n : base + 8 * n]
+    ua0 = fs[base + 8 * n : base + 9 * n]  # dist / air spacing
+    ua1 = fs[base + 9 * n : base + 10 * n]
+    _image_paths(px, py, pz, x0, y0, z0, cx, cy, cz, r0x, r0y, r0z, img, extra, min_d2, spm,
+                 cardioid, p, q, fx, fy, fz, air_dr, pre0, gg0, ua0, times0)  # fmt: skip
+    _image_paths(px, py, pz, x1, y1, z1, cx, cy, cz, r1x, r1y, r1z, img, extra, min_d2, spm,
+                 cardioid, p, q, fx, fy, fz, air_dr, pre1, gg1, ua1, times1)  # fmt: skip
+    # pass 2, in the images' order (the sums as before): the tables' lookups, the bins
     for j in range(n):
-        if j == 0:
-            ix, iy, iz = px, py, pz  # the direct path from the true source
-        else:
-            ix = img[j, 0] * cx + img[j, 3]
-            iy = img[j, 1] * cy + img[j, 4]
-            iz = img[j, 2] * cz + img[j, 5]
-        damp2 = img[j, 6]
         e_pair = 0.0
         b_pair = 0
         i_pair = 0
         for m in range(2):
             if m == 0:
-                if j == 0:
-                    ax, ay, az = x0, y0, z0
-                else:
-                    ax, ay, az = r0x, r0y, r0z
+                amp2 = pre0[j]
+                u = ua0[j]
+                gain2 = gg0[j]
+                t = times0[j]
             else:
-                if j == 0:
-                    ax, ay, az = x1, y1, z1
-                else:
-                    ax, ay, az = r1x, r1y, r1z
-            dx = ax - ix
-            dy = ay - iy
-            dz = az - iz
-            d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
-            geo = math.sqrt(d2)
-            if has_extra:
-                dist = geo + extra if j > 0 else geo
-                d2 = dist * dist
-            else:
-                dist = geo
-            amp2 = damp2 / d2
+                amp2 = pre1[j]
+                u = ua1[j]
+                gain2 = gg1[j]
+                t = times1[j]
             if air_n > 0:
-                u = dist / air_dr
                 k_air = int(u)
                 if k_air >= air_n - 1:
                     amp2 = amp2 * air[air_n - 1]
@@ -376,11 +408,7 @@ def zone_stats_into(
                     w_air = u - k_air
                     amp2 = amp2 * ((1.0 - w_air) * air[k_air] + w_air * air[k_air + 1])
             if cardioid:
-                cos = (dx * (img[j, 0] * fx) + dy * (img[j, 1] * fy) + dz * (img[j, 2] * fz)) / geo
-                cos = min(max(cos, -1.0), 1.0)
-                gain = abs(p + q * cos)
-                amp2 = amp2 * (gain * gain)
-            t = dist * spm
+                amp2 = amp2 * gain2
             frac = t - math.floor(t)
             # np.interp on the kernel table (uniform grid: direct index, then adjust)
             k = int(frac * (nk - 1))
@@ -397,11 +425,9 @@ def zone_stats_into(
                 ke = slope * (frac - kx[k]) + ky[k]
             e = (power * ke) * amp2
             if m == 0:
-                amps0[j] = math.sqrt(power * amp2)
-                times0[j] = t
+                amps0[j] = power * amp2
             else:
-                amps1[j] = math.sqrt(power * amp2)
-                times1[j] = t
+                amps1[j] = power * amp2
             idx = int(t + delay)
             if idx > n_early:
                 idx = n_early
@@ -420,13 +446,16 @@ def zone_stats_into(
                 h1[b] += e
                 it1 += e * g[idx]
                 corr_same += (e_pair * e) * float(abs(b_pair - b) * BIN - abs(i_pair - idx))
+    for j in range(n):  # the amplitudes, elementwise
+        amps0[j] = math.sqrt(amps0[j])
+        amps1[j] = math.sqrt(amps1[j])
     corr_same = corr_same / window
     # coherent images: interference of images closer than the coherence span
     coh_dx = par[P_COHDX]
     keys = iscr[0:n]
     order = iscr[n : 2 * n]
     cnt = iscr[2 * n :]
-    srt = fs[base + 4 * n : base + 6 * n]
+    srt = fs[base + 10 * n : base + 12 * n]
     cross0 = 2.0 * coherent_sum(amps0, times0, n, coh, coh_dx, keys, order, cnt, srt)
     cross1 = 2.0 * coherent_sum(amps1, times1, n, coh, coh_dx, keys, order, cnt, srt)
     e_img0 += cross0
