@@ -96,6 +96,20 @@ def _final_error(result: RunResult) -> float:
     return float(np.median(np.abs(result.distance[result.t >= result.t[-1] - 1.0] - 0.8)))
 
 
+def run_all(scenarios: Sequence[Scenario], workers: int = 1) -> list[RunResult]:
+    """``run_scenario`` on each scenario, results in their order: in this process, or over
+    ``workers`` local processes (joblib's loky, one thread each). Each run is seeded by its
+    scenario, so the results do not depend on ``workers``."""
+    scenarios = list(scenarios)
+    if workers <= 1 or len(scenarios) <= 1:
+        return [run_scenario(sc) for sc in scenarios]
+    from joblib import Parallel, delayed, parallel_config
+
+    with parallel_config(backend="loky", inner_max_num_threads=1):
+        return Parallel(n_jobs=min(workers, len(scenarios)))(
+            delayed(run_scenario)(sc) for sc in scenarios)  # fmt: skip
+
+
 def _figures(out: Path, name: str, sc: Scenario, runs: list[RunResult], labels: list[str],
              title: str) -> None:  # fmt: skip
     from .figures import save_figure, time_series, trajectories
@@ -107,29 +121,31 @@ def _figures(out: Path, name: str, sc: Scenario, runs: list[RunResult], labels: 
 
 
 # -- 1. following ------------------------------------------------------------------------------
-def _following(out: Path, quick: bool, report: Report) -> int:
-    rows, n = [], 0
+def _following(out: Path, quick: bool, report: Report, workers: int) -> int:
+    rows = []
     seeds = (6,) if quick else (6, 7, 8)
+    names = ("paper-following",) if quick else ("paper-following", "paper-navigation")
+    hall = [load_scenario("hall-following").with_overrides(
+                seed=seed, **{"servo.feedforward.enabled": ff, **mics})
+            for mics in PAIRS.values() for ff in (False, True) for seed in seeds]  # fmt: skip
+    others = [load_scenario(name).with_overrides(engine="energy",
+                                                 **{"servo.feedforward.enabled": ff})
+              for name in names for ff in (False, True)]  # fmt: skip
+    done = iter(zip(hall + others, run_all(hall + others, workers)))
     for pair, mics in PAIRS.items():
         for ff in (False, True):
             figs = []
             for seed in seeds:
-                sc = load_scenario("hall-following").with_overrides(
-                    seed=seed, **{"servo.feedforward.enabled": ff, **mics})
-                r = run_scenario(sc)
-                n += 1
+                sc, r = next(done)
                 figs.append(_caught_up(r))
                 if seed == seeds[0] and not mics:
                     report.tables.setdefault("_runs", []).append((sc, r, f"feed-forward {ff}"))
             rows.append({"scenario": "hall-following", "pair": pair, "feedforward": ff,
                          "seeds": len(seeds),
                          **{k: max(f[k] for f in figs) for k in figs[0]}})  # fmt: skip
-    for name in ("paper-following",) if quick else ("paper-following", "paper-navigation"):
+    for name in names:
         for ff in (False, True):
-            sc = load_scenario(name).with_overrides(engine="energy",
-                                                    **{"servo.feedforward.enabled": ff})
-            r = run_scenario(sc)
-            n += 1
+            sc, r = next(done)
             half = _second_half(r)
             rows.append({"scenario": name, "pair": "paper mics", "feedforward": ff, "seeds": 1,
                          **{k: half[k] for k in rows[0] if k in half}})  # fmt: skip
@@ -151,7 +167,7 @@ def _following(out: Path, quick: bool, report: Report) -> int:
         f"{a['mean_distance_error_m']:.3f} m, {a['mean_abs_bearing_deg']:.1f} deg, "
         f"max {a['max_distance_m']:.2f} m (paper mics, worst of {a['seeds']} seeds)",
     ))  # fmt: skip
-    return n
+    return len(hall) + len(others)
 
 
 # -- 2. the source behind ----------------------------------------------------------------------
@@ -163,19 +179,24 @@ def _freefield_behind(mics: dict, saturation: str, distance: float, off: float) 
         **mics})  # fmt: skip
 
 
-def _passive(out: Path, quick: bool, report: Report) -> int:
+def _passive(out: Path, quick: bool, report: Report, workers: int) -> int:
     offs = (3.0, 6.0, 10.0, -3.0, -6.0, -10.0) if quick else (
         3.0, 4.0, 6.0, 8.0, 10.0, -3.0, -4.0, -6.0, -8.0, -10.0)  # fmt: skip
     dists = (1.5, 3.5) if quick else (1.5, 2.0, 2.5, 3.0, 3.5)
-    rows, n, shown = [], 0, []
+    names = ("freefield", "paper-positioning", "paper-orientation", "paper-following",
+             "hall-following") + (() if quick else ("paper-navigation",))  # fmt: skip
+    behind_runs = [_freefield_behind(mics, sat, d, off) for mics in PAIRS.values()
+                   for sat in ("scale", "clip") for off in offs for d in dists]  # fmt: skip
+    builtin_runs = [_builtin_saturated(name, sat) for name in names for sat in ("scale", "clip")]
+    runs = behind_runs + builtin_runs
+    finished = iter(zip(runs, run_all(runs, workers)))
+    rows, shown = [], []
     for pair, mics in PAIRS.items():
         for sat in ("scale", "clip"):
             done, worst, farthest = 0, 0.0, 0.0
             for off in offs:
                 for d in dists:
-                    sc = _freefield_behind(mics, sat, d, off)
-                    r = run_scenario(sc)
-                    n += 1
+                    sc, r = next(finished)
                     st = r.settling_time()
                     done += bool(r.converged() and st < 90.0)
                     worst = max(worst, st if math.isfinite(st) else math.inf)
@@ -206,16 +227,9 @@ def _passive(out: Path, quick: bool, report: Report) -> int:
     ))  # fmt: skip
     # the built-in scenarios under each saturation (energy engine where it applies)
     built = []
-    names = ("freefield", "paper-positioning", "paper-orientation", "paper-following",
-             "hall-following") + (() if quick else ("paper-navigation",))  # fmt: skip
     for name in names:
         for sat in ("scale", "clip"):
-            sc = load_scenario(name)
-            over: dict[str, Any] = {"servo.saturation": sat}
-            if sc["engine"] == "signal":
-                over["engine"] = "energy"
-            r = run_scenario(sc.with_overrides(**over))
-            n += 1
+            _, r = next(finished)
             built.append({"scenario": name, "saturation": sat, "outcome": r.outcome.kind,
                           "final_distance_m": r.final_distance,
                           "final_bearing_deg": r.final_bearing_deg,
@@ -225,7 +239,16 @@ def _passive(out: Path, quick: bool, report: Report) -> int:
     same = all(a["outcome"] == b["outcome"]
                and abs(a["final_distance_m"] - b["final_distance_m"]) < 1e-9 for a, b in pairs)
     report.figures["builtins_identical_under_clip"] = same
-    return n
+    return len(runs)
+
+
+def _builtin_saturated(name: str, saturation: str) -> Scenario:
+    """A built-in scenario with the saturation ``saturation``, on the energy engine."""
+    sc = load_scenario(name)
+    over: dict[str, Any] = {"servo.saturation": saturation}
+    if sc["engine"] == "signal":
+        over["engine"] = "energy"
+    return sc.with_overrides(**over)
 
 
 def _room(rt60: float, probe: bool, mics: dict) -> Scenario:
@@ -246,19 +269,24 @@ def room_starts(quick: bool) -> list[tuple[float, float, float]]:
             for b in (150.0, 180.0, 210.0)]  # fmt: skip
 
 
-def _active(out: Path, quick: bool, report: Report) -> int:
-    rows, n, shown = [], 0, []
+def _active(out: Path, quick: bool, report: Report, workers: int) -> int:
+    rows, shown = [], []
     starts = room_starts(quick)
+    runs = []
     for rt60 in (0.3, 0.58):
-        for pair, mics in PAIRS.items():
+        for mics in PAIRS.values():
             for probe in (False, True):
                 sc0 = _room(rt60, probe, mics)
                 offset = mics_of(sc0).offset
+                runs += [sc0.with_overrides(**{"robot.start": facing_away(*start, offset)})
+                         for start in starts]  # fmt: skip
+    finished = iter(zip(runs, run_all(runs, workers)))
+    for rt60 in (0.3, 0.58):
+        for pair, mics in PAIRS.items():
+            for probe in (False, True):
                 good = walls = 0
                 for start in starts:
-                    sc = sc0.with_overrides(**{"robot.start": facing_away(*start, offset)})
-                    r = run_scenario(sc)
-                    n += 1
+                    sc, r = next(finished)
                     clear = wall_clearance(r, sc)
                     good += bool(r.converged() and clear >= WALL_CLEARANCE)
                     walls += clear < WALL_CLEARANCE
@@ -289,7 +317,7 @@ def _active(out: Path, quick: bool, report: Report) -> int:
         + "; without: " + ", ".join(f"{r['converged_clear']}/{r['starts']}" for r in off)
         + " (RT60 0.3 paper/other mics, then 0.58)",
     ))  # fmt: skip
-    return n
+    return len(runs)
 
 
 # -- 3. intermittent sources -------------------------------------------------------------------
@@ -339,29 +367,33 @@ STATIC = (
 )  # fmt: skip
 
 
-def _intermittent(out: Path, quick: bool, report: Report) -> int:
-    rows, n, shown = [], 0, []
+def _intermittent(out: Path, quick: bool, report: Report, workers: int) -> int:
+    rows, shown = [], []
     seeds = (2,) if quick else (2, 3, 4)
+    static = STATIC[:4] if quick else STATIC
+    runs = []
+    for mics in PAIRS.values():
+        runs += [load_scenario("intermittent-following").with_overrides(
+                     seed=seed, **{"servo.activity.enabled": vad, **mics, **extra})
+                 for _, vad, extra in WALKING for seed in seeds]  # fmt: skip
+        runs += [_static_speech(signal, vad, seed, mics, onset, **extra)
+                 for _, signal, vad, onset, extra in static for seed in (1, 2)]  # fmt: skip
+    finished = iter(zip(runs, run_all(runs, workers)))
     for pair, mics in PAIRS.items():
-        for talk, vad, extra in WALKING:
+        for talk, vad, _ in WALKING:
             errs = []
             for seed in seeds:
-                over = {"servo.activity.enabled": vad, **mics, **extra}
-                sc = load_scenario("intermittent-following").with_overrides(seed=seed, **over)
-                r = run_scenario(sc)
-                n += 1
+                sc, r = next(finished)
                 errs.append(_second_half(r)["mean_distance_error_m"])
                 if seed == seeds[0] and not mics and "feed-forward" not in talk:
                     shown.append((sc, r, f"{talk}, detection {vad}"))
             rows.append({"case": "walking 0.1 m/s (energy engine)", "pair": pair,
                          "source": talk, "activity": vad,
                          "mean_distance_error_m": float(np.mean(errs))})  # fmt: skip
-        static = STATIC[:4] if quick else STATIC
-        for talk, signal, vad, onset, extra in static:
+        for talk, _, vad, _, _ in static:
             errs = []
-            for seed in (1, 2):
-                r = run_scenario(_static_speech(signal, vad, seed, mics, onset, **extra))
-                n += 1
+            for _ in (1, 2):
+                _, r = next(finished)
                 errs.append(_final_error(r) if r.end_reason != "collision" else math.inf)
             rows.append({"case": "static (signal engine)", "pair": pair, "source": talk,
                          "activity": vad, "mean_distance_error_m": float(np.mean(errs))})
@@ -401,11 +433,11 @@ def _intermittent(out: Path, quick: bool, report: Report) -> int:
                 f"the average {by[(st, p, 'speech-shaped half the time', True)]:.3f} m)"
                 for p in PAIRS),
         ))  # fmt: skip
-    return n
+    return len(runs)
 
 
 # -- 4. noise ----------------------------------------------------------------------------------
-def _noise(out: Path, quick: bool, report: Report) -> int:
+def _noise(out: Path, quick: bool, report: Report, workers: int) -> int:
     plain = {"servo.activity.enabled": False, "servo.activity.subtract": False}
     unknown = {"servo.activity.start_silent": False}  # no known silence
     minimum = {**unknown, "servo.activity.floor": "minimum"}
@@ -419,14 +451,15 @@ def _noise(out: Path, quick: bool, report: Report) -> int:
              "run at 10 dB, minimum statistics, ungated":
                  {**minimum, "servo.activity.gated": False}}  # fmt: skip
     seeds = (1,) if quick else (1, 2, 3)
-    rows, n, shown = [], 0, []
+    rows, shown = [], []
+    runs = [load_scenario("noisy-positioning").with_overrides(seed=seed, **over, **mics)
+            for mics in PAIRS.values() for over in cases.values() for seed in seeds]
+    finished = iter(zip(runs, run_all(runs, workers)))
     for pair, mics in PAIRS.items():
-        for case, over in cases.items():
+        for case in cases:
             errs = []
             for seed in seeds:
-                sc = load_scenario("noisy-positioning").with_overrides(seed=seed, **over, **mics)
-                r = run_scenario(sc)
-                n += 1
+                sc, r = next(finished)
                 errs.append(_final_error(r))
                 if seed == seeds[0] and not mics:
                     shown.append((sc, r, case))
@@ -459,7 +492,7 @@ def _noise(out: Path, quick: bool, report: Report) -> int:
         f"{by[('paper mics', 'run at 30 dB, paper' + chr(39) + 's law')]:.3f} m at 30 dB; "
         f"uncompensated {by[('paper mics', 'run at 10 dB, paper' + chr(39) + 's law')]:.3f} m",
     ))  # fmt: skip
-    return n
+    return len(runs)
 
 
 # -- 5. re-probing ------------------------------------------------------------------------------
@@ -483,18 +516,25 @@ def _probes(result: RunResult) -> int:
     return int(np.sum((st[1:] == "probing") & (st[:-1] != "probing")) + (st[0] == "probing"))
 
 
-def _reprobe(out: Path, quick: bool, report: Report) -> int:
-    rows, n, shown = [], 0, []
+def _reprobe(out: Path, quick: bool, report: Report, workers: int) -> int:
+    rows, shown = [], []
     seeds = (1,) if quick else (1, 2, 3)
     labels = {None: "no probe", False: "probe", True: "probe + reprobe"}
+    names = ("paper-following", "paper-positioning", "hall-following")
+    names = names[:1] if quick else names
+    runs = [passing(speed, mics, seed, probe) for speed in (0.25, 0.4)
+            for mics in PAIRS.values() for probe in (None, False, True) for seed in seeds]
+    runs += [load_scenario(name).with_overrides(
+                 engine="energy", **{"servo.frontback.enabled": True,
+                                     "servo.frontback.reprobe": probe})
+             for name in names for probe in (False, True)]  # fmt: skip
+    finished = iter(zip(runs, run_all(runs, workers)))
     for speed in (0.25, 0.4):
         for pair, mics in PAIRS.items():
             for probe in (None, False, True):
                 errs, walls, count = [], 0, 0
                 for seed in seeds:
-                    sc = passing(speed, mics, seed, probe)
-                    r = run_scenario(sc)
-                    n += 1
+                    sc, r = next(finished)
                     errs.append(_second_half(r)["mean_distance_error_m"])
                     walls += wall_clearance(r, sc) < WALL_CLEARANCE
                     count += _probes(r)
@@ -505,14 +545,9 @@ def _reprobe(out: Path, quick: bool, report: Report) -> int:
                              "mean_distance_error_m": float(np.mean(errs)),
                              "within_0.3m_of_a_wall": walls,
                              "probes_per_run": count / len(seeds)})  # fmt: skip
-    names = ("paper-following", "paper-positioning", "hall-following")
-    for name in names[:1] if quick else names:
+    for name in names:
         for probe in (False, True):
-            sc = load_scenario(name).with_overrides(
-                engine="energy", **{"servo.frontback.enabled": True,
-                                    "servo.frontback.reprobe": probe})  # fmt: skip
-            r = run_scenario(sc)
-            n += 1
+            _, r = next(finished)
             rows.append({"case": name, "pair": "paper mics", "servo": labels[probe],
                          "runs": 1,
                          "mean_distance_error_m": _second_half(r)["mean_distance_error_m"],
@@ -520,17 +555,19 @@ def _reprobe(out: Path, quick: bool, report: Report) -> int:
     _figures(out, "reprobe", shown[0][0], [r for _, r, _ in shown], [lab for *_, lab in shown],
              "a source walking past at 0.4 m/s (other mics)")
     report.tables["5. re-probing (second half: mean |distance - 0.8| m)"] = rows
-    return n
+    return len(runs)
 
 
 def beyond(out: Path, engine: str, quick: bool, workers: int) -> Report:
-    """All four parts (see the module docstring). ``engine`` is not used: each part runs on
-    the engine its bar names (the energy engine; the signal engine for speech)."""
+    """All five parts (see the module docstring). ``engine`` is not used: each part runs on
+    the engine its bar names (the energy engine; the signal engine for speech). Each part's
+    episodes run over ``workers`` local processes (:func:`run_all`); the report does not
+    depend on ``workers``."""
     t0 = time.perf_counter()
     report = Report("beyond", "", 0, 0.0)
     episodes = 0
     for part in (_following, _passive, _active, _intermittent, _noise, _reprobe):
-        episodes += part(out, quick, report)
+        episodes += part(out, quick, report, workers)
     report.episodes = episodes
     report.seconds = time.perf_counter() - t0
     for i, rows in enumerate(report.tables.values()):
