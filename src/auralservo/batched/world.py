@@ -35,6 +35,7 @@ built per grid value, on the first episode that needs it.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numba
@@ -246,6 +247,12 @@ class BatchedWorld:
         return np.concatenate([self.par[i], self._rooms[int(self.room[i])].par[ek.N_PAR :]])
 
     @property
+    def streams(self) -> tuple[np.random.SeedSequence, ...]:
+        """Each robot's episode stream (each episode spawns one child of it; see
+        :meth:`reset`): read-only, to pass to :meth:`reset_robots` as ``streams``."""
+        return tuple(self._streams)
+
+    @property
     def n_rooms(self) -> int:
         """Rooms built so far (one per RT60 grid value drawn)."""
         return len(self._rooms)
@@ -261,12 +268,30 @@ class BatchedWorld:
         self._streams = root.spawn(self.n)
         return self.reset_robots(np.arange(self.n))
 
-    def reset_robots(self, which: np.ndarray, episodes: list[Episode] | None = None
+    def reset_robots(self, which: np.ndarray, episodes: list[Episode] | None = None,
+                     streams: Sequence[np.random.SeedSequence] | None = None
                      ) -> np.ndarray:  # fmt: skip
-        """New episodes for the robots ``which`` (drawn, or given), heard at their start."""
+        """New episodes for the robots ``which`` (drawn, or given), heard at their start.
+
+        ``streams``, one ``SeedSequence`` per robot of ``which``, first replaces those
+        robots' episode streams (each robot gets its own copy, in the state given): robots
+        given equal streams draw the same episodes and hear the same deviates (common
+        random numbers, for comparing controllers on the same draws).
+        """
         if not self._streams:
             raise RuntimeError("call reset() first")
         which = np.asarray(which, dtype=np.int64).ravel()
+        if streams is not None:
+            streams = list(streams)
+            if len(streams) != which.size:
+                raise ValueError(f"streams: need one per robot ({which.size}), got "
+                                 f"{len(streams)}")  # fmt: skip
+            for i, ss in zip(which.tolist(), streams):
+                if not isinstance(ss, np.random.SeedSequence):
+                    raise TypeError(f"streams: need SeedSequence objects, got {type(ss).__name__}")
+                self._streams[i] = np.random.SeedSequence(
+                    ss.entropy, spawn_key=ss.spawn_key, pool_size=ss.pool_size,
+                    n_children_spawned=ss.n_children_spawned)  # fmt: skip
         for k, i in enumerate(which.tolist()):
             scene_ss, acoustic_ss = self._streams[i].spawn(1)[0].spawn(2)
             if episodes is None:

@@ -150,16 +150,17 @@ def rollout(env: AuralServoVectorEnv, controller: Callable[[np.ndarray, np.ndarr
     if len(episodes) != n:
         raise ValueError(f"episodes: need {n}, got {len(episodes)}")
     env.reset(seed=seed)
+    streams = None
     if common is not None:
         if n % common:
             raise ValueError(f"common must divide the number of robots {n}, got {common}")
-        # the world draws robot i's episode streams from its i-th child of the seed; give
-        # robots i = j (mod k) equal children (fresh objects: each one spawns its own)
-        root = env.world._streams[0]
-        key = root.spawn_key[:-1]
-        env.world._streams = [np.random.SeedSequence(root.entropy, spawn_key=key + (i % common,))
-                              for i in range(n)]  # fmt: skip
-    env.world.reset_robots(np.arange(n), list(episodes))
+        # robots i = j (mod k) get robot j's episode stream, as it was at the reset (no
+        # episode spawned from it yet)
+        first = env.world.streams
+        streams = [np.random.SeedSequence(first[i % common].entropy,
+                                          spawn_key=first[i % common].spawn_key)
+                   for i in range(n)]  # fmt: skip
+    env.world.reset_robots(np.arange(n), list(episodes), streams=streams)
     obs = env.observe()
     alive = np.ones(n, dtype=bool)
     final_d, final_b, path, ret = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
