@@ -427,6 +427,8 @@ class ScenarioBuild:
                 )  # fmt: skip
             )
         from ..acoustics.signal_engine import SignalEngine
+        from ..sensing.energies import StreamingEnergyEstimator
+        from ..sensing.preemphasis import SensingBand
         from ..simulation.listeners import SignalListener
 
         total = (duration if duration is not None else sc["duration"]) + 1.0
@@ -457,7 +459,12 @@ class ScenarioBuild:
             return SignalEngine(env, signal, fs=FS, mic_spacing=spacing, rng=engine_rng,
                                 bands=sc["environment"]["bands"], **common)  # fmt: skip
 
-        return SignalListener(make, int(round(sc["dt"] * FS)), expected=self.expected)
+        sensing = sc["sensing"]
+        band = SensingBand(sensing["preemphasis"], sensing["highpass"],
+                           sensing["highpass_order"])  # fmt: skip
+        return SignalListener(make, int(round(sc["dt"] * FS)),
+                              StreamingEnergyEstimator(hop=1, band=band),
+                              expected=self.expected)  # fmt: skip
 
     @cached_property
     def teach_noise_powers(self) -> list[float]:

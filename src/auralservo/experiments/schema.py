@@ -395,6 +395,16 @@ SCHEMA: dict[str, Any] = {
         ),  # fmt: skip
         "tail": _k("bool", True, "add the diffuse reverberant tail"),
     },
+    "sensing": {
+        "preemphasis": _k("number", 0.0, "signal engine: the energies are measured on the "
+                          "audio pre-emphasised, y[n] = x[n] - a x[n-1], at teaching and at "
+                          "run time (0.95-0.97 is speech's usual a; 0: off)",
+                          bounds=(0.0, 0.999)),  # fmt: skip
+        "highpass": _k("number", 0.0, "signal engine: the energies are measured on the "
+                       "audio high-passed at this cut-off (Butterworth), Hz; 0: off",
+                       bounds=(0.0, 20000.0)),  # fmt: skip
+        "highpass_order": _k("int", 2, "order of the sensing high-pass", bounds=(1, 8)),
+    },
 }
 
 
@@ -688,6 +698,11 @@ def parse_scenario(
             raise _fail(f"environment.zones[{i}]", "give rt60 or materials, not both")
     if data["engine"] != "freefield" and not env["zones"]:
         raise _fail("engine", f"engine {data['engine']!r} needs [[environment.zones]]")
+    sensing = data["sensing"]
+    for name in ("preemphasis", "highpass"):
+        if sensing[name] > 0 and data["engine"] != "signal":
+            raise _fail(f"sensing.{name}", 'filters the audio: it needs engine = "signal" '
+                        f"(the {data['engine']} engine has no waveform)")  # fmt: skip
     act = data["servo"]["activity"]
     if act["subtract"] and not act["enabled"]:
         raise _fail("servo.activity.subtract", "needs servo.activity.enabled = true")

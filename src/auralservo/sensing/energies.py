@@ -16,6 +16,7 @@ import numpy as np
 
 from ..core.geometry import MicPair
 from ..core.paper import FRAME_LENGTH, FRAMES_PER_WINDOW, SAMPLE_RATE
+from .preemphasis import FULL_BAND, BandFilter, SensingBand
 
 __all__ = [
     "AudioInputError",
@@ -102,6 +103,10 @@ class StreamingEnergyEstimator:
     Feed blocks of any length with :meth:`update`; a reading is emitted every ``hop``
     complete frames once ``n_frames`` frames have been seen. A rejected block leaves the
     estimator's state untouched, so nothing already received is lost.
+
+    ``band`` (:class:`~auralservo.sensing.preemphasis.SensingBand`): the energies are
+    measured on the audio pre-emphasised or high-passed, its filter state carried across
+    blocks; the default is the full band (the paper's energies).
     """
 
     fs: int = SAMPLE_RATE
@@ -109,6 +114,7 @@ class StreamingEnergyEstimator:
     n_frames: int = FRAMES_PER_WINDOW
     hop: int = FRAMES_PER_WINDOW
     mics: MicPair = _DEFAULT_MICS
+    band: SensingBand = FULL_BAND
 
     def __post_init__(self) -> None:
         for name in ("fs", "frame_length", "n_frames", "hop"):
@@ -116,6 +122,9 @@ class StreamingEnergyEstimator:
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
             setattr(self, name, operator.index(value))  # plain int: numpy ints overflow
+        if not isinstance(self.band, SensingBand):
+            raise TypeError(f"band must be a SensingBand, got {self.band!r}")
+        self._filter = BandFilter(self.band, self.fs) if self.band.enabled else None
         self._frames: deque[tuple[float, float]] = deque(maxlen=self.n_frames)
         self._pending = np.empty((0, 2))
         self._samples_seen = 0
@@ -137,6 +146,8 @@ class StreamingEnergyEstimator:
         return reading.sample / self.fs
 
     def reset(self) -> None:
+        if self._filter is not None:
+            self._filter.reset()
         self._frames.clear()
         self._pending = np.empty((0, 2))
         self._samples_seen = 0
@@ -163,6 +174,9 @@ class StreamingEnergyEstimator:
             raise AudioInputError(f"audio block sampled at {fs} Hz, estimator expects {self.fs} Hz")
         b = _check_block(block)
         _channel_sums(b)  # validate the whole block before any state changes
+        if self._filter is not None:
+            b, state = self._filter.filtered(b)
+            self._filter.keep(state)
         left = self.mics.left_channel
         readings: list[EnergyReading] = []
         if not self._pending.size and b.shape[0] == self.frame_length:

@@ -1,0 +1,122 @@
+"""The sensing band: energies over the audio pre-emphasised or high-passed, the filter's
+state carried across blocks, the same at teaching and at run time."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.signal import sosfilt
+
+import auralservo as asv
+from auralservo.experiments.schema import ScenarioError, load_scenario
+from auralservo.sensing.energies import AudioInputError, StreamingEnergyEstimator
+from auralservo.sensing.preemphasis import FULL_BAND, BandFilter, SensingBand
+
+FS = asv.StreamingEnergyEstimator().fs
+WINDOW = StreamingEnergyEstimator().window_length
+
+
+def _noise(seed: int, n: int) -> np.ndarray:
+    return np.random.default_rng(seed).normal(size=(n, 2)) * np.array([1.0, 0.5])
+
+
+def _feed(est: StreamingEnergyEstimator, data: np.ndarray, sizes) -> list:
+    out, pos = [], 0
+    for size in sizes:
+        out.extend(est.update(data[pos:pos + size]))
+        pos += size
+    return out
+
+
+def test_preemphasis_is_the_first_difference_of_its_equation():
+    x = _noise(1, 3 * WINDOW)
+    a = 0.97
+    y = x.copy()
+    y[1:] -= a * x[:-1]  # y[n] = x[n] - a x[n-1], the signal silent before it starts
+    readings = StreamingEnergyEstimator(hop=1, band=SensingBand(preemphasis=a)).update(x)
+    for r in readings:
+        expected = asv.frame_energies(y[r.sample - WINDOW:r.sample])
+        assert (r.e_left, r.e_right) == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize("band", [SensingBand(preemphasis=0.95), SensingBand(highpass=800.0),
+                                  SensingBand(preemphasis=0.9, highpass=300.0, order=4)],
+                         ids=["preemphasis", "highpass", "both"])  # fmt: skip
+def test_blocks_of_any_length_give_the_whole_signal_filtered_at_once(band):
+    x = _noise(2, 8 * WINDOW + 77)
+    whole = sosfilt(band.sos(FS), x, axis=0)
+    sizes = [256] * 7 + [1, 999, 3000, 13] + [256] * 30
+    sizes.append(len(x) - sum(sizes))
+    readings = _feed(StreamingEnergyEstimator(hop=1, band=band), x, sizes)
+    assert len(readings) > 10
+    for r in readings:
+        expected = asv.frame_energies(whole[r.sample - WINDOW:r.sample])
+        assert (r.e_left, r.e_right) == pytest.approx(expected, rel=1e-9)
+
+
+@pytest.mark.parametrize("order", [2, 4])
+def test_the_highpass_passes_and_stops_as_a_butterworth_does(order):
+    """|H(f)|^2 = 1 / (1 + (fc/f)^(2N)) for a Butterworth high-pass (bilinear: close to it
+    far below Nyquist)."""
+    fc, t = 1000.0, np.arange(FS) / FS
+    band = SensingBand(highpass=fc, order=order)
+    for f in (250.0, 1000.0, 4000.0):
+        tone = np.sqrt(2.0) * np.sin(2 * np.pi * f * t)  # unit mean square
+        est = StreamingEnergyEstimator(band=band)
+        reading = est.update(np.column_stack([tone, tone]))[-1]
+        gain = 1.0 / (1.0 + (fc / f) ** (2 * order))
+        assert reading.e_left == pytest.approx(gain, rel=0.03, abs=1e-4)
+
+
+def test_the_full_band_is_the_papers_energies():
+    x = _noise(3, 2 * WINDOW)
+    assert not FULL_BAND.enabled and FULL_BAND.sos(FS) is None
+    plain = StreamingEnergyEstimator(hop=1).update(x)
+    assert StreamingEnergyEstimator(hop=1, band=SensingBand(0.0, 0.0)).update(x) == plain
+    assert plain[0][1:] == pytest.approx(asv.frame_energies(x[:WINDOW]), rel=1e-12)
+
+
+def test_reset_and_a_rejected_block_keep_the_filter_consistent():
+    x = _noise(4, 3 * WINDOW)
+    band = SensingBand(highpass=500.0)
+    reference = StreamingEnergyEstimator(hop=1, band=band).update(x)
+    est = StreamingEnergyEstimator(hop=1, band=band)
+    est.update(_noise(5, 1000))
+    est.reset()  # forgets the filter's state too
+    got = est.update(x[:1500])
+    with pytest.raises(AudioInputError):
+        est.update(np.full((300, 2), np.nan))  # rejected before the filter runs
+    got += est.update(x[1500:])
+    assert got == reference
+
+
+@pytest.mark.parametrize("kwargs, error", [
+    ({"preemphasis": 1.0}, ValueError), ({"preemphasis": -0.1}, ValueError),
+    ({"preemphasis": float("nan")}, ValueError), ({"preemphasis": "0.97"}, TypeError),
+    ({"highpass": -5.0}, ValueError), ({"highpass": float("inf")}, ValueError),
+    ({"highpass": True}, TypeError), ({"order": 0}, ValueError), ({"order": 2.0}, ValueError),
+])  # fmt: skip
+def test_bad_bands_raise_naming_the_argument(kwargs, error):
+    with pytest.raises(error, match=next(iter(kwargs))):
+        SensingBand(**kwargs)
+
+
+def test_a_cutoff_at_or_above_nyquist_is_refused_by_the_estimator():
+    with pytest.raises(ValueError, match="Nyquist"):
+        StreamingEnergyEstimator(fs=16000, band=SensingBand(highpass=8000.0))
+    with pytest.raises(TypeError, match="band"):
+        StreamingEnergyEstimator(band=0.97)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="preemphasis or highpass"):
+        BandFilter(FULL_BAND, FS)
+
+
+def test_the_scenario_keys_are_validated():
+    sc = load_scenario("paper-positioning")
+    with pytest.raises(ScenarioError, match="sensing.preemphasis"):
+        sc.with_overrides(**{"sensing.preemphasis": 1.5})
+    with pytest.raises(ScenarioError, match="sensing.highpass"):
+        sc.with_overrides(**{"sensing.highpass": -1.0})
+    with pytest.raises(ScenarioError, match='sensing.highpass.*engine = "signal"'):
+        sc.with_overrides(**{"engine": "energy", "sensing.highpass": 1000.0})
+    ok = sc.with_overrides(**{"engine": "signal", "sensing.highpass": 1000.0})
+    assert ok["sensing"]["highpass"] == 1000.0
