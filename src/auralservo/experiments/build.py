@@ -105,7 +105,7 @@ def _activity(scenario: Scenario):
                             max_silence=act["max_silence"],
                             predict_tau=act["predict_tau"], average=act["average"],
                             floor=act["floor"], span=act["span"], smoothing=act["smoothing"],
-                            bias=act["bias"], gated=act["gated"])  # fmt: skip
+                            bias=act["bias"], gated=act["gated"], aging=act["aging"])  # fmt: skip
 
 
 def _feedforward(scenario: Scenario) -> FeedForward | None:

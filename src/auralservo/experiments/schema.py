@@ -341,6 +341,9 @@ SCHEMA: dict[str, Any] = {
                        "shortfall below the mean (bias compensation)"),  # fmt: skip
             "gated": _k("bool", True, "minimum statistics: take in only the windows the "
                         "detector does not call active"),  # fmt: skip
+            "aging": _k("bool", False, "with average: its span is the last average seconds "
+                        "of time, a window refused by drop_db still ages it (else a loud "
+                        "window stays until the burst ends and every quieter one is refused)"),
         },
     },
     "teach": {

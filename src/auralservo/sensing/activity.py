@@ -67,6 +67,11 @@ class ActivityDetector:
     average: a window that would pull the burst's average down by more than ``drop_db``
     (a reverberant tail, a burst's end) is not heard, while a syllable's trough, which
     moves one window by several dB, hardly moves the average.
+    ``aging``: the average's span is the last ``average`` seconds of time, so that a
+    window refused by ``drop_db`` still ages it. Without it the span is the last heard
+    windows: once a loud window is in it, every window quieter by about the span's mean is
+    refused and the span does not move, until the burst ends; a source that never pauses
+    (continuous speech) is then read at its loudest windows only.
     ``floor``: ``"silence"`` (the floor averages the windows judged silent) or
     ``"minimum"`` (minimum statistics: the minimum of each channel's energy, smoothed
     over ``smoothing`` seconds, over the last ``span`` seconds, divided by its expected
@@ -97,6 +102,7 @@ class ActivityDetector:
     smoothing: float = 0.15
     bias: bool = True
     gated: bool = True
+    aging: bool = False
 
     def __post_init__(self) -> None:
         init = object.__setattr__
@@ -126,7 +132,7 @@ class ActivityDetector:
             )
         init(self, "span", _number("span", self.span, 1e-6, 1e6))
         init(self, "smoothing", _number("smoothing", self.smoothing, 1e-6, 1e6))
-        for name in ("hold", "subtract", "start_silent", "bias", "gated"):
+        for name in ("hold", "subtract", "start_silent", "bias", "gated", "aging"):
             value = getattr(self, name)
             if not isinstance(value, bool):
                 raise TypeError(f"activity {name} must be true or false, got {value!r}")
@@ -147,12 +153,14 @@ class ActivityState:
     steps: int = 0
     last_db: float = -math.inf  # the previous window, dB above the floor
     recent: tuple[tuple[float, float], ...] = ()  # heard windows of this burst (``average``)
+    recent_at: tuple[int, ...] = ()  # the step each was heard at (``aging``)
+    filled: bool = False  # this burst's span has been full once (``aging``)
     minimum: MinimumStatistics = field(default_factory=MinimumStatistics)
 
     def reset(self) -> None:
         self.active, self.heard, self.above, self.quiet, self.steps = False, False, 0, 0.0, 0
         self.last_db = -math.inf
-        self.recent = ()
+        self.recent, self.recent_at, self.filled = (), (), False
         self.floor.reset()
         self.minimum.reset()
 
@@ -168,6 +176,8 @@ class ActivityState:
         it down; a syllable's trough, averaged over its period, hardly moves it); if so it
         joins the average."""
         n = max(1, int(round(config.average / config.period)))
+        if config.aging:
+            return self._averaging_in_time(config, n, left, right)
         recent = (*self.recent[-(n - 1):], (left, right)) if n > 1 else ((left, right),)
         if len(self.recent) >= n:  # a full span (a partial one cannot judge a trough)
             before = sum(a + b for a, b in self.recent)
@@ -177,12 +187,35 @@ class ActivityState:
         self.recent = recent
         return True
 
+    def _averaging_in_time(self, config: ActivityDetector, n: int, left: float,
+                           right: float) -> bool:  # fmt: skip
+        """``aging``: the same judgement over spans of time. The span before this window
+        holds the heard windows of the last ``n`` steps, the span after it the heard
+        windows of the last ``n - 1`` steps and this one; the window is refused when the
+        mean after falls more than ``drop_db`` below the mean before (judged once the
+        burst's span has been full). A refused window is a hole that ages out."""
+        now = self.steps
+        kept = [(v, s) for v, s in zip(self.recent, self.recent_at) if s >= now - n]
+        after = [(v, s) for v, s in kept if s > now - n]
+        after.append(((left, right), now))
+        if self.filled and kept:
+            before = sum(v[0] + v[1] for v, _ in kept) / len(kept)
+            mean = sum(v[0] + v[1] for v, _ in after) / len(after)
+            if mean < before * 10 ** (-config.drop_db / 10):
+                self.recent = tuple(v for v, _ in kept)
+                self.recent_at = tuple(s for _, s in kept)
+                return False
+        self.recent = tuple(v for v, _ in after)
+        self.recent_at = tuple(s for _, s in after)
+        self.filled = self.filled or len(after) >= n
+        return True
+
     def restart(self, config: ActivityDetector) -> None:
         """Teaching is over: the run's first silence replaces the floor (or, with
         ``start_silent``, its first window sets it)."""
         self.active, self.heard, self.above, self.quiet = False, False, 0, 0.0
         self.last_db = -math.inf
-        self.recent = ()
+        self.recent, self.recent_at, self.filled = (), (), False
         self.minimum.reset()
         if config.start_silent:
             self.floor.reset()
@@ -212,6 +245,7 @@ class ActivityState:
                 if self.quiet >= config.hangover:
                     self.active, self.above, self.quiet = False, 0, 0.0
                     self.recent = ()  # the next burst is averaged afresh
+                    self.recent_at, self.filled = (), False
             else:
                 self.quiet = 0.0
         else:
