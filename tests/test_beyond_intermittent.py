@@ -168,28 +168,52 @@ def _speech_wav(tmp_path, pauses: bool) -> str:
     return str(path)
 
 
+#: For speech read from a WAV: the syllable average over a span of time (a loud window no
+#: longer locks the drop rule) and the bearing from the ITD (GCC-PHAT), on top of SPEECH_FIX.
+WAV_FIX = {**SPEECH_FIX, "servo.activity.aging": True, "servo.task": "itd+energy"}
+SEEDS = (1, 2, 3, 4)
+
+
+def _wav_run(tmp_path, pauses: bool, seed: int, options: dict, mics: dict):
+    onset = {} if pauses else {"source.gate.onset": 1.0}
+    return _static_speech({"kind": "wav", "path": _speech_wav(tmp_path, pauses)}, True, seed,
+                          **onset, **options, **mics)  # fmt: skip
+
+
 @pytest.mark.parametrize("mics", [{}, OTHER_MICS], ids=["paper-mics", "other-mics"])
-def test_the_same_speech_without_pauses_is_not_reached_either(tmp_path, mics):
-    """Why the WAV case ends far: not its silences. The same synthetic speech with its
-    pauses removed (about 97 % of the windows hold speech), read continuously with the
-    same average and prediction, is not reached either (seed 1: 0.83 m off on the
-    paper's pair, 0.26 m on the other; continuous white noise: 0.002 and 0.010 m,
-    README). Its voiced syllables put their energy in a few harmonics below 1 kHz, whose
-    ILD in the room varies from vowel to vowel by more than a source 10-30 degrees off
-    axis moves it."""
-    path = _speech_wav(tmp_path, pauses=False)
-    r = _static_speech({"kind": "wav", "path": path}, True, 1,
-                       **{"source.gate.onset": 1.0, **SPEECH_FIX}, **mics)  # fmt: skip
-    assert _final_error(r) > 0.2
+def test_continuous_speech_is_read_at_its_loudest_without_aging(tmp_path, mics):
+    """The synthetic speech with its pauses removed (about 97 % of the windows hold
+    speech): the syllable average over the last heard windows lets one loud window refuse
+    every quieter one until the burst ends, and a burst that never pauses never ends; the
+    energy read is the loudest windows', the robot stops far (seed 1: 0.40 m off on the
+    paper's pair, 0.33 m on the other). Aged over time: 0.013 and 0.037 m (the test
+    below, seed 1)."""
+    latched = _wav_run(tmp_path, False, 1, {**WAV_FIX, "servo.activity.aging": False}, mics)
+    assert _final_error(latched) > 0.2
 
 
-def test_a_wav_of_synthetic_speech_is_approached_but_not_to_the_bar(tmp_path):
+@pytest.mark.parametrize("mics", [{}, OTHER_MICS], ids=["paper-mics", "other-mics"])
+def test_a_wav_of_synthetic_speech_is_reached_as_well_as_the_same_speech_continuous(
+        tmp_path, mics):  # fmt: skip
     """Speech written to a WAV (voiced syllables, fricatives, pauses between words; about
-    60 % of the windows hold speech) and read by the signal engine through soundfile.
-    With the syllable average and the prediction the robot ends 0.15 m off (seed 1),
-    without them 0.32 m: approached, not reached to the 1.5x bar (README). This pins
-    what holds."""
-    r = _static_speech({"kind": "wav", "path": _speech_wav(tmp_path, True)}, True, 1,
-                       **SPEECH_FIX)  # fmt: skip
-    assert r.end_reason == "timeout" and _final_error(r) < 0.2
-    assert _final_error(r) < 0.25 * (r.distance[0] - 0.8)  # from 1.63 m: most of the way
+    60 % of the windows hold speech), read by the signal engine through soundfile, from
+    1.63 m, with WAV_FIX: over seeds 1-4 its final distance error is within 1.5 times that
+    of the same speech with its pauses removed (0.023 against 0.039 m on the paper's pair,
+    0.034 against 0.033 m on the other; README). Continuous white noise under the same
+    options ends 0.005-0.006 m off: against it the bar is not met."""
+    talking = [_wav_run(tmp_path, True, seed, WAV_FIX, mics) for seed in SEEDS]
+    continuous = [_wav_run(tmp_path, False, seed, WAV_FIX, mics) for seed in SEEDS]
+    assert all(r.end_reason == "timeout" for r in talking + continuous)
+    assert all(np.mean(np.array(r.status) == "inactive") > 0.2 for r in talking)  # pauses
+    mean_talking = np.mean([_final_error(r) for r in talking])
+    mean_continuous = np.mean([_final_error(r) for r in continuous])
+    assert mean_talking <= 1.5 * mean_continuous and mean_talking < 0.05
+
+
+def test_with_the_ild_the_other_pair_turns_away_from_speech(tmp_path):
+    """The ILD of voiced speech in the room: at a fixed pose its 0.25 s average varies by
+    about 1.2 dB from vowel to vowel (white noise 0.07 dB), and on the other pair (0.18 m)
+    10 degrees move it by about 0.2 dB: with the aged average but the ILD, seed 1 ends
+    against a wall (seeds 3 and 4 end 0.04 and 0.06 m off, README)."""
+    r = _wav_run(tmp_path, False, 1, {**WAV_FIX, "servo.task": "ild+energy"}, OTHER_MICS)
+    assert r.end_reason == "collision"
