@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import soundfile
 
-from auralservo.experiments.build import run_scenario
+from auralservo.experiments.build import ScenarioBuild, run_scenario
 from auralservo.experiments.schema import load_scenario
 
 OTHER_MICS = {"robot.mics.spacing": 0.18, "robot.mics.offset": -0.12}
@@ -217,3 +217,48 @@ def test_with_the_ild_the_other_pair_turns_away_from_speech(tmp_path):
     against a wall (seeds 3 and 4 end 0.04 and 0.06 m off, README)."""
     r = _wav_run(tmp_path, False, 1, {**WAV_FIX, "servo.task": "ild+energy"}, OTHER_MICS)
     assert r.end_reason == "collision"
+
+
+def _heard_at_a_fixed_pose(signal: dict, band: dict, silent: bool = False,
+                           windows: int = 160) -> np.ndarray:  # fmt: skip
+    """Window energies (n, 2) heard at the teaching pose (0.8 m on axis) of the room of
+    _static_speech, the source static, the sensing band ``band``."""
+    sc = load_scenario("paper-positioning").with_overrides(
+        seed=1, duration=12.0,
+        **{"acoustics.max_order": 1, "source.directivity": {"kind": "omni"},
+           "source.signal": signal, **band},
+    )  # fmt: skip
+    build = ScenarioBuild(sc)
+    listener = build.listener(silent=silent)
+    listener.reset(np.random.default_rng(1))
+    mics_xyz, src, facing = build.teach_geometry()
+    return np.array([listener.hear(0.0, mics_xyz, src, facing) for _ in range(windows)])[10:]
+
+
+def _band_figures(signal: dict, band: dict) -> tuple[float, float]:
+    """(sd of the 0.25 s-averaged ILD over the windows holding the source, dB; SNR, dB)."""
+    e = _heard_at_a_fixed_pose(signal, band)
+    noise = float(np.mean(_heard_at_a_fixed_pose(signal, band, silent=True, windows=40)))
+    level = e.mean(axis=1)
+    held = level > 0.1 * np.median(level)  # the windows holding speech, not its gaps
+    boxes = [e[k - 5:k].sum(axis=0) for k in range(5, len(e)) if held[k - 5:k].all()]
+    ild = 10 * np.log10([b[0] / b[1] for b in boxes])
+    snr = 10 * np.log10(float(np.mean(level[held])) / noise - 1.0)
+    return float(np.std(ild)), float(snr)
+
+
+def test_a_highpassed_band_steadies_the_ild_of_speech_at_a_cost_in_snr(tmp_path):
+    """Why the sensing band (``sensing.highpass``, ``sensing.preemphasis``) stays off. At
+    the teaching pose the 0.25 s-averaged ILD of the speech varies by 0.83 dB (sd; white
+    noise 0.05 dB); high-passed at 1 kHz, by 0.52 dB, but the speech's energy above 1 kHz
+    is a fifth of it and the room's noise is white: the SNR falls from 19.2 to 14.2 dB.
+    Pre-emphasis at 48 kHz lifts the noise above the speech's 8 kHz band: the SNR falls to
+    -0.7 dB, and the steadier ILD it shows (0.23 dB) is the noise's (README)."""
+    speech = {"kind": "wav", "path": _speech_wav(tmp_path, False)}
+    full_sd, full_snr = _band_figures(speech, {})
+    hp_sd, hp_snr = _band_figures(speech, {"sensing.highpass": 1000.0})
+    pre_sd, pre_snr = _band_figures(speech, {"sensing.preemphasis": 0.97})
+    white_sd, _ = _band_figures({"kind": "white"}, {})
+    assert full_sd > 8 * white_sd
+    assert hp_sd < 0.8 * full_sd and hp_snr < full_snr - 3.0
+    assert pre_snr < 3.0
