@@ -3,6 +3,8 @@ detection holds the robot through silences instead of servoing on the noise."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import soundfile
@@ -262,3 +264,60 @@ def test_a_highpassed_band_steadies_the_ild_of_speech_at_a_cost_in_snr(tmp_path)
     assert full_sd > 8 * white_sd
     assert hp_sd < 0.8 * full_sd and hp_snr < full_snr - 3.0
     assert pre_snr < 3.0
+
+
+#: The options the README's WAV-speech table compares (each on top of activity, seed by seed).
+WAV_TABLE = {
+    "average + predict": SPEECH_FIX,
+    "+ aging": {**SPEECH_FIX, "servo.activity.aging": True},
+    "+ itd": {**SPEECH_FIX, "servo.task": "itd+energy"},
+    "+ aging + itd (WAV_FIX)": WAV_FIX,
+    "WAV_FIX + highpass 1 kHz": {**WAV_FIX, "sensing.highpass": 1000.0},
+    "average + predict + highpass 1 kHz": {**SPEECH_FIX, "sensing.highpass": 1000.0},
+    "average + predict + preemphasis 0.97": {**SPEECH_FIX, "sensing.preemphasis": 0.97},
+}
+
+
+def _table_cell(folder: str, signal: str, options: dict, mics: dict, seed: int) -> str:
+    if signal == "white":
+        r = _static_speech({"kind": "white"}, True, seed,
+                           **{"source.gate.onset": 1.0, **options, **mics})  # fmt: skip
+    else:
+        r = _wav_run(Path(folder), signal == "talking", seed, options, mics)
+    return f"{_final_error(r):.3f}" + ("" if r.end_reason == "timeout" else "*")
+
+
+def measure_wav_speech(seeds=SEEDS, n_jobs: int = 2) -> str:
+    """The README's table: final distance error (m, median over the last second; * a run
+    that ended against a wall) for each option, signal and pair, seed by seed."""
+    import tempfile
+
+    from joblib import Parallel, delayed
+
+    cells = [(name, signal, pair, seed) for name in WAV_TABLE
+             for signal in ("talking", "continuous", "white")
+             for pair in ("paper", "other") for seed in seeds]  # fmt: skip
+    with tempfile.TemporaryDirectory() as folder:
+        _speech_wav(Path(folder), True)  # written once, read by all
+        _speech_wav(Path(folder), False)
+        out = Parallel(n_jobs=n_jobs)(
+            delayed(_table_cell)(folder, signal, WAV_TABLE[name],
+                                 {} if pair == "paper" else OTHER_MICS, seed)
+            for name, signal, pair, seed in cells
+        )  # fmt: skip
+    got = dict(zip(cells, out))
+    lines = ["| options | signal | paper mics (seeds " + ", ".join(map(str, seeds))
+             + "), mean | other mics, mean |", "|---|---|---|---|"]  # fmt: skip
+    for name in WAV_TABLE:
+        for signal in ("talking", "continuous", "white"):
+            row = [name, signal]
+            for pair in ("paper", "other"):
+                vals = [got[(name, signal, pair, s)] for s in seeds]
+                mean = np.mean([float(v.rstrip("*")) for v in vals])
+                row.append(" ".join(vals) + f", **{mean:.3f}**")
+            lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":  # PYTHONPATH=src python tests/test_beyond_intermittent.py
+    print(measure_wav_speech())
