@@ -120,3 +120,26 @@ def test_the_scenario_keys_are_validated():
         sc.with_overrides(**{"engine": "energy", "sensing.highpass": 1000.0})
     ok = sc.with_overrides(**{"engine": "signal", "sensing.highpass": 1000.0})
     assert ok["sensing"]["highpass"] == 1000.0
+
+
+def test_the_live_path_teaches_and_runs_on_the_same_band():
+    """teach_from_blocks and the live WindowScheduler take the band, and read the
+    estimator's energies with it: E* taught high-passed is what the run reads there."""
+    from auralservo.live.sources import WindowScheduler
+    from auralservo.live.teach import teach_from_blocks
+
+    band = SensingBand(highpass=1000.0)
+    rng = np.random.default_rng(7)
+    low = np.cumsum(rng.normal(size=(4 * FS, 2)), axis=0) * 1e-3  # mostly below 1 kHz
+    low = 0.1 * (low - low.mean(axis=0)) / low.std()
+    full = teach_from_blocks([low])
+    taught = teach_from_blocks([low], band=band)
+    assert taught.energy < 0.1 * full.energy  # the band is applied at teaching
+    reference = StreamingEnergyEstimator(band=band).update(low)
+    assert taught.energy == pytest.approx(np.mean([(r.e_left + r.e_right) / 2
+                                                   for r in reference]), rel=1e-9)  # fmt: skip
+    scheduler = WindowScheduler(rate=FS / WINDOW, band=band)
+    windows = [w for k in range(0, len(low), 256)
+               if (w := scheduler.feed(low[k:k + 256], 0.0)) is not None]  # fmt: skip
+    run = np.mean([(w.e_left + w.e_right) / 2 for w in windows])
+    assert run == pytest.approx(taught.energy, rel=0.05)

@@ -24,6 +24,7 @@ from ..core.paper import FRAME_LENGTH, FRAMES_PER_WINDOW, SAMPLE_RATE
 from ..sensing.capture import AudioCapture, CaptureStats, DeviceError
 from ..sensing.energies import StreamingEnergyEstimator
 from ..sensing.itd import gcc_phat_itd, max_itd
+from ..sensing.preemphasis import FULL_BAND, SensingBand
 
 __all__ = ["Window", "WindowScheduler", "CaptureSource", "WavSource", "DeviceError"]
 
@@ -43,11 +44,14 @@ class Window(NamedTuple):
 class WindowScheduler:
     """Feeds blocks to the estimator and emits the latest window at a fixed rate.
 
-    ``itd_spacing`` (m), when given, makes each emitted window carry its ITD.
+    ``itd_spacing`` (m), when given, makes each emitted window carry its ITD. ``band``:
+    the energies' sensing band (:mod:`~auralservo.sensing.preemphasis`), the one taught
+    with (:func:`~auralservo.live.teach.teach_from_blocks`).
     """
 
     def __init__(
-        self, rate: float, samplerate: int = SAMPLE_RATE, itd_spacing: float | None = None
+        self, rate: float, samplerate: int = SAMPLE_RATE, itd_spacing: float | None = None,
+        band: SensingBand = FULL_BAND,
     ) -> None:
         if not (math.isfinite(rate) and rate > 0):
             raise ValueError(f"rate must be a finite number > 0 Hz, got {rate}")
@@ -59,7 +63,7 @@ class WindowScheduler:
                 f"rate must lie between {min_rate:.2f} and {samplerate / FRAME_LENGTH:.1f} Hz "
                 f"(one window per 4 windows to one per frame), got {rate}"
             )
-        self.estimator = StreamingEnergyEstimator(fs=samplerate, hop=1)
+        self.estimator = StreamingEnergyEstimator(fs=samplerate, hop=1, band=band)
         self._next = float(self.estimator.window_length)
         self.skipped = 0  # scheduled windows superseded by a newer one before use
         if itd_spacing is not None:
@@ -125,9 +129,10 @@ class CaptureSource:
         stall_timeout: float = 1.0,
         start_timeout: float = 5.0,
         itd_spacing: float | None = None,
+        band: SensingBand = FULL_BAND,
     ) -> None:
         self.capture = capture
-        self.scheduler = WindowScheduler(rate, capture.samplerate, itd_spacing)
+        self.scheduler = WindowScheduler(rate, capture.samplerate, itd_spacing, band)
         self.on_audio = on_audio
         self.stall_timeout = stall_timeout
         self.start_timeout = start_timeout
@@ -180,6 +185,7 @@ class WavSource:
         rate: float,
         channels: tuple[int, int] = (0, 1),
         itd_spacing: float | None = None,
+        band: SensingBand = FULL_BAND,
     ) -> None:
         import soundfile as sf
 
@@ -194,7 +200,7 @@ class WavSource:
             )
         self.samplerate = int(info.samplerate)
         self.channels = channels
-        self.scheduler = WindowScheduler(rate, self.samplerate, itd_spacing)
+        self.scheduler = WindowScheduler(rate, self.samplerate, itd_spacing, band)
         self._blocks = None
 
     def open(self) -> None:

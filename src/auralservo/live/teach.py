@@ -17,6 +17,7 @@ from ..core.geometry import MicPair
 from ..core.paper import SAMPLE_RATE
 from ..sensing.capture import AudioCapture, DeviceError
 from ..sensing.energies import StreamingEnergyEstimator
+from ..sensing.preemphasis import FULL_BAND, SensingBand
 from .desired import DesiredFeatures
 
 __all__ = ["TeachError", "teach_from_blocks", "record_blocks", "SILENCE_ENERGY", "CLIP_LEVEL"]
@@ -40,13 +41,16 @@ def teach_from_blocks(
     channels: tuple[int, int] = (0, 1),
     mics: MicPair | None = None,
     rho: float | None = None,
+    band: SensingBand = FULL_BAND,
 ) -> DesiredFeatures:
     """rho*, E* and their spread from (n, 2) blocks of (left, right) audio.
 
-    ``rho`` overrides the measured rho* (the paper sets rho* = 1). Raises
+    ``rho`` overrides the measured rho* (the paper sets rho* = 1). ``band``: the energies'
+    sensing band, the same as the run's (:class:`~auralservo.live.sources.WindowScheduler`).
+    Raises
     :class:`TeachError` for silence, clipping, or fewer than two windows.
     """
-    est = StreamingEnergyEstimator(fs=samplerate)
+    est = StreamingEnergyEstimator(fs=samplerate, band=band)
     readings = []
     n = clipped = 0
     for block in blocks:
