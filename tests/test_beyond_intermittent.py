@@ -279,11 +279,13 @@ WAV_TABLE = {
 
 
 def _table_cell(folder: str, signal: str, options: dict, mics: dict, seed: int) -> str:
-    if signal == "white":
-        r = _static_speech({"kind": "white"}, True, seed,
-                           **{"source.gate.onset": 1.0, **options, **mics})  # fmt: skip
-    else:
-        r = _wav_run(Path(folder), signal == "talking", seed, options, mics)
+    if signal == "talking":
+        sound, onset = {"kind": "wav", "path": str(Path(folder) / "speech.wav")}, {}
+    else:  # the WAVs written once by measure_wav_speech, read by every worker
+        sound = ({"kind": "white"} if signal == "white" else
+                 {"kind": "wav", "path": str(Path(folder) / "speech-continuous.wav")})
+        onset = {"source.gate.onset": 1.0}
+    r = _static_speech(sound, True, seed, **onset, **options, **mics)
     return f"{_final_error(r):.3f}" + ("" if r.end_reason == "timeout" else "*")
 
 
@@ -298,7 +300,7 @@ def measure_wav_speech(seeds=SEEDS, n_jobs: int = 2) -> str:
              for signal in ("talking", "continuous", "white")
              for pair in ("paper", "other") for seed in seeds]  # fmt: skip
     with tempfile.TemporaryDirectory() as folder:
-        _speech_wav(Path(folder), True)  # written once, read by all
+        _speech_wav(Path(folder), True)
         _speech_wav(Path(folder), False)
         out = Parallel(n_jobs=n_jobs)(
             delayed(_table_cell)(folder, signal, WAV_TABLE[name],
