@@ -163,6 +163,24 @@ def synth_speech(duration: float, fs: int, rng: np.random.Generator,
     return out / np.sqrt(np.mean(out[out != 0] ** 2))
 
 
+def test_the_synthetic_speech_is_voiced_but_not_a_few_tones():
+    """Its long-term spectrum (Welch): most energy between 250 Hz and 2 kHz as in real
+    speech, 19 % above 1 kHz, but its 4 kHz octave 19.8 dB below the 500 Hz one and 0.45 %
+    of the energy above 3 kHz: poorer in high frequencies than real speech (README)."""
+    from scipy.signal import welch
+
+    x = synth_speech(24.0, 16_000, np.random.default_rng(4), True)
+    f, p = welch(x[x != 0], 16_000, nperseg=2048)
+
+    def octave(fc: float) -> float:
+        return 10 * np.log10(np.sum(p[(f >= fc / 2**0.5) & (f < fc * 2**0.5)]))
+
+    assert max(octave(500) - octave(fc) for fc in (250, 1000, 2000)) < 5.0
+    assert 0.15 < np.sum(p[f > 1000]) / np.sum(p) < 0.25
+    assert 15.0 < octave(500) - octave(4000) < 25.0
+    assert np.sum(p[f > 3000]) / np.sum(p) < 0.01
+
+
 def _speech_wav(tmp_path, pauses: bool) -> str:
     audio = synth_speech(24.0, 16_000, np.random.default_rng(4), pauses)
     path = tmp_path / ("speech.wav" if pauses else "speech-continuous.wav")
