@@ -339,5 +339,52 @@ def measure_wav_speech(seeds=SEEDS, n_jobs: int = 2) -> str:
     return "\n".join(lines)
 
 
-if __name__ == "__main__":  # PYTHONPATH=src python tests/test_beyond_intermittent.py
-    print(measure_wav_speech())
+def _walking_cell(folder: str, options: dict, signal: str, pair: str, seed: int) -> str:
+    sound = {"kind": "white"} if signal == "white" else {
+        "kind": "wav", "path": str(Path(folder) / f"walk-{signal}.wav")}
+    gate = {"source.gate.on": 0.0, "source.gate.off": 0.0,
+            "source.gate.onset": 0.0 if signal == "talking" else 1.0}
+    sc = load_scenario("intermittent-following").with_overrides(seed=seed, duration=40.0, **{
+        "engine": "signal", "acoustics.max_order": 1, "source.signal": sound, **gate,
+        **options, **({} if pair == "paper" else OTHER_MICS)})  # fmt: skip
+    r = run_scenario(sc)
+    half = r.t >= 0.5 * r.t[-1]
+    end = "" if r.end_reason == "timeout" else f" (wall at {r.t[-1]:.1f} s)"
+    return f"{float(np.mean(np.abs(r.distance[half] - 0.8))):.3f}{end}"
+
+
+def measure_walking_wav(options: dict = WAV_FIX, seeds=(2, 3), n_jobs: int = 2) -> str:
+    """``intermittent-following`` (the speaker walking 0.1 m/s, feed-forward on) on the
+    signal engine (image order 1, 40 s) with ``options``: mean |distance - 0.8| (m) over the
+    second half, for the WAV speech, the same speech continuous, and white noise."""
+    import tempfile
+
+    from joblib import Parallel, delayed
+
+    cells = [(signal, pair, seed) for signal in ("talking", "continuous", "white")
+             for pair in ("paper", "other") for seed in seeds]  # fmt: skip
+    with tempfile.TemporaryDirectory() as folder:
+        for signal, pauses in (("talking", True), ("continuous", False)):
+            audio = synth_speech(46.0, 16_000, np.random.default_rng(4), pauses)
+            soundfile.write(Path(folder) / f"walk-{signal}.wav",
+                            (0.5 * audio / np.max(np.abs(audio))).astype(np.float32), 16_000)
+        out = Parallel(n_jobs=n_jobs)(delayed(_walking_cell)(folder, options, *c)
+                                      for c in cells)  # fmt: skip
+    got = dict(zip(cells, out))
+    lines = ["| signal | paper mics (seeds " + ", ".join(map(str, seeds)) + ") | other mics |",
+             "|---|---|---|"]  # fmt: skip
+    for signal in ("talking", "continuous", "white"):
+        lines.append(f"| {signal} | " + " | ".join(
+            ", ".join(got[(signal, pair, s)] for s in seeds) for pair in ("paper", "other"))
+            + " |")  # fmt: skip
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":  # PYTHONPATH=src python tests/test_beyond_intermittent.py [--walking]
+    import sys
+
+    if "--walking" in sys.argv:  # --ild: the ILD instead of the ITD
+        ild = {**WAV_FIX, "servo.task": "ild+energy"}
+        print(measure_walking_wav(ild if "--ild" in sys.argv else WAV_FIX))
+    else:
+        print(measure_wav_speech())
