@@ -143,3 +143,45 @@ def test_the_live_path_teaches_and_runs_on_the_same_band():
                if (w := scheduler.feed(low[k:k + 256], 0.0)) is not None]  # fmt: skip
     run = np.mean([(w.e_left + w.e_right) / 2 for w in windows])
     assert run == pytest.approx(taught.energy, rel=0.05)
+
+
+def test_the_desired_file_keeps_the_band_it_was_taught_in(tmp_path):
+    from auralservo.live.desired import DesiredFileError, load_desired, save_desired
+    from auralservo.live.teach import teach_from_blocks
+
+    x = 0.1 * _noise(8, 2 * FS)
+    taught = teach_from_blocks([x], band=SensingBand(preemphasis=0.95, highpass=300.0))
+    back = load_desired(save_desired(taught, tmp_path / "desired.toml"))
+    assert back == taught and back.band == SensingBand(0.95, 300.0, 2)
+    text = (tmp_path / "desired.toml").read_text().replace("highpass = 300.0",
+                                                             "highpass = -1.0")  # fmt: skip
+    (tmp_path / "bad.toml").write_text(text)
+    with pytest.raises(DesiredFileError, match="highpass"):
+        load_desired(tmp_path / "bad.toml")
+
+
+@pytest.mark.parametrize("highpass", [0.0, 1000.0])
+def test_replay_reads_the_energies_over_the_band(tmp_path, highpass):
+    """A 200 Hz hum on the right channel only, after 2 s of balanced noise: over the full
+    band the right is louder and the robot turns right; high-passed at 1 kHz (taught and
+    replayed alike) the hum is gone and it does not turn."""
+    import csv
+
+    import soundfile as sf
+
+    from auralservo.cli import main
+
+    rng = np.random.default_rng(9)
+    noise = 0.1 * rng.normal(size=(int(3.5 * FS), 2))
+    t = np.arange(len(noise)) / FS
+    noise[2 * FS:, 1] += 0.06 * np.sin(2 * np.pi * 200.0 * t[2 * FS:])  # right: +1.4 dB
+    sf.write(tmp_path / "rec.wav", noise.astype(np.float32), FS, subtype="FLOAT")
+    out = tmp_path / "out"
+    assert main(["replay", str(tmp_path / "rec.wav"), "--out", str(out), "--no-plot",
+                 "--highpass", str(highpass)]) == 0  # fmt: skip
+    with (out / "replay.csv").open() as fh:
+        omega = np.array([float(r["omega"]) for r in csv.DictReader(fh)])
+    if highpass:  # balanced, up to each window's own fluctuation
+        assert abs(np.median(omega[-20:])) < 0.03
+    else:
+        assert np.all(omega[-20:] < -0.05)

@@ -70,6 +70,7 @@ def register(subparsers: Any) -> None:
     teach.add_argument("--spacing", type=float, default=SPACING, help="mic spacing d in m")
     teach.add_argument("--offset", type=float, default=OFFSET,
                        help="mic midpoint ahead of the wheel axis D_x in m")  # fmt: skip
+    _add_band_args(teach)
     teach.set_defaults(handler=_guard(_teach))
 
     run = subparsers.add_parser("run", help="close the loop on live audio")
@@ -94,8 +95,26 @@ def register(subparsers: Any) -> None:
     rep.add_argument("--channels", type=_channels, help="LEFT,RIGHT channels (default 0,1)")
     rep.add_argument("--out", type=Path, default=Path("out/replay"), help="output directory")
     rep.add_argument("--no-plot", action="store_true", help="skip the figure")
+    _add_band_args(rep)
     _add_loop_args(rep)
     rep.set_defaults(handler=_guard(_replay))
+
+
+def _add_band_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--preemphasis", type=float, default=0.0, help="measure the energies on "
+                   "the audio pre-emphasised, y[n] = x[n] - a x[n-1] (0: off; `run` and "
+                   "`replay --desired` read the band from the desired file)")  # fmt: skip
+    p.add_argument("--highpass", type=float, default=0.0,
+                   help="measure the energies on the audio high-passed at this Hz (0: off)")
+
+
+def _band(args: argparse.Namespace) -> Any:
+    from ..sensing.preemphasis import SensingBand
+
+    try:
+        return SensingBand(args.preemphasis, args.highpass)
+    except (TypeError, ValueError) as exc:
+        raise CliError(f"--preemphasis/--highpass: {exc}") from None
 
 
 def _add_loop_args(p: argparse.ArgumentParser) -> None:
@@ -166,7 +185,8 @@ def _teach(args: argparse.Namespace) -> int:
         blocks = record_blocks(capture, args.seconds)
         stats = capture.stats()
     desired = teach_from_blocks(blocks, capture.samplerate, device=capture.device.name,
-                                channels=channels, mics=mics, rho=args.rho)  # fmt: skip
+                                channels=channels, mics=mics, rho=args.rho,
+                                band=_band(args))  # fmt: skip
     save_desired(desired, args.out)
     print(f"taught rho* = {desired.rho:.4f} (spread {desired.rho_spread:.4f}), "
           f"E* = {desired.energy:.4g} (spread {desired.energy_spread:.3g}) over "
@@ -240,7 +260,8 @@ def _run(args: argparse.Namespace) -> int:
                            f"{capture.samplerate} Hz")  # fmt: skip
         recorder = WavRecorder(args.record, capture.samplerate) if args.record else None
         source = CaptureSource(capture, params["rate"], on_audio=recorder,
-                               itd_spacing=_itd_spacing(servo, desired))  # fmt: skip
+                               itd_spacing=_itd_spacing(servo, desired),
+                               band=desired.band)  # fmt: skip
         if recorder is not None:
             sinks.append(recorder)
         if args.log_dir is not None:
@@ -299,18 +320,21 @@ def _replay(args: argparse.Namespace) -> int:
     from .world import LiveWorld
 
     channels = args.channels or (0, 1)
-    source = WavSource(args.file, args.rate, channels)  # re-made below for an ITD task
+    band = _band(args)
+    source = WavSource(args.file, args.rate, channels)  # re-made below with the band
     if args.desired is not None:
         desired = load_desired(args.desired)
     else:
         n = int(args.teach_seconds * source.samplerate)
         audio = sf.read(str(args.file), frames=n, dtype="float32", always_2d=True)[0]
         desired = teach_from_blocks([audio[:, list(channels)]], source.samplerate,
-                                    device=str(args.file), channels=channels)  # fmt: skip
+                                    device=str(args.file), channels=channels,
+                                    band=band)  # fmt: skip
     servo = _servo(desired, args.task, args.ild, args.max_linear, args.max_angular)
     spacing = _itd_spacing(servo, desired)
-    if spacing is not None:
-        source = WavSource(args.file, args.rate, channels, itd_spacing=spacing)
+    if spacing is not None or desired.band.enabled:
+        source = WavSource(args.file, args.rate, channels, itd_spacing=spacing,
+                           band=desired.band)  # fmt: skip
     params = {name: getattr(args, name) for name in vars(args)}
     limits, safety = _loop_settings(params)
     args.out.mkdir(parents=True, exist_ok=True)

@@ -1,8 +1,9 @@
 """The desired-features file written by ``auralservo teach`` and read by ``run``/``replay``.
 
 A small TOML file: rho* and E* (eq. 40's s*), their window-to-window spread at the desired
-pose, and what they were measured with (device, channels, rate, microphone geometry), so a
-run on other hardware is noticed.
+pose, and what they were measured with (device, channels, rate, microphone geometry, the
+energies' sensing band), so a run on other hardware is noticed and the run reads its
+energies over the band E* was taught in.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import tomli_w
 
 from ..core.geometry import MicPair
 from ..core.paper import SAMPLE_RATE
+from ..sensing.preemphasis import SensingBand
 
 __all__ = ["DesiredFeatures", "DesiredFileError", "load_desired", "save_desired"]
 
@@ -39,8 +41,20 @@ class DesiredFeatures:
     channels: tuple[int, int] = (0, 1)
     samplerate: int = SAMPLE_RATE
     mics: MicPair = field(default_factory=MicPair)
+    preemphasis: float = 0.0  # the sensing band E* was taught in (sensing/preemphasis.py)
+    highpass: float = 0.0
+    highpass_order: int = 2
+
+    @property
+    def band(self) -> SensingBand:
+        """The sensing band the energies were taught in; the run reads them over it."""
+        return SensingBand(self.preemphasis, self.highpass, self.highpass_order)
 
     def __post_init__(self) -> None:
+        try:
+            self.band  # noqa: B018 - validates preemphasis, highpass, highpass_order
+        except (TypeError, ValueError) as exc:
+            raise DesiredFileError(str(exc)) from None
         for name in ("rho", "energy"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):

@@ -98,6 +98,9 @@ def teach_from_blocks(
         channels=channels,
         samplerate=samplerate,
         mics=mics or MicPair(),
+        preemphasis=band.preemphasis,
+        highpass=band.highpass,
+        highpass_order=band.order,
     )
 
 
