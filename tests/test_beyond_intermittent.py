@@ -218,7 +218,7 @@ def test_a_wav_of_synthetic_speech_is_reached_as_well_as_the_same_speech_continu
     """Speech written to a WAV (voiced syllables, fricatives, pauses between words; about
     60 % of the windows hold speech), read by the signal engine through soundfile, from
     1.63 m, with WAV_FIX: over seeds 1-4 its final distance error is within 1.5 times that
-    of the same speech with its pauses removed (0.023 against 0.039 m on the paper's pair,
+    of the same speech with its pauses removed (0.022 against 0.039 m on the paper's pair,
     0.034 against 0.033 m on the other; README). Continuous white noise under the same
     options ends 0.005-0.006 m off: against it the bar is not met."""
     talking = [_wav_run(tmp_path, True, seed, WAV_FIX, mics) for seed in SEEDS]
@@ -231,9 +231,9 @@ def test_a_wav_of_synthetic_speech_is_reached_as_well_as_the_same_speech_continu
 
 
 def test_with_the_ild_the_other_pair_turns_away_from_speech(tmp_path):
-    """The ILD of voiced speech in the room: at a fixed pose its 0.25 s average varies by
-    about 1.2 dB from vowel to vowel (white noise 0.07 dB), and on the other pair (0.18 m)
-    10 degrees move it by about 0.2 dB: with the aged average but the ILD, seed 1 ends
+    """The ILD of voiced speech in the room: at the teaching pose its 0.25 s average
+    varies by 0.83 dB (sd; white noise 0.05 dB, the test below), and on the other pair
+    (0.18 m) 10 degrees move it by about 0.2 dB: with the aged average but the ILD, seed 1 ends
     against a wall (seeds 3 and 4 end 0.04 and 0.06 m off, README)."""
     r = _wav_run(tmp_path, False, 1, {**WAV_FIX, "servo.task": "ild+energy"}, OTHER_MICS)
     assert r.end_reason == "collision"
