@@ -3,11 +3,13 @@ detection holds the robot through silences instead of servoing on the noise."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import soundfile
 
-from auralservo.experiments.build import run_scenario
+from auralservo.experiments.build import ScenarioBuild, run_scenario
 from auralservo.experiments.schema import load_scenario
 
 OTHER_MICS = {"robot.mics.spacing": 0.18, "robot.mics.offset": -0.12}
@@ -161,6 +163,24 @@ def synth_speech(duration: float, fs: int, rng: np.random.Generator,
     return out / np.sqrt(np.mean(out[out != 0] ** 2))
 
 
+def test_the_synthetic_speech_is_voiced_but_not_a_few_tones():
+    """Its long-term spectrum (Welch): most energy between 250 Hz and 2 kHz as in real
+    speech, 19 % above 1 kHz, but its 4 kHz octave 19.8 dB below the 500 Hz one and 0.45 %
+    of the energy above 3 kHz: poorer in high frequencies than real speech (README)."""
+    from scipy.signal import welch
+
+    x = synth_speech(24.0, 16_000, np.random.default_rng(4), True)
+    f, p = welch(x[x != 0], 16_000, nperseg=2048)
+
+    def octave(fc: float) -> float:
+        return 10 * np.log10(np.sum(p[(f >= fc / 2**0.5) & (f < fc * 2**0.5)]))
+
+    assert max(octave(500) - octave(fc) for fc in (250, 1000, 2000)) < 5.0
+    assert 0.15 < np.sum(p[f > 1000]) / np.sum(p) < 0.25
+    assert 15.0 < octave(500) - octave(4000) < 25.0
+    assert np.sum(p[f > 3000]) / np.sum(p) < 0.01
+
+
 def _speech_wav(tmp_path, pauses: bool) -> str:
     audio = synth_speech(24.0, 16_000, np.random.default_rng(4), pauses)
     path = tmp_path / ("speech.wav" if pauses else "speech-continuous.wav")
@@ -168,28 +188,203 @@ def _speech_wav(tmp_path, pauses: bool) -> str:
     return str(path)
 
 
+#: For speech read from a WAV: the syllable average over a span of time (a loud window no
+#: longer locks the drop rule) and the bearing from the ITD (GCC-PHAT), on top of SPEECH_FIX.
+WAV_FIX = {**SPEECH_FIX, "servo.activity.aging": True, "servo.task": "itd+energy"}
+SEEDS = (1, 2, 3, 4)
+
+
+def _wav_run(tmp_path, pauses: bool, seed: int, options: dict, mics: dict):
+    onset = {} if pauses else {"source.gate.onset": 1.0}
+    return _static_speech({"kind": "wav", "path": _speech_wav(tmp_path, pauses)}, True, seed,
+                          **onset, **options, **mics)  # fmt: skip
+
+
 @pytest.mark.parametrize("mics", [{}, OTHER_MICS], ids=["paper-mics", "other-mics"])
-def test_the_same_speech_without_pauses_is_not_reached_either(tmp_path, mics):
-    """Why the WAV case ends far: not its silences. The same synthetic speech with its
-    pauses removed (about 97 % of the windows hold speech), read continuously with the
-    same average and prediction, is not reached either (seed 1: 0.83 m off on the
-    paper's pair, 0.26 m on the other; continuous white noise: 0.002 and 0.010 m,
-    README). Its voiced syllables put their energy in a few harmonics below 1 kHz, whose
-    ILD in the room varies from vowel to vowel by more than a source 10-30 degrees off
-    axis moves it."""
-    path = _speech_wav(tmp_path, pauses=False)
-    r = _static_speech({"kind": "wav", "path": path}, True, 1,
-                       **{"source.gate.onset": 1.0, **SPEECH_FIX}, **mics)  # fmt: skip
-    assert _final_error(r) > 0.2
+def test_continuous_speech_is_read_at_its_loudest_without_aging(tmp_path, mics):
+    """The synthetic speech with its pauses removed (about 97 % of the windows hold
+    speech): the syllable average over the last heard windows lets one loud window refuse
+    every quieter one until the burst ends, and a burst that never pauses never ends; the
+    energy read is the loudest windows', the robot stops far (seed 1: 0.40 m off on the
+    paper's pair, 0.33 m on the other). Aged over time: 0.013 and 0.037 m (the test
+    below, seed 1)."""
+    latched = _wav_run(tmp_path, False, 1, {**WAV_FIX, "servo.activity.aging": False}, mics)
+    assert _final_error(latched) > 0.2
 
 
-def test_a_wav_of_synthetic_speech_is_approached_but_not_to_the_bar(tmp_path):
+@pytest.mark.parametrize("mics", [{}, OTHER_MICS], ids=["paper-mics", "other-mics"])
+def test_a_wav_of_synthetic_speech_is_reached_as_well_as_the_same_speech_continuous(
+        tmp_path, mics):  # fmt: skip
     """Speech written to a WAV (voiced syllables, fricatives, pauses between words; about
-    60 % of the windows hold speech) and read by the signal engine through soundfile.
-    With the syllable average and the prediction the robot ends 0.15 m off (seed 1),
-    without them 0.32 m: approached, not reached to the 1.5x bar (README). This pins
-    what holds."""
-    r = _static_speech({"kind": "wav", "path": _speech_wav(tmp_path, True)}, True, 1,
-                       **SPEECH_FIX)  # fmt: skip
-    assert r.end_reason == "timeout" and _final_error(r) < 0.2
-    assert _final_error(r) < 0.25 * (r.distance[0] - 0.8)  # from 1.63 m: most of the way
+    60 % of the windows hold speech), read by the signal engine through soundfile, from
+    1.63 m, with WAV_FIX: over seeds 1-4 its final distance error is within 1.5 times that
+    of the same speech with its pauses removed (0.022 against 0.039 m on the paper's pair,
+    0.034 against 0.033 m on the other; README). Continuous white noise under the same
+    options ends 0.005-0.006 m off: against it the bar is not met."""
+    talking = [_wav_run(tmp_path, True, seed, WAV_FIX, mics) for seed in SEEDS]
+    continuous = [_wav_run(tmp_path, False, seed, WAV_FIX, mics) for seed in SEEDS]
+    assert all(r.end_reason == "timeout" for r in talking + continuous)
+    assert all(np.mean(np.array(r.status) == "inactive") > 0.2 for r in talking)  # pauses
+    mean_talking = np.mean([_final_error(r) for r in talking])
+    mean_continuous = np.mean([_final_error(r) for r in continuous])
+    assert mean_talking <= 1.5 * mean_continuous and mean_talking < 0.05
+
+
+def test_with_the_ild_the_other_pair_turns_away_from_speech(tmp_path):
+    """The ILD of voiced speech in the room: at the teaching pose its 0.25 s average
+    varies by 0.83 dB (sd; white noise 0.05 dB, the test below), and on the other pair
+    (0.18 m) 10 degrees move it by about 0.2 dB: with the aged average but the ILD, seed 1 ends
+    against a wall (seeds 3 and 4 end 0.04 and 0.06 m off, README)."""
+    r = _wav_run(tmp_path, False, 1, {**WAV_FIX, "servo.task": "ild+energy"}, OTHER_MICS)
+    assert r.end_reason == "collision"
+
+
+def _heard_at_a_fixed_pose(signal: dict, band: dict, silent: bool = False,
+                           windows: int = 160) -> np.ndarray:  # fmt: skip
+    """Window energies (n, 2) heard at the teaching pose (0.8 m on axis) of the room of
+    _static_speech, the source static, the sensing band ``band``."""
+    sc = load_scenario("paper-positioning").with_overrides(
+        seed=1, duration=12.0,
+        **{"acoustics.max_order": 1, "source.directivity": {"kind": "omni"},
+           "source.signal": signal, **band},
+    )  # fmt: skip
+    build = ScenarioBuild(sc)
+    listener = build.listener(silent=silent)
+    listener.reset(np.random.default_rng(1))
+    mics_xyz, src, facing = build.teach_geometry()
+    return np.array([listener.hear(0.0, mics_xyz, src, facing) for _ in range(windows)])[10:]
+
+
+def _band_figures(signal: dict, band: dict) -> tuple[float, float]:
+    """(sd of the 0.25 s-averaged ILD over the windows holding the source, dB; SNR, dB)."""
+    e = _heard_at_a_fixed_pose(signal, band)
+    noise = float(np.mean(_heard_at_a_fixed_pose(signal, band, silent=True, windows=40)))
+    level = e.mean(axis=1)
+    held = level > 0.1 * np.median(level)  # the windows holding speech, not its gaps
+    boxes = [e[k - 5:k].sum(axis=0) for k in range(5, len(e)) if held[k - 5:k].all()]
+    ild = 10 * np.log10([b[0] / b[1] for b in boxes])
+    snr = 10 * np.log10(float(np.mean(level[held])) / noise - 1.0)
+    return float(np.std(ild)), float(snr)
+
+
+def test_a_highpassed_band_steadies_the_ild_of_speech_at_a_cost_in_snr(tmp_path):
+    """Why the sensing band (``sensing.highpass``, ``sensing.preemphasis``) stays off. At
+    the teaching pose the 0.25 s-averaged ILD of the speech varies by 0.83 dB (sd; white
+    noise 0.05 dB); high-passed at 1 kHz, by 0.52 dB, but the speech's energy above 1 kHz
+    is a fifth of it and the room's noise is white: the SNR falls from 19.2 to 14.2 dB.
+    Pre-emphasis at 48 kHz lifts the noise above the speech's 8 kHz band: the SNR falls to
+    -0.7 dB, and the steadier ILD it shows (0.23 dB) is the noise's (README)."""
+    speech = {"kind": "wav", "path": _speech_wav(tmp_path, False)}
+    full_sd, full_snr = _band_figures(speech, {})
+    hp_sd, hp_snr = _band_figures(speech, {"sensing.highpass": 1000.0})
+    pre_sd, pre_snr = _band_figures(speech, {"sensing.preemphasis": 0.97})
+    white_sd, _ = _band_figures({"kind": "white"}, {})
+    assert full_sd > 8 * white_sd
+    assert hp_sd < 0.8 * full_sd and hp_snr < full_snr - 3.0
+    assert pre_snr < 3.0
+
+
+#: The options the README's WAV-speech table compares (each on top of activity, seed by seed).
+WAV_TABLE = {
+    "average + predict": SPEECH_FIX,
+    "+ aging": {**SPEECH_FIX, "servo.activity.aging": True},
+    "+ itd": {**SPEECH_FIX, "servo.task": "itd+energy"},
+    "+ aging + itd (WAV_FIX)": WAV_FIX,
+    "WAV_FIX + highpass 1 kHz": {**WAV_FIX, "sensing.highpass": 1000.0},
+    "average + predict + highpass 1 kHz": {**SPEECH_FIX, "sensing.highpass": 1000.0},
+    "average + predict + preemphasis 0.97": {**SPEECH_FIX, "sensing.preemphasis": 0.97},
+}
+
+
+def _table_cell(folder: str, signal: str, options: dict, mics: dict, seed: int) -> str:
+    if signal == "talking":
+        sound, onset = {"kind": "wav", "path": str(Path(folder) / "speech.wav")}, {}
+    else:  # the WAVs written once by measure_wav_speech, read by every worker
+        sound = ({"kind": "white"} if signal == "white" else
+                 {"kind": "wav", "path": str(Path(folder) / "speech-continuous.wav")})
+        onset = {"source.gate.onset": 1.0}
+    r = _static_speech(sound, True, seed, **onset, **options, **mics)
+    return f"{_final_error(r):.3f}" + ("" if r.end_reason == "timeout" else "*")
+
+
+def measure_wav_speech(seeds=SEEDS, n_jobs: int = 2) -> str:
+    """The README's table: final distance error (m, median over the last second; * a run
+    that ended against a wall) for each option, signal and pair, seed by seed."""
+    import tempfile
+
+    from joblib import Parallel, delayed
+
+    cells = [(name, signal, pair, seed) for name in WAV_TABLE
+             for signal in ("talking", "continuous", "white")
+             for pair in ("paper", "other") for seed in seeds]  # fmt: skip
+    with tempfile.TemporaryDirectory() as folder:
+        _speech_wav(Path(folder), True)
+        _speech_wav(Path(folder), False)
+        out = Parallel(n_jobs=n_jobs)(
+            delayed(_table_cell)(folder, signal, WAV_TABLE[name],
+                                 {} if pair == "paper" else OTHER_MICS, seed)
+            for name, signal, pair, seed in cells
+        )  # fmt: skip
+    got = dict(zip(cells, out))
+    lines = ["| options | signal | paper mics (seeds " + ", ".join(map(str, seeds))
+             + "), mean | other mics, mean |", "|---|---|---|---|"]  # fmt: skip
+    for name in WAV_TABLE:
+        for signal in ("talking", "continuous", "white"):
+            row = [name, signal]
+            for pair in ("paper", "other"):
+                vals = [got[(name, signal, pair, s)] for s in seeds]
+                mean = np.mean([float(v.rstrip("*")) for v in vals])
+                row.append(" ".join(vals) + f", **{mean:.3f}**")
+            lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
+def _walking_cell(folder: str, options: dict, signal: str, pair: str, seed: int) -> str:
+    sound = {"kind": "white"} if signal == "white" else {
+        "kind": "wav", "path": str(Path(folder) / f"walk-{signal}.wav")}
+    gate = {"source.gate.on": 0.0, "source.gate.off": 0.0,
+            "source.gate.onset": 0.0 if signal == "talking" else 1.0}
+    sc = load_scenario("intermittent-following").with_overrides(seed=seed, duration=40.0, **{
+        "engine": "signal", "acoustics.max_order": 1, "source.signal": sound, **gate,
+        **options, **({} if pair == "paper" else OTHER_MICS)})  # fmt: skip
+    r = run_scenario(sc)
+    half = r.t >= 0.5 * r.t[-1]
+    end = "" if r.end_reason == "timeout" else f" (wall at {r.t[-1]:.1f} s)"
+    return f"{float(np.mean(np.abs(r.distance[half] - 0.8))):.3f}{end}"
+
+
+def measure_walking_wav(options: dict = WAV_FIX, seeds=(2, 3), n_jobs: int = 2) -> str:
+    """``intermittent-following`` (the speaker walking 0.1 m/s, feed-forward on) on the
+    signal engine (image order 1, 40 s) with ``options``: mean |distance - 0.8| (m) over the
+    second half, for the WAV speech, the same speech continuous, and white noise."""
+    import tempfile
+
+    from joblib import Parallel, delayed
+
+    cells = [(signal, pair, seed) for signal in ("talking", "continuous", "white")
+             for pair in ("paper", "other") for seed in seeds]  # fmt: skip
+    with tempfile.TemporaryDirectory() as folder:
+        for signal, pauses in (("talking", True), ("continuous", False)):
+            audio = synth_speech(46.0, 16_000, np.random.default_rng(4), pauses)
+            soundfile.write(Path(folder) / f"walk-{signal}.wav",
+                            (0.5 * audio / np.max(np.abs(audio))).astype(np.float32), 16_000)
+        out = Parallel(n_jobs=n_jobs)(delayed(_walking_cell)(folder, options, *c)
+                                      for c in cells)  # fmt: skip
+    got = dict(zip(cells, out))
+    lines = ["| signal | paper mics (seeds " + ", ".join(map(str, seeds)) + ") | other mics |",
+             "|---|---|---|"]  # fmt: skip
+    for signal in ("talking", "continuous", "white"):
+        lines.append(f"| {signal} | " + " | ".join(
+            ", ".join(got[(signal, pair, s)] for s in seeds) for pair in ("paper", "other"))
+            + " |")  # fmt: skip
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":  # PYTHONPATH=src python tests/test_beyond_intermittent.py [--walking]
+    import sys
+
+    if "--walking" in sys.argv:  # --ild: the ILD instead of the ITD
+        ild = {**WAV_FIX, "servo.task": "ild+energy"}
+        print(measure_walking_wav(ild if "--ild" in sys.argv else WAV_FIX))
+    else:
+        print(measure_wav_speech())
