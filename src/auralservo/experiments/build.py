@@ -454,8 +454,11 @@ class ScenarioBuild:
             signal = sound.generate(total, FS, signal_rng)
             if mask is not None:
                 signal = signal * mask[: len(signal)]
+            # a gated source has not been sounding before the run: silent before t = 0,
+            # not looped (a looped signal would fill the room with its end's sound)
             return SignalEngine(env, signal, fs=FS, mic_spacing=spacing, rng=engine_rng,
-                                bands=sc["environment"]["bands"], **common)  # fmt: skip
+                                bands=sc["environment"]["bands"], loop=mask is None,
+                                **common)  # fmt: skip
 
         return SignalListener(make, int(round(sc["dt"] * FS)), expected=self.expected)
 
