@@ -156,6 +156,11 @@ TEACH_TRIES = 20
 WALL_MARGIN = 0.1
 
 
+#: Signals that the run's signal engine starts at t = 0 rather than in steady state: a
+#: recording and bursts (their arrays begin and end as they will, not as a loop).
+UNLOOPED_SIGNALS = ("wav", "intermittent")
+
+
 def source_kind(scenario: Scenario) -> str:
     return str(scenario["source"]["signal"].get("kind"))
 
@@ -447,6 +452,11 @@ class ScenarioBuild:
             n = int(round(total * FS))
             mask = np.zeros(n) if silent else gate_mask(gate, n)
 
+        # A source heard at teaching, or a steady one, has been sounding for ever: the signal
+        # is looped, so the first window is already in reverberant steady state. In the run,
+        # a gated source, a recording or bursts begin at t = 0 in a quiet room: silent
+        # before (a looped array would fill the room with the sound of its own end).
+        loop = teaching or (mask is None and source_kind(sc) not in UNLOOPED_SIGNALS)
         sound = source.signal
         if teaching and isinstance(sound, IntermittentSource):
             sound = _at_power(sound.carrier, sound.power)
@@ -456,10 +466,8 @@ class ScenarioBuild:
             signal = sound.generate(total, FS, signal_rng)
             if mask is not None:
                 signal = signal * mask[: len(signal)]
-            # a gated source has not been sounding before the run: silent before t = 0,
-            # not looped (a looped signal would fill the room with its end's sound)
             return SignalEngine(env, signal, fs=FS, mic_spacing=spacing, rng=engine_rng,
-                                bands=sc["environment"]["bands"], loop=mask is None,
+                                bands=sc["environment"]["bands"], loop=loop,
                                 **common)  # fmt: skip
 
         sensing = sc["sensing"]
