@@ -411,52 +411,6 @@ def _heard_fast(i, stats, normals, cursor, energies):  # pragma: no cover - comp
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv, kern, imt,
-                pairs, coef, acoef, inv_dmax, tab):  # fmt: skip  # pragma: no cover - compiled
-    """The fast mode's table ``tab`` (K, 4) of one episode, sorted by direct share: at K
-    microphone midpoints from ``near`` (the desired pose's) to ``far`` (the start's),
-    facing the source, the last one the ``start`` pose itself, the direct share of the
-    energy (:func:`zone_means`) and the full model's covariance relative to the mean."""
-    k_n = tab.shape[0]
-    off = geom[0]
-    full = np.zeros(5)
-    means = np.zeros(5)
-    nf, ni = ek.scratch_sizes(img.shape[0], wbv.size)
-    fs = np.empty(nf)
-    iscr = np.empty(ni, dtype=np.int64)
-    wk = np.empty((4, imt.shape[1]), dtype=np.float32)
-    for k in range(k_n):
-        w = k / (k_n - 1)
-        mx = (1.0 - w) * near[0] + w * far[0]
-        my = (1.0 - w) * near[1] + w * far[1]
-        th = math.atan2(src[1] - my, src[0] - mx)
-        x = mx - off * math.cos(th)
-        y = my - off * math.sin(th)
-        if k == k_n - 1:
-            x, y, th = start[0], start[1], start[2]
-        m = _mics(x, y, th, geom[0], geom[1], geom[2])
-        a = ek.zone_stats_into(src[0], src[1], src[2], m[0], m[1], m[2], m[3], m[4], m[5], fx,
-                               fy, 0.0, par, air, coh, img, g, wbv, kern, full, fs,
-                               iscr)  # fmt: skip
-        b = zone_means_into(src[0], src[1], src[2], m[0], m[1], m[2], m[3], m[4], m[5], fx, fy,
-                            0.0, par, acoef, inv_dmax, coh, imt, pairs, coef, means,
-                            wk)  # fmt: skip
-        if a != ek.OK or b != ek.OK:  # both ends are inside the workspace
-            for c in range(4):
-                tab[k, c] = tab[k - 1, c] if k > 0 else 0.0
-            continue
-        m0 = full[0]
-        m1 = full[1]
-        tab[k, 0] = means[2]
-        tab[k, 1] = full[2] / (m0 * m0)
-        tab[k, 2] = full[3] / (m0 * m1)
-        tab[k, 3] = full[4] / (m1 * m1)
-    order = np.argsort(tab[:, 0], kind="mergesort")
-    sorted_tab = tab[order].copy()
-    tab[:, :] = sorted_tab
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
 def _hear(
     i, m, source, fxy, room, par, img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all,
     air_off, coh, kern, normals, cursor, stats, energies, fs, iscr,
@@ -740,5 +694,5 @@ def _drop_stale_cache(*dispatchers) -> None:
 
 
 _drop_stale_cache(_scratch, _heard, _heard_fast, _hear, _hear_fast, _move, _move_fast, _chunk,
-                  _chunk_fast, run, run_serial, run_fast, run_fast_serial, share_table, zone_means,
+                  _chunk_fast, run, run_serial, run_fast, run_fast_serial, zone_means,
                   zone_means_into)

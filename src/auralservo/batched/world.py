@@ -44,6 +44,7 @@ from ..acoustics import _energy_kernels as ek
 from ..experiments.build import WALL_MARGIN, ScenarioBuild
 from ..experiments.schema import Scenario, load_scenario
 from ..simulation.driver import teach_pose
+from . import _fast_step as fk
 from . import _kernels as bk
 from ._packed import packed_zone
 from .episodes import Episode, EpisodeRanges, base_episode, scenario_for, validity
@@ -162,6 +163,7 @@ class BatchedWorld:
         self._kern = None
         n = self.n
         self.pose = np.zeros((n, 3))
+        self._heading = np.zeros((n, 2))  # cos and sin of pose[:, 2] (the fast mode's)
         self.source = np.zeros((n, 3))
         self.facing = np.zeros(n)
         self._fxy = np.zeros((n, 2))  # cos and sin of the source's heading
@@ -210,6 +212,7 @@ class BatchedWorld:
         self._rooms.append(_Room(par, img, g, wbv, box, imt, air, acoef, 1.0 / d_max, pairs))
         self._kern = kern
         self._coef = bk.kernel_polynomial(kern).astype(np.float32)
+        self._kbar = fk.kernel_mean(self._coef)  # the fast mode's reflections' kernel energy
         self._room_of[rt60] = len(self._rooms) - 1
         self._packed = None
         return self._room_of[rt60]
@@ -283,6 +286,7 @@ class BatchedWorld:
         room = self._rooms[r]
         self.room[i] = r
         self.pose[i] = ep.start
+        self._heading[i] = (math.cos(ep.start[2]), math.sin(ep.start[2]))
         self.source[i] = (ep.source[0], ep.source[1], self.height)
         self.facing[i] = ep.heading
         self._fxy[i] = (math.cos(ep.heading), math.sin(ep.heading))
@@ -311,7 +315,7 @@ class BatchedWorld:
                       room.wbv, self._kern, out)  # fmt: skip
         m0, m1 = out[0], out[1]
         self.desired_energy[i] = 0.5 * m0 + 0.5 * m1  # E* taught at the mean, rho* = 1
-        self.rel_cov[i] = self._share_table(ep, tp, par, room)
+        self.rel_cov[i] = self._share_table(ep, tp, par, r)
         rng = np.random.default_rng(acoustic_ss)
         self._rngs[i] = rng
         self.normals[i] = rng.standard_normal(BUFFER)
@@ -321,8 +325,8 @@ class BatchedWorld:
         self.episodes[i] = ep
         self.acoustic_seeds[i] = acoustic_ss
 
-    def _share_table(self, ep: Episode, teach, par: np.ndarray, room: _Room) -> np.ndarray:
-        """The fast mode's table (:func:`._kernels.share_table`): from the desired pose to
+    def _share_table(self, ep: Episode, teach, par: np.ndarray, r: int) -> np.ndarray:
+        """The fast mode's table (:func:`._fast_step.share_table`): from the desired pose to
         the start, the direct share of the energy and the full model's relative
         covariance, sorted by share."""
         off = self.mics.offset
@@ -332,10 +336,13 @@ class BatchedWorld:
         far = np.array([x + off * math.cos(th), y + off * math.sin(th)])
         src = np.array([ep.source[0], ep.source[1], self.height])
         tab = np.zeros((SHARES, 4))
-        bk.share_table(src, math.cos(ep.heading), math.sin(ep.heading), near, far,
+        t = self._tables()
+        room = self._rooms[r]
+        fk.share_table(src, math.cos(ep.heading), math.sin(ep.heading), near, far,
                        np.array(ep.start, dtype=float), self._geom, par, room.air, self._coh,
-                       room.img, room.g, room.wbv, self._kern, room.imt, room.pairs, self._coef,
-                       room.acoef, room.inv_dmax, tab)  # fmt: skip
+                       room.img, room.g, room.wbv, self._kern, t.imt, r, t.pairs,
+                       int(t.npair[r]), self._coef, self._kbar, t.acoef, room.inv_dmax,
+                       tab)  # fmt: skip
         return tab
 
     def _refill(self) -> None:
@@ -354,9 +361,10 @@ class BatchedWorld:
                 self._fxy, self._geom, t.box, self._ring, self.room, self.par)  # fmt: skip
         tail = (self.normals, self.cursor, self.stats, self.energies, self.status)
         if self.mode == "fast":
-            f = bk.run_fast_serial if serial else bk.run_fast
-            f(*head, t.acoef, t.inv_dmax, t.pairs, t.npair, t.coh, t.imt, self._coef,
-              self.rel_cov, *tail)  # fmt: skip
+            f = fk.run_fast_serial if serial else fk.run_fast
+            f(n, which, moving, cmd, self.dt, self.limit, self.steps, self.pose, self._heading,
+              *head[8:], t.acoef, t.inv_dmax, t.pairs, t.npair, t.coh, t.imt, self._coef,
+              self._kbar, self.rel_cov, *tail)  # fmt: skip
         else:
             f = bk.run_serial if serial else bk.run
             f(*head, t.img, t.img_off, t.g, t.g_off, t.wbv, t.wbv_off, t.air, t.air_off, t.coh,

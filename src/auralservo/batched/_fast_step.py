@@ -1,0 +1,499 @@
+"""The fast mode's step, stage by stage over chunks of robots (numba).
+
+:func:`run_fast` (parallel over chunks) and :func:`run_fast_serial` (the calling thread)
+step the fast mode of :mod:`._kernels` (its model: :func:`._kernels.zone_means_into`,
+:func:`._kernels._relative`, :func:`._kernels._draw_fast`, :func:`._kernels._move_fast`,
+which stay the per-robot reference these are tested against). Each chunk of
+:data:`._kernels.CHUNK` robots runs its stages one after the other, each a loop over the
+chunk's robots that indexes the whole arrays (no per-robot views: a view costs a
+reference count's increment and decrement, calls into numba's runtime):
+
+1. the unicycle (:func:`_move_chunk`): the arc of :func:`._kernels._move` with no
+   transcendental call: each robot's heading cosine and sine are kept in ``heading``
+   and rotated by the turn (Taylor polynomials, :func:`._kernels._turn`; libm beyond
+   0.5 rad, in a separate loop), renormalised each step; the walls' inner-box test is
+   branch-free, the margin ring checked only near a wall;
+2. the means (:func:`_means`, per robot): the image sum vectorized over the images, in
+   single precision with the reciprocal square root's estimate and one Newton step
+   (:func:`_image_rows`) instead of a square root and a division;
+3. the relative covariance (a branch-free search of the table) and the draw.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from ..acoustics import _energy_kernels as ek
+from . import _kernels as bk
+
+RUNNING, COLLISION, TIMEOUT = bk.RUNNING, bk.COLLISION, bk.TIMEOUT
+CHUNK = bk.CHUNK
+
+#: The image sum's floating-point licence: reassociated sums and fused multiply-adds (so
+#: it vectorizes), and approximate reciprocals and square roots (the reciprocal square
+#: root's and reciprocal's estimates refined by one Newton step: about 2e-7 relative).
+ROWS_MATH = {"reassoc", "contract", "arcp", "afn"}
+
+# a heard robot's flag in the chunk's scratch
+_SKIP = 0.0
+_HEARD = 1.0
+_NEAR_WALL = 2.0
+
+
+def kernel_mean(coef: np.ndarray) -> float:
+    """The mean of the kernel-energy polynomial ``coef`` (highest power first, in
+    ``x = 2 frac - 1``) over the fractional delays: what the fast mode's reflections
+    take as their kernel energy (their fractional delays are spread over [0, 1))."""
+    c = np.asarray(coef, dtype=float)[::-1]
+    return float(sum(c[k] / (k + 1) for k in range(0, c.size, 2)))
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=ROWS_MATH)
+def _image_rows(j0, cx, cy, cz, a0x, a0y, a0z, a1x, a1y, a1z, imt, r, extra, min_d2, spm, p, q,
+                fx, fy, acoef, inv_dmax, wk):  # fmt: skip  # pragma: no cover - compiled
+    """Both microphones' sums over the images ``j0..n-1`` of room ``r`` (``imt``: (rooms,
+    7, n)) of the energy without the source power and without the kernel's:
+    :func:`._kernels._image_rows` with ``1 / sqrt(d2)`` and ``1 / (geo + extra)`` by
+    their estimates and a Newton step (``ROWS_MATH``), the gain ``p + q cos`` from the
+    reciprocal distance, a horizontal source axis ``(fx, fy, 0)``, and no kernel
+    energy (the caller weights the sums: :func:`kernel_mean`). ``wk`` as there."""
+    f4 = np.float32
+    cx, cy, cz, extra, min_d2, spm = f4(cx), f4(cy), f4(cz), f4(extra), f4(min_d2), f4(spm)
+    a0x, a0y, a0z, a1x, a1y, a1z = f4(a0x), f4(a0y), f4(a0z), f4(a1x), f4(a1y), f4(a1z)
+    p, q, fx, fy, inv_dmax = f4(p), f4(q), f4(fx), f4(fy), f4(inv_dmax)
+    one = f4(1.0)
+    two = f4(2.0)
+    b0, b1, b2, b3 = acoef[r, 0], acoef[r, 1], acoef[r, 2], acoef[r, 3]
+    b4, b5 = acoef[r, 4], acoef[r, 5]
+    n = imt.shape[2]
+    acc0 = f4(0.0)
+    acc1 = f4(0.0)
+    for j in range(j0, n):
+        sx = imt[r, 0, j]
+        sy = imt[r, 1, j]
+        sz = imt[r, 2, j]
+        ix = sx * cx + imt[r, 3, j]
+        iy = sy * cy + imt[r, 4, j]
+        iz = sz * cz + imt[r, 5, j]
+        ux = sx * fx
+        uy = sy * fy
+        dmp = imt[r, 6, j]
+        # left microphone
+        dx = a0x - ix
+        dy = a0y - iy
+        dz = a0z - iz
+        d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
+        rg = one / np.sqrt(d2)
+        dist = d2 * rg + extra
+        rd = one / dist
+        gain = p + q * ((dx * ux + dy * uy) * rg)
+        y = min(two * dist * inv_dmax - one, one)
+        ag = ((((b0 * y + b1) * y + b2) * y + b3) * y + b4) * y + b5
+        amp2 = (dmp * ag) * (gain * gain) * (rd * rd)
+        acc0 += amp2
+        wk[0, j] = amp2
+        wk[1, j] = dist * spm
+        # right microphone
+        dx = a1x - ix
+        dy = a1y - iy
+        dz = a1z - iz
+        d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
+        rg = one / np.sqrt(d2)
+        dist = d2 * rg + extra
+        rd = one / dist
+        gain = p + q * ((dx * ux + dy * uy) * rg)
+        y = min(two * dist * inv_dmax - one, one)
+        ag = ((((b0 * y + b1) * y + b2) * y + b3) * y + b4) * y + b5
+        amp2 = (dmp * ag) * (gain * gain) * (rd * rd)
+        acc1 += amp2
+        wk[2, j] = amp2
+        wk[3, j] = dist * spm
+    return float(acc0), float(acc1)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _kernel_energy(t, coef):  # pragma: no cover - compiled
+    """The kernel-energy polynomial ``coef`` at the arrival time ``t`` (samples)."""
+    x = 2.0 * (t - math.floor(t)) - 1.0
+    ke = coef[0]
+    for c in range(1, coef.size):
+        ke = ke * x + coef[c]
+    return ke
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _direct(ax, ay, az, px, py, pz, imt, r, min_d2, spm, p, q, fx, fy, fz, coef, acoef, inv_dmax
+            ):  # fmt: skip  # pragma: no cover - compiled
+    """:func:`._kernels._direct` on room ``r`` of ``imt`` and ``acoef`` (no views)."""
+    dx = ax - px
+    dy = ay - py
+    dz = az - pz
+    d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
+    geo = math.sqrt(d2)
+    cos = (dx * (imt[r, 0, 0] * fx) + dy * (imt[r, 1, 0] * fy) + dz * (imt[r, 2, 0] * fz)) / geo
+    cos = min(max(cos, -1.0), 1.0)
+    gain = abs(p + q * cos)
+    y = min(2.0 * geo * inv_dmax - 1.0, 1.0)
+    ag = acoef[r, 0]
+    for c in range(1, acoef.shape[1]):
+        ag = ag * y + acoef[r, c]
+    amp2 = (imt[r, 6, 0] / d2) * ag * (gain * gain)
+    t = geo * spm
+    return _kernel_energy(t, coef) * amp2, amp2, t
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _pair_sum(wk, row, pairs, r, npair, coh, inv_dx, span):  # pragma: no cover - compiled
+    """:func:`._kernels._pair_sum` over room ``r``'s first ``npair`` pairs of ``pairs``
+    ((rooms, 2, k))."""
+    top = coh.size - 1.0
+    total = 0.0
+    for k in range(npair):
+        i = pairs[r, 0, k]
+        j = pairs[r, 1, k]
+        dt = abs(float(wk[row + 1, i]) - float(wk[row + 1, j]))
+        u = min(dt * inv_dx, top)
+        k_c = min(int(u), coh.size - 2)
+        w_c = u - k_c
+        rho = (1.0 - w_c) * coh[k_c] + w_c * coh[k_c + 1]
+        term = math.sqrt(float(wk[row, i]) * float(wk[row, j])) * rho
+        total += term if dt <= span else 0.0
+    return total
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, r, acoef, inv_dmax, coh,
+           imt, pairs, npair, coef, kbar, out, o, wk):  # fmt: skip  # pragma: no cover - compiled
+    """:func:`._kernels.zone_means_into` for room ``r`` of the stacked tables (``imt``
+    (rooms, 7, n), ``acoef`` (rooms, .), ``pairs`` (rooms, 2, k), ``npair`` of them are
+    the room's), written to ``out[o, 0:3]``; ``par``: the robot's scalars."""
+    ok, x0, y0, z0, x1, y1, z1, r0x, r0y, r0z, r1x, r1y, r1z, px, py, pz, cx, cy, cz, extra = (
+        ek.zone_geometry(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, par)
+    )
+    if not ok:
+        return ek.MIC_OUTSIDE
+    spm = par[ek.P_SPM]
+    min_d2 = par[ek.P_MIND2]
+    power = par[ek.P_SIGNAL]
+    cardioid = par[ek.P_MODE] == 1.0
+    p = par[ek.P_P] if cardioid else 1.0
+    q = 1.0 - p
+    # the direct path is image 0 of the rows (signs +1, no offset) unless a microphone is
+    # near a wall (its reflections heard from inside) or the source outside the zone
+    simple = (extra == 0.0 and r0x == x0 and r0y == y0 and r0z == z0 and r1x == x1
+              and r1y == y1 and r1z == z1)  # fmt: skip
+    if simple:
+        s0, s1 = _image_rows(0, cx, cy, cz, r0x, r0y, r0z, r1x, r1y, r1z, imt, r, extra, min_d2,
+                             spm, p, q, fx, fy, acoef, inv_dmax, wk)  # fmt: skip
+        a0 = float(wk[0, 0])
+        a1 = float(wk[2, 0])
+        d0 = _kernel_energy(float(wk[1, 0]), coef) * a0
+        d1 = _kernel_energy(float(wk[3, 0]), coef) * a1
+        r0 = kbar * (s0 - a0)
+        r1 = kbar * (s1 - a1)
+    else:
+        d0, a2, t = _direct(x0, y0, z0, px, py, pz, imt, r, min_d2, spm, p, q, fx, fy, fz,
+                            coef, acoef, inv_dmax)  # fmt: skip
+        wk[0, 0] = a2
+        wk[1, 0] = t
+        d1, a2, t = _direct(x1, y1, z1, px, py, pz, imt, r, min_d2, spm, p, q, fx, fy, fz,
+                            coef, acoef, inv_dmax)  # fmt: skip
+        wk[2, 0] = a2
+        wk[3, 0] = t
+        s0, s1 = _image_rows(1, cx, cy, cz, r0x, r0y, r0z, r1x, r1y, r1z, imt, r, extra, min_d2,
+                             spm, p, q, fx, fy, acoef, inv_dmax, wk)  # fmt: skip
+        r0 = kbar * s0
+        r1 = kbar * s1
+    coh_dx = par[ek.P_COHDX]
+    span = (coh.size - 1) * coh_dx
+    inv_dx = 1.0 / coh_dx
+    c0 = _pair_sum(wk, 0, pairs, r, npair, coh, inv_dx, span)
+    c1 = _pair_sum(wk, 2, pairs, r, npair, coh, inv_dx, span)
+    e_img0 = power * (d0 + r0 + 2.0 * c0)
+    e_img1 = power * (d1 + r1 + 2.0 * c1)
+    tail_scale = ek.tail_scale_at(par, extra, px, py, pz, x0, y0, z0, x1, y1, z1)
+    e_tail = par[ek.P_ETAIL] * tail_scale
+    noise = par[ek.P_NOISE] + par[ek.P_SELF]
+    g1 = par[ek.P_GAIN]
+    out[o, 0] = (e_img0 + e_tail) + noise
+    out[o, 1] = g1 * ((e_img1 + e_tail) + noise)
+    out[o, 2] = power * (d0 + d1) / (e_img0 + e_img1 + 2.0 * (e_tail + noise))
+    return ek.OK
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def zone_means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, r, acoef, inv_dmax,
+               coh, imt, pairs, npair, coef, kbar, out):  # fmt: skip  # pragma: no cover - compiled
+    """:func:`_means` with its scratch allocated, to ``out[0:3]`` (``out`` (1, 5))."""
+    wk = np.empty((4, imt.shape[2]), dtype=np.float32)
+    return _means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, r, acoef, inv_dmax,
+                  coh, imt, pairs, npair, coef, kbar, out, 0, wk)  # fmt: skip
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv, kern, imt, r,
+                pairs, npair, coef, kbar, acoef, inv_dmax, tab):  # fmt: skip  # pragma: no cover
+    """The fast mode's table ``tab`` (K, 4) of one episode, sorted by direct share: at K
+    microphone midpoints from ``near`` (the desired pose's) to ``far`` (the start's),
+    facing the source, the last one the ``start`` pose itself, the direct share of the
+    energy (:func:`_means`, the fast step's: room ``r`` of the stacked tables ``imt``,
+    ``pairs`` and ``acoef``) and the full model's covariance relative to the mean."""
+    k_n = tab.shape[0]
+    off = geom[0]
+    full = np.zeros(5)
+    means = np.zeros((1, 5))
+    nf, ni = ek.scratch_sizes(img.shape[0], wbv.size)
+    fs = np.empty(nf)
+    iscr = np.empty(ni, dtype=np.int64)
+    wk = np.empty((4, imt.shape[2]), dtype=np.float32)
+    for k in range(k_n):
+        w = k / (k_n - 1)
+        mx = (1.0 - w) * near[0] + w * far[0]
+        my = (1.0 - w) * near[1] + w * far[1]
+        th = math.atan2(src[1] - my, src[0] - mx)
+        x = mx - off * math.cos(th)
+        y = my - off * math.sin(th)
+        if k == k_n - 1:
+            x, y, th = start[0], start[1], start[2]
+        m = bk._mics(x, y, th, geom[0], geom[1], geom[2])
+        a = ek.zone_stats_into(src[0], src[1], src[2], m[0], m[1], m[2], m[3], m[4], m[5], fx,
+                               fy, 0.0, par, air, coh, img, g, wbv, kern, full, fs,
+                               iscr)  # fmt: skip
+        b = _means(src[0], src[1], src[2], m[0], m[1], m[2], m[3], m[4], m[5], fx, fy, 0.0, par,
+                   r, acoef, inv_dmax, coh, imt, pairs, npair, coef, kbar, means, 0,
+                   wk)  # fmt: skip
+        if a != ek.OK or b != ek.OK:  # both ends are inside the workspace
+            for c in range(4):
+                tab[k, c] = tab[k - 1, c] if k > 0 else 0.0
+            continue
+        m0 = full[0]
+        m1 = full[1]
+        tab[k, 0] = means[0, 2]
+        tab[k, 1] = full[2] / (m0 * m0)
+        tab[k, 2] = full[3] / (m0 * m1)
+        tab[k, 3] = full[4] / (m1 * m1)
+    order = np.argsort(tab[:, 0], kind="mergesort")
+    sorted_tab = tab[order].copy()
+    tab[:, :] = sorted_tab
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _relative_at(tab, i, share):  # pragma: no cover - compiled
+    """:func:`._kernels._relative` of robot ``i``'s table ``tab[i]`` ((n, K, 4)),
+    branch-free: the interval found by counting the inner nodes below ``share``, the
+    weight clipped to [0, 1] (held at the ends)."""
+    k_n = tab.shape[1]
+    j = 0
+    for k in range(1, k_n - 1):
+        j += 1 if tab[i, k, 0] < share else 0
+    lo = tab[i, j, 0]
+    span = tab[i, j + 1, 0] - lo
+    w = (share - lo) / span if span > 0.0 else 0.0
+    w = min(max(w, 0.0), 1.0)
+    v = 1.0 - w
+    return (v * tab[i, j, 1] + w * tab[i, j + 1, 1], v * tab[i, j, 2] + w * tab[i, j + 1, 2],
+            v * tab[i, j, 3] + w * tab[i, j + 1, 3])  # fmt: skip
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _move_chunk(lo, hi, command, dt, steps, pose, heading, geom, box, room, status, mic
+                ):  # fmt: skip  # pragma: no cover - compiled
+    """The robots ``lo..hi-1`` move along their arcs (those RUNNING; the others keep
+    their pose): :func:`._kernels._move_fast`'s arc with the heading's cosine and sine
+    from ``heading`` (rotated by the turn and renormalised: one Newton step of
+    ``1 / sqrt(c^2 + s^2)``). ``mic[0:4, k]``: the new microphone positions (left x, y,
+    right x, y) of robot ``lo + k``; ``mic[4, k]``: _HEARD when its pose and microphones
+    are inside the inner box of its room's workspace, _NEAR_WALL when that test fails
+    (the margin ring decides: :func:`_walls`), _SKIP when it is not running."""
+    off = geom[0]
+    half = 0.5 * geom[1]
+    two_pi = 2.0 * math.pi
+    for i in range(lo, hi):  # the turns' cosine and sine, Taylor polynomials (|a| <= 0.5)
+        k = i - lo
+        a = command[i, 1] * dt
+        a2 = a * a
+        mic[0, k] = 1.0 - a2 / 2.0 * (1.0 - a2 / 12.0 * (1.0 - a2 / 30.0 * (1.0 - a2 / 56.0 * (
+            1.0 - a2 / 90.0 * (1.0 - a2 / 132.0 * (1.0 - a2 / 182.0))))))
+        mic[1, k] = a * (1.0 - a2 / 6.0 * (1.0 - a2 / 20.0 * (1.0 - a2 / 42.0 * (
+            1.0 - a2 / 72.0 * (1.0 - a2 / 110.0 * (1.0 - a2 / 156.0 * (1.0 - a2 / 210.0)))))))
+    for i in range(lo, hi):  # larger turns: libm, as _turn
+        a = command[i, 1] * dt
+        if abs(a) > 0.5:
+            mic[0, i - lo] = math.cos(a)
+            mic[1, i - lo] = math.sin(a)
+    for i in range(lo, hi):
+        k = i - lo
+        run = status[i] == RUNNING
+        u = command[i, 0]
+        omega = command[i, 1]
+        x = pose[i, 0]
+        y = pose[i, 1]
+        theta = pose[i, 2]
+        c = heading[i, 0]
+        s = heading[i, 1]
+        a = omega * dt
+        ca = mic[0, k]
+        sa = mic[1, k]
+        c1 = c * ca - s * sa  # cos(theta + a)
+        s1 = s * ca + c * sa
+        straight = abs(omega) < 1e-9
+        rr = u / (1.0 if straight else omega)
+        ch = 1.0 - a * a / 8.0  # the mid-heading's cosine and sine: a/2 is below 1e-9 rad
+        sh = 0.5 * a
+        xn = x + u * dt * (c * ch - s * sh) if straight else x + rr * (s1 - s)
+        yn = y + u * dt * (s * ch + c * sh) if straight else y - rr * (c1 - c)
+        tn = theta + a
+        tn -= two_pi * math.floor((tn + math.pi) / two_pi)
+        tn = math.pi if tn == -math.pi else tn  # atan2's range, (-pi, pi]
+        nrm = 1.5 - 0.5 * (c1 * c1 + s1 * s1)
+        c1 *= nrm
+        s1 *= nrm
+        mx = xn + off * c1
+        my = yn + off * s1
+        hx = -half * s1
+        hy = half * c1
+        lx = mx + hx
+        ly = my + hy
+        rx = mx - hx
+        ry = my - hy
+        b = room[i]
+        b0, b1, b2, b3 = box[b, 0], box[b, 1], box[b, 2], box[b, 3]
+        inner = ((b0 <= xn) & (xn <= b2) & (b1 <= yn) & (yn <= b3) & (b0 <= lx) & (lx <= b2)
+                 & (b1 <= ly) & (ly <= b3) & (b0 <= rx) & (rx <= b2) & (b1 <= ry)
+                 & (ry <= b3))  # fmt: skip
+        pose[i, 0] = xn if run else x
+        pose[i, 1] = yn if run else y
+        pose[i, 2] = tn if run else theta
+        heading[i, 0] = c1 if run else c
+        heading[i, 1] = s1 if run else s
+        steps[i] += 1 if run else 0
+        mic[0, k] = lx
+        mic[1, k] = ly
+        mic[2, k] = rx
+        mic[3, k] = ry
+        mic[4, k] = (_HEARD if inner else _NEAR_WALL) if run else _SKIP
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _walls(lo, hi, idx, pose, box, ring, room, energies, status, mic
+           ):  # fmt: skip  # pragma: no cover - compiled
+    """The margin ring's test (:func:`._kernels._clear`) for the robots near a wall: a
+    robot that left the workspace gets COLLISION and NaN energies, and is not heard."""
+    for k in range(hi - lo):
+        if mic[4, k] != _NEAR_WALL:
+            continue
+        i = idx[k]
+        b = box[room[i]]
+        if (bk._clear(pose[i, 0], pose[i, 1], b, ring) and bk._clear(mic[0, k], mic[1, k], b, ring)
+                and bk._clear(mic[2, k], mic[3, k], b, ring)):  # fmt: skip
+            mic[4, k] = _HEARD
+        else:
+            mic[4, k] = _SKIP
+            energies[i, 0] = np.nan
+            energies[i, 1] = np.nan
+            status[i] = COLLISION
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _chunk_fast(
+    ch, n, which, moving, command, dt, limit, steps, pose, heading, source, fxy, geom, box, ring,
+    room, par, acoef, inv_dmax, pairs, npair, coh, imt, coef, kbar, rel_cov, normals, cursor,
+    stats, energies, status,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Chunk ``ch`` of :data:`CHUNK` robots, stage by stage (module doc): move (if
+    ``moving``), the walls, the means, the relative covariance and the draw; ``which``
+    (when not ``moving``): the robots to hear, ``n`` of them."""
+    lo = ch * CHUNK
+    hi = min(n, lo + CHUNK)
+    m = hi - lo
+    wk = np.empty((4, imt.shape[2]), dtype=np.float32)
+    mic = np.empty((5, CHUNK))
+    idx = np.empty(CHUNK, dtype=np.int64)
+    height = geom[2]
+    if moving:
+        _move_chunk(lo, hi, command, dt, steps, pose, heading, geom, box, room, status, mic)
+        for k in range(m):
+            idx[k] = lo + k
+        _walls(lo, hi, idx, pose, box, ring, room, energies, status, mic)
+    else:
+        off = geom[0]
+        half = 0.5 * geom[1]
+        for k in range(m):
+            i = which[lo + k]
+            idx[k] = i
+            c = heading[i, 0]
+            s = heading[i, 1]
+            mx = pose[i, 0] + off * c
+            my = pose[i, 1] + off * s
+            mic[0, k] = mx - half * s
+            mic[1, k] = my + half * c
+            mic[2, k] = mx + half * s
+            mic[3, k] = my - half * c
+            mic[4, k] = _HEARD
+    for k in range(m):
+        if mic[4, k] != _HEARD:
+            continue
+        i = idx[k]
+        r = room[i]
+        got = _means(source[i, 0], source[i, 1], source[i, 2], mic[0, k], mic[1, k], height,
+                     mic[2, k], mic[3, k], height, fxy[i, 0], fxy[i, 1], 0.0, par[i], r, acoef,
+                     inv_dmax[r], coh, imt, pairs, npair[r], coef, kbar, stats, i, wk)  # fmt: skip
+        if got != ek.OK:
+            mic[4, k] = _SKIP
+            energies[i, 0] = np.nan
+            energies[i, 1] = np.nan
+    for k in range(m):
+        if mic[4, k] != _HEARD:
+            continue
+        i = idx[k]
+        m0 = stats[i, 0]
+        m1 = stats[i, 1]
+        r00, r01, r11 = _relative_at(rel_cov, i, stats[i, 2])
+        c00 = r00 * m0 * m0
+        c01 = r01 * m0 * m1
+        c11 = r11 * m1 * m1
+        stats[i, 2] = c00
+        stats[i, 3] = c01
+        stats[i, 4] = c11
+        c = cursor[i]
+        e0, e1 = bk._draw_fast(m0, m1, c00, c01, c11, normals[i, c], normals[i, c + 1])
+        energies[i, 0] = e0
+        energies[i, 1] = e1
+        cursor[i] = c + 2
+    if moving:
+        for i in range(lo, hi):
+            if status[i] == RUNNING:
+                status[i] = TIMEOUT if steps[i] >= limit else RUNNING
+
+
+@njit(cache=True, parallel=True, nogil=True, error_model="numpy")
+def run_fast(
+    n, which, moving, command, dt, limit, steps, pose, heading, source, fxy, geom, box, ring,
+    room, par, acoef, inv_dmax, pairs, npair, coh, imt, coef, kbar, rel_cov, normals, cursor,
+    stats, energies, status,
+):  # fmt: skip  # pragma: no cover - compiled
+    """:func:`._kernels.run` in the fast mode, in chunks over the threads; ``heading``
+    (n, 2): each robot's heading cosine and sine (kept with ``pose``)."""
+    for ch in prange((n + CHUNK - 1) // CHUNK):
+        _chunk_fast(ch, n, which, moving, command, dt, limit, steps, pose, heading, source, fxy,
+                    geom, box, ring, room, par, acoef, inv_dmax, pairs, npair, coh, imt, coef,
+                    kbar, rel_cov, normals, cursor, stats, energies, status)  # fmt: skip
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def run_fast_serial(
+    n, which, moving, command, dt, limit, steps, pose, heading, source, fxy, geom, box, ring,
+    room, par, acoef, inv_dmax, pairs, npair, coh, imt, coef, kbar, rel_cov, normals, cursor,
+    stats, energies, status,
+):  # fmt: skip  # pragma: no cover - compiled
+    """:func:`run_fast` on the calling thread."""
+    for ch in range((n + CHUNK - 1) // CHUNK):
+        _chunk_fast(ch, n, which, moving, command, dt, limit, steps, pose, heading, source, fxy,
+                    geom, box, ring, room, par, acoef, inv_dmax, pairs, npair, coh, imt, coef,
+                    kbar, rel_cov, normals, cursor, stats, energies, status)  # fmt: skip
+
+
+bk._drop_stale_cache(_means, zone_means, share_table, _chunk_fast, run_fast, run_fast_serial)
