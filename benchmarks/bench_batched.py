@@ -55,6 +55,7 @@ from numba import njit
 
 from auralservo.acoustics import _energy_kernels as ek
 from auralservo.batched import RUNNING, BatchedServo, BatchedWorld
+from auralservo.batched import _fast_step as fk
 from auralservo.batched import _kernels as bk
 from auralservo.batched import _law_kernel as lk
 from auralservo.experiments.build import ScenarioBuild
@@ -134,45 +135,45 @@ def _t_geometry(src, mics, par, reps):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _t_rows(mics, src, fxy, par, imt, coef, acoef, inv_dmax, reps):  # pragma: no cover
-    wk = np.empty((4, imt.shape[1]), dtype=np.float32)
+def _t_rows(mics, src, fxy, par, imt, acoef, inv_dmax, reps):  # pragma: no cover
+    wk = np.empty((4, imt.shape[2]), dtype=np.float32)
     s = 0.0
     for _ in range(reps):
         for i in range(mics.shape[0]):
             m = mics[i]
-            a, b = bk._image_rows(src[i, 0] - par[i, ek.P_OX], src[i, 1] - par[i, ek.P_OY],
+            a, b = fk._image_rows(0, src[i, 0] - par[i, ek.P_OX], src[i, 1] - par[i, ek.P_OY],
                                   src[i, 2], m[0] - par[i, ek.P_OX], m[1] - par[i, ek.P_OY],
                                   m[2], m[3] - par[i, ek.P_OX], m[4] - par[i, ek.P_OY], m[5],
-                                  imt, 0.0, par[i, ek.P_MIND2], par[i, ek.P_SPM],
+                                  imt, 0, 0.0, par[i, ek.P_MIND2], par[i, ek.P_SPM],
                                   par[i, ek.P_P], 1.0 - par[i, ek.P_P], fxy[i, 0], fxy[i, 1],
-                                  0.0, coef, acoef, inv_dmax, wk)  # fmt: skip
+                                  acoef, inv_dmax, wk)  # fmt: skip
             s += a + b
     return s
 
 
 @njit(cache=True)
-def _t_means(mics, src, fxy, par, acoef, inv_dmax, coh, imt, pairs, coef, reps):
-    wk = np.empty((4, imt.shape[1]), dtype=np.float32)
-    out = np.zeros(5)
+def _t_means(mics, src, fxy, par, acoef, inv_dmax, coh, imt, pairs, npair, coef, kbar, reps):
+    wk = np.empty((4, imt.shape[2]), dtype=np.float32)
+    out = np.zeros((1, 5))
     s = 0.0
     for _ in range(reps):
         for i in range(mics.shape[0]):
             m = mics[i]
-            bk.zone_means_into(src[i, 0], src[i, 1], src[i, 2], m[0], m[1], m[2], m[3], m[4],
-                               m[5], fxy[i, 0], fxy[i, 1], 0.0, par[i], acoef, inv_dmax, coh,
-                               imt, pairs, coef, out, wk)  # fmt: skip
-            s += out[0]
+            fk._means(src[i, 0], src[i, 1], src[i, 2], m[0], m[1], m[2], m[3], m[4], m[5],
+                      fxy[i, 0], fxy[i, 1], par[i], 0, acoef, inv_dmax, coh, imt, pairs, npair,
+                      coef, kbar, out, 0, wk)  # fmt: skip
+            s += out[0, 0]
     return s
 
 
 @njit(cache=True)
-def _t_pairs(wk_all, pairs, coh, coh_dx, reps):  # pragma: no cover - compiled
+def _t_pairs(wk_all, pairs, npair, coh, coh_dx, reps):  # pragma: no cover - compiled
     span = (coh.size - 1) * coh_dx
     s = 0.0
     for _ in range(reps):
         for i in range(wk_all.shape[0]):
-            s += bk._pair_sum(wk_all[i], 0, pairs, coh, 1.0 / coh_dx, span)
-            s += bk._pair_sum(wk_all[i], 2, pairs, coh, 1.0 / coh_dx, span)
+            s += fk._pair_sum(wk_all[i], 0, pairs, 0, npair, coh, 1.0 / coh_dx, span)
+            s += fk._pair_sum(wk_all[i], 2, pairs, 0, npair, coh, 1.0 / coh_dx, span)
     return s
 
 
@@ -214,10 +215,10 @@ def _t_draw(stats, rel_cov, normals, out, reps):  # pragma: no cover - compiled
     for _ in range(reps):
         for i in range(stats.shape[0]):
             st = stats[i]
-            r0, r1, r2 = bk._relative(rel_cov[i], 0.5 * st[2] + 0.01)
-            out[i, 0], out[i, 1] = bk._draw(st[0], st[1], r0 * st[0] * st[0],
-                                            r1 * st[0] * st[1], r2 * st[1] * st[1],
-                                            normals[i, 0], normals[i, 1])  # fmt: skip
+            r0, r1, r2 = fk._relative_at(rel_cov, i, 0.5 * st[2] + 0.01)
+            out[i, 0], out[i, 1] = bk._draw_fast(st[0], st[1], r0 * st[0] * st[0],
+                                                 r1 * st[0] * st[1], r2 * st[1] * st[1],
+                                                 normals[i, 0], normals[i, 1])  # fmt: skip
 
 
 @njit(cache=True)
@@ -228,12 +229,16 @@ def _t_law(e, e_star, law, out, reps):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _t_move(fast, cmd, pose, geom, box, ring, room, energies, status, steps, reps):
+def _t_move(fast, cmd, pose, heading, geom, box, ring, room, energies, status, steps, reps):
+    mic = np.empty((5, bk.CHUNK))
+    n = pose.shape[0]
     for _ in range(reps):
-        for i in range(pose.shape[0]):
-            if fast:
-                bk._move_fast(i, cmd, 0.0, steps, pose, geom, box, ring, room, energies, status)
-            else:
+        if fast:  # the fast step's stage: chunks, the heading's cosine and sine kept
+            for lo in range(0, n, bk.CHUNK):
+                fk._move_chunk(lo, min(n, lo + bk.CHUNK), cmd, 0.0, steps, pose, heading, geom,
+                               box, room, status, mic)  # fmt: skip
+        else:
+            for i in range(n):
                 bk._move(i, cmd, 0.0, steps, pose, geom, box, ring, room, energies, status)
 
 
@@ -259,24 +264,29 @@ def stages(repeats: int) -> dict[str, float]:
     par = world.par
     mics = np.array([bk._mics(*p, *world._geom.tolist()) for p in world.pose.tolist()])
     src, fxy = world.source, world._fxy
-    pairs = t.pairs[0, :, : t.npair[0]]
+    npair = int(t.npair[0])
+    pairs = t.pairs[:1]
     out: dict[str, float] = {}
     out["geometry (zone_geometry)"] = _cpu(_t_geometry, src, mics, par, reps=40, n=n,
                                            repeats=repeats)  # fmt: skip
-    out["fast: image sums (126 images x mics, float32)"] = _cpu(
-        _t_rows, mics, src, fxy, par, t.imt[0], world._coef, t.acoef[0], t.inv_dmax[0],
-        reps=10, n=n, repeats=repeats)  # fmt: skip
+    out["fast: image sums (128 image x mic paths, float32)"] = _cpu(
+        _t_rows, mics, src, fxy, par, t.imt[:1], t.acoef[:1], t.inv_dmax[0], reps=10, n=n,
+        repeats=repeats)  # fmt: skip
     wk_all = np.zeros((n, 4, t.imt.shape[2]), dtype=np.float32)
     for i in range(n):  # the image rows of each robot, for the pairs alone
         m = mics[i]
-        bk.zone_means_into(*src[i], *m, *fxy[i], 0.0, par[i], t.acoef[0], t.inv_dmax[0], t.coh,
-                           t.imt[0], pairs, world._coef, np.zeros(5), wk_all[i])  # fmt: skip
-    out["fast: coherent floor/ceiling pairs"] = _cpu(_t_pairs, wk_all, pairs, t.coh,
+        fk._image_rows(0, *(src[i, :2] - par[i, [ek.P_OX, ek.P_OY]]), src[i, 2],
+                       *(m[:2] - par[i, [ek.P_OX, ek.P_OY]]), m[2],
+                       *(m[3:5] - par[i, [ek.P_OX, ek.P_OY]]), m[5], t.imt[:1], 0, 0.0,
+                       par[i, ek.P_MIND2], par[i, ek.P_SPM], par[i, ek.P_P],
+                       1.0 - par[i, ek.P_P], *fxy[i], t.acoef[:1], t.inv_dmax[0],
+                       wk_all[i])  # fmt: skip
+    out["fast: coherent floor/ceiling pairs"] = _cpu(_t_pairs, wk_all, pairs, npair, t.coh,
                                                      float(par[0, ek.P_COHDX]), reps=20, n=n,
                                                      repeats=repeats)  # fmt: skip
-    out["fast: all means (zone_means_into)"] = _cpu(
-        _t_means, mics, src, fxy, par, t.acoef[0], t.inv_dmax[0], t.coh, t.imt[0], pairs,
-        world._coef, reps=10, n=n, repeats=repeats)  # fmt: skip
+    out["fast: all means (_fast_step._means)"] = _cpu(
+        _t_means, mics, src, fxy, par, t.acoef[:1], t.inv_dmax[0], t.coh, t.imt[:1], pairs,
+        npair, world._coef, world._kbar, reps=10, n=n, repeats=repeats)  # fmt: skip
     out["full: statistics (zone_stats_into)"] = _cpu(
         _t_full, mics, src, fxy, par, room.air, t.coh, room.img, room.g, room.wbv, world._kern,
         reps=2, n=n, repeats=repeats)  # fmt: skip
@@ -302,9 +312,9 @@ def stages(repeats: int) -> dict[str, float]:
     for fast in (False, True):
         name = "fast" if fast else "full"
         out[f"{name}: unicycle + walls"] = _cpu(
-            _t_move, fast, cmd, world.pose.copy(), world._geom, t.box, world._ring, world.room,
-            world.energies.copy(), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64),
-            reps=40, n=n, repeats=repeats)  # fmt: skip
+            _t_move, fast, cmd, world.pose.copy(), world._heading.copy(), world._geom, t.box,
+            world._ring, world.room, world.energies.copy(), np.zeros(n, dtype=np.int64),
+            np.zeros(n, dtype=np.int64), reps=40, n=n, repeats=repeats)  # fmt: skip
     # the Python and dispatch cost of one batch step (law + step), no robot running
     world.status[:] = 2
     small = np.zeros((n, 2))

@@ -7,8 +7,8 @@ that episode's fast-mode table, built between its own start and desired pose):
 
 - the bias of the mean level (E_M, dB) and of the mean ILD (dB) of the fast mode's
   energies against the full model's (its mean energies: single precision, the fitted
-  kernel-energy and air polynomials, and of the coherent pairs only the floor/ceiling
-  pairs);
+  kernel-energy and air polynomials, the reflections at the kernel energy's mean, and of
+  the coherent pairs only the floor/ceiling pairs);
 - the bias of the level and ILD of the draws (mean of the dB values over 4000 draws per
   pose, the same normal deviates for both modes), and the ratio of the ILD draws' spread
   (the fast mode interpolates the relative covariance in the direct path's share of the
@@ -30,6 +30,7 @@ import numpy as np
 
 from auralservo.acoustics import _energy_kernels as ek
 from auralservo.batched import RUNNING, BatchedServo, BatchedWorld
+from auralservo.batched import _fast_step as fk
 from auralservo.batched import _kernels as bk
 from auralservo.experiments.build import ScenarioBuild
 from auralservo.experiments.schema import builtin_scenarios, load_scenario
@@ -93,12 +94,12 @@ def bias(sc) -> dict:
                 rng.uniform(-math.pi, math.pi))  # fmt: skip
         m = bk._mics(*pose, *world._geom.tolist())
         args = (*world.source[i].tolist(), *m, math.cos(world.facing[i]),
-                math.sin(world.facing[i]), 0.0)  # fmt: skip
-        ek.zone_stats(*args, world.engine_par(i), img[img_off[r]:img_off[r + 1]],
+                math.sin(world.facing[i]))  # fmt: skip
+        ek.zone_stats(*args, 0.0, world.engine_par(i), img[img_off[r]:img_off[r + 1]],
                       g[g_off[r]:g_off[r + 1]], wbv[wbv_off[r]:wbv_off[r + 1]], world._kern,
                       full[i])  # fmt: skip
-        bk.zone_means(*args, world.par[i], t.acoef[r], t.inv_dmax[r], t.coh, imt[r],
-                      t.pairs[r, :, : t.npair[r]], world._coef, fast[i])  # fmt: skip
+        fk.zone_means(*args, world.par[i], r, t.acoef, t.inv_dmax[r], t.coh, imt, t.pairs,
+                      t.npair[r], world._coef, world._kbar, fast[i])  # fmt: skip
         f0, f1 = fast[i, 0], fast[i, 1]
         rc = bk._relative(world.rel_cov[i], fast[i, 2])  # at this pose's direct share
         fast[i, 2:] = (rc[0] * f0 * f0, rc[1] * f0 * f1, rc[2] * f1 * f1)

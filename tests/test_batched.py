@@ -18,6 +18,7 @@ from auralservo.batched import (
     Episode,
     EpisodeRanges,
 )
+from auralservo.batched import _fast_step as fk
 from auralservo.batched import _kernels as bk
 from auralservo.core.estimates import CircleEstimate
 from auralservo.core.geometry import MicPair
@@ -129,8 +130,9 @@ def test_the_batched_law_refuses_what_it_does_not_run():
                                   "paper-quadrotor"])  # fmt: skip
 def test_the_fast_modes_mean_energies_are_the_full_models(name):
     """The fast mode's own image sum must stay the engine's model: if the engine's physics
-    changes, this fails until ``batched._kernels.zone_means`` follows. Without the coherent
-    pairs (a zero coherence table in both) they agree to the fitted polynomials' 1e-4;
+    changes, this fails until ``batched._fast_step._means`` follows. Without the coherent
+    pairs (a zero coherence table in both) they agree within 0.6 % per pose and 0.1 % on
+    average (the reflections' mean kernel energy, the cubic air table);
     with them, the fast mode keeps only the floor/ceiling pairs: within 2 dB at every pose
     and 0.1 dB on average."""
     sc = load_scenario(name)
@@ -147,32 +149,36 @@ def test_the_fast_modes_mean_energies_are_the_full_models(name):
     full, fast = np.zeros(5), np.zeros(5)
     zone = sc["environment"]["zones"][0]
     lx, ly = zone["size"][:2]
-    level = []
+    level, dev = [], []
     for i in range(world.n):
         r = world.room[i]
         pose = (rng.uniform(0.05, lx - 0.05), rng.uniform(0.05, ly - 0.05), rng.uniform(-3, 3))
         mics = np.array(bk._mics(*pose, *world._geom.tolist()))
         args = (*world.source[i].tolist(), *mics.tolist(), math.cos(world.facing[i]),
-                math.sin(world.facing[i]), 0.0)  # fmt: skip
+                math.sin(world.facing[i]))  # fmt: skip
         sl = slice(img_off[r], img_off[r + 1])
         tables = (img[sl], g[g_off[r]:g_off[r + 1]], wbv[wbv_off[r]:wbv_off[r + 1]], world._kern)
-        fast_rest = (t.acoef[r], t.inv_dmax[r])
-        pairs = t.pairs[r, :, : t.npair[r]]
+        fast_rest = (t.acoef, t.inv_dmax[r])
         # the engine's own kernel, on the engine's packed parameters (scalars and tables)
         par = world.engine_par(i)
-        s_full = ek.zone_stats(*args, par, *tables, full)
-        s_fast = bk.zone_means(*args, world.par[i], *fast_rest, t.coh, imt[r], pairs, world._coef,
-                               fast)  # fmt: skip
+        s_full = ek.zone_stats(*args, 0.0, par, *tables, full)
+        s_fast = fk.zone_means(*args, world.par[i], r, *fast_rest, t.coh, imt, t.pairs,
+                               t.npair[r], world._coef, world._kbar, fast)  # fmt: skip
         assert s_full == s_fast
         if s_full != ek.OK:
             continue
         level.append(10 * np.log10(fast[:2] / full[:2]))
         at = int(par[ek.P_COHAT])
         par[at : at + int(par[ek.P_COHN])] = 0.0  # no coherent pairs
-        ek.zone_stats(*args, par, *tables, full)
-        bk.zone_means(*args, world.par[i], *fast_rest, np.zeros_like(t.coh), imt[r], pairs,
-                      world._coef, fast)  # fmt: skip
-        np.testing.assert_allclose(fast[:2], full[:2], rtol=1e-4)
+        ek.zone_stats(*args, 0.0, par, *tables, full)
+        fk.zone_means(*args, world.par[i], r, *fast_rest, np.zeros_like(t.coh), imt, t.pairs,
+                      t.npair[r], world._coef, world._kbar, fast)  # fmt: skip
+        # the reflections take the kernel energy's mean (it spans 0.979-1.0 over the
+        # fractional delays) and the air table is a cubic (within 0.45 %): measured within
+        # 0.5 % at single poses (paper-quadrotor's room), unbiased on average
+        np.testing.assert_allclose(fast[:2], full[:2], rtol=6e-3)
+        dev.append(fast[:2] / full[:2] - 1.0)
+    assert abs(np.mean(dev)) < 1e-3
     level = np.array(level)
     assert len(level) > 40
     assert np.abs(level).max() < 2.0 and np.abs(level.mean(axis=0)).max() < 0.1
@@ -200,7 +206,7 @@ def test_the_fast_modes_padded_image_rows_change_neither_the_means_nor_the_pairs
     room = world._rooms[0]
     plain = np.ascontiguousarray(room.img.T, dtype=np.float32)
     padded = room.imt
-    assert (padded.shape[1] - 1) % bk.LANES == 0 and padded.shape[1] > plain.shape[1]
+    assert padded.shape[1] % bk.LANES == 0 and padded.shape[1] > plain.shape[1]
     np.testing.assert_array_equal(padded[:, : plain.shape[1]], plain)
     np.testing.assert_array_equal(bk.vertical_pairs(padded, world.height, world.mics.height),
                                   room.pairs)  # fmt: skip
@@ -209,10 +215,11 @@ def test_the_fast_modes_padded_image_rows_change_neither_the_means_nor_the_pairs
     for i in range(world.n):
         mics = bk._mics(*world.pose[i].tolist(), *world._geom.tolist())
         args = (*world.source[i].tolist(), *mics, math.cos(world.facing[i]),
-                math.sin(world.facing[i]), 0.0, world.par[i], room.acoef, room.inv_dmax,
+                math.sin(world.facing[i]), world.par[i], 0, room.acoef[None], room.inv_dmax,
                 world._coh)  # fmt: skip
-        assert bk.zone_means(*args, plain, room.pairs, world._coef, a) == ek.OK
-        assert bk.zone_means(*args, padded, room.pairs, world._coef, b) == ek.OK
+        rest = (room.pairs[None], room.pairs.shape[1], world._coef, world._kbar)
+        assert fk.zone_means(*args, plain[None], *rest, a) == ek.OK
+        assert fk.zone_means(*args, padded[None], *rest, b) == ek.OK
         assert np.all(a[:3] > 0.0)
         np.testing.assert_allclose(b[:3], a[:3], rtol=1e-6)  # float32 sums, reordered
 
@@ -342,3 +349,49 @@ def test_the_fast_modes_unicycle_is_the_full_models_to_rounding():
         assert -math.pi < b[i, 2] <= math.pi
         np.testing.assert_allclose(m_b, m_a, rtol=0, atol=1e-12)
     assert 0 < hits < n
+
+
+def test_the_fast_step_moves_as_the_full_model_and_draws_as_the_engine():
+    """The fast mode's staged step (``_fast_step``): with the same commands, the same poses
+    and wall hits as the full model's (its heading's cosine and sine kept and rotated,
+    renormalised: to rounding over 60 steps, turns beyond the Taylor range included);
+    each window the engine's draw from the step's statistics and the robot's deviates."""
+    sc = load_scenario("paper-positioning")
+    n = 96
+    fast = BatchedWorld(sc, n, ranges=ROOMY, mode="fast")
+    full = BatchedWorld(sc, n, ranges=ROOMY)
+    fast.reset(4)
+    full.reset(4)
+    rng = np.random.default_rng(2)
+    omega = rng.choice([0.0, 1.0, 20.0], n) * rng.uniform(-1.0, 1.0, n)  # 20 rad/s: > 0.5 rad
+    cmd = np.column_stack([rng.uniform(-1.0, 1.0, n), omega])
+    hits = 0
+    for _ in range(60):
+        running = fast.status == RUNNING
+        cursor = fast.cursor.copy()
+        fast.step(cmd)
+        full.step(cmd)
+        np.testing.assert_array_equal(fast.status, full.status)
+        np.testing.assert_allclose(fast.pose[:, :2], full.pose[:, :2], rtol=0, atol=1e-12)
+        wrapped = np.remainder(fast.pose[:, 2] - full.pose[:, 2] + math.pi, 2 * math.pi) - math.pi
+        assert np.abs(wrapped).max() < 1e-12
+        heard = running & (fast.status != COLLISION)
+        hits += int(np.count_nonzero(running & (fast.status == COLLISION)))
+        assert np.isnan(fast.energies[running & ~heard]).all()
+        for i in np.flatnonzero(heard):
+            st, c = fast.stats[i], cursor[i]
+            want = bk._draw(*st, fast.normals[i, c], fast.normals[i, c + 1])
+            np.testing.assert_allclose(fast.energies[i], want, rtol=1e-13)
+    assert hits > 5  # some robots hit a wall
+
+
+def test_the_fast_steps_table_search_is_the_per_robot_one():
+    rng = np.random.default_rng(3)
+    tab = np.zeros((1, 8, 4))
+    tab[0, :, 0] = np.sort(rng.uniform(0.1, 0.6, 8))
+    tab[0, 3, 0] = tab[0, 2, 0]  # a repeated share
+    tab[0, :, 1:] = rng.uniform(0.5, 2.0, (8, 3))
+    shares = np.concatenate([rng.uniform(0.0, 0.7, 200), tab[0, :, 0]])
+    for s in shares:
+        np.testing.assert_allclose(fk._relative_at(tab, 0, s), bk._relative(tab[0], s),
+                                   rtol=1e-15)  # fmt: skip

@@ -1,21 +1,31 @@
-"""The fast mode's step, stage by stage over chunks of robots (numba).
+"""The batched world's fast mode, stage by stage over chunks of robots (numba).
+
+The model (the world's module doc): the mean energies per pose from the engine's images
+and air absorption (:func:`_means`), of the coherent pairs only the room's fixed
+floor/ceiling pairs (:func:`._kernels.vertical_pairs`), the tail's scale from the
+engine's ``tail_scale_at``, the covariance relative to the mean interpolated in the
+direct path's share from a per-episode table (:func:`share_table`), the engine's draw.
 
 :func:`run_fast` (parallel over chunks) and :func:`run_fast_serial` (the calling thread)
-step the fast mode of :mod:`._kernels` (its model: :func:`._kernels.zone_means_into`,
-:func:`._kernels._relative`, :func:`._kernels._draw_fast`, :func:`._kernels._move_fast`,
-which stay the per-robot reference these are tested against). Each chunk of
-:data:`._kernels.CHUNK` robots runs its stages one after the other, each a loop over the
-chunk's robots that indexes the whole arrays (no per-robot views: a view costs a
-reference count's increment and decrement, calls into numba's runtime):
+run it. Each chunk of :data:`._kernels.CHUNK` robots runs its stages one after the
+other, each a loop over the chunk's robots that indexes the whole arrays (no per-robot
+views, which cost a reference count's increment and decrement, calls into numba's
+runtime); the per-robot forms in :mod:`._kernels` (:func:`._kernels._move_fast`,
+:func:`._kernels._relative`, :func:`._kernels._draw_fast`) are what they are tested
+against:
 
 1. the unicycle (:func:`_move_chunk`): the arc of :func:`._kernels._move` with no
    transcendental call: each robot's heading cosine and sine are kept in ``heading``
    and rotated by the turn (Taylor polynomials, :func:`._kernels._turn`; libm beyond
    0.5 rad, in a separate loop), renormalised each step; the walls' inner-box test is
    branch-free, the margin ring checked only near a wall;
-2. the means (:func:`_means`, per robot): the image sum vectorized over the images, in
-   single precision with the reciprocal square root's estimate and one Newton step
-   (:func:`_image_rows`) instead of a square root and a division;
+2. the means (:func:`_means`, per robot): one loop over the images, the direct path
+   included, that the compiler vectorizes (:func:`_image_rows`): single precision, the
+   reciprocal square root's estimate and a Newton step instead of a square root and a
+   division, the air table as a polynomial of degree :data:`._kernels.AIR_DEGREE`, and
+   the kernel energy (a polynomial in the fractional delay) only on the direct path and
+   the coherent pairs' times: the reflections take its mean (:func:`kernel_mean`), as
+   their fractional delays are spread over [0, 1);
 3. the relative covariance (a branch-free search of the table) and the draw.
 """
 
@@ -51,23 +61,40 @@ def kernel_mean(coef: np.ndarray) -> float:
     return float(sum(c[k] / (k + 1) for k in range(0, c.size, 2)))
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=ROWS_MATH)
-def _image_rows(j0, cx, cy, cz, a0x, a0y, a0z, a1x, a1y, a1z, imt, r, extra, min_d2, spm, p, q,
-                fx, fy, acoef, inv_dmax, wk):  # fmt: skip  # pragma: no cover - compiled
-    """Both microphones' sums over the images ``j0..n-1`` of room ``r`` (``imt``: (rooms,
-    7, n)) of the energy without the source power and without the kernel's:
-    :func:`._kernels._image_rows` with ``1 / sqrt(d2)`` and ``1 / (geo + extra)`` by
-    their estimates and a Newton step (``ROWS_MATH``), the gain ``p + q cos`` from the
-    reciprocal distance, a horizontal source axis ``(fx, fy, 0)``, and no kernel
-    energy (the caller weights the sums: :func:`kernel_mean`). ``wk`` as there."""
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=ROWS_MATH, inline="always")
+def _path(ax, ay, az, ix, iy, iz, ux, uy, dmp, min_d2, extra, inside, p, q, inv_dmax, b
+          ):  # fmt: skip  # pragma: no cover - compiled
+    """One image's energy at one microphone, without the source power and the kernel's,
+    and its path length: ``inside`` (the source in the zone, ``extra`` = 0) spares the
+    division (the reciprocal distance is then the reciprocal square root's)."""
+    one = np.float32(1.0)
+    two = np.float32(2.0)
+    dx = ax - ix
+    dy = ay - iy
+    dz = az - iz
+    d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
+    rg = one / np.sqrt(d2)
+    if inside:
+        dist = d2 * rg
+        rd = rg
+    else:
+        dist = d2 * rg + extra
+        rd = one / dist
+    gain = p + q * ((dx * ux + dy * uy) * rg)
+    y = min(two * dist * inv_dmax - one, one)
+    ag = ((b[0] * y + b[1]) * y + b[2]) * y + b[3]  # AIR_DEGREE = 3
+    return (dmp * ag) * (gain * gain) * (rd * rd), dist
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=ROWS_MATH, inline="always")
+def _rows(j0, inside, cx, cy, cz, a0x, a0y, a0z, a1x, a1y, a1z, imt, r, extra, min_d2, spm, p, q,
+          fx, fy, acoef, inv_dmax, wk):  # fmt: skip  # pragma: no cover - compiled
+    """The loop of :func:`_image_rows` (``inside``: see :func:`_path`)."""
     f4 = np.float32
     cx, cy, cz, extra, min_d2, spm = f4(cx), f4(cy), f4(cz), f4(extra), f4(min_d2), f4(spm)
     a0x, a0y, a0z, a1x, a1y, a1z = f4(a0x), f4(a0y), f4(a0z), f4(a1x), f4(a1y), f4(a1z)
     p, q, fx, fy, inv_dmax = f4(p), f4(q), f4(fx), f4(fy), f4(inv_dmax)
-    one = f4(1.0)
-    two = f4(2.0)
-    b0, b1, b2, b3 = acoef[r, 0], acoef[r, 1], acoef[r, 2], acoef[r, 3]
-    b4, b5 = acoef[r, 4], acoef[r, 5]
+    b = (acoef[r, 0], acoef[r, 1], acoef[r, 2], acoef[r, 3])
     n = imt.shape[2]
     acc0 = f4(0.0)
     acc1 = f4(0.0)
@@ -81,37 +108,38 @@ def _image_rows(j0, cx, cy, cz, a0x, a0y, a0z, a1x, a1y, a1z, imt, r, extra, min
         ux = sx * fx
         uy = sy * fy
         dmp = imt[r, 6, j]
-        # left microphone
-        dx = a0x - ix
-        dy = a0y - iy
-        dz = a0z - iz
-        d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
-        rg = one / np.sqrt(d2)
-        dist = d2 * rg + extra
-        rd = one / dist
-        gain = p + q * ((dx * ux + dy * uy) * rg)
-        y = min(two * dist * inv_dmax - one, one)
-        ag = ((((b0 * y + b1) * y + b2) * y + b3) * y + b4) * y + b5
-        amp2 = (dmp * ag) * (gain * gain) * (rd * rd)
+        amp2, dist = _path(a0x, a0y, a0z, ix, iy, iz, ux, uy, dmp, min_d2, extra, inside, p, q,
+                           inv_dmax, b)  # fmt: skip
         acc0 += amp2
         wk[0, j] = amp2
         wk[1, j] = dist * spm
-        # right microphone
-        dx = a1x - ix
-        dy = a1y - iy
-        dz = a1z - iz
-        d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
-        rg = one / np.sqrt(d2)
-        dist = d2 * rg + extra
-        rd = one / dist
-        gain = p + q * ((dx * ux + dy * uy) * rg)
-        y = min(two * dist * inv_dmax - one, one)
-        ag = ((((b0 * y + b1) * y + b2) * y + b3) * y + b4) * y + b5
-        amp2 = (dmp * ag) * (gain * gain) * (rd * rd)
+        amp2, dist = _path(a1x, a1y, a1z, ix, iy, iz, ux, uy, dmp, min_d2, extra, inside, p, q,
+                           inv_dmax, b)  # fmt: skip
         acc1 += amp2
         wk[2, j] = amp2
         wk[3, j] = dist * spm
     return float(acc0), float(acc1)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=ROWS_MATH)
+def _image_rows(j0, cx, cy, cz, a0x, a0y, a0z, a1x, a1y, a1z, imt, r, extra, min_d2, spm, p, q,
+                fx, fy, acoef, inv_dmax, wk):  # fmt: skip  # pragma: no cover - compiled
+    """Both microphones' sums over the images ``j0..n-1`` of room ``r`` of the energy
+    without the source power and the kernel's, ``dmp air(d) (p + q cos)^2 / d^2`` for the
+    path length ``d`` (``geo + extra``), in single precision: one branch-free loop over
+    the image rows ``imt`` ((rooms, 7, n): signs, offsets, squared damping; float32) that
+    the compiler vectorizes (``ROWS_MATH``), ``1 / sqrt`` by its estimate and a Newton
+    step, no division when the source is in the zone (``extra`` = 0), the air table as
+    the polynomial ``acoef[r]`` in ``y = min(2 d / d_max - 1, 1)``. The source's axis is
+    horizontal, ``(fx, fy, 0)``; the gain's cosine is not clamped (it lies in [-1, 1]
+    but for rounding). Each image's energy goes to ``wk[0, j]`` (left) and ``wk[2, j]``
+    (right), its arrival time (samples) to ``wk[1, j]`` and ``wk[3, j]``, for the
+    direct path and the coherent pairs. Omnidirectional: ``p = 1, q = 0``."""
+    if extra == 0.0:
+        return _rows(j0, True, cx, cy, cz, a0x, a0y, a0z, a1x, a1y, a1z, imt, r, extra, min_d2,
+                     spm, p, q, fx, fy, acoef, inv_dmax, wk)  # fmt: skip
+    return _rows(j0, False, cx, cy, cz, a0x, a0y, a0z, a1x, a1y, a1z, imt, r, extra, min_d2, spm,
+                 p, q, fx, fy, acoef, inv_dmax, wk)  # fmt: skip
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -125,15 +153,18 @@ def _kernel_energy(t, coef):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _direct(ax, ay, az, px, py, pz, imt, r, min_d2, spm, p, q, fx, fy, fz, coef, acoef, inv_dmax
+def _direct(ax, ay, az, px, py, pz, imt, r, min_d2, spm, p, q, fx, fy, coef, acoef, inv_dmax
             ):  # fmt: skip  # pragma: no cover - compiled
-    """:func:`._kernels._direct` on room ``r`` of ``imt`` and ``acoef`` (no views)."""
+    """The direct path at one microphone when it is not image 0 of the rows (a
+    microphone near a wall, or the source outside the zone), in double precision:
+    (energy, energy without the kernel's, arrival time in samples), without the source
+    power."""
     dx = ax - px
     dy = ay - py
     dz = az - pz
     d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
     geo = math.sqrt(d2)
-    cos = (dx * (imt[r, 0, 0] * fx) + dy * (imt[r, 1, 0] * fy) + dz * (imt[r, 2, 0] * fz)) / geo
+    cos = (dx * (imt[r, 0, 0] * fx) + dy * (imt[r, 1, 0] * fy)) / geo
     cos = min(max(cos, -1.0), 1.0)
     gain = abs(p + q * cos)
     y = min(2.0 * geo * inv_dmax - 1.0, 1.0)
@@ -147,8 +178,9 @@ def _direct(ax, ay, az, px, py, pz, imt, r, min_d2, spm, p, q, fx, fy, fz, coef,
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _pair_sum(wk, row, pairs, r, npair, coh, inv_dx, span):  # pragma: no cover - compiled
-    """:func:`._kernels._pair_sum` over room ``r``'s first ``npair`` pairs of ``pairs``
-    ((rooms, 2, k))."""
+    """``sum a_i a_j rho(|t_i - t_j|)`` over room ``r``'s first ``npair`` pairs of
+    ``pairs`` ((rooms, 2, k)), from the energies ``wk[row]`` (``a = sqrt``) and times
+    ``wk[row + 1]``; the engine's coherence table ``coh``."""
     top = coh.size - 1.0
     total = 0.0
     for k in range(npair):
@@ -165,11 +197,16 @@ def _pair_sum(wk, row, pairs, r, npair, coh, inv_dx, span):  # pragma: no cover 
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, r, acoef, inv_dmax, coh,
-           imt, pairs, npair, coef, kbar, out, o, wk):  # fmt: skip  # pragma: no cover - compiled
-    """:func:`._kernels.zone_means_into` for room ``r`` of the stacked tables (``imt``
-    (rooms, 7, n), ``acoef`` (rooms, .), ``pairs`` (rooms, 2, k), ``npair`` of them are
-    the room's), written to ``out[o, 0:3]``; ``par``: the robot's scalars."""
+def _means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, par, r, acoef, inv_dmax, coh, imt,
+           pairs, npair, coef, kbar, out, o, wk):  # fmt: skip  # pragma: no cover - compiled
+    """The fast mode's mean energies (``out[o, 0:2]``) and the direct path's share of the
+    energy (``out[o, 2]``) for the source at ``s`` facing ``(fx, fy, 0)`` and the
+    microphones ``m0``, ``m1``: the mean part of ``_energy_kernels.zone_stats`` (tested
+    against it), simplified (module doc). Room ``r`` of the stacked tables (``imt``
+    (rooms, 7, n), ``acoef`` (rooms, AIR_DEGREE + 1), ``inv_dmax = 1 / d_max``,
+    ``pairs`` (rooms, 2, k), ``npair`` of them the room's), ``coef`` the kernel-energy
+    polynomial, ``kbar`` its mean; ``par``: the robot's scalars; ``wk``: (4, n) float32
+    scratch. Returns ``zone_stats``'s status codes."""
     ok, x0, y0, z0, x1, y1, z1, r0x, r0y, r0z, r1x, r1y, r1z, px, py, pz, cx, cy, cz, extra = (
         ek.zone_geometry(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, par)
     )
@@ -195,12 +232,12 @@ def _means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, r, acoef, 
         r0 = kbar * (s0 - a0)
         r1 = kbar * (s1 - a1)
     else:
-        d0, a2, t = _direct(x0, y0, z0, px, py, pz, imt, r, min_d2, spm, p, q, fx, fy, fz,
-                            coef, acoef, inv_dmax)  # fmt: skip
+        d0, a2, t = _direct(x0, y0, z0, px, py, pz, imt, r, min_d2, spm, p, q, fx, fy, coef,
+                            acoef, inv_dmax)  # fmt: skip
         wk[0, 0] = a2
         wk[1, 0] = t
-        d1, a2, t = _direct(x1, y1, z1, px, py, pz, imt, r, min_d2, spm, p, q, fx, fy, fz,
-                            coef, acoef, inv_dmax)  # fmt: skip
+        d1, a2, t = _direct(x1, y1, z1, px, py, pz, imt, r, min_d2, spm, p, q, fx, fy, coef,
+                            acoef, inv_dmax)  # fmt: skip
         wk[2, 0] = a2
         wk[3, 0] = t
         s0, s1 = _image_rows(1, cx, cy, cz, r0x, r0y, r0z, r1x, r1y, r1z, imt, r, extra, min_d2,
@@ -225,12 +262,15 @@ def _means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, r, acoef, 
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def zone_means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, r, acoef, inv_dmax,
+def zone_means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, par, r, acoef, inv_dmax,
                coh, imt, pairs, npair, coef, kbar, out):  # fmt: skip  # pragma: no cover - compiled
-    """:func:`_means` with its scratch allocated, to ``out[0:3]`` (``out`` (1, 5))."""
+    """:func:`_means` with its scratch allocated, to ``out[0:3]``."""
     wk = np.empty((4, imt.shape[2]), dtype=np.float32)
-    return _means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, r, acoef, inv_dmax,
-                  coh, imt, pairs, npair, coef, kbar, out, 0, wk)  # fmt: skip
+    buf = np.zeros((1, 5))
+    status = _means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, par, r, acoef, inv_dmax,
+                    coh, imt, pairs, npair, coef, kbar, buf, 0, wk)  # fmt: skip
+    out[:3] = buf[0, :3]
+    return status
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -262,9 +302,8 @@ def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv,
         a = ek.zone_stats_into(src[0], src[1], src[2], m[0], m[1], m[2], m[3], m[4], m[5], fx,
                                fy, 0.0, par, air, coh, img, g, wbv, kern, full, fs,
                                iscr)  # fmt: skip
-        b = _means(src[0], src[1], src[2], m[0], m[1], m[2], m[3], m[4], m[5], fx, fy, 0.0, par,
-                   r, acoef, inv_dmax, coh, imt, pairs, npair, coef, kbar, means, 0,
-                   wk)  # fmt: skip
+        b = _means(src[0], src[1], src[2], m[0], m[1], m[2], m[3], m[4], m[5], fx, fy, par, r,
+                   acoef, inv_dmax, coh, imt, pairs, npair, coef, kbar, means, 0, wk)  # fmt: skip
         if a != ek.OK or b != ek.OK:  # both ends are inside the workspace
             for c in range(4):
                 tab[k, c] = tab[k - 1, c] if k > 0 else 0.0
@@ -439,7 +478,7 @@ def _chunk_fast(
         i = idx[k]
         r = room[i]
         got = _means(source[i, 0], source[i, 1], source[i, 2], mic[0, k], mic[1, k], height,
-                     mic[2, k], mic[3, k], height, fxy[i, 0], fxy[i, 1], 0.0, par[i], r, acoef,
+                     mic[2, k], mic[3, k], height, fxy[i, 0], fxy[i, 1], par[i], r, acoef,
                      inv_dmax[r], coh, imt, pairs, npair[r], coef, kbar, stats, i, wk)  # fmt: skip
         if got != ek.OK:
             mic[4, k] = _SKIP

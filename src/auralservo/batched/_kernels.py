@@ -16,14 +16,12 @@ of the scenario's workspace, and the engine's draw (gamma marginals by Wilson-Hi
 joined by a Gaussian copula: ``EnergyEngine._draw``), fed with each robot's own normal
 deviates.
 
-The fast mode (:func:`run_fast`) evaluates only the mean energies (:func:`zone_means`):
-the images and the air absorption as the engine, in single precision, with the
-kernel-energy and air tables as fitted polynomials so that the image sum vectorizes; of
-the coherent pairs only the room's fixed floor/ceiling pairs (:func:`vertical_pairs`); the
-tail's scale from the engine's ``tail_scale_at``. The covariance relative to the mean
-comes from a per-episode table against the direct path's share of the energy
-(:func:`_relative`), and the unicycle takes two transcendental calls instead of seven
-(:func:`_move_fast`).
+The fast mode's step is :mod:`._fast_step`; here are its room tables (the fitted
+kernel-energy and air polynomials, the fixed floor/ceiling pairs :func:`vertical_pairs`,
+the padded image rows :func:`pad_rows`) and the per-robot forms of its relative
+covariance (:func:`_relative`), draw (:func:`_draw_fast`) and unicycle
+(:func:`_move_fast`, two transcendental calls instead of seven), which the step is
+tested against.
 """
 
 from __future__ import annotations
@@ -53,8 +51,10 @@ _BIN = ek.BIN
 #: the fast mode (fitted to the engine's table: within 4e-5 of its linear interpolation).
 KERNEL_DEGREE = 6
 #: Degree of the polynomial in path length that stands for a room's air table in the fast
-#: mode (within 4e-5 of its linear interpolation in the built-in rooms).
-AIR_DEGREE = 5
+#: mode: within 0.45 % of its linear interpolation in the built-in rooms, 0.19 % within
+#: 20 m (0.02 and 0.008 dB; degree 5 was within 0.004 %, but each degree costs a
+#: multiply-add per image path, about 8 % of the image sum).
+AIR_DEGREE = 3
 #: Two images are a coherent pair of the fast mode when they share their horizontal
 #: mirror part and their vertical path parts differ by less than this (m), at the room's
 #: source and microphone heights: the floor/ceiling images that coincide in pairs.
@@ -94,7 +94,7 @@ def vertical_pairs(imt: np.ndarray, source_z: float, mic_z: float) -> np.ndarray
 
 
 #: The fast mode's image sum runs in vectors of this many single-precision lanes (AVX2);
-#: :func:`pad_rows` makes the reflections a multiple of it, so no scalar remainder is left.
+#: :func:`pad_rows` makes the images a multiple of it, so no scalar remainder is left.
 LANES = 8
 #: Where the padding images lie (m, x offset of the first; each next one this much further):
 #: far from any room, so that no two of them are alike and none forms a coherent pair.
@@ -103,199 +103,17 @@ PAD_OFFSET = 1000.0
 
 def pad_rows(imt: np.ndarray, lanes: int = LANES) -> np.ndarray:
     """The image rows ``imt`` ((7, n): image 0 the direct path, then the reflections),
-    with zero-damping columns appended until the reflections are a multiple of ``lanes``:
-    their energy is exactly zero, so the sums are unchanged (but for the order of the
-    additions), and :func:`_image_rows`'s loop runs in whole vectors. Each pad has a
+    with zero-damping columns appended until the images (the direct path included) are a
+    multiple of ``lanes``: their energy is exactly zero, so the sums are unchanged (but
+    for the order of the additions), and the fast step's image loop
+    (:func:`._fast_step._image_rows`, from image 0) runs in whole vectors. Each pad has a
     distinct offset far outside the room, so :func:`vertical_pairs` never pairs them."""
-    k = (-(imt.shape[1] - 1)) % lanes
+    k = (-imt.shape[1]) % lanes
     pad = np.zeros((imt.shape[0], k), dtype=imt.dtype)
     pad[3] = PAD_OFFSET * (1.0 + np.arange(k))
     pad[4] = PAD_OFFSET
     pad[5] = PAD_OFFSET
     return np.ascontiguousarray(np.concatenate([imt, pad], axis=1))
-
-
-@njit(cache=True, nogil=True, error_model="numpy", fastmath={"reassoc", "contract"})
-def _image_rows(cx, cy, cz, a0x, a0y, a0z, a1x, a1y, a1z, imt, extra, min_d2, spm, p, q, fx,
-                fy, fz, coef, acoef, inv_dmax, wk):  # fmt: skip  # pragma: no cover - compiled
-    """Both microphones' sums over the reflections (images 1..n-1), without the source
-    power: one branch-free loop over the image table's rows ``imt`` ((7, n): signs,
-    offsets, squared damping) that the compiler vectorizes (sums reassociated; no table
-    lookup: the kernel energy and the air's gain are polynomials, ``coef`` and ``acoef``).
-    In single precision (``imt``, ``coef``, ``acoef`` and ``wk`` float32; the scalars are
-    converted): twice the lanes of double precision, and results within about 1e-6.
-    One square root and one division per image and microphone (the gain's cosine is not
-    clamped: it lies in [-1, 1] but for rounding). Each image's energy without the
-    kernel's goes to ``wk[0, j]`` (left) and ``wk[2, j]``
-    (right), its arrival time (samples) to ``wk[1, j]`` and ``wk[3, j]``, for the
-    coherent pairs. Omnidirectional: ``p = 1, q = 0``."""
-    f4 = np.float32
-    cx, cy, cz, extra, min_d2, spm = f4(cx), f4(cy), f4(cz), f4(extra), f4(min_d2), f4(spm)
-    a0x, a0y, a0z, a1x, a1y, a1z = f4(a0x), f4(a0y), f4(a0z), f4(a1x), f4(a1y), f4(a1z)
-    p, q, fx, fy, fz, inv_dmax = f4(p), f4(q), f4(fx), f4(fy), f4(fz), f4(inv_dmax)
-    one = f4(1.0)
-    two = f4(2.0)
-    # the polynomials' coefficients as scalars: Horner's rule unrolled (KERNEL_DEGREE = 6,
-    # AIR_DEGREE = 5)
-    k0, k1, k2, k3, k4, k5, k6 = coef[0], coef[1], coef[2], coef[3], coef[4], coef[5], coef[6]
-    b0, b1, b2, b3, b4, b5 = acoef[0], acoef[1], acoef[2], acoef[3], acoef[4], acoef[5]
-    n = imt.shape[1]
-    acc0 = f4(0.0)
-    acc1 = f4(0.0)
-    for j in range(1, n):
-        sx = imt[0, j]
-        sy = imt[1, j]
-        sz = imt[2, j]
-        ix = sx * cx + imt[3, j]
-        iy = sy * cy + imt[4, j]
-        iz = sz * cz + imt[5, j]
-        ux = sx * fx
-        uy = sy * fy
-        uz = sz * fz
-        dmp = imt[6, j]
-        # left microphone
-        dx = a0x - ix
-        dy = a0y - iy
-        dz = a0z - iz
-        d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
-        geo = np.sqrt(d2)
-        dist = geo + extra
-        gg = p * geo + q * (dx * ux + dy * uy + dz * uz)  # the gain |p + q cos|, times geo
-        t = dist * spm
-        x = two * (t - np.floor(t)) - one
-        ke = (((((k0 * x + k1) * x + k2) * x + k3) * x + k4) * x + k5) * x + k6
-        y = min(two * dist * inv_dmax - one, one)
-        ag = ((((b0 * y + b1) * y + b2) * y + b3) * y + b4) * y + b5
-        amp2 = (dmp * ag) * (gg * gg) / (dist * dist * d2)  # one division
-        acc0 += ke * amp2
-        wk[0, j] = amp2
-        wk[1, j] = t
-        # right microphone
-        dx = a1x - ix
-        dy = a1y - iy
-        dz = a1z - iz
-        d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
-        geo = np.sqrt(d2)
-        dist = geo + extra
-        gg = p * geo + q * (dx * ux + dy * uy + dz * uz)  # the gain |p + q cos|, times geo
-        t = dist * spm
-        x = two * (t - np.floor(t)) - one
-        ke = (((((k0 * x + k1) * x + k2) * x + k3) * x + k4) * x + k5) * x + k6
-        y = min(two * dist * inv_dmax - one, one)
-        ag = ((((b0 * y + b1) * y + b2) * y + b3) * y + b4) * y + b5
-        amp2 = (dmp * ag) * (gg * gg) / (dist * dist * d2)  # one division
-        acc1 += ke * amp2
-        wk[2, j] = amp2
-        wk[3, j] = t
-    return float(acc0), float(acc1)
-
-
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _direct(ax, ay, az, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef, acoef, inv_dmax
-            ):  # fmt: skip  # pragma: no cover - compiled
-    """The direct path at one microphone, without the source power: (energy, energy
-    without the kernel's, arrival time in samples)."""
-    dx = ax - px
-    dy = ay - py
-    dz = az - pz
-    d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
-    geo = math.sqrt(d2)
-    cos = (dx * (imt[0, 0] * fx) + dy * (imt[1, 0] * fy) + dz * (imt[2, 0] * fz)) / geo
-    cos = min(max(cos, -1.0), 1.0)
-    gain = abs(p + q * cos)
-    y = min(2.0 * geo * inv_dmax - 1.0, 1.0)
-    ag = acoef[0]
-    for c in range(1, acoef.size):
-        ag = ag * y + acoef[c]
-    amp2 = (imt[6, 0] / d2) * ag * (gain * gain)
-    t = geo * spm
-    x = 2.0 * (t - math.floor(t)) - 1.0
-    ke = coef[0]
-    for c in range(1, coef.size):
-        ke = ke * x + coef[c]
-    return ke * amp2, amp2, t
-
-
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _pair_sum(wk, row, pairs, coh, inv_dx, span):  # pragma: no cover - compiled
-    """``sum a_i a_j rho(|t_i - t_j|)`` over the fixed ``pairs`` ((2, k)), from the energies
-    ``wk[row]`` (``a = sqrt``) and times ``wk[row + 1]``; the engine's coherence table."""
-    top = coh.size - 1.0
-    total = 0.0
-    for k in range(pairs.shape[1]):
-        i = pairs[0, k]
-        j = pairs[1, k]
-        dt = abs(float(wk[row + 1, i]) - float(wk[row + 1, j]))
-        u = min(dt * inv_dx, top)
-        k_c = min(int(u), coh.size - 2)
-        w_c = u - k_c
-        rho = (1.0 - w_c) * coh[k_c] + w_c * coh[k_c + 1]
-        term = math.sqrt(float(wk[row, i]) * float(wk[row, j])) * rho
-        total += term if dt <= span else 0.0
-    return total
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def zone_means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, acoef, inv_dmax, coh,
-               imt, pairs, coef, out):  # fmt: skip  # pragma: no cover - compiled
-    """:func:`zone_means_into` with its scratch allocated."""
-    return zone_means_into(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, acoef,
-                           inv_dmax, coh, imt, pairs, coef, out,
-                           np.empty((4, imt.shape[1]), dtype=np.float32))  # fmt: skip
-
-
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def zone_means_into(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, acoef, inv_dmax,
-                    coh, imt, pairs, coef, out, wk):  # fmt: skip  # pragma: no cover - compiled
-    """The fast mode's mean energies (``out[0:2]``) and the direct path's share of the
-    energy (``out[2]``): no bins, no tail lookups.
-
-    The mean part of ``_energy_kernels.zone_stats`` (tested against it), simplified: the
-    images and the air absorption as there, but the kernel-energy and air tables replaced
-    by the polynomials ``coef`` and ``acoef`` (:func:`kernel_polynomial`,
-    :func:`air_polynomial`; ``inv_dmax = 1 / d_max``) and the sums reassociated, so that
-    the image sum vectorizes; and of the coherent pairs only the room's fixed
-    :func:`vertical_pairs` (the engine's coherence table ``coh``), not the pairs that
-    come within the kernel's span at some poses only. The tail's scale is the engine's
-    (``_energy_kernels.tail_scale_at``). ``par``: the scalars; ``imt``: the image table
-    transposed, (7, n); ``wk``: (4, n) scratch. Returns ``zone_stats``'s status codes.
-    """
-    ok, x0, y0, z0, x1, y1, z1, r0x, r0y, r0z, r1x, r1y, r1z, px, py, pz, cx, cy, cz, extra = (
-        ek.zone_geometry(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, par)
-    )
-    if not ok:
-        return ek.MIC_OUTSIDE
-    spm = par[_P_SPM]
-    min_d2 = par[_P_MIND2]
-    power = par[_P_SIGNAL]
-    cardioid = par[_P_MODE] == 1.0
-    p = par[_P_P] if cardioid else 1.0  # omnidirectional: gain |1 + 0 cos| = 1
-    q = 1.0 - p
-    d0, a2, t = _direct(x0, y0, z0, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef,
-                        acoef, inv_dmax)  # fmt: skip
-    wk[0, 0] = a2
-    wk[1, 0] = t
-    d1, a2, t = _direct(x1, y1, z1, px, py, pz, imt, min_d2, spm, p, q, fx, fy, fz, coef,
-                        acoef, inv_dmax)  # fmt: skip
-    wk[2, 0] = a2
-    wk[3, 0] = t
-    r0, r1 = _image_rows(cx, cy, cz, r0x, r0y, r0z, r1x, r1y, r1z, imt, extra, min_d2, spm, p, q,
-                         fx, fy, fz, coef, acoef, inv_dmax, wk)  # fmt: skip
-    coh_dx = par[ek.P_COHDX]
-    span = (coh.size - 1) * coh_dx
-    inv_dx = 1.0 / coh_dx
-    c0 = _pair_sum(wk, 0, pairs, coh, inv_dx, span)
-    c1 = _pair_sum(wk, 2, pairs, coh, inv_dx, span)
-    e_img0 = power * (d0 + r0 + 2.0 * c0)
-    e_img1 = power * (d1 + r1 + 2.0 * c1)
-    tail_scale = ek.tail_scale_at(par, extra, px, py, pz, x0, y0, z0, x1, y1, z1)
-    e_tail = par[_P_ETAIL] * tail_scale
-    noise = par[_P_NOISE] + par[_P_SELF]
-    g1 = par[_P_GAIN]
-    out[0] = (e_img0 + e_tail) + noise
-    out[1] = g1 * ((e_img1 + e_tail) + noise)
-    out[2] = power * (d0 + d1) / (e_img0 + e_img1 + 2.0 * (e_tail + noise))  # the direct share
-    return ek.OK
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -399,17 +217,6 @@ def _heard(i, stats, normals, cursor, energies):  # pragma: no cover - compiled
     cursor[i] = c + 2
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _heard_fast(i, stats, normals, cursor, energies):  # pragma: no cover - compiled
-    """:func:`_heard` with :func:`_draw_fast` (the fast mode)."""
-    c = cursor[i]
-    st = stats[i]
-    e0, e1 = _draw_fast(st[0], st[1], st[2], st[3], st[4], normals[i, c], normals[i, c + 1])
-    energies[i, 0] = e0
-    energies[i, 1] = e1
-    cursor[i] = c + 2
-
-
 @njit(cache=True, nogil=True, error_model="numpy")
 def _hear(
     i, m, source, fxy, room, par, img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all,
@@ -430,32 +237,6 @@ def _hear(
         energies[i, 1] = np.nan
         return
     _heard(i, stats, normals, cursor, energies)
-
-
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _hear_fast(
-    i, m, source, fxy, room, par, acoef, inv_dmax, pairs, npair, coh, imt_all, coef, rel_cov,
-    normals, cursor, stats, energies, wk,
-):  # fmt: skip  # pragma: no cover - compiled
-    """:func:`_hear` in the fast mode: means, the relative covariance at their direct
-    share, then one draw."""
-    r = room[i]
-    st = stats[i]
-    status = zone_means_into(source[i, 0], source[i, 1], source[i, 2], m[0], m[1], m[2], m[3],
-                             m[4], m[5], fxy[i, 0], fxy[i, 1], 0.0, par[i], acoef[r],
-                             inv_dmax[r], coh, imt_all[r], pairs[r, :, :npair[r]], coef, st,
-                             wk)  # fmt: skip
-    if status != ek.OK:
-        energies[i, 0] = np.nan
-        energies[i, 1] = np.nan
-        return
-    m0 = st[0]
-    m1 = st[1]
-    r00, r01, r11 = _relative(rel_cov[i], st[2])
-    st[2] = r00 * m0 * m0
-    st[3] = r01 * m0 * m1
-    st[4] = r11 * m1 * m1
-    _heard_fast(i, stats, normals, cursor, energies)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -582,32 +363,6 @@ def _chunk(
             status[i] = TIMEOUT if steps[i] >= limit else RUNNING
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def _chunk_fast(
-    ch, n, which, moving, command, dt, limit, steps, pose, source, fxy, geom, box, ring, room,
-    par, acoef, inv_dmax, pairs, npair, coh, imt_all, coef, rel_cov, normals, cursor, stats,
-    energies, status,
-):  # fmt: skip  # pragma: no cover - compiled
-    """:func:`_chunk` in the fast mode (:func:`_move_fast`, :func:`_hear_fast`)."""
-    wk = np.empty((4, imt_all.shape[2]), dtype=np.float32)
-    for k in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
-        if moving:
-            i = k
-            if status[i] != RUNNING:
-                continue
-            ok, m = _move_fast(i, command, dt, steps, pose, geom, box, ring, room, energies,
-                               status)  # fmt: skip
-            if not ok:
-                continue
-        else:
-            i = which[k]
-            m = _mics(pose[i, 0], pose[i, 1], pose[i, 2], geom[0], geom[1], geom[2])
-        _hear_fast(i, m, source, fxy, room, par, acoef, inv_dmax, pairs, npair, coh, imt_all,
-                   coef, rel_cov, normals, cursor, stats, energies, wk)  # fmt: skip
-        if moving:
-            status[i] = TIMEOUT if steps[i] >= limit else RUNNING
-
-
 @njit(cache=True, parallel=True, nogil=True, error_model="numpy")
 def run(
     n, which, moving, command, dt, limit, steps, pose, source, fxy, geom, box, ring, room, par,
@@ -641,32 +396,6 @@ def run_serial(
                air_off, coh, kern, normals, cursor, stats, energies, status)  # fmt: skip
 
 
-@njit(cache=True, parallel=True, nogil=True, error_model="numpy")
-def run_fast(
-    n, which, moving, command, dt, limit, steps, pose, source, fxy, geom, box, ring, room, par,
-    acoef, inv_dmax, pairs, npair, coh, imt_all, coef, rel_cov, normals, cursor, stats,
-    energies, status,
-):  # fmt: skip  # pragma: no cover - compiled
-    """:func:`run` in the fast mode."""
-    for ch in prange((n + CHUNK - 1) // CHUNK):
-        _chunk_fast(ch, n, which, moving, command, dt, limit, steps, pose, source, fxy, geom,
-                    box, ring, room, par, acoef, inv_dmax, pairs, npair, coh, imt_all, coef,
-                    rel_cov, normals, cursor, stats, energies, status)  # fmt: skip
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def run_fast_serial(
-    n, which, moving, command, dt, limit, steps, pose, source, fxy, geom, box, ring, room, par,
-    acoef, inv_dmax, pairs, npair, coh, imt_all, coef, rel_cov, normals, cursor, stats,
-    energies, status,
-):  # fmt: skip  # pragma: no cover - compiled
-    """:func:`run_fast` on the calling thread."""
-    for ch in range((n + CHUNK - 1) // CHUNK):
-        _chunk_fast(ch, n, which, moving, command, dt, limit, steps, pose, source, fxy, geom,
-                    box, ring, room, par, acoef, inv_dmax, pairs, npair, coh, imt_all, coef,
-                    rel_cov, normals, cursor, stats, energies, status)  # fmt: skip
-
-
 def _drop_stale_cache(*dispatchers) -> None:
     """Numba's disk cache checks the stamp of this file only, not that of the engine's
     kernel which these functions compile in: when ``_energy_kernels.py`` changes, drop
@@ -693,6 +422,4 @@ def _drop_stale_cache(*dispatchers) -> None:
             pass
 
 
-_drop_stale_cache(_scratch, _heard, _heard_fast, _hear, _hear_fast, _move, _move_fast, _chunk,
-                  _chunk_fast, run, run_serial, run_fast, run_fast_serial, zone_means,
-                  zone_means_into)
+_drop_stale_cache(_scratch, _heard, _hear, _move, _move_fast, _chunk, run, run_serial)
