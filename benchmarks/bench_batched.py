@@ -55,12 +55,16 @@ from numba import njit
 
 from auralservo.acoustics import _energy_kernels as ek
 from auralservo.batched import RUNNING, BatchedServo, BatchedWorld
-from auralservo.batched import _fast_step as fk
 from auralservo.batched import _kernels as bk
 from auralservo.batched import _law_kernel as lk
 from auralservo.experiments.build import ScenarioBuild
 from auralservo.experiments.schema import load_scenario
 from auralservo.loop import drive
+
+try:  # the fast mode's step (the stage table's; a --baseline tree may predate it)
+    from auralservo.batched import _fast_step as fk
+except ImportError:  # pragma: no cover - only the --rate child of an older tree
+    fk = None
 
 SCENARIO = "paper-positioning"
 RANGES = {"start_x": (3.5, 6.5), "start_y": (1.5, 4.5), "start_theta": (2.6, 3.7)}

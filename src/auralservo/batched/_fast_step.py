@@ -47,6 +47,15 @@ CHUNK = bk.CHUNK
 #: root's and reciprocal's estimates refined by one Newton step: about 2e-7 relative).
 ROWS_MATH = {"reassoc", "contract", "arcp", "afn"}
 
+#: The turn's Taylor coefficients, cos a = sum _COS[k] a^2k, sin a = a sum _SIN[k] a^2k, up
+#: to a^14 and a^15 (for |a| <= 0.5 rad the next terms are below 1e-16), as
+#: :func:`._kernels._turn`, with the factorials' reciprocals as constants (no division).
+_COS = tuple((-1.0) ** k / math.factorial(2 * k) for k in range(7))
+_SIN = tuple((-1.0) ** k / math.factorial(2 * k + 1) for k in range(7))
+_C7 = -1.0 / math.factorial(14)
+_S7 = -1.0 / math.factorial(15)
+_INV_TWO_PI = 0.5 / math.pi
+
 # a heard robot's flag in the chunk's scratch
 _SKIP = 0.0
 _HEARD = 1.0
@@ -351,13 +360,15 @@ def _move_chunk(lo, hi, command, dt, steps, pose, heading, geom, box, room, stat
     half = 0.5 * geom[1]
     two_pi = 2.0 * math.pi
     for i in range(lo, hi):  # the turns' cosine and sine, Taylor polynomials (|a| <= 0.5)
-        k = i - lo
         a = command[i, 1] * dt
         a2 = a * a
-        mic[0, k] = 1.0 - a2 / 2.0 * (1.0 - a2 / 12.0 * (1.0 - a2 / 30.0 * (1.0 - a2 / 56.0 * (
-            1.0 - a2 / 90.0 * (1.0 - a2 / 132.0 * (1.0 - a2 / 182.0))))))
-        mic[1, k] = a * (1.0 - a2 / 6.0 * (1.0 - a2 / 20.0 * (1.0 - a2 / 42.0 * (
-            1.0 - a2 / 72.0 * (1.0 - a2 / 110.0 * (1.0 - a2 / 156.0 * (1.0 - a2 / 210.0)))))))
+        c = _C7
+        s = _S7
+        for k in range(6, -1, -1):  # unrolled by the compiler: constant bounds
+            c = c * a2 + _COS[k]
+            s = s * a2 + _SIN[k]
+        mic[0, i - lo] = c
+        mic[1, i - lo] = a * s
     for i in range(lo, hi):  # larger turns: libm, as _turn
         a = command[i, 1] * dt
         if abs(a) > 0.5:
@@ -385,7 +396,7 @@ def _move_chunk(lo, hi, command, dt, steps, pose, heading, geom, box, room, stat
         xn = x + u * dt * (c * ch - s * sh) if straight else x + rr * (s1 - s)
         yn = y + u * dt * (s * ch + c * sh) if straight else y - rr * (c1 - c)
         tn = theta + a
-        tn -= two_pi * math.floor((tn + math.pi) / two_pi)
+        tn -= two_pi * math.floor((tn + math.pi) * _INV_TWO_PI)
         tn = math.pi if tn == -math.pi else tn  # atan2's range, (-pi, pi]
         nrm = 1.5 - 0.5 * (c1 * c1 + s1 * s1)
         c1 *= nrm
