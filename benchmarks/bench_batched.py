@@ -327,7 +327,7 @@ def stages(repeats: int) -> dict[str, float]:
         c = time.perf_counter()
         world.step(small)
         best = min(best, time.perf_counter() - c)
-    out["Python + dispatch of world.step (per robot at N = 4096)"] = best / n
+    out["Python + dispatch of world.step, none running (fast: + the unicycle)"] = best / n
     return out
 
 

@@ -12,9 +12,11 @@ Modes:
 - ``"full"`` (the default): each window's mean and covariance come from the energy
   engine's own kernel at the robot's pose, on the engine's tables of its room, shared by
   all robots in that room.
-- ``"fast"``: the mean energies are computed per pose from the same images and air
-  absorption, in single precision, with the kernel-energy and air tables as fitted
-  polynomials (within 4e-5), so that the image sum vectorizes; of the coherent image pairs
+- ``"fast"`` (:mod:`._fast_step`): the mean energies are computed per pose from the same
+  images and air absorption, in single precision, with the air table as a fitted cubic
+  (within 0.45 %) and the kernel-energy table as a fitted polynomial (within 4e-5) on the
+  direct path, the reflections at its mean over the fractional delays (the kernel energy
+  spans 0.979-1.0), so that the image sum vectorizes; of the coherent image pairs
   it keeps only the floor/ceiling images that coincide in pairs (the same horizontal mirror
   image, equal vertical paths: a fixed list per room), and drops the pairs that come within
   the kernel's span at particular poses only. The window fluctuation's covariance relative
