@@ -206,7 +206,7 @@ class BatchedWorld:
             air = np.full(2, air[0] if air.size else 1.0)
         self._coh = coh
         pairs = bk.vertical_pairs(img.T, self.height, self.mics.height)
-        # the fast mode's image sum runs in single precision (``_kernels._image_rows``), in
+        # the fast mode's image sum runs in single precision (``_fast_step._image_rows``), in
         # whole vectors (``_kernels.pad_rows``)
         imt = bk.pad_rows(np.ascontiguousarray(img.T, dtype=np.float32))
         acoef, d_max = bk.air_polynomial(air, float(par[ek.P_AIRDR]) if air.size > 2 else 1.0)
