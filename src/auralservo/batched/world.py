@@ -12,9 +12,11 @@ Modes:
 - ``"full"`` (the default): each window's mean and covariance come from the energy
   engine's own kernel at the robot's pose, on the engine's tables of its room, shared by
   all robots in that room.
-- ``"fast"``: the mean energies are computed per pose from the same images and air
-  absorption, in single precision, with the kernel-energy and air tables as fitted
-  polynomials (within 4e-5), so that the image sum vectorizes; of the coherent image pairs
+- ``"fast"`` (:mod:`._fast_step`): the mean energies are computed per pose from the same
+  images and air absorption, in single precision, with the air table as a fitted cubic
+  (within 0.45 %) and the kernel-energy table as a fitted polynomial (within 4e-5) on the
+  direct path, the reflections at its mean over the fractional delays (the kernel energy
+  spans 0.979-1.0), so that the image sum vectorizes; of the coherent image pairs
   it keeps only the floor/ceiling images that coincide in pairs (the same horizontal mirror
   image, equal vertical paths: a fixed list per room), and drops the pairs that come within
   the kernel's span at particular poses only. The window fluctuation's covariance relative
@@ -45,6 +47,7 @@ from ..acoustics import _energy_kernels as ek
 from ..experiments.build import WALL_MARGIN, ScenarioBuild
 from ..experiments.schema import Scenario, load_scenario
 from ..simulation.driver import teach_pose
+from . import _fast_step as fk
 from . import _kernels as bk
 from ._packed import packed_zone
 from .episodes import Episode, EpisodeRanges, base_episode, scenario_for, validity
@@ -163,6 +166,7 @@ class BatchedWorld:
         self._kern = None
         n = self.n
         self.pose = np.zeros((n, 3))
+        self._heading = np.zeros((n, 2))  # cos and sin of pose[:, 2] (the fast mode's)
         self.source = np.zeros((n, 3))
         self.facing = np.zeros(n)
         self._fxy = np.zeros((n, 2))  # cos and sin of the source's heading
@@ -203,7 +207,7 @@ class BatchedWorld:
             air = np.full(2, air[0] if air.size else 1.0)
         self._coh = coh
         pairs = bk.vertical_pairs(img.T, self.height, self.mics.height)
-        # the fast mode's image sum runs in single precision (``_kernels._image_rows``), in
+        # the fast mode's image sum runs in single precision (``_fast_step._image_rows``), in
         # whole vectors (``_kernels.pad_rows``)
         imt = bk.pad_rows(np.ascontiguousarray(img.T, dtype=np.float32))
         acoef, d_max = bk.air_polynomial(air, float(par[ek.P_AIRDR]) if air.size > 2 else 1.0)
@@ -211,6 +215,7 @@ class BatchedWorld:
         self._rooms.append(_Room(par, img, g, wbv, box, imt, air, acoef, 1.0 / d_max, pairs))
         self._kern = kern
         self._coef = bk.kernel_polynomial(kern).astype(np.float32)
+        self._kbar = fk.kernel_mean(self._coef)  # the fast mode's reflections' kernel energy
         self._room_of[rt60] = len(self._rooms) - 1
         self._packed = None
         return self._room_of[rt60]
@@ -308,6 +313,7 @@ class BatchedWorld:
         room = self._rooms[r]
         self.room[i] = r
         self.pose[i] = ep.start
+        self._heading[i] = (math.cos(ep.start[2]), math.sin(ep.start[2]))
         self.source[i] = (ep.source[0], ep.source[1], self.height)
         self.facing[i] = ep.heading
         self._fxy[i] = (math.cos(ep.heading), math.sin(ep.heading))
@@ -336,7 +342,7 @@ class BatchedWorld:
                       room.wbv, self._kern, out)  # fmt: skip
         m0, m1 = out[0], out[1]
         self.desired_energy[i] = 0.5 * m0 + 0.5 * m1  # E* taught at the mean, rho* = 1
-        self.rel_cov[i] = self._share_table(ep, tp, par, room)
+        self.rel_cov[i] = self._share_table(ep, tp, par, r)
         rng = np.random.default_rng(acoustic_ss)
         self._rngs[i] = rng
         self.normals[i] = rng.standard_normal(BUFFER)
@@ -346,8 +352,8 @@ class BatchedWorld:
         self.episodes[i] = ep
         self.acoustic_seeds[i] = acoustic_ss
 
-    def _share_table(self, ep: Episode, teach, par: np.ndarray, room: _Room) -> np.ndarray:
-        """The fast mode's table (:func:`._kernels.share_table`): from the desired pose to
+    def _share_table(self, ep: Episode, teach, par: np.ndarray, r: int) -> np.ndarray:
+        """The fast mode's table (:func:`._fast_step.share_table`): from the desired pose to
         the start, the direct share of the energy and the full model's relative
         covariance, sorted by share."""
         off = self.mics.offset
@@ -357,10 +363,13 @@ class BatchedWorld:
         far = np.array([x + off * math.cos(th), y + off * math.sin(th)])
         src = np.array([ep.source[0], ep.source[1], self.height])
         tab = np.zeros((SHARES, 4))
-        bk.share_table(src, math.cos(ep.heading), math.sin(ep.heading), near, far,
+        t = self._tables()
+        room = self._rooms[r]
+        fk.share_table(src, math.cos(ep.heading), math.sin(ep.heading), near, far,
                        np.array(ep.start, dtype=float), self._geom, par, room.air, self._coh,
-                       room.img, room.g, room.wbv, self._kern, room.imt, room.pairs, self._coef,
-                       room.acoef, room.inv_dmax, tab)  # fmt: skip
+                       room.img, room.g, room.wbv, self._kern, t.imt, r, t.pairs,
+                       int(t.npair[r]), self._coef, self._kbar, t.acoef, room.inv_dmax,
+                       tab)  # fmt: skip
         return tab
 
     def _refill(self) -> None:
@@ -379,9 +388,10 @@ class BatchedWorld:
                 self._fxy, self._geom, t.box, self._ring, self.room, self.par)  # fmt: skip
         tail = (self.normals, self.cursor, self.stats, self.energies, self.status)
         if self.mode == "fast":
-            f = bk.run_fast_serial if serial else bk.run_fast
-            f(*head, t.acoef, t.inv_dmax, t.pairs, t.npair, t.coh, t.imt, self._coef,
-              self.rel_cov, *tail)  # fmt: skip
+            f = fk.run_fast_serial if serial else fk.run_fast
+            f(n, which, moving, cmd, self.dt, self.limit, self.steps, self.pose, self._heading,
+              *head[8:], t.acoef, t.inv_dmax, t.pairs, t.npair, t.coh, t.imt, self._coef,
+              self._kbar, self.rel_cov, *tail)  # fmt: skip
         else:
             f = bk.run_serial if serial else bk.run
             f(*head, t.img, t.img_off, t.g, t.g_off, t.wbv, t.wbv_off, t.air, t.air_off, t.coh,
