@@ -205,8 +205,8 @@ def test_continuous_speech_is_read_at_its_loudest_without_aging(tmp_path, mics):
     """The synthetic speech with its pauses removed (about 97 % of the windows hold
     speech): the syllable average over the last heard windows lets one loud window refuse
     every quieter one until the burst ends, and a burst that never pauses never ends; the
-    energy read is the loudest windows', the robot stops far (seed 1: 0.40 m off on the
-    paper's pair, 0.33 m on the other). Aged over time: 0.013 and 0.037 m (the test
+    energy read is the loudest windows', the robot stops far (seed 1: 0.43 m off on the
+    paper's pair, 0.80 m on the other). Aged over time: 0.039 and 0.034 m (the test
     below, seed 1)."""
     latched = _wav_run(tmp_path, False, 1, {**WAV_FIX, "servo.activity.aging": False}, mics)
     assert _final_error(latched) > 0.2
@@ -218,9 +218,9 @@ def test_a_wav_of_synthetic_speech_is_reached_as_well_as_the_same_speech_continu
     """Speech written to a WAV (voiced syllables, fricatives, pauses between words; about
     60 % of the windows hold speech), read by the signal engine through soundfile, from
     1.63 m, with WAV_FIX: over seeds 1-4 its final distance error is within 1.5 times that
-    of the same speech with its pauses removed (0.022 against 0.039 m on the paper's pair,
-    0.034 against 0.033 m on the other; README). Continuous white noise under the same
-    options ends 0.005-0.006 m off: against it the bar is not met."""
+    of the same speech with its pauses removed (0.034 against 0.045 m on the paper's pair,
+    0.032 against 0.032 m on the other; README). Continuous white noise under the same
+    options ends 0.006-0.007 m off: against it the bar is not met."""
     talking = [_wav_run(tmp_path, True, seed, WAV_FIX, mics) for seed in SEEDS]
     continuous = [_wav_run(tmp_path, False, seed, WAV_FIX, mics) for seed in SEEDS]
     assert all(r.end_reason == "timeout" for r in talking + continuous)
