@@ -380,11 +380,36 @@ def measure_walking_wav(options: dict = WAV_FIX, seeds=(2, 3), n_jobs: int = 2) 
     return "\n".join(lines)
 
 
+#: The walking speaker under the paper's law: WAV_FIX without the feed-forward, whose rate
+#: estimate takes speech's changes of level (a word's onset after a pause) for the source's
+#: motion and drives the robot away (walls within 2-6 s, README).
+WAV_WALK = {**WAV_FIX, "servo.feedforward.enabled": False}
+
+
+def test_a_walking_wav_speaker_is_followed_as_well_as_the_same_speech_continuous(tmp_path):
+    """The speaker walking 0.1 m/s across the lab room (`intermittent-following`, signal
+    engine, image order 1, 40 s), the WAV with its pauses against the same speech without
+    them, under the paper's law with WAV_FIX (other pair, seed 2: 0.128 against 0.163 m over
+    the second half; seeds 2-5 on both pairs within the ratio, and against white noise
+    too, README). With the feed-forward on, the same run ends against a wall."""
+    for signal, pauses in (("talking", True), ("continuous", False)):
+        audio = synth_speech(46.0, 16_000, np.random.default_rng(4), pauses)
+        soundfile.write(tmp_path / f"walk-{signal}.wav",
+                        (0.5 * audio / np.max(np.abs(audio))).astype(np.float32), 16_000)
+    talking = float(_walking_cell(str(tmp_path), WAV_WALK, "talking", "other", 2))
+    continuous = float(_walking_cell(str(tmp_path), WAV_WALK, "continuous", "other", 2))
+    assert talking <= 1.5 * continuous and talking < 0.2
+    with_ff = _walking_cell(str(tmp_path), WAV_FIX, "talking", "other", 2)
+    assert "wall" in with_ff
+
+
 if __name__ == "__main__":  # PYTHONPATH=src python tests/test_beyond_intermittent.py [--walking]
     import sys
 
-    if "--walking" in sys.argv:  # --ild: the ILD instead of the ITD
-        ild = {**WAV_FIX, "servo.task": "ild+energy"}
-        print(measure_walking_wav(ild if "--ild" in sys.argv else WAV_FIX))
+    if "--walking" in sys.argv:  # --ild: the ILD instead of the ITD; --paper-law: WAV_WALK
+        base = WAV_WALK if "--paper-law" in sys.argv else WAV_FIX
+        ild = {**base, "servo.task": "ild+energy"}
+        seeds = (2, 3, 4, 5) if "--paper-law" in sys.argv else (2, 3)
+        print(measure_walking_wav(ild if "--ild" in sys.argv else base, seeds=seeds))
     else:
         print(measure_wav_speech())
