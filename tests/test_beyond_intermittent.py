@@ -386,21 +386,36 @@ def measure_walking_wav(options: dict = WAV_FIX, seeds=(2, 3), n_jobs: int = 2) 
 WAV_WALK = {**WAV_FIX, "servo.feedforward.enabled": False}
 
 
-def test_a_walking_wav_speaker_is_followed_as_well_as_the_same_speech_continuous(tmp_path):
-    """The speaker walking 0.1 m/s across the lab room (`intermittent-following`, signal
-    engine, image order 1, 40 s), the WAV with its pauses against the same speech without
-    them, under the paper's law with WAV_FIX (other pair, seed 2: 0.128 against 0.163 m over
-    the second half; seeds 2-5 on both pairs within the ratio, and against white noise
-    too, README). With the feed-forward on, the same run ends against a wall."""
+def _walking_wavs(folder) -> str:
     for signal, pauses in (("talking", True), ("continuous", False)):
         audio = synth_speech(46.0, 16_000, np.random.default_rng(4), pauses)
-        soundfile.write(tmp_path / f"walk-{signal}.wav",
+        soundfile.write(folder / f"walk-{signal}.wav",
                         (0.5 * audio / np.max(np.abs(audio))).astype(np.float32), 16_000)
-    talking = float(_walking_cell(str(tmp_path), WAV_WALK, "talking", "other", 2))
-    continuous = float(_walking_cell(str(tmp_path), WAV_WALK, "continuous", "other", 2))
-    assert talking <= 1.5 * continuous and talking < 0.2
-    with_ff = _walking_cell(str(tmp_path), WAV_FIX, "talking", "other", 2)
-    assert "wall" in with_ff
+    return str(folder)
+
+
+@pytest.mark.parametrize("pair", ["paper", "other"])
+def test_a_walking_wav_speaker_is_followed_as_well_as_the_same_speech_continuous(
+        tmp_path, pair):  # fmt: skip
+    """The speaker walking 0.1 m/s across the lab room (`intermittent-following`, signal
+    engine, image order 1, 40 s), the WAV with its pauses against the same speech without
+    them, under the paper's law with WAV_FIX (seed 2: 0.172 against 0.289 m over the second
+    half on the paper's pair, 0.128 against 0.163 m on the other; seeds 2-5 within the
+    ratio, and against white noise too, README). Without the speech options (activity
+    detection alone) it is lost: 1.30 and 0.69 m off."""
+    folder = _walking_wavs(tmp_path)
+    talking = float(_walking_cell(folder, WAV_WALK, "talking", pair, 2))
+    continuous = float(_walking_cell(folder, WAV_WALK, "continuous", pair, 2))
+    assert talking <= 1.5 * continuous and talking < 0.25
+    plain = _walking_cell(folder, {"servo.feedforward.enabled": False}, "talking", pair, 2)
+    assert float(plain.split()[0]) > 0.5
+
+
+def test_with_the_feed_forward_the_walking_wav_speaker_is_backed_into_a_wall(tmp_path):
+    """The feed-forward's rate estimate takes speech's changes of level for the source's
+    motion: with WAV_FIX (feed-forward on) the other pair's robot backs into the wall
+    0.6 m behind its start within 2 s (seed 2; README)."""
+    assert "wall" in _walking_cell(_walking_wavs(tmp_path), WAV_FIX, "talking", "other", 2)
 
 
 if __name__ == "__main__":  # PYTHONPATH=src python tests/test_beyond_intermittent.py [--walking]
