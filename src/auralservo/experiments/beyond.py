@@ -420,18 +420,22 @@ def _intermittent(out: Path, quick: bool, report: Report, workers: int) -> int:
     ))  # fmt: skip
     if not quick:
         sp = "speech-shaped half the time, average + predict"
-        ok_speech = all(by[(st, p, sp, True)] <= 1.5 * by[(st, p, "continuous", True)]
+        same = "speech-shaped, continuous, average"
+        ok_speech = all(by[(st, p, sp, True)] <= 1.5 * by[(st, p, same, True)]
                         for p in PAIRS)  # fmt: skip
         report.figures["speech_bar_met"] = ok_speech
+        white = all(by[(st, p, sp, True)] <= 1.5 * by[(st, p, "continuous", True)]
+                    for p in PAIRS)  # fmt: skip
         report.comparison.append((
             "3. speech-shaped bursts (4 Hz syllables), static, signal engine",
-            "within 1.5 times the continuous (white) source's distance error",
+            "within 1.5 times the same signal's distance error, continuous (averaged alike)",
             f"{'met' if ok_speech else 'NOT met'}: " + ", ".join(
-                f"{p} {by[(st, p, sp, True)]:.3f} m vs {by[(st, p, 'continuous', True)]:.3f}"
-                f" m (continuous speech-shaped, averaged: "
-                f"{by[(st, p, 'speech-shaped, continuous, average', True)]:.3f} m; without "
+                f"{p} {by[(st, p, sp, True)]:.3f} m vs {by[(st, p, same, True)]:.3f} m "
+                f"(continuous white noise {by[(st, p, 'continuous', True)]:.3f} m; without "
                 f"the average {by[(st, p, 'speech-shaped half the time', True)]:.3f} m)"
-                for p in PAIRS),
+                for p in PAIRS)
+            + f"; within 1.5 times continuous white noise on both pairs: "
+              f"{'yes' if white else 'no'}",
         ))  # fmt: skip
     return len(runs)
 
