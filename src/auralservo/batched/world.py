@@ -49,6 +49,7 @@ from ..experiments.schema import Scenario, load_scenario
 from ..simulation.driver import teach_pose
 from . import _fast_step as fk
 from . import _kernels as bk
+from ._episode_start import start_episodes
 from ._packed import packed_zone
 from .episodes import Episode, EpisodeRanges, base_episode, scenario_for, validity
 
@@ -102,6 +103,8 @@ class Tables(NamedTuple):
     inv_dmax: np.ndarray  # (rooms,)
     pairs: np.ndarray  # (rooms, 2, most pairs): the fast mode's coherent pairs, padded
     npair: np.ndarray  # (rooms,): how many of them are each room's
+    par: np.ndarray  # the rooms' whole engine parameters (scalars and tables), concatenated
+    par_off: np.ndarray
 
 
 class BatchedWorld:
@@ -184,7 +187,8 @@ class BatchedWorld:
         self.desired_energy = np.ones(n)
         self.episodes: list[Episode | None] = [None] * n
         self.acoustic_seeds: list[np.random.SeedSequence | None] = [None] * n
-        self._streams: list[np.random.SeedSequence] = []
+        # each robot's episode stream: (entropy, spawn key, pool size, children spawned)
+        self._streams: list[tuple] = []
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._packed: tuple | None = None
 
@@ -242,8 +246,10 @@ class BatchedWorld:
             pairs = np.zeros((len(self._rooms), 2, max(1, int(npair.max()))), dtype=np.int64)
             for k, r in enumerate(self._rooms):
                 pairs[k, :, : npair[k]] = r.pairs
+            par, par_off = cat([r.par for r in self._rooms])
             self._packed = Tables(img, img_off, g, g_off, wbv, wbv_off, box, imt, air, air_off,
-                                  self._coh, acoef, inv_dmax, pairs, npair)  # fmt: skip
+                                  self._coh, acoef, inv_dmax, pairs, npair, par,
+                                  par_off)  # fmt: skip
         return self._packed
 
     def engine_par(self, i: int) -> np.ndarray:
@@ -255,7 +261,7 @@ class BatchedWorld:
     def streams(self) -> tuple[np.random.SeedSequence, ...]:
         """Each robot's episode stream (each episode spawns one child of it; see
         :meth:`reset`): read-only, to pass to :meth:`reset_robots` as ``streams``."""
-        return tuple(self._streams)
+        return tuple(self._stream(i) for i in range(len(self._streams)))
 
     @property
     def n_rooms(self) -> int:
@@ -263,14 +269,32 @@ class BatchedWorld:
         return len(self._rooms)
 
     # -- episodes ---------------------------------------------------------------------
+    def _stream(self, i: int) -> np.random.SeedSequence:
+        entropy, key, pool, spawned = self._streams[i]
+        return np.random.SeedSequence(entropy, spawn_key=key, pool_size=pool,
+                                      n_children_spawned=spawned)  # fmt: skip
+
+    def _next_seeds(self, i: int) -> tuple[np.random.SeedSequence, np.random.SeedSequence]:
+        """Robot ``i``'s next episode's (scene, acoustic) seeds: ``stream.spawn(1)[0]
+        .spawn(2)``, built from their spawn keys (the child itself is never needed)."""
+        entropy, key, pool, spawned = self._streams[i]
+        self._streams[i] = (entropy, key, pool, spawned + 1)
+        return (np.random.SeedSequence(entropy, spawn_key=key + (spawned, 0), pool_size=pool),
+                np.random.SeedSequence(entropy, spawn_key=key + (spawned, 1), pool_size=pool))
+
     def reset(self, seed: int | np.random.SeedSequence | None = None) -> np.ndarray:
         """Start a new episode for every robot; returns the first energies ``(n, 2)``.
 
         Robot ``i``'s episodes come from child ``i`` of ``SeedSequence(seed)``: each
         episode spawns one grandchild, split into the scene draw and the acoustic stream.
         """
-        root = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
-        self._streams = root.spawn(self.n)
+        if isinstance(seed, np.random.SeedSequence):  # spawned, as the caller sees it
+            self._streams = [(c.entropy, c.spawn_key, c.pool_size, c.n_children_spawned)
+                             for c in seed.spawn(self.n)]  # fmt: skip
+        else:  # the children's keys, without building them
+            root = np.random.SeedSequence(seed)
+            self._streams = [(root.entropy, root.spawn_key + (i,), root.pool_size, 0)
+                             for i in range(self.n)]  # fmt: skip
         return self.reset_robots(np.arange(self.n))
 
     def reset_robots(self, which: np.ndarray, episodes: list[Episode] | None = None,
@@ -294,21 +318,67 @@ class BatchedWorld:
             for i, ss in zip(which.tolist(), streams):
                 if not isinstance(ss, np.random.SeedSequence):
                     raise TypeError(f"streams: need SeedSequence objects, got {type(ss).__name__}")
-                self._streams[i] = np.random.SeedSequence(
-                    ss.entropy, spawn_key=ss.spawn_key, pool_size=ss.pool_size,
-                    n_children_spawned=ss.n_children_spawned)  # fmt: skip
+                self._streams[i] = (ss.entropy, ss.spawn_key, ss.pool_size,
+                                    ss.n_children_spawned)  # fmt: skip
+        if episodes is not None and len(episodes) != which.size:
+            raise ValueError(f"episodes: need one per robot ({which.size}), got {len(episodes)}")
+        eps = []
         for k, i in enumerate(which.tolist()):
-            scene_ss, acoustic_ss = self._streams[i].spawn(1)[0].spawn(2)
+            scene_ss, acoustic_ss = self._next_seeds(i)
             if episodes is None:
                 ep = self.ranges.draw(np.random.default_rng(scene_ss), self.base, self._valid)
             else:
                 ep = episodes[k]
-            self._start(i, ep, acoustic_ss)
+            rng = np.random.default_rng(acoustic_ss)
+            self._rngs[i] = rng
+            self.normals[i] = rng.standard_normal(BUFFER)
+            self.episodes[i] = ep
+            self.acoustic_seeds[i] = acoustic_ss
+            eps.append(ep)
         if which.size:
+            self._start(which, eps)
             self._observe(which)
         return self.energies
 
-    def _start(self, i: int, ep: Episode, acoustic_ss: np.random.SeedSequence) -> None:
+    def _start(self, which: np.ndarray, eps: list[Episode]) -> None:
+        """The episodes ``eps`` of the robots ``which`` begin (their normals drawn): one
+        compiled call (:func:`._episode_start.start_episodes`) for all of them."""
+        rooms = np.array([self._room_index(ep.rt60) for ep in eps], dtype=np.int64)
+        starts = np.array([ep.start for ep in eps], dtype=float)
+        sources = np.array([ep.source for ep in eps], dtype=float)
+        headings = np.array([ep.heading for ep in eps], dtype=float)
+        noise_div = np.array([math.inf if math.isinf(ep.snr_db) else 10 ** (ep.snr_db / 10)
+                              for ep in eps])  # fmt: skip
+        sn_db = self._self_noise_db
+        self_gain = 0.0 if sn_db <= -150 else 10 ** (sn_db / 10)
+        k = which.size
+        heading, fxy = np.empty((k, 2)), np.empty((k, 2))
+        par, desired = np.empty((k, ek.N_PAR)), np.empty(k)
+        tab = np.zeros((k, SHARES, 4))
+        t = self._tables()
+        start_episodes(starts, sources, headings, self.height, self.teach_distance, self._geom,
+                       rooms, noise_div, self_gain, t.par, t.par_off, t.img, t.img_off, t.g,
+                       t.g_off, t.wbv, t.wbv_off, t.air, t.air_off, t.coh, self._kern, t.imt,
+                       t.pairs, t.npair, self._coef, self._kbar, t.acoef, t.inv_dmax, heading,
+                       fxy, par, desired, tab)  # fmt: skip
+        self.room[which] = rooms
+        self.pose[which] = starts
+        self._heading[which] = heading
+        self.source[which, :2] = sources
+        self.source[which, 2] = self.height
+        self.facing[which] = headings
+        self._fxy[which] = fxy
+        self.par[which] = par
+        self.desired_energy[which] = desired
+        self.rel_cov[which] = tab
+        self.cursor[which] = 0
+        self.steps[which] = 0
+        self.status[which] = RUNNING
+
+    def _start_reference(self, i: int, ep: Episode, acoustic_ss: np.random.SeedSequence
+                         ) -> None:  # fmt: skip
+        """Robot ``i``'s episode ``ep`` begins, one robot at a time in Python: the
+        straightforward form :meth:`_start` is tested against (bit for bit)."""
         r = self._room_index(ep.rt60)
         room = self._rooms[r]
         self.room[i] = r
