@@ -10,7 +10,8 @@ import math
 import numpy as np
 import pytest
 
-from auralservo.batched import BatchedWorld
+from auralservo.batched import BatchedWorld, EpisodeRanges
+from auralservo.batched.episodes import screen, validity
 from auralservo.experiments.schema import load_scenario
 
 WIDE = {"start_x": (1.0, 7.0), "start_y": (1.0, 5.0), "start_theta": (-math.pi, math.pi),
@@ -45,6 +46,10 @@ def test_batched_reset_is_bit_identical_to_the_per_robot_reference(mode):
     ref, streams = _reference(world, seed, 2)
     assert world.n_rooms > 1 and len({ep.snr_db for ep in world.episodes}) == n
     assert world.episodes == ref.episodes
+    redrawn = sum(ep != world.ranges.propose(np.random.default_rng(st.spawn(1)[0].spawn(2)[0]),
+                                             world.base)
+                  for ep, st in zip(world.episodes, np.random.SeedSequence(seed).spawn(n)))
+    assert redrawn > 5  # first tries rejected, drawn again from the same stream
     for name in FIELDS:
         np.testing.assert_array_equal(getattr(world, name), getattr(ref, name), err_msg=name)
     assert np.isfinite(world.energies).all() and (world.rel_cov[:, :, 1] > 0).all()
@@ -70,3 +75,18 @@ def test_episodes_given_must_match_the_robots():
     world.reset(0)
     with pytest.raises(ValueError, match="episodes"):
         world.reset_robots(np.arange(2), episodes=[world.base])
+
+
+def test_the_screen_never_passes_an_episode_validity_rejects():
+    scenario = load_scenario("paper-positioning")
+    ranges = EpisodeRanges({**WIDE, "start_x": (-0.2, 8.2), "source_y": (-0.2, 6.2)})
+    base = BatchedWorld(scenario, 1).base
+    rng = np.random.default_rng(2)
+    eps = [ranges.propose(rng, base) for _ in range(3000)]
+    for d in (0.5, 2.0):
+        valid, clear = validity(scenario, d), screen(scenario, d)
+        ok = np.array([valid(ep) for ep in eps])
+        passed = clear(np.array([ep.start for ep in eps]), np.array([ep.source for ep in eps]),
+                       np.array([ep.heading for ep in eps]))  # fmt: skip
+        assert not (passed & ~ok).any()
+        assert passed.sum() > 0.99 * ok.sum() and ok.sum() < 0.9 * len(eps)  # many to reject

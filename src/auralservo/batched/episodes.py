@@ -14,13 +14,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..experiments.build import ScenarioBuild
+from ..experiments.build import WALL_MARGIN, ScenarioBuild
 from ..experiments.schema import Scenario
 from ..simulation.driver import teach_pose
 from ..simulation.robot import Unicycle
 
 __all__ = ["Episode", "EpisodeRanges", "RANGE_KEYS", "base_episode", "moving_source",
-           "scenario_for", "validity"]  # fmt: skip
+           "scenario_for", "screen", "validity"]  # fmt: skip
 
 #: What a range may be declared for (bounds in m, rad, s and dB).
 RANGE_KEYS = (
@@ -83,34 +83,42 @@ class EpisodeRanges:
         return (f"EpisodeRanges({self.bounds!r}, rt60_step={self.rt60_step}, "
                 f"min_distance={self.min_distance})")  # fmt: skip
 
-    def draw(self, rng: np.random.Generator, base: Episode, valid: Callable[[Episode], bool]
-             ) -> Episode:  # fmt: skip
-        """One episode: every declared key drawn in :data:`RANGE_KEYS` order, then checked."""
+    def draw(self, rng: np.random.Generator, base: Episode, valid: Callable[[Episode], bool],
+             tries: int = MAX_TRIES) -> Episode:  # fmt: skip
+        """One episode: every declared key drawn in :data:`RANGE_KEYS` order, then checked
+        (at most ``tries`` draws)."""
         if not self.bounds:
             return base
-        for _ in range(MAX_TRIES):
-            v = {k: rng.uniform(*self.bounds[k]) if k in self.bounds else None for k in RANGE_KEYS}
-            rt60 = base.rt60 if v["rt60"] is None else self._grid(v["rt60"])
-            ep = Episode(
-                start=(
-                    base.start[0] if v["start_x"] is None else float(v["start_x"]),
-                    base.start[1] if v["start_y"] is None else float(v["start_y"]),
-                    base.start[2] if v["start_theta"] is None else float(v["start_theta"]),
-                ),
-                source=(
-                    base.source[0] if v["source_x"] is None else float(v["source_x"]),
-                    base.source[1] if v["source_y"] is None else float(v["source_y"]),
-                ),
-                heading=base.heading if v["source_heading"] is None else float(
-                    v["source_heading"]),  # fmt: skip
-                rt60=rt60,
-                snr_db=base.snr_db if v["snr_db"] is None else float(v["snr_db"]),
-            )
+        for _ in range(tries):
+            ep = self.propose(rng, base)
             if valid(ep):
                 return ep
         raise ValueError(
             f"ranges: no valid episode in {MAX_TRIES} draws (start inside the walls, source "
             f"and teaching pose inside the room, start >= {self.min_distance} m from the source)"
+        )
+
+    def propose(self, rng: np.random.Generator, base: Episode) -> Episode:
+        """One try of :meth:`draw`, unchecked: the declared keys drawn in
+        :data:`RANGE_KEYS` order (``base`` itself when none is declared)."""
+        if not self.bounds:
+            return base
+        v = {k: rng.uniform(*self.bounds[k]) if k in self.bounds else None for k in RANGE_KEYS}
+        rt60 = base.rt60 if v["rt60"] is None else self._grid(v["rt60"])
+        return Episode(
+            start=(
+                base.start[0] if v["start_x"] is None else float(v["start_x"]),
+                base.start[1] if v["start_y"] is None else float(v["start_y"]),
+                base.start[2] if v["start_theta"] is None else float(v["start_theta"]),
+            ),
+            source=(
+                base.source[0] if v["source_x"] is None else float(v["source_x"]),
+                base.source[1] if v["source_y"] is None else float(v["source_y"]),
+            ),
+            heading=base.heading if v["source_heading"] is None else float(
+                v["source_heading"]),  # fmt: skip
+            rt60=rt60,
+            snr_db=base.snr_db if v["snr_db"] is None else float(v["snr_db"]),
         )
 
     def _grid(self, rt60: float) -> float:
@@ -194,3 +202,57 @@ def validity(scenario: Scenario, min_distance: float) -> Callable[[Episode], boo
         return math.hypot(mid[0] - ep.source[0], mid[1] - ep.source[1]) >= min_distance
 
     return valid
+
+
+#: How far inside every bound :func:`screen` wants an episode (m): well beyond the
+#: rounding differences between its vectorized geometry and :func:`validity`'s.
+SCREEN_SLACK = 1e-9
+
+
+def screen(scenario: Scenario, min_distance: float
+           ) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:  # fmt: skip
+    """``clear(starts, sources, headings)`` ((k, 3), (k, 2), (k,)): a quick, conservative
+    :func:`validity` over k episodes at once. True where the episode is valid with
+    :data:`SCREEN_SLACK` to spare on every bound (start, microphones and teaching pose
+    inside one zone's inner box, source 0.2 m inside a zone, the start's microphone
+    midpoint ``min_distance`` from the source), so that :func:`validity` accepts it too;
+    False where :func:`validity` must decide (near a bound, in a doorway, outside)."""
+    build = ScenarioBuild(scenario)
+    env = build.environment
+    mics = build.mics
+    distance = float(scenario["teach"]["distance"])
+    eps = SCREEN_SLACK
+    if env is None:
+        lo = np.full((1, 2), -np.inf)
+        hi = np.full((1, 2), np.inf)
+    else:
+        lo = np.array([z.origin[:2] for z in env.zones], dtype=float)
+        hi = lo + np.array([z.size[:2] for z in env.zones], dtype=float)
+
+    def in_boxes(x: np.ndarray, y: np.ndarray, margin: float) -> np.ndarray:
+        m = margin + eps
+        return ((x[:, None] >= lo[:, 0] + m) & (x[:, None] <= hi[:, 0] - m)
+                & (y[:, None] >= lo[:, 1] + m) & (y[:, None] <= hi[:, 1] - m)).any(axis=1)
+
+    def clear_pose(x: np.ndarray, y: np.ndarray, th: np.ndarray) -> np.ndarray:
+        c, s = np.cos(th), np.sin(th)
+        mx, my = x + mics.offset * c, y + mics.offset * s
+        hx, hy = -0.5 * mics.spacing * s, 0.5 * mics.spacing * c
+        return (in_boxes(x, y, WALL_MARGIN) & in_boxes(mx + hx, my + hy, WALL_MARGIN)
+                & in_boxes(mx - hx, my - hy, WALL_MARGIN))  # fmt: skip
+
+    def clear(starts: np.ndarray, sources: np.ndarray, headings: np.ndarray) -> np.ndarray:
+        x, y, th = starts[:, 0], starts[:, 1], starts[:, 2]
+        sx, sy = sources[:, 0], sources[:, 1]
+        ok = in_boxes(sx, sy, 0.2)
+        if env is None:
+            ok[:] = True
+        else:  # the teaching pose (teach_pose), facing the source
+            tth = np.arctan2(np.sin(headings + math.pi), np.cos(headings + math.pi))
+            tx = sx + distance * np.cos(headings) - mics.offset * np.cos(tth)
+            ty = sy + distance * np.sin(headings) - mics.offset * np.sin(tth)
+            ok &= clear_pose(x, y, th) & clear_pose(tx, ty, tth)
+        mid_x, mid_y = x + mics.offset * np.cos(th), y + mics.offset * np.sin(th)
+        return ok & (np.hypot(mid_x - sx, mid_y - sy) >= min_distance + eps)
+
+    return clear

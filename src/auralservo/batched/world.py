@@ -51,7 +51,15 @@ from . import _fast_step as fk
 from . import _kernels as bk
 from ._episode_start import start_episodes
 from ._packed import packed_zone
-from .episodes import Episode, EpisodeRanges, base_episode, scenario_for, validity
+from .episodes import (
+    MAX_TRIES,
+    Episode,
+    EpisodeRanges,
+    base_episode,
+    scenario_for,
+    screen,
+    validity,
+)
 
 __all__ = ["BatchedWorld", "BatchStatus", "MODES", "RUNNING", "COLLISION", "TIMEOUT"]
 
@@ -150,6 +158,7 @@ class BatchedWorld:
         self.base = base_episode(scenario)
         self.ranges = ranges if isinstance(ranges, EpisodeRanges) else EpisodeRanges(ranges)
         self._valid = validity(scenario, self.ranges.min_distance)
+        self._screen = screen(scenario, self.ranges.min_distance)
         build = ScenarioBuild(scenario)
         self.mics = build.mics
         self.n = int(n)
@@ -322,23 +331,39 @@ class BatchedWorld:
                                     ss.n_children_spawned)  # fmt: skip
         if episodes is not None and len(episodes) != which.size:
             raise ValueError(f"episodes: need one per robot ({which.size}), got {len(episodes)}")
-        eps = []
+        eps, scene_rngs = [], []
         for k, i in enumerate(which.tolist()):
             scene_ss, acoustic_ss = self._next_seeds(i)
-            if episodes is None:
-                ep = self.ranges.draw(np.random.default_rng(scene_ss), self.base, self._valid)
+            if episodes is None:  # the first try; checked below
+                scene = np.random.default_rng(scene_ss)
+                eps.append(self.ranges.propose(scene, self.base))
+                scene_rngs.append(scene)
             else:
-                ep = episodes[k]
+                eps.append(episodes[k])
             rng = np.random.default_rng(acoustic_ss)
             self._rngs[i] = rng
             self.normals[i] = rng.standard_normal(BUFFER)
-            self.episodes[i] = ep
             self.acoustic_seeds[i] = acoustic_ss
-            eps.append(ep)
+        if episodes is None and self.ranges.bounds and eps:
+            self._check_draws(eps, scene_rngs)
+        for k, i in enumerate(which.tolist()):
+            self.episodes[i] = eps[k]
         if which.size:
             self._start(which, eps)
             self._observe(which)
         return self.energies
+
+    def _check_draws(self, eps: list[Episode], rngs: list[np.random.Generator]) -> None:
+        """``EpisodeRanges.draw``'s check of each first try ``eps[k]``, in place: the
+        screen (:func:`.episodes.screen`) passes most at once; the others are checked one
+        by one and, when invalid, drawn again from their streams ``rngs[k]``, as ``draw``
+        would."""
+        clear = self._screen(np.array([ep.start for ep in eps], dtype=float),
+                             np.array([ep.source for ep in eps], dtype=float),
+                             np.array([ep.heading for ep in eps], dtype=float))  # fmt: skip
+        for k in np.flatnonzero(~clear).tolist():
+            if not self._valid(eps[k]):
+                eps[k] = self.ranges.draw(rngs[k], self.base, self._valid, tries=MAX_TRIES - 1)
 
     def _start(self, which: np.ndarray, eps: list[Episode]) -> None:
         """The episodes ``eps`` of the robots ``which`` begin (their normals drawn): one
