@@ -28,11 +28,15 @@ figures are this machine's at that load.
 
     python benchmarks/bench_batched.py [--quick]
     python benchmarks/bench_batched.py --baseline REV [--rounds K] [--modes fast,full]
+    python benchmarks/bench_batched.py --reset [--baseline REV] [--rounds K]
 
 ``--baseline REV`` measures, instead, this tree against the revision ``REV`` (its ``src``
 exported with ``git archive``) side by side: N = 4096, one thread, each mode, in
 alternating child processes (``--rounds`` of each), and prints the medians and their
 ratio with the load average: a before/after figure that holds under load.
+``--reset`` prints only the cost of a new episode per robot in each mode (256 robots,
+one thread, wall and CPU time, medians of five resets in each of ``--rounds`` child
+processes); with ``--baseline REV``, beside revision ``REV``'s, alternating, with the ratio.
 """
 
 from __future__ import annotations
@@ -87,13 +91,23 @@ def scalar_steps_per_second(repeats: int) -> float:
     return statistics.median(rates)
 
 
-def reset_cost(mode: str, n: int = 256) -> float:
+def reset_cost(mode: str, n: int = 256, repeats: int = 1) -> float:
     """Seconds per robot of a new episode (its draw, noise floor, E*, fast-mode table)."""
+    return reset_costs(mode, n, repeats)[0]
+
+
+def reset_costs(mode: str, n: int = 256, repeats: int = 5) -> tuple[float, float]:
+    """(wall, CPU) seconds per robot of a new episode, the medians of ``repeats`` resets of
+    all ``n`` robots (after one that builds the rooms and compiles)."""
     world = BatchedWorld(load_scenario(SCENARIO), n, ranges=RANGES, mode=mode)
     world.reset(0)
-    t = time.perf_counter()
-    world.reset_robots(np.arange(n))
-    return (time.perf_counter() - t) / n
+    walls, cpus = [], []
+    for _ in range(repeats):
+        t, c = time.perf_counter(), time.process_time()
+        world.reset_robots(np.arange(n))
+        walls.append((time.perf_counter() - t) / n)
+        cpus.append((time.process_time() - c) / n)
+    return statistics.median(walls), statistics.median(cpus)
 
 
 def batched_rate(world: BatchedWorld, law: BatchedServo, steps: int, repeats: int
@@ -410,18 +424,57 @@ def one_rate(mode: str, threads: int, n: int) -> tuple[float, float]:
     return batched_rate(world, law, steps, 3)
 
 
+def _baseline_tree(rev: str, tmp: str) -> dict[str, str]:
+    """``{label: src directory}`` of this tree and of revision ``rev`` exported to ``tmp``."""
+    repo = Path(__file__).resolve().parents[1]
+    blob = subprocess.run(["git", "-C", str(repo), "archive", rev, "src"], check=True,
+                          capture_output=True).stdout  # fmt: skip
+    tar = Path(tmp) / "src.tar"
+    tar.write_bytes(blob)
+    with tarfile.open(tar) as tf:
+        tf.extractall(tmp, filter="data")
+    return {"this tree": str(repo / "src"), f"baseline {rev}": str(Path(tmp) / "src")}
+
+
+def _child(path: str, *args: str) -> list[float]:
+    """The last line of this script run with ``args`` on the tree ``path`` (JSON)."""
+    env = dict(os.environ, PYTHONPATH=path)
+    out = subprocess.run([sys.executable, str(Path(__file__).resolve()), *args], check=True,
+                         capture_output=True, text=True, env=env).stdout  # fmt: skip
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def reset_report(rev: str | None, rounds: int, modes: list[str]) -> None:
+    """The cost of a new episode per robot in each mode (:func:`reset_costs`, 256 robots,
+    one numba thread); with ``rev``, beside revision ``rev``'s in alternating child
+    processes, with the ratio."""
+    print(f"a new episode, 256 robots, one thread; load average {os.getloadavg()[0]:.2f}")
+    with tempfile.TemporaryDirectory() as tmp:
+        here = {"this tree": str(Path(__file__).resolve().parents[1] / "src")}
+        trees = _baseline_tree(rev, tmp) if rev else here
+        for mode in modes:
+            got: dict[str, list[list[float]]] = {k: [] for k in trees}
+            for _ in range(rounds):
+                for label, path in trees.items():
+                    got[label].append(_child(path, "--reset-cost", mode))
+            med = {k: (statistics.median(w for w, _ in v), statistics.median(c for _, c in v))
+                   for k, v in got.items()}  # fmt: skip
+            for label, (wall, cpu) in med.items():
+                print(f"  {mode:4s} {label:24s} {wall * 1e6:6.0f} us per robot (CPU "
+                      f"{cpu * 1e6:.0f} us; over an 800-step episode {wall / 800 * 1e9:.0f} ns "
+                      f"per robot-step)")  # fmt: skip
+            if rev:
+                (w_new, c_new), (w_old, c_old) = med.values()
+                print(f"  {mode:4s} ratio baseline / this tree: wall {w_old / w_new:.2f}x, CPU "
+                      f"{c_old / c_new:.2f}x")  # fmt: skip
+    print(f"load average at the end {os.getloadavg()[0]:.2f}")
+
+
 def against_baseline(rev: str, rounds: int, modes: list[str], n: int = 4096) -> None:
     """This tree against revision ``rev``, alternating child processes (module doc)."""
     here = Path(__file__).resolve()
-    repo = here.parents[1]
     with tempfile.TemporaryDirectory() as tmp:
-        blob = subprocess.run(["git", "-C", str(repo), "archive", rev, "src"], check=True,
-                              capture_output=True).stdout  # fmt: skip
-        tar = Path(tmp) / "src.tar"
-        tar.write_bytes(blob)
-        with tarfile.open(tar) as tf:
-            tf.extractall(tmp, filter="data")
-        trees = {"this tree": str(repo / "src"), f"baseline {rev}": str(Path(tmp) / "src")}
+        trees = _baseline_tree(rev, tmp)
         print(f"N = {n}, one thread; load average {os.getloadavg()[0]:.2f} at the start")
         for mode in modes:
             got: dict[str, list[tuple[float, float]]] = {k: [] for k in trees}
@@ -450,10 +503,20 @@ def main() -> None:
     ap.add_argument("--baseline", metavar="REV", help="compare this tree with revision REV")
     ap.add_argument("--rounds", type=int, default=3, help="child processes per tree and mode")
     ap.add_argument("--modes", default="fast,full", help="modes for --baseline")
+    ap.add_argument("--reset", action="store_true",
+                    help="only the cost of a new episode (with --baseline: beside REV's)")
     ap.add_argument("--rate", nargs=2, metavar=("MODE", "N"), help=argparse.SUPPRESS)
+    ap.add_argument("--reset-cost", metavar="MODE", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.rate:
         print(json.dumps(one_rate(args.rate[0], 1, int(args.rate[1]))))
+        return
+    if args.reset_cost:
+        numba.set_num_threads(1)
+        print(json.dumps(reset_costs(args.reset_cost)))
+        return
+    if args.reset:
+        reset_report(args.baseline, args.rounds, args.modes.split(","))
         return
     if args.baseline:
         against_baseline(args.baseline, args.rounds, args.modes.split(","))
