@@ -44,6 +44,7 @@ def test_batched_reset_is_bit_identical_to_the_per_robot_reference(mode):
     world.reset(seed)
     world.reset_robots(np.arange(n))  # each robot's second episode
     ref, streams = _reference(world, seed, 2)
+    assert (world._pending.size == n) == (mode == "full")  # the full mode's tables wait
     assert world.n_rooms > 1 and len({ep.snr_db for ep in world.episodes}) == n
     assert world.episodes == ref.episodes
     redrawn = sum(ep != world.ranges.propose(np.random.default_rng(st.spawn(1)[0].spawn(2)[0]),

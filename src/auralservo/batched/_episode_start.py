@@ -26,12 +26,13 @@ from . import _kernels as bk
 def start_episodes(starts, sources, headings, height, teach_distance, geom, rooms, noise_div,
                    self_gain, par_cat, par_off, img, img_off, g, g_off, wbv, wbv_off, air,
                    air_off, coh, kern, imt, pairs, npair, coef, kbar, acoef, inv_dmax,
-                   heading_out, fxy_out, par_out, desired_out, tab_out
+                   tables, heading_out, fxy_out, par_out, desired_out, tab_out
                    ):  # fmt: skip  # pragma: no cover - compiled
     """Robot ``k``'s episode (``starts[k]``, source ``sources[k]`` facing ``headings[k]``,
     in room ``rooms[k]``): its heading's cosine and sine, the source's, its parameters'
     scalars (the noise floor: the reference power divided by ``noise_div[k]`` = 10^(SNR/10),
-    inf for none; the self-noise: the reference times ``self_gain``), E* and its table.
+    inf for none; the self-noise: the reference times ``self_gain``), E* and, when
+    ``tables``, its table (``tab_out[k]``, else untouched).
 
     ``par_cat``/``par_off``: the rooms' whole engine parameters (scalars and tables)
     concatenated; the other tables are the world's (``BatchedWorld._tables``)."""
@@ -73,6 +74,8 @@ def start_episodes(starts, sources, headings, height, teach_distance, geom, room
         ek.zone_stats(sx, sy, height, m[0], m[1], m[2], m[3], m[4], m[5], fx, fy, 0.0, full_par,
                       im, gg, wb, kern, out)  # fmt: skip
         desired_out[k] = 0.5 * out[0] + 0.5 * out[1]  # E* taught at the mean, rho* = 1
+        if not tables:
+            continue
         src = np.array([sx, sy, height])
         near = np.array([tx + off * math.cos(tth), ty + off * math.sin(tth)])
         far = np.array([x + off * math.cos(th), y + off * math.sin(th)])

@@ -186,7 +186,8 @@ class BatchedWorld:
         self._no_command = np.zeros((1, 2))
         self.room = np.zeros(n, dtype=np.int64)
         self.par = np.zeros((n, ek.N_PAR))
-        self.rel_cov = np.zeros((n, SHARES, 4))  # the fast mode's table per robot
+        self._rel_cov = np.zeros((n, SHARES, 4))  # the fast mode's table per robot
+        self._pending = np.zeros(0, dtype=np.int64)  # the full mode's tables not yet made
         self.normals = np.zeros((n, BUFFER))
         self.cursor = np.zeros(n, dtype=np.int64)
         self.stats = np.zeros((n, 5))
@@ -260,6 +261,17 @@ class BatchedWorld:
                                   self._coh, acoef, inv_dmax, pairs, npair, par,
                                   par_off)  # fmt: skip
         return self._packed
+
+    @property
+    def rel_cov(self) -> np.ndarray:
+        """Each robot's fast-mode table ``(n, SHARES, 4)``: direct share of the energy, then
+        the relative covariance (:func:`._fast_step.share_table`). The full mode's step
+        does not read it: there it is made when first read after a reset (the same values)."""
+        if self._pending.size:
+            pending, self._pending = self._pending, self._pending[:0]
+            self._start(pending, [self.episodes[i] for i in pending.tolist()], tables=True,
+                        only_tables=True)  # fmt: skip
+        return self._rel_cov
 
     def engine_par(self, i: int) -> np.ndarray:
         """Robot ``i``'s parameters in the engine's layout (its scalars, then its room's
@@ -365,9 +377,14 @@ class BatchedWorld:
             if not self._valid(eps[k]):
                 eps[k] = self.ranges.draw(rngs[k], self.base, self._valid, tries=MAX_TRIES - 1)
 
-    def _start(self, which: np.ndarray, eps: list[Episode]) -> None:
+    def _start(self, which: np.ndarray, eps: list[Episode], tables: bool | None = None,
+               only_tables: bool = False) -> None:  # fmt: skip
         """The episodes ``eps`` of the robots ``which`` begin (their normals drawn): one
-        compiled call (:func:`._episode_start.start_episodes`) for all of them."""
+        compiled call (:func:`._episode_start.start_episodes`) for all of them. Their
+        fast-mode tables are made when ``tables`` (by default in the fast mode; in the full
+        mode they wait for :attr:`rel_cov`); ``only_tables`` keeps nothing else."""
+        if tables is None:
+            tables = self.mode == "fast"
         rooms = np.array([self._room_index(ep.rt60) for ep in eps], dtype=np.int64)
         starts = np.array([ep.start for ep in eps], dtype=float)
         sources = np.array([ep.source for ep in eps], dtype=float)
@@ -384,8 +401,14 @@ class BatchedWorld:
         start_episodes(starts, sources, headings, self.height, self.teach_distance, self._geom,
                        rooms, noise_div, self_gain, t.par, t.par_off, t.img, t.img_off, t.g,
                        t.g_off, t.wbv, t.wbv_off, t.air, t.air_off, t.coh, self._kern, t.imt,
-                       t.pairs, t.npair, self._coef, self._kbar, t.acoef, t.inv_dmax, heading,
-                       fxy, par, desired, tab)  # fmt: skip
+                       t.pairs, t.npair, self._coef, self._kbar, t.acoef, t.inv_dmax, tables,
+                       heading, fxy, par, desired, tab)  # fmt: skip
+        if tables:
+            self._rel_cov[which] = tab
+        if only_tables:
+            return
+        if not tables:
+            self._pending = np.union1d(self._pending, which)
         self.room[which] = rooms
         self.pose[which] = starts
         self._heading[which] = heading
@@ -395,7 +418,6 @@ class BatchedWorld:
         self._fxy[which] = fxy
         self.par[which] = par
         self.desired_energy[which] = desired
-        self.rel_cov[which] = tab
         self.cursor[which] = 0
         self.steps[which] = 0
         self.status[which] = RUNNING
@@ -437,7 +459,8 @@ class BatchedWorld:
                       room.wbv, self._kern, out)  # fmt: skip
         m0, m1 = out[0], out[1]
         self.desired_energy[i] = 0.5 * m0 + 0.5 * m1  # E* taught at the mean, rho* = 1
-        self.rel_cov[i] = self._share_table(ep, tp, par, r)
+        self._rel_cov[i] = self._share_table(ep, tp, par, r)
+        self._pending = self._pending[self._pending != i]
         rng = np.random.default_rng(acoustic_ss)
         self._rngs[i] = rng
         self.normals[i] = rng.standard_normal(BUFFER)
@@ -486,7 +509,7 @@ class BatchedWorld:
             f = fk.run_fast_serial if serial else fk.run_fast
             f(n, which, moving, cmd, self.dt, self.limit, self.steps, self.pose, self._heading,
               *head[8:], t.acoef, t.inv_dmax, t.pairs, t.npair, t.coh, t.imt, self._coef,
-              self._kbar, self.rel_cov, *tail)  # fmt: skip
+              self._kbar, self._rel_cov, *tail)  # fmt: skip
         else:
             f = bk.run_serial if serial else bk.run
             f(*head, t.img, t.img_off, t.g, t.g_off, t.wbv, t.wbv_off, t.air, t.air_off, t.coh,
