@@ -462,7 +462,8 @@ def reset_report(rev: str | None, rounds: int, modes: list[str]) -> None:
             for label, (wall, cpu) in med.items():
                 print(f"  {mode:4s} {label:24s} {wall * 1e6:6.0f} us per robot (CPU "
                       f"{cpu * 1e6:.0f} us; over an 800-step episode {wall / 800 * 1e9:.0f} ns "
-                      f"per robot-step)")  # fmt: skip
+                      f"per robot-step; rounds: "
+                      f"{', '.join(f'{w * 1e6:.0f}' for w, _ in got[label])})")  # fmt: skip
             if rev:
                 (w_new, c_new), (w_old, c_old) = med.values()
                 print(f"  {mode:4s} ratio baseline / this tree: wall {w_old / w_new:.2f}x, CPU "
