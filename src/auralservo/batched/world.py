@@ -49,8 +49,17 @@ from ..experiments.schema import Scenario, load_scenario
 from ..simulation.driver import teach_pose
 from . import _fast_step as fk
 from . import _kernels as bk
+from ._episode_start import start_episodes
 from ._packed import packed_zone
-from .episodes import Episode, EpisodeRanges, base_episode, scenario_for, validity
+from .episodes import (
+    MAX_TRIES,
+    Episode,
+    EpisodeRanges,
+    base_episode,
+    scenario_for,
+    screen,
+    validity,
+)
 
 __all__ = ["BatchedWorld", "BatchStatus", "MODES", "RUNNING", "COLLISION", "TIMEOUT"]
 
@@ -102,6 +111,8 @@ class Tables(NamedTuple):
     inv_dmax: np.ndarray  # (rooms,)
     pairs: np.ndarray  # (rooms, 2, most pairs): the fast mode's coherent pairs, padded
     npair: np.ndarray  # (rooms,): how many of them are each room's
+    par: np.ndarray  # the rooms' whole engine parameters (scalars and tables), concatenated
+    par_off: np.ndarray
 
 
 class BatchedWorld:
@@ -147,6 +158,7 @@ class BatchedWorld:
         self.base = base_episode(scenario)
         self.ranges = ranges if isinstance(ranges, EpisodeRanges) else EpisodeRanges(ranges)
         self._valid = validity(scenario, self.ranges.min_distance)
+        self._screen = screen(scenario, self.ranges.min_distance)
         build = ScenarioBuild(scenario)
         self.mics = build.mics
         self.n = int(n)
@@ -174,7 +186,8 @@ class BatchedWorld:
         self._no_command = np.zeros((1, 2))
         self.room = np.zeros(n, dtype=np.int64)
         self.par = np.zeros((n, ek.N_PAR))
-        self.rel_cov = np.zeros((n, SHARES, 4))  # the fast mode's table per robot
+        self._rel_cov = np.zeros((n, SHARES, 4))  # the fast mode's table per robot
+        self._pending = np.zeros(0, dtype=np.int64)  # the full mode's tables not yet made
         self.normals = np.zeros((n, BUFFER))
         self.cursor = np.zeros(n, dtype=np.int64)
         self.stats = np.zeros((n, 5))
@@ -184,7 +197,8 @@ class BatchedWorld:
         self.desired_energy = np.ones(n)
         self.episodes: list[Episode | None] = [None] * n
         self.acoustic_seeds: list[np.random.SeedSequence | None] = [None] * n
-        self._streams: list[np.random.SeedSequence] = []
+        # each robot's episode stream: (entropy, spawn key, pool size, children spawned)
+        self._streams: list[tuple] = []
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._packed: tuple | None = None
 
@@ -242,9 +256,22 @@ class BatchedWorld:
             pairs = np.zeros((len(self._rooms), 2, max(1, int(npair.max()))), dtype=np.int64)
             for k, r in enumerate(self._rooms):
                 pairs[k, :, : npair[k]] = r.pairs
+            par, par_off = cat([r.par for r in self._rooms])
             self._packed = Tables(img, img_off, g, g_off, wbv, wbv_off, box, imt, air, air_off,
-                                  self._coh, acoef, inv_dmax, pairs, npair)  # fmt: skip
+                                  self._coh, acoef, inv_dmax, pairs, npair, par,
+                                  par_off)  # fmt: skip
         return self._packed
+
+    @property
+    def rel_cov(self) -> np.ndarray:
+        """Each robot's fast-mode table ``(n, SHARES, 4)``: direct share of the energy, then
+        the relative covariance (:func:`._fast_step.share_table`). The full mode's step
+        does not read it: there it is made when first read after a reset (the same values)."""
+        if self._pending.size:
+            pending, self._pending = self._pending, self._pending[:0]
+            self._start(pending, [self.episodes[i] for i in pending.tolist()], tables=True,
+                        only_tables=True)  # fmt: skip
+        return self._rel_cov
 
     def engine_par(self, i: int) -> np.ndarray:
         """Robot ``i``'s parameters in the engine's layout (its scalars, then its room's
@@ -255,7 +282,7 @@ class BatchedWorld:
     def streams(self) -> tuple[np.random.SeedSequence, ...]:
         """Each robot's episode stream (each episode spawns one child of it; see
         :meth:`reset`): read-only, to pass to :meth:`reset_robots` as ``streams``."""
-        return tuple(self._streams)
+        return tuple(self._stream(i) for i in range(len(self._streams)))
 
     @property
     def n_rooms(self) -> int:
@@ -263,14 +290,32 @@ class BatchedWorld:
         return len(self._rooms)
 
     # -- episodes ---------------------------------------------------------------------
+    def _stream(self, i: int) -> np.random.SeedSequence:
+        entropy, key, pool, spawned = self._streams[i]
+        return np.random.SeedSequence(entropy, spawn_key=key, pool_size=pool,
+                                      n_children_spawned=spawned)  # fmt: skip
+
+    def _next_seeds(self, i: int) -> tuple[np.random.SeedSequence, np.random.SeedSequence]:
+        """Robot ``i``'s next episode's (scene, acoustic) seeds: ``stream.spawn(1)[0]
+        .spawn(2)``, built from their spawn keys (the child itself is never needed)."""
+        entropy, key, pool, spawned = self._streams[i]
+        self._streams[i] = (entropy, key, pool, spawned + 1)
+        return (np.random.SeedSequence(entropy, spawn_key=key + (spawned, 0), pool_size=pool),
+                np.random.SeedSequence(entropy, spawn_key=key + (spawned, 1), pool_size=pool))
+
     def reset(self, seed: int | np.random.SeedSequence | None = None) -> np.ndarray:
         """Start a new episode for every robot; returns the first energies ``(n, 2)``.
 
         Robot ``i``'s episodes come from child ``i`` of ``SeedSequence(seed)``: each
         episode spawns one grandchild, split into the scene draw and the acoustic stream.
         """
-        root = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
-        self._streams = root.spawn(self.n)
+        if isinstance(seed, np.random.SeedSequence):  # spawned, as the caller sees it
+            self._streams = [(c.entropy, c.spawn_key, c.pool_size, c.n_children_spawned)
+                             for c in seed.spawn(self.n)]  # fmt: skip
+        else:  # the children's keys, without building them
+            root = np.random.SeedSequence(seed)
+            self._streams = [(root.entropy, root.spawn_key + (i,), root.pool_size, 0)
+                             for i in range(self.n)]  # fmt: skip
         return self.reset_robots(np.arange(self.n))
 
     def reset_robots(self, which: np.ndarray, episodes: list[Episode] | None = None,
@@ -294,21 +339,93 @@ class BatchedWorld:
             for i, ss in zip(which.tolist(), streams):
                 if not isinstance(ss, np.random.SeedSequence):
                     raise TypeError(f"streams: need SeedSequence objects, got {type(ss).__name__}")
-                self._streams[i] = np.random.SeedSequence(
-                    ss.entropy, spawn_key=ss.spawn_key, pool_size=ss.pool_size,
-                    n_children_spawned=ss.n_children_spawned)  # fmt: skip
+                self._streams[i] = (ss.entropy, ss.spawn_key, ss.pool_size,
+                                    ss.n_children_spawned)  # fmt: skip
+        if episodes is not None and len(episodes) != which.size:
+            raise ValueError(f"episodes: need one per robot ({which.size}), got {len(episodes)}")
+        eps, scene_rngs = [], []
         for k, i in enumerate(which.tolist()):
-            scene_ss, acoustic_ss = self._streams[i].spawn(1)[0].spawn(2)
-            if episodes is None:
-                ep = self.ranges.draw(np.random.default_rng(scene_ss), self.base, self._valid)
+            scene_ss, acoustic_ss = self._next_seeds(i)
+            if episodes is None:  # the first try; checked below
+                scene = np.random.default_rng(scene_ss)
+                eps.append(self.ranges.propose(scene, self.base))
+                scene_rngs.append(scene)
             else:
-                ep = episodes[k]
-            self._start(i, ep, acoustic_ss)
+                eps.append(episodes[k])
+            rng = np.random.default_rng(acoustic_ss)
+            self._rngs[i] = rng
+            self.normals[i] = rng.standard_normal(BUFFER)
+            self.acoustic_seeds[i] = acoustic_ss
+        if episodes is None and self.ranges.bounds and eps:
+            self._check_draws(eps, scene_rngs)
+        for k, i in enumerate(which.tolist()):
+            self.episodes[i] = eps[k]
         if which.size:
+            self._start(which, eps)
             self._observe(which)
         return self.energies
 
-    def _start(self, i: int, ep: Episode, acoustic_ss: np.random.SeedSequence) -> None:
+    def _check_draws(self, eps: list[Episode], rngs: list[np.random.Generator]) -> None:
+        """``EpisodeRanges.draw``'s check of each first try ``eps[k]``, in place: the
+        screen (:func:`.episodes.screen`) passes most at once; the others are checked one
+        by one and, when invalid, drawn again from their streams ``rngs[k]``, as ``draw``
+        would."""
+        clear = self._screen(np.array([ep.start for ep in eps], dtype=float),
+                             np.array([ep.source for ep in eps], dtype=float),
+                             np.array([ep.heading for ep in eps], dtype=float))  # fmt: skip
+        for k in np.flatnonzero(~clear).tolist():
+            if not self._valid(eps[k]):
+                eps[k] = self.ranges.draw(rngs[k], self.base, self._valid, tries=MAX_TRIES - 1)
+
+    def _start(self, which: np.ndarray, eps: list[Episode], tables: bool | None = None,
+               only_tables: bool = False) -> None:  # fmt: skip
+        """The episodes ``eps`` of the robots ``which`` begin (their normals drawn): one
+        compiled call (:func:`._episode_start.start_episodes`) for all of them. Their
+        fast-mode tables are made when ``tables`` (by default in the fast mode; in the full
+        mode they wait for :attr:`rel_cov`); ``only_tables`` keeps nothing else."""
+        if tables is None:
+            tables = self.mode == "fast"
+        rooms = np.array([self._room_index(ep.rt60) for ep in eps], dtype=np.int64)
+        starts = np.array([ep.start for ep in eps], dtype=float)
+        sources = np.array([ep.source for ep in eps], dtype=float)
+        headings = np.array([ep.heading for ep in eps], dtype=float)
+        noise_div = np.array([math.inf if math.isinf(ep.snr_db) else 10 ** (ep.snr_db / 10)
+                              for ep in eps])  # fmt: skip
+        sn_db = self._self_noise_db
+        self_gain = 0.0 if sn_db <= -150 else 10 ** (sn_db / 10)
+        k = which.size
+        heading, fxy = np.empty((k, 2)), np.empty((k, 2))
+        par, desired = np.empty((k, ek.N_PAR)), np.empty(k)
+        tab = np.zeros((k, SHARES, 4))
+        t = self._tables()
+        start_episodes(starts, sources, headings, self.height, self.teach_distance, self._geom,
+                       rooms, noise_div, self_gain, t.par, t.par_off, t.img, t.img_off, t.g,
+                       t.g_off, t.wbv, t.wbv_off, t.air, t.air_off, t.coh, self._kern, t.imt,
+                       t.pairs, t.npair, self._coef, self._kbar, t.acoef, t.inv_dmax, tables,
+                       heading, fxy, par, desired, tab)  # fmt: skip
+        if tables:
+            self._rel_cov[which] = tab
+        if only_tables:
+            return
+        if not tables:
+            self._pending = np.union1d(self._pending, which)
+        self.room[which] = rooms
+        self.pose[which] = starts
+        self._heading[which] = heading
+        self.source[which, :2] = sources
+        self.source[which, 2] = self.height
+        self.facing[which] = headings
+        self._fxy[which] = fxy
+        self.par[which] = par
+        self.desired_energy[which] = desired
+        self.cursor[which] = 0
+        self.steps[which] = 0
+        self.status[which] = RUNNING
+
+    def _start_reference(self, i: int, ep: Episode, acoustic_ss: np.random.SeedSequence
+                         ) -> None:  # fmt: skip
+        """Robot ``i``'s episode ``ep`` begins, one robot at a time in Python: the
+        straightforward form :meth:`_start` is tested against (bit for bit)."""
         r = self._room_index(ep.rt60)
         room = self._rooms[r]
         self.room[i] = r
@@ -342,7 +459,8 @@ class BatchedWorld:
                       room.wbv, self._kern, out)  # fmt: skip
         m0, m1 = out[0], out[1]
         self.desired_energy[i] = 0.5 * m0 + 0.5 * m1  # E* taught at the mean, rho* = 1
-        self.rel_cov[i] = self._share_table(ep, tp, par, r)
+        self._rel_cov[i] = self._share_table(ep, tp, par, r)
+        self._pending = self._pending[self._pending != i]
         rng = np.random.default_rng(acoustic_ss)
         self._rngs[i] = rng
         self.normals[i] = rng.standard_normal(BUFFER)
@@ -391,7 +509,7 @@ class BatchedWorld:
             f = fk.run_fast_serial if serial else fk.run_fast
             f(n, which, moving, cmd, self.dt, self.limit, self.steps, self.pose, self._heading,
               *head[8:], t.acoef, t.inv_dmax, t.pairs, t.npair, t.coh, t.imt, self._coef,
-              self._kbar, self.rel_cov, *tail)  # fmt: skip
+              self._kbar, self._rel_cov, *tail)  # fmt: skip
         else:
             f = bk.run_serial if serial else bk.run
             f(*head, t.img, t.img_off, t.g, t.g_off, t.wbv, t.wbv_off, t.air, t.air_off, t.coh,
