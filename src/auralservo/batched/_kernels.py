@@ -239,6 +239,19 @@ def _hear(
     _heard(i, stats, normals, cursor, energies)
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _walls(i, x, y, m, box, ring, room, energies, status):  # pragma: no cover - compiled
+    """Whether robot ``i`` (axle at ``x, y``, microphones ``m``: :func:`_mics`) is inside
+    its room's workspace; if not, its energies are NaN and its status COLLISION."""
+    b = box[room[i]]
+    if _clear(x, y, b, ring) and _clear(m[0], m[1], b, ring) and _clear(m[3], m[4], b, ring):
+        return True
+    energies[i, 0] = np.nan
+    energies[i, 1] = np.nan
+    status[i] = COLLISION
+    return False
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def _move(i, command, dt, steps, pose, geom, box, ring, room, energies, status
           ):  # fmt: skip  # pragma: no cover - compiled
@@ -263,14 +276,7 @@ def _move(i, command, dt, steps, pose, geom, box, ring, room, energies, status
     pose[i, 2] = theta
     steps[i] += 1
     m = _mics(x, y, theta, geom[0], geom[1], geom[2])
-    b = box[room[i]]
-    if not (_clear(x, y, b, ring) and _clear(m[0], m[1], b, ring)
-            and _clear(m[3], m[4], b, ring)):  # fmt: skip
-        energies[i, 0] = np.nan
-        energies[i, 1] = np.nan
-        status[i] = COLLISION
-        return False, m
-    return True, m
+    return _walls(i, x, y, m, box, ring, room, energies, status), m
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -326,14 +332,7 @@ def _move_fast(i, command, dt, steps, pose, geom, box, ring, room, energies, sta
     hx = -0.5 * geom[1] * s1
     hy = 0.5 * geom[1] * c1
     m = (mx + hx, my + hy, geom[2], mx - hx, my - hy, geom[2])
-    b = box[room[i]]
-    if not (_clear(x, y, b, ring) and _clear(m[0], m[1], b, ring)
-            and _clear(m[3], m[4], b, ring)):  # fmt: skip
-        energies[i, 0] = np.nan
-        energies[i, 1] = np.nan
-        status[i] = COLLISION
-        return False, m
-    return True, m
+    return _walls(i, x, y, m, box, ring, room, energies, status), m
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -422,4 +421,4 @@ def _drop_stale_cache(*dispatchers) -> None:
             pass
 
 
-_drop_stale_cache(_scratch, _heard, _hear, _move, _move_fast, _chunk, run, run_serial)
+_drop_stale_cache(_scratch, _walls, _heard, _hear, _move, _move_fast, _chunk, run, run_serial)
