@@ -56,6 +56,11 @@ _C7 = -1.0 / math.factorial(14)
 _S7 = -1.0 / math.factorial(15)
 _INV_TWO_PI = 0.5 / math.pi
 
+#: The fast mode's reflection grid's spacing (m), at most: each episode samples the image
+#: part of its mean energy but the direct path (:func:`reflection_grid`) at the zone's
+#: nodes this far apart, and each step interpolates it (:func:`_bilinear`).
+GRID_SPACING = 0.25
+
 # a heard robot's flag in the chunk's scratch
 _SKIP = 0.0
 _HEARD = 1.0
@@ -206,24 +211,21 @@ def _pair_sum(wk, row, pairs, r, npair, coh, inv_dx, span):  # pragma: no cover 
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, par, r, acoef, inv_dmax, coh, imt,
-           pairs, npair, coef, kbar, out, o, wk):  # fmt: skip  # pragma: no cover - compiled
-    """The fast mode's mean energies (``out[o, 0:2]``) and the direct path's share of the
-    energy (``out[o, 2]``) for the source at ``s`` facing ``(fx, fy, 0)`` and the
-    microphones ``m0``, ``m1``: the mean part of ``_energy_kernels.zone_stats`` (tested
-    against it), simplified (module doc). Room ``r`` of the stacked tables (``imt``
-    (rooms, 7, n), ``acoef`` (rooms, AIR_DEGREE + 1), ``inv_dmax = 1 / d_max``,
-    ``pairs`` (rooms, 2, k), ``npair`` of them the room's), ``coef`` the kernel-energy
-    polynomial, ``kbar`` its mean; ``par``: the robot's scalars; ``wk``: (4, n) float32
-    scratch. Returns ``zone_stats``'s status codes."""
+def _parts(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, par, r, acoef, inv_dmax, coh, imt,
+           pairs, npair, coef, kbar, wk):  # fmt: skip  # pragma: no cover - compiled
+    """The image part of :func:`_means` at the microphones ``m0``, ``m1``, without the
+    source power: ``(status, d0, d1, rest0, rest1, extra, px, py, pz, x0, y0, z0, x1, y1,
+    z1)``, ``d`` the direct path's energy (with its kernel energy), ``rest`` the
+    reflections' (at the kernel energy's mean ``kbar``) and twice the coherent pairs';
+    then ``zone_geometry``'s extra path, zone-local source and microphones."""
     ok, x0, y0, z0, x1, y1, z1, r0x, r0y, r0z, r1x, r1y, r1z, px, py, pz, cx, cy, cz, extra = (
         ek.zone_geometry(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, par)
     )
     if not ok:
-        return ek.MIC_OUTSIDE
+        z = 0.0
+        return ek.MIC_OUTSIDE, z, z, z, z, z, z, z, z, z, z, z, z, z, z
     spm = par[ek.P_SPM]
     min_d2 = par[ek.P_MIND2]
-    power = par[ek.P_SIGNAL]
     cardioid = par[ek.P_MODE] == 1.0
     p = par[ek.P_P] if cardioid else 1.0
     q = 1.0 - p
@@ -258,15 +260,151 @@ def _means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, par, r, acoef, inv_
     inv_dx = 1.0 / coh_dx
     c0 = _pair_sum(wk, 0, pairs, r, npair, coh, inv_dx, span)
     c1 = _pair_sum(wk, 2, pairs, r, npair, coh, inv_dx, span)
-    e_img0 = power * (d0 + r0 + 2.0 * c0)
-    e_img1 = power * (d1 + r1 + 2.0 * c1)
-    tail_scale = ek.tail_scale_at(par, extra, px, py, pz, x0, y0, z0, x1, y1, z1)
-    e_tail = par[ek.P_ETAIL] * tail_scale
-    noise = par[ek.P_NOISE] + par[ek.P_SELF]
-    g1 = par[ek.P_GAIN]
+    return (ek.OK, d0, d1, r0 + 2.0 * c0, r1 + 2.0 * c1, extra, px, py, pz, x0, y0, z0, x1, y1,
+            z1)  # fmt: skip
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _finish(power, e_tail, noise, g1, d0, d1, rest0, rest1, out, o):  # pragma: no cover
+    """The mean energies and the direct share from the image parts (:func:`_parts`), the
+    tail's energy and the noise (ambient and self-noise), to ``out[o, 0:3]``; ``g1``: the
+    right channel's gain."""
+    e_img0 = power * (d0 + rest0)
+    e_img1 = power * (d1 + rest1)
     out[o, 0] = (e_img0 + e_tail) + noise
     out[o, 1] = g1 * ((e_img1 + e_tail) + noise)
     out[o, 2] = power * (d0 + d1) / (e_img0 + e_img1 + 2.0 * (e_tail + noise))
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, par, r, acoef, inv_dmax, coh, imt,
+           pairs, npair, coef, kbar, out, o, wk):  # fmt: skip  # pragma: no cover - compiled
+    """The per-pose mean energies (``out[o, 0:2]``) and the direct path's share of the
+    energy (``out[o, 2]``) for the source at ``s`` facing ``(fx, fy, 0)`` and the
+    microphones ``m0``, ``m1``: the mean part of ``_energy_kernels.zone_stats`` (tested
+    against it), simplified (module doc); what the fast mode's reflection grid
+    (:func:`reflection_grid`) samples. Room ``r`` of the stacked tables (``imt``
+    (rooms, 7, n), ``acoef`` (rooms, AIR_DEGREE + 1), ``inv_dmax = 1 / d_max``,
+    ``pairs`` (rooms, 2, k), ``npair`` of them the room's), ``coef`` the kernel-energy
+    polynomial, ``kbar`` its mean; ``par``: the robot's scalars; ``wk``: (4, n) float32
+    scratch. Returns ``zone_stats``'s status codes."""
+    st, d0, d1, rest0, rest1, extra, px, py, pz, x0, y0, z0, x1, y1, z1 = _parts(
+        sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, par, r, acoef, inv_dmax, coh, imt,
+        pairs, npair, coef, kbar, wk)  # fmt: skip
+    if st != ek.OK:
+        return st
+    tail_scale = ek.tail_scale_at(par, extra, px, py, pz, x0, y0, z0, x1, y1, z1)
+    _finish(par[ek.P_SIGNAL], par[ek.P_ETAIL] * tail_scale, par[ek.P_NOISE] + par[ek.P_SELF],
+            par[ek.P_GAIN], d0, d1, rest0, rest1, out, o)  # fmt: skip
+    return ek.OK
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def reflection_grid(src, fx, fy, height, par, r, acoef, inv_dmax, coh, imt, pairs, npair, coef,
+                    kbar, nx, ny, out):  # fmt: skip  # pragma: no cover - compiled
+    """One episode's reflection grid ``out`` (``ny * nx`` values, row-major in y): at the
+    zone's ``nx x ny`` nodes (its corners included, spacing ``lx / (nx - 1)`` and
+    ``ly / (ny - 1)``) at the microphones' ``height``, the image part of the fast mode's
+    mean energy without the direct path and the source power (:func:`_parts`' ``rest``:
+    the reflections and the coherent pairs), for the source at ``src`` facing
+    ``(fx, fy, 0)``. Nodes are evaluated two at a time, as a pose's two microphones."""
+    ox = par[ek.P_OX]
+    oy = par[ek.P_OY]
+    hx = par[ek.P_LX] / (nx - 1)
+    hy = par[ek.P_LY] / (ny - 1)
+    wk = np.empty((4, imt.shape[2]), dtype=np.float32)
+    total = nx * ny
+    for k in range(0, total, 2):
+        k2 = min(k + 1, total - 1)
+        ax = ox + (k % nx) * hx
+        ay = oy + (k // nx) * hy
+        bx = ox + (k2 % nx) * hx
+        by = oy + (k2 // nx) * hy
+        st, _, _, rest0, rest1, _, _, _, _, _, _, _, _, _, _ = _parts(
+            src[0], src[1], src[2], ax, ay, height, bx, by, height, fx, fy, par, r, acoef,
+            inv_dmax, coh, imt, pairs, npair, coef, kbar, wk)  # fmt: skip
+        out[k] = rest0 if st == ek.OK else 0.0
+        out[k2] = rest1 if st == ek.OK else 0.0
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _bilinear(tab, i, x, y, inv_hx, inv_hy, nx, ny):  # pragma: no cover - compiled
+    """Robot ``i``'s reflection grid ``tab[i]`` (:func:`reflection_grid`) at the zone-local
+    point ``(x, y)``, bilinear, the point clamped to the zone."""
+    u = min(max(x * inv_hx, 0.0), nx - 1.0)
+    v = min(max(y * inv_hy, 0.0), ny - 1.0)
+    jx = min(int(u), nx - 2)
+    jy = min(int(v), ny - 2)
+    wx = u - jx
+    wy = v - jy
+    b = jy * nx + jx
+    lo = (1.0 - wx) * tab[i, b] + wx * tab[i, b + 1]
+    hi = (1.0 - wx) * tab[i, b + nx] + wx * tab[i, b + nx + 1]
+    return (1.0 - wy) * lo + wy * hi
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _means_grid(i, sx, sy, sz, m0x, m0y, m1x, m1y, height, fx, fy, rpar, pr, noise, r, acoef,
+                inv_dmax, imt, coef, grid, nx, ny, out, o
+                ):  # fmt: skip  # pragma: no cover - compiled
+    """The fast mode's step means (``out[o, 0:3]``, as :func:`_means`) of robot ``i``, its
+    microphones at ``m0``, ``m1`` (both at ``height``): the direct path per pose
+    (:func:`_direct`, double precision), the rest of the image part from robot ``i``'s
+    reflection grid ``grid[i]`` (:func:`reflection_grid`, bilinear), the tail's scale per
+    pose (``tail_scale_at``). ``rpar[pr]``: the engine's scalars of the robot's room (the
+    same for every robot in it), ``noise`` the robot's own noise power (ambient and
+    self-noise: ``par[P_NOISE] + par[P_SELF]``), ``r`` its room in the stacked tables.
+    Returns ``zone_stats``'s status codes."""
+    ox = rpar[pr, ek.P_OX]
+    oy = rpar[pr, ek.P_OY]
+    lx = rpar[pr, ek.P_LX]
+    ly = rpar[pr, ek.P_LY]
+    lz = rpar[pr, ek.P_LZ]
+    tol = rpar[pr, ek.P_TOL]
+    x0 = m0x - ox
+    y0 = m0y - oy
+    x1 = m1x - ox
+    y1 = m1y - oy
+    z = height
+    if not (-tol <= x0 <= lx + tol and -tol <= x1 <= lx + tol and -tol <= y0 <= ly + tol
+            and -tol <= y1 <= ly + tol and -tol <= z <= lz + tol):  # fmt: skip
+        return ek.MIC_OUTSIDE  # zone_geometry's test
+    px = sx - ox
+    py = sy - oy
+    pz = sz
+    extra = 0.0
+    if not (0.0 <= px <= lx and 0.0 <= py <= ly and 0.0 <= pz <= lz):
+        inset = rpar[pr, ek.P_INSET]
+        dx = px - min(max(px, inset), lx - inset)
+        dy = py - min(max(py, inset), ly - inset)
+        dz = pz - min(max(pz, inset), lz - inset)
+        extra = math.sqrt(dx * dx + dy * dy + dz * dz)
+    spm = rpar[pr, ek.P_SPM]
+    min_d2 = rpar[pr, ek.P_MIND2]
+    cardioid = rpar[pr, ek.P_MODE] == 1.0
+    p = rpar[pr, ek.P_P] if cardioid else 1.0
+    q = 1.0 - p
+    d0, _, _ = _direct(x0, y0, z, px, py, pz, imt, r, min_d2, spm, p, q, fx, fy, coef, acoef,
+                       inv_dmax)  # fmt: skip
+    d1, _, _ = _direct(x1, y1, z, px, py, pz, imt, r, min_d2, spm, p, q, fx, fy, coef, acoef,
+                       inv_dmax)  # fmt: skip
+    inv_hx = (nx - 1.0) / lx
+    inv_hy = (ny - 1.0) / ly
+    rest0 = _bilinear(grid, i, x0, y0, inv_hx, inv_hy, nx, ny)
+    rest1 = _bilinear(grid, i, x1, y1, inv_hx, inv_hy, nx, ny)
+    if extra > 0.0:
+        rr = rpar[pr, ek.P_OUTREF] / (rpar[pr, ek.P_OUTREF] + extra)
+        tail_scale = rpar[pr, ek.P_TAILSCALE] * (rr * rr)
+    else:
+        tail_scale = rpar[pr, ek.P_TAILSCALE] * 1.0
+    dx = px - 0.5 * (x0 + x1)
+    dy = py - 0.5 * (y0 + y1)
+    dz = pz - z
+    rm = min(math.sqrt(dx * dx + dy * dy + dz * dz), rpar[pr, ek.P_LATER])
+    tri = max(0.0, 1.0 - abs(dz) / rpar[pr, ek.P_LATEW])
+    tail_scale *= math.exp(rpar[pr, ek.P_LATEA] + rpar[pr, ek.P_LATEB] * rm) * (1.0 + rpar[pr, ek.P_LATEG] * tri)
+    _finish(rpar[pr, ek.P_SIGNAL], rpar[pr, ek.P_ETAIL] * tail_scale, noise,
+            rpar[pr, ek.P_GAIN], d0, d1, rest0, rest1, out, o)  # fmt: skip
     return ek.OK
 
 
@@ -284,12 +422,13 @@ def zone_means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, par, r, acoef, 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv, kern, imt, r,
-                pairs, npair, coef, kbar, acoef, inv_dmax, tab):  # fmt: skip  # pragma: no cover
+                coef, acoef, inv_dmax, grid, gi, nx, ny, tab):  # fmt: skip  # pragma: no cover
     """The fast mode's table ``tab`` (K, 4) of one episode, sorted by direct share: at K
     microphone midpoints from ``near`` (the desired pose's) to ``far`` (the start's),
     facing the source, the last one the ``start`` pose itself, the direct share of the
-    energy (:func:`_means`, the fast step's: room ``r`` of the stacked tables ``imt``,
-    ``pairs`` and ``acoef``) and the full model's covariance relative to the mean."""
+    energy (:func:`_means_grid`, the fast step's: room ``r`` of the stacked tables ``imt``
+    and ``acoef``, the episode's reflection grid ``grid[gi]``) and the full model's
+    covariance relative to the mean."""
     k_n = tab.shape[0]
     off = geom[0]
     full = np.zeros(5)
@@ -297,7 +436,8 @@ def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv,
     nf, ni = ek.scratch_sizes(img.shape[0], wbv.size)
     fs = np.empty(nf)
     iscr = np.empty(ni, dtype=np.int64)
-    wk = np.empty((4, imt.shape[2]), dtype=np.float32)
+    rpar = par[: ek.N_PAR].copy().reshape((1, ek.N_PAR))
+    noise = par[ek.P_NOISE] + par[ek.P_SELF]
     for k in range(k_n):
         w = k / (k_n - 1)
         mx = (1.0 - w) * near[0] + w * far[0]
@@ -311,8 +451,9 @@ def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv,
         a = ek.zone_stats_into(src[0], src[1], src[2], m[0], m[1], m[2], m[3], m[4], m[5], fx,
                                fy, 0.0, par, air, coh, img, g, wbv, kern, full, fs,
                                iscr)  # fmt: skip
-        b = _means(src[0], src[1], src[2], m[0], m[1], m[2], m[3], m[4], m[5], fx, fy, par, r,
-                   acoef, inv_dmax, coh, imt, pairs, npair, coef, kbar, means, 0, wk)  # fmt: skip
+        b = _means_grid(gi, src[0], src[1], src[2], m[0], m[1], m[3], m[4], m[2], fx, fy, rpar,
+                        0, noise, r, acoef, inv_dmax, imt, coef, grid, nx, ny, means,
+                        0)  # fmt: skip
         if a != ek.OK or b != ek.OK:  # both ends are inside the workspace
             for c in range(4):
                 tab[k, c] = tab[k - 1, c] if k > 0 else 0.0
@@ -450,8 +591,8 @@ def _walls(lo, hi, idx, pose, box, ring, room, energies, status, mic
 @njit(cache=True, nogil=True, error_model="numpy")
 def _chunk_fast(
     ch, n, which, moving, command, dt, limit, steps, pose, heading, source, fxy, geom, box, ring,
-    room, par, acoef, inv_dmax, pairs, npair, coh, imt, coef, kbar, rel_cov, normals, cursor,
-    stats, energies, status,
+    room, rpar, noise, acoef, inv_dmax, pairs, npair, coh, imt, coef, kbar, rel_cov, grid, nx,
+    ny, normals, cursor, stats, energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Chunk ``ch`` of :data:`CHUNK` robots, stage by stage (module doc): move (if
     ``moving``), the walls, the means, the relative covariance and the draw; ``which``
@@ -459,7 +600,6 @@ def _chunk_fast(
     lo = ch * CHUNK
     hi = min(n, lo + CHUNK)
     m = hi - lo
-    wk = np.empty((4, imt.shape[2]), dtype=np.float32)
     mic = np.empty((5, CHUNK))
     idx = np.empty(CHUNK, dtype=np.int64)
     height = geom[2]
@@ -488,9 +628,9 @@ def _chunk_fast(
             continue
         i = idx[k]
         r = room[i]
-        got = _means(source[i, 0], source[i, 1], source[i, 2], mic[0, k], mic[1, k], height,
-                     mic[2, k], mic[3, k], height, fxy[i, 0], fxy[i, 1], par[i], r, acoef,
-                     inv_dmax[r], coh, imt, pairs, npair[r], coef, kbar, stats, i, wk)  # fmt: skip
+        got = _means_grid(i, source[i, 0], source[i, 1], source[i, 2], mic[0, k], mic[1, k],
+                          mic[2, k], mic[3, k], height, fxy[i, 0], fxy[i, 1], rpar, r, noise[i],
+                          r, acoef, inv_dmax[r], imt, coef, grid, nx, ny, stats, i)  # fmt: skip
         if got != ek.OK:
             mic[4, k] = _SKIP
             energies[i, 0] = np.nan
@@ -522,28 +662,28 @@ def _chunk_fast(
 @njit(cache=True, parallel=True, nogil=True, error_model="numpy")
 def run_fast(
     n, which, moving, command, dt, limit, steps, pose, heading, source, fxy, geom, box, ring,
-    room, par, acoef, inv_dmax, pairs, npair, coh, imt, coef, kbar, rel_cov, normals, cursor,
-    stats, energies, status,
+    room, rpar, noise, acoef, inv_dmax, pairs, npair, coh, imt, coef, kbar, rel_cov, grid, nx,
+    ny, normals, cursor, stats, energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
     """:func:`._kernels.run` in the fast mode, in chunks over the threads; ``heading``
     (n, 2): each robot's heading cosine and sine (kept with ``pose``)."""
     for ch in prange((n + CHUNK - 1) // CHUNK):
         _chunk_fast(ch, n, which, moving, command, dt, limit, steps, pose, heading, source, fxy,
-                    geom, box, ring, room, par, acoef, inv_dmax, pairs, npair, coh, imt, coef,
-                    kbar, rel_cov, normals, cursor, stats, energies, status)  # fmt: skip
+                    geom, box, ring, room, rpar, noise, acoef, inv_dmax, pairs, npair, coh, imt, coef,
+                    kbar, rel_cov, grid, nx, ny, normals, cursor, stats, energies, status)  # fmt: skip
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def run_fast_serial(
     n, which, moving, command, dt, limit, steps, pose, heading, source, fxy, geom, box, ring,
-    room, par, acoef, inv_dmax, pairs, npair, coh, imt, coef, kbar, rel_cov, normals, cursor,
-    stats, energies, status,
+    room, rpar, noise, acoef, inv_dmax, pairs, npair, coh, imt, coef, kbar, rel_cov, grid, nx,
+    ny, normals, cursor, stats, energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
     """:func:`run_fast` on the calling thread."""
     for ch in range((n + CHUNK - 1) // CHUNK):
         _chunk_fast(ch, n, which, moving, command, dt, limit, steps, pose, heading, source, fxy,
-                    geom, box, ring, room, par, acoef, inv_dmax, pairs, npair, coh, imt, coef,
-                    kbar, rel_cov, normals, cursor, stats, energies, status)  # fmt: skip
+                    geom, box, ring, room, rpar, noise, acoef, inv_dmax, pairs, npair, coh, imt, coef,
+                    kbar, rel_cov, grid, nx, ny, normals, cursor, stats, energies, status)  # fmt: skip
 
 
 bk._drop_stale_cache(_means, zone_means, share_table, _chunk_fast, run_fast, run_fast_serial)

@@ -113,6 +113,7 @@ class Tables(NamedTuple):
     npair: np.ndarray  # (rooms,): how many of them are each room's
     par: np.ndarray  # the rooms' whole engine parameters (scalars and tables), concatenated
     par_off: np.ndarray
+    rpar: np.ndarray  # (rooms, N_PAR): the rooms' scalars (a robot's differ by its noise only)
 
 
 class BatchedWorld:
@@ -187,6 +188,13 @@ class BatchedWorld:
         self.room = np.zeros(n, dtype=np.int64)
         self.par = np.zeros((n, ek.N_PAR))
         self._rel_cov = np.zeros((n, SHARES, 4))  # the fast mode's table per robot
+        zone = scenario["environment"]["zones"][0]
+        # the fast mode's reflection grid: nodes per axis, the zone's corners included
+        self._noise = np.zeros(n)  # each robot's noise power, ambient and self-noise
+        self._grid_shape = tuple(int(math.ceil(float(v) / fk.GRID_SPACING)) + 1
+                                 for v in zone["size"][:2])  # fmt: skip
+        self._grid = np.zeros((n if mode == "fast" else 0, self._grid_shape[0]
+                               * self._grid_shape[1]), dtype=np.float32)  # fmt: skip
         self._pending = np.zeros(0, dtype=np.int64)  # the full mode's tables not yet made
         self.normals = np.zeros((n, BUFFER))
         self.cursor = np.zeros(n, dtype=np.int64)
@@ -257,9 +265,10 @@ class BatchedWorld:
             for k, r in enumerate(self._rooms):
                 pairs[k, :, : npair[k]] = r.pairs
             par, par_off = cat([r.par for r in self._rooms])
+            rpar = np.ascontiguousarray(np.stack([r.par[: ek.N_PAR] for r in self._rooms]))
             self._packed = Tables(img, img_off, g, g_off, wbv, wbv_off, box, imt, air, air_off,
-                                  self._coh, acoef, inv_dmax, pairs, npair, par,
-                                  par_off)  # fmt: skip
+                                  self._coh, acoef, inv_dmax, pairs, npair, par, par_off,
+                                  rpar)  # fmt: skip
         return self._packed
 
     @property
@@ -397,13 +406,18 @@ class BatchedWorld:
         heading, fxy = np.empty((k, 2)), np.empty((k, 2))
         par, desired = np.empty((k, ek.N_PAR)), np.empty(k)
         tab = np.zeros((k, SHARES, 4))
+        nx, ny = self._grid_shape
+        grid = np.zeros((k if tables else 0, nx * ny), dtype=np.float32)
         t = self._tables()
         start_episodes(starts, sources, headings, self.height, self.teach_distance, self._geom,
                        rooms, noise_div, self_gain, t.par, t.par_off, t.img, t.img_off, t.g,
                        t.g_off, t.wbv, t.wbv_off, t.air, t.air_off, t.coh, self._kern, t.imt,
                        t.pairs, t.npair, self._coef, self._kbar, t.acoef, t.inv_dmax, tables,
-                       heading, fxy, par, desired, tab)  # fmt: skip
+                       nx, ny, heading, fxy, par, desired, grid, tab)  # fmt: skip
         if tables:
+            if self._grid.shape[0] != self.n:  # the full mode's, made when first read
+                self._grid = np.zeros((self.n, nx * ny), dtype=np.float32)
+            self._grid[which] = grid
             self._rel_cov[which] = tab
         if only_tables:
             return
@@ -417,6 +431,7 @@ class BatchedWorld:
         self.facing[which] = headings
         self._fxy[which] = fxy
         self.par[which] = par
+        self._noise[which] = par[:, ek.P_NOISE] + par[:, ek.P_SELF]
         self.desired_energy[which] = desired
         self.cursor[which] = 0
         self.steps[which] = 0
@@ -454,12 +469,15 @@ class BatchedWorld:
         full_par[ek.P_NOISE] = max(noise, 0.0)
         full_par[ek.P_SELF] = self_noise
         self.par[i] = full_par[: ek.N_PAR]  # the scalars; the tables stay per room
+        self._noise[i] = self.par[i, ek.P_NOISE] + self.par[i, ek.P_SELF]
         par = self.par[i]
         ek.zone_stats(*src.tolist(), *m.tolist(), fx, fy, 0.0, full_par, room.img, room.g,
                       room.wbv, self._kern, out)  # fmt: skip
         m0, m1 = out[0], out[1]
         self.desired_energy[i] = 0.5 * m0 + 0.5 * m1  # E* taught at the mean, rho* = 1
-        self._rel_cov[i] = self._share_table(ep, tp, par, r)
+        self._rel_cov[i], grid = self._share_table(ep, tp, par, r)
+        if self._grid.shape[0] == self.n:
+            self._grid[i] = grid
         self._pending = self._pending[self._pending != i]
         rng = np.random.default_rng(acoustic_ss)
         self._rngs[i] = rng
@@ -470,7 +488,8 @@ class BatchedWorld:
         self.episodes[i] = ep
         self.acoustic_seeds[i] = acoustic_ss
 
-    def _share_table(self, ep: Episode, teach, par: np.ndarray, r: int) -> np.ndarray:
+    def _share_table(self, ep: Episode, teach, par: np.ndarray, r: int
+                     ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
         """The fast mode's table (:func:`._fast_step.share_table`): from the desired pose to
         the start, the direct share of the energy and the full model's relative
         covariance, sorted by share."""
@@ -483,12 +502,16 @@ class BatchedWorld:
         tab = np.zeros((SHARES, 4))
         t = self._tables()
         room = self._rooms[r]
-        fk.share_table(src, math.cos(ep.heading), math.sin(ep.heading), near, far,
-                       np.array(ep.start, dtype=float), self._geom, par, room.air, self._coh,
-                       room.img, room.g, room.wbv, self._kern, t.imt, r, t.pairs,
-                       int(t.npair[r]), self._coef, self._kbar, t.acoef, room.inv_dmax,
-                       tab)  # fmt: skip
-        return tab
+        nx, ny = self._grid_shape
+        grid = np.zeros((1, nx * ny), dtype=np.float32)
+        fx, fy = math.cos(ep.heading), math.sin(ep.heading)
+        fk.reflection_grid(src, fx, fy, self.mics.height, par, r, t.acoef, room.inv_dmax,
+                           self._coh, t.imt, t.pairs, int(t.npair[r]), self._coef, self._kbar,
+                           nx, ny, grid[0])  # fmt: skip
+        fk.share_table(src, fx, fy, near, far, np.array(ep.start, dtype=float), self._geom, par,
+                       room.air, self._coh, room.img, room.g, room.wbv, self._kern, t.imt, r,
+                       self._coef, t.acoef, room.inv_dmax, grid, 0, nx, ny, tab)  # fmt: skip
+        return tab, grid[0]
 
     def _refill(self) -> None:
         for i in np.flatnonzero(self.cursor > BUFFER - 2).tolist():
@@ -508,8 +531,9 @@ class BatchedWorld:
         if self.mode == "fast":
             f = fk.run_fast_serial if serial else fk.run_fast
             f(n, which, moving, cmd, self.dt, self.limit, self.steps, self.pose, self._heading,
-              *head[8:], t.acoef, t.inv_dmax, t.pairs, t.npair, t.coh, t.imt, self._coef,
-              self._kbar, self._rel_cov, *tail)  # fmt: skip
+              *head[8:14], t.rpar, self._noise, t.acoef, t.inv_dmax, t.pairs, t.npair, t.coh,
+              t.imt, self._coef,
+              self._kbar, self._rel_cov, self._grid, *self._grid_shape, *tail)  # fmt: skip
         else:
             f = bk.run_serial if serial else bk.run
             f(*head, t.img, t.img_off, t.g, t.g_off, t.wbv, t.wbv_off, t.air, t.air_off, t.coh,
