@@ -344,14 +344,14 @@ def _bilinear(tab, i, x, y, inv_hx, inv_hy, nx, ny):  # pragma: no cover - compi
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _means_grid(i, sx, sy, sz, m0x, m0y, m1x, m1y, height, fx, fy, rpar, pr, noise, r, acoef,
-                inv_dmax, imt, coef, grid, nx, ny, out, o
+def _means_grid(sx, sy, sz, m0x, m0y, m1x, m1y, height, fx, fy, rpar, pr, noise, r, acoef,
+                inv_dmax, imt, coef, rest0, rest1, out, o
                 ):  # fmt: skip  # pragma: no cover - compiled
-    """The fast mode's step means (``out[o, 0:3]``, as :func:`_means`) of robot ``i``, its
+    """The fast mode's step means (``out[o, 0:3]``, as :func:`_means`) of one robot, its
     microphones at ``m0``, ``m1`` (both at ``height``): the direct path per pose
-    (:func:`_direct`, double precision), the rest of the image part from robot ``i``'s
-    reflection grid ``grid[i]`` (:func:`reflection_grid`, bilinear), the tail's scale per
-    pose (``tail_scale_at``). ``rpar[pr]``: the engine's scalars of the robot's room (the
+    (:func:`_direct`, double precision), the rest of the image part ``rest0``, ``rest1``
+    from the robot's reflection grid (:func:`_bilinear`), the tail's scale per pose
+    (``tail_scale_at``'s). ``rpar[pr]``: the engine's scalars of the robot's room (the
     same for every robot in it), ``noise`` the robot's own noise power (ambient and
     self-noise: ``par[P_NOISE] + par[P_SELF]``), ``r`` its room in the stacked tables.
     Returns ``zone_stats``'s status codes."""
@@ -388,10 +388,6 @@ def _means_grid(i, sx, sy, sz, m0x, m0y, m1x, m1y, height, fx, fy, rpar, pr, noi
                        inv_dmax)  # fmt: skip
     d1, _, _ = _direct(x1, y1, z, px, py, pz, imt, r, min_d2, spm, p, q, fx, fy, coef, acoef,
                        inv_dmax)  # fmt: skip
-    inv_hx = (nx - 1.0) / lx
-    inv_hy = (ny - 1.0) / ly
-    rest0 = _bilinear(grid, i, x0, y0, inv_hx, inv_hy, nx, ny)
-    rest1 = _bilinear(grid, i, x1, y1, inv_hx, inv_hy, nx, ny)
     if extra > 0.0:
         rr = rpar[pr, ek.P_OUTREF] / (rpar[pr, ek.P_OUTREF] + extra)
         tail_scale = rpar[pr, ek.P_TAILSCALE] * (rr * rr)
@@ -422,7 +418,8 @@ def zone_means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, par, r, acoef, 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv, kern, imt, r,
-                coef, acoef, inv_dmax, grid, gi, nx, ny, tab):  # fmt: skip  # pragma: no cover
+                coef, acoef, inv_dmax, grid, gi, nx, ny, ginv, tab
+                ):  # fmt: skip  # pragma: no cover - compiled
     """The fast mode's table ``tab`` (K, 4) of one episode, sorted by direct share: at K
     microphone midpoints from ``near`` (the desired pose's) to ``far`` (the start's),
     facing the source, the last one the ``start`` pose itself, the direct share of the
@@ -451,8 +448,12 @@ def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv,
         a = ek.zone_stats_into(src[0], src[1], src[2], m[0], m[1], m[2], m[3], m[4], m[5], fx,
                                fy, 0.0, par, air, coh, img, g, wbv, kern, full, fs,
                                iscr)  # fmt: skip
-        b = _means_grid(gi, src[0], src[1], src[2], m[0], m[1], m[3], m[4], m[2], fx, fy, rpar,
-                        0, noise, r, acoef, inv_dmax, imt, coef, grid, nx, ny, means,
+        ox = par[ek.P_OX]
+        oy = par[ek.P_OY]
+        rest0 = _bilinear(grid, gi, m[0] - ox, m[1] - oy, ginv[0], ginv[1], nx, ny)
+        rest1 = _bilinear(grid, gi, m[3] - ox, m[4] - oy, ginv[0], ginv[1], nx, ny)
+        b = _means_grid(src[0], src[1], src[2], m[0], m[1], m[3], m[4], m[2], fx, fy, rpar, 0,
+                        noise, r, acoef, inv_dmax, imt, coef, rest0, rest1, means,
                         0)  # fmt: skip
         if a != ek.OK or b != ek.OK:  # both ends are inside the workspace
             for c in range(4):
@@ -592,7 +593,7 @@ def _walls(lo, hi, idx, pose, box, ring, room, energies, status, mic
 def _chunk_fast(
     ch, n, which, moving, command, dt, limit, steps, pose, heading, source, fxy, geom, box, ring,
     room, rpar, noise, acoef, inv_dmax, pairs, npair, coh, imt, coef, kbar, rel_cov, grid, nx,
-    ny, normals, cursor, stats, energies, status,
+    ny, ginv, normals, cursor, stats, energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Chunk ``ch`` of :data:`CHUNK` robots, stage by stage (module doc): move (if
     ``moving``), the walls, the means, the relative covariance and the draw; ``which``
@@ -602,6 +603,7 @@ def _chunk_fast(
     m = hi - lo
     mic = np.empty((5, CHUNK))
     idx = np.empty(CHUNK, dtype=np.int64)
+    rest = np.empty((2, CHUNK))
     height = geom[2]
     if moving:
         _move_chunk(lo, hi, command, dt, steps, pose, heading, geom, box, room, status, mic)
@@ -623,14 +625,22 @@ def _chunk_fast(
             mic[2, k] = mx + half * s
             mic[3, k] = my - half * c
             mic[4, k] = _HEARD
+    # the reflection grids' values first, in a loop of their own: their cache misses overlap
+    ox = rpar[0, ek.P_OX]  # one zone: every room has the scenario's
+    oy = rpar[0, ek.P_OY]
+    for k in range(m):
+        i = idx[k]
+        rest[0, k] = _bilinear(grid, i, mic[0, k] - ox, mic[1, k] - oy, ginv[0], ginv[1], nx, ny)
+        rest[1, k] = _bilinear(grid, i, mic[2, k] - ox, mic[3, k] - oy, ginv[0], ginv[1], nx, ny)
     for k in range(m):
         if mic[4, k] != _HEARD:
             continue
         i = idx[k]
         r = room[i]
-        got = _means_grid(i, source[i, 0], source[i, 1], source[i, 2], mic[0, k], mic[1, k],
+        got = _means_grid(source[i, 0], source[i, 1], source[i, 2], mic[0, k], mic[1, k],
                           mic[2, k], mic[3, k], height, fxy[i, 0], fxy[i, 1], rpar, r, noise[i],
-                          r, acoef, inv_dmax[r], imt, coef, grid, nx, ny, stats, i)  # fmt: skip
+                          r, acoef, inv_dmax[r], imt, coef, rest[0, k], rest[1, k], stats,
+                          i)  # fmt: skip
         if got != ek.OK:
             mic[4, k] = _SKIP
             energies[i, 0] = np.nan
@@ -663,27 +673,29 @@ def _chunk_fast(
 def run_fast(
     n, which, moving, command, dt, limit, steps, pose, heading, source, fxy, geom, box, ring,
     room, rpar, noise, acoef, inv_dmax, pairs, npair, coh, imt, coef, kbar, rel_cov, grid, nx,
-    ny, normals, cursor, stats, energies, status,
+    ny, ginv, normals, cursor, stats, energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
     """:func:`._kernels.run` in the fast mode, in chunks over the threads; ``heading``
     (n, 2): each robot's heading cosine and sine (kept with ``pose``)."""
     for ch in prange((n + CHUNK - 1) // CHUNK):
         _chunk_fast(ch, n, which, moving, command, dt, limit, steps, pose, heading, source, fxy,
                     geom, box, ring, room, rpar, noise, acoef, inv_dmax, pairs, npair, coh, imt, coef,
-                    kbar, rel_cov, grid, nx, ny, normals, cursor, stats, energies, status)  # fmt: skip
+                    kbar, rel_cov, grid, nx, ny, ginv, normals, cursor, stats, energies,
+                    status)  # fmt: skip
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def run_fast_serial(
     n, which, moving, command, dt, limit, steps, pose, heading, source, fxy, geom, box, ring,
     room, rpar, noise, acoef, inv_dmax, pairs, npair, coh, imt, coef, kbar, rel_cov, grid, nx,
-    ny, normals, cursor, stats, energies, status,
+    ny, ginv, normals, cursor, stats, energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
     """:func:`run_fast` on the calling thread."""
     for ch in range((n + CHUNK - 1) // CHUNK):
         _chunk_fast(ch, n, which, moving, command, dt, limit, steps, pose, heading, source, fxy,
                     geom, box, ring, room, rpar, noise, acoef, inv_dmax, pairs, npair, coh, imt, coef,
-                    kbar, rel_cov, grid, nx, ny, normals, cursor, stats, energies, status)  # fmt: skip
+                    kbar, rel_cov, grid, nx, ny, ginv, normals, cursor, stats, energies,
+                    status)  # fmt: skip
 
 
 bk._drop_stale_cache(_means, zone_means, share_table, _chunk_fast, run_fast, run_fast_serial)

@@ -195,6 +195,8 @@ class BatchedWorld:
                                  for v in zone["size"][:2])  # fmt: skip
         self._grid = np.zeros((n if mode == "fast" else 0, self._grid_shape[0]
                                * self._grid_shape[1]), dtype=np.float32)  # fmt: skip
+        self._grid_inv = np.array([(c - 1.0) / float(v) for c, v in
+                                   zip(self._grid_shape, zone["size"][:2])])  # fmt: skip
         self._pending = np.zeros(0, dtype=np.int64)  # the full mode's tables not yet made
         self.normals = np.zeros((n, BUFFER))
         self.cursor = np.zeros(n, dtype=np.int64)
@@ -413,7 +415,8 @@ class BatchedWorld:
                        rooms, noise_div, self_gain, t.par, t.par_off, t.img, t.img_off, t.g,
                        t.g_off, t.wbv, t.wbv_off, t.air, t.air_off, t.coh, self._kern, t.imt,
                        t.pairs, t.npair, self._coef, self._kbar, t.acoef, t.inv_dmax, tables,
-                       nx, ny, heading, fxy, par, desired, grid, tab)  # fmt: skip
+                       nx, ny, self._grid_inv, heading, fxy, par, desired, grid,
+                       tab)  # fmt: skip
         if tables:
             if self._grid.shape[0] != self.n:  # the full mode's, made when first read
                 self._grid = np.zeros((self.n, nx * ny), dtype=np.float32)
@@ -510,7 +513,8 @@ class BatchedWorld:
                            nx, ny, grid[0])  # fmt: skip
         fk.share_table(src, fx, fy, near, far, np.array(ep.start, dtype=float), self._geom, par,
                        room.air, self._coh, room.img, room.g, room.wbv, self._kern, t.imt, r,
-                       self._coef, t.acoef, room.inv_dmax, grid, 0, nx, ny, tab)  # fmt: skip
+                       self._coef, t.acoef, room.inv_dmax, grid, 0, nx, ny, self._grid_inv,
+                       tab)  # fmt: skip
         return tab, grid[0]
 
     def _refill(self) -> None:
@@ -533,7 +537,7 @@ class BatchedWorld:
             f(n, which, moving, cmd, self.dt, self.limit, self.steps, self.pose, self._heading,
               *head[8:14], t.rpar, self._noise, t.acoef, t.inv_dmax, t.pairs, t.npair, t.coh,
               t.imt, self._coef,
-              self._kbar, self._rel_cov, self._grid, *self._grid_shape, *tail)  # fmt: skip
+              self._kbar, self._rel_cov, self._grid, *self._grid_shape, self._grid_inv, *tail)  # fmt: skip
         else:
             f = bk.run_serial if serial else bk.run
             f(*head, t.img, t.img_off, t.g, t.g_off, t.wbv, t.wbv_off, t.air, t.air_off, t.coh,
