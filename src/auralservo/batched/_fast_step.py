@@ -343,65 +343,168 @@ def _bilinear(tab, i, x, y, inv_hx, inv_hy, nx, ny):  # pragma: no cover - compi
     return (1.0 - wy) * lo + wy * hi
 
 
+# rows of a chunk's hearing scratch (:func:`_hear_gather`, :func:`_hear_means`): the zone-local
+# microphones and source, the source's axis, the air polynomial and 1 / d_max, the direct
+# path's squared damping, the room's scalars, the reflection grids' values, the tail's
+# factors, then the results
+(_X0, _Y0, _X1, _Y1, _PX, _PY, _PZ, _FX, _FY, _A0, _A1, _A2, _A3, _IDM, _DMP, _SPM, _MIND2, _P,
+ _Q, _POWER, _GAIN, _NOISE, _REST0, _REST1, _TS, _LB, _LR, _ETAIL, _OK, _M0, _M1,
+ _SHARE) = range(32)  # fmt: skip
+N_HEAR = 32
+
+
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _means_grid(sx, sy, sz, m0x, m0y, m1x, m1y, height, fx, fy, rpar, pr, noise, r, acoef,
-                inv_dmax, imt, coef, rest0, rest1, out, o
-                ):  # fmt: skip  # pragma: no cover - compiled
-    """The fast mode's step means (``out[o, 0:3]``, as :func:`_means`) of one robot, its
-    microphones at ``m0``, ``m1`` (both at ``height``): the direct path per pose
-    (:func:`_direct`, double precision), the rest of the image part ``rest0``, ``rest1``
-    from the robot's reflection grid (:func:`_bilinear`), the tail's scale per pose
-    (``tail_scale_at``'s). ``rpar[pr]``: the engine's scalars of the robot's room (the
-    same for every robot in it), ``noise`` the robot's own noise power (ambient and
-    self-noise: ``par[P_NOISE] + par[P_SELF]``), ``r`` its room in the stacked tables.
-    Returns ``zone_stats``'s status codes."""
-    ox = rpar[pr, ek.P_OX]
-    oy = rpar[pr, ek.P_OY]
-    lx = rpar[pr, ek.P_LX]
-    ly = rpar[pr, ek.P_LY]
-    lz = rpar[pr, ek.P_LZ]
-    tol = rpar[pr, ek.P_TOL]
-    x0 = m0x - ox
-    y0 = m0y - oy
-    x1 = m1x - ox
-    y1 = m1y - oy
-    z = height
-    if not (-tol <= x0 <= lx + tol and -tol <= x1 <= lx + tol and -tol <= y0 <= ly + tol
-            and -tol <= y1 <= ly + tol and -tol <= z <= lz + tol):  # fmt: skip
-        return ek.MIC_OUTSIDE  # zone_geometry's test
-    px = sx - ox
-    py = sy - oy
-    pz = sz
-    extra = 0.0
-    if not (0.0 <= px <= lx and 0.0 <= py <= ly and 0.0 <= pz <= lz):
-        inset = rpar[pr, ek.P_INSET]
-        dx = px - min(max(px, inset), lx - inset)
-        dy = py - min(max(py, inset), ly - inset)
-        dz = pz - min(max(pz, inset), lz - inset)
-        extra = math.sqrt(dx * dx + dy * dy + dz * dz)
-    spm = rpar[pr, ek.P_SPM]
-    min_d2 = rpar[pr, ek.P_MIND2]
-    cardioid = rpar[pr, ek.P_MODE] == 1.0
-    p = rpar[pr, ek.P_P] if cardioid else 1.0
-    q = 1.0 - p
-    d0, _, _ = _direct(x0, y0, z, px, py, pz, imt, r, min_d2, spm, p, q, fx, fy, coef, acoef,
-                       inv_dmax)  # fmt: skip
-    d1, _, _ = _direct(x1, y1, z, px, py, pz, imt, r, min_d2, spm, p, q, fx, fy, coef, acoef,
-                       inv_dmax)  # fmt: skip
-    if extra > 0.0:
-        rr = rpar[pr, ek.P_OUTREF] / (rpar[pr, ek.P_OUTREF] + extra)
-        tail_scale = rpar[pr, ek.P_TAILSCALE] * (rr * rr)
-    else:
-        tail_scale = rpar[pr, ek.P_TAILSCALE] * 1.0
-    dx = px - 0.5 * (x0 + x1)
-    dy = py - 0.5 * (y0 + y1)
-    dz = pz - z
-    rm = min(math.sqrt(dx * dx + dy * dy + dz * dz), rpar[pr, ek.P_LATER])
-    tri = max(0.0, 1.0 - abs(dz) / rpar[pr, ek.P_LATEW])
-    tail_scale *= math.exp(rpar[pr, ek.P_LATEA] + rpar[pr, ek.P_LATEB] * rm) * (1.0 + rpar[pr, ek.P_LATEG] * tri)
-    _finish(rpar[pr, ek.P_SIGNAL], rpar[pr, ek.P_ETAIL] * tail_scale, noise,
-            rpar[pr, ek.P_GAIN], d0, d1, rest0, rest1, out, o)  # fmt: skip
-    return ek.OK
+def _hear_gather(m, idx, mic, height, source, fxy, room, rpar, noise, acoef, inv_dmax, imt,
+                 late_ea, grid, nx, ny, ginv, sc):  # fmt: skip  # pragma: no cover - compiled
+    """The chunk's robots ``idx[:m]`` (microphones ``mic[0:4, k]``, at ``height``): their
+    inputs to :func:`_hear_means` into the scratch ``sc`` (``N_HEAR`` rows), one row per
+    quantity: the reflection grids' values (:func:`_bilinear`) in a loop of their own, so
+    that their cache misses overlap, then the rest; ``sc[_OK, k]`` is 0 when a
+    microphone is outside the zone (``zone_geometry``'s test). ``rpar``: the rooms'
+    scalars; ``late_ea``: ``exp(P_LATEA)`` per room."""
+    ox = rpar[0, ek.P_OX]  # one zone: every room has the scenario's
+    oy = rpar[0, ek.P_OY]
+    for k in range(m):
+        i = idx[k]
+        sc[_REST0, k] = _bilinear(grid, i, mic[0, k] - ox, mic[1, k] - oy, ginv[0], ginv[1], nx,
+                                  ny)  # fmt: skip
+        sc[_REST1, k] = _bilinear(grid, i, mic[2, k] - ox, mic[3, k] - oy, ginv[0], ginv[1], nx,
+                                  ny)  # fmt: skip
+    for k in range(m):
+        i = idx[k]
+        r = room[i]
+        lx = rpar[r, ek.P_LX]
+        ly = rpar[r, ek.P_LY]
+        lz = rpar[r, ek.P_LZ]
+        tol = rpar[r, ek.P_TOL]
+        x0 = mic[0, k] - ox
+        y0 = mic[1, k] - oy
+        x1 = mic[2, k] - ox
+        y1 = mic[3, k] - oy
+        sc[_X0, k] = x0
+        sc[_Y0, k] = y0
+        sc[_X1, k] = x1
+        sc[_Y1, k] = y1
+        inside = (-tol <= x0 <= lx + tol and -tol <= x1 <= lx + tol and -tol <= y0 <= ly + tol
+                  and -tol <= y1 <= ly + tol and -tol <= height <= lz + tol)  # fmt: skip
+        sc[_OK, k] = 1.0 if inside else 0.0
+        px = source[i, 0] - ox
+        py = source[i, 1] - oy
+        pz = source[i, 2]
+        sc[_PX, k] = px
+        sc[_PY, k] = py
+        sc[_PZ, k] = pz
+        sc[_FX, k] = imt[r, 0, 0] * fxy[i, 0]  # the direct path's signs (+1)
+        sc[_FY, k] = imt[r, 1, 0] * fxy[i, 1]
+        for c in range(4):  # AIR_DEGREE + 1
+            sc[_A0 + c, k] = acoef[r, c]
+        sc[_IDM, k] = inv_dmax[r]
+        sc[_DMP, k] = imt[r, 6, 0]
+        sc[_SPM, k] = rpar[r, ek.P_SPM]
+        sc[_MIND2, k] = rpar[r, ek.P_MIND2]
+        p = rpar[r, ek.P_P] if rpar[r, ek.P_MODE] == 1.0 else 1.0
+        sc[_P, k] = p
+        sc[_Q, k] = 1.0 - p
+        sc[_POWER, k] = rpar[r, ek.P_SIGNAL]
+        sc[_GAIN, k] = rpar[r, ek.P_GAIN]
+        sc[_NOISE, k] = noise[i]
+        # the tail's scale but the late level's distance term (tail_scale_at): the outside
+        # factor of a source outside the zone, exp(P_LATEA), the height triangle's gain
+        scale = rpar[r, ek.P_TAILSCALE] * 1.0
+        if not (0.0 <= px <= lx and 0.0 <= py <= ly and 0.0 <= pz <= lz):
+            inset = rpar[r, ek.P_INSET]
+            dx = px - min(max(px, inset), lx - inset)
+            dy = py - min(max(py, inset), ly - inset)
+            dz = pz - min(max(pz, inset), lz - inset)
+            extra = math.sqrt(dx * dx + dy * dy + dz * dz)
+            rr = rpar[r, ek.P_OUTREF] / (rpar[r, ek.P_OUTREF] + extra)
+            scale = rpar[r, ek.P_TAILSCALE] * (rr * rr)
+        tri = max(0.0, 1.0 - abs(pz - height) / rpar[r, ek.P_LATEW])
+        sc[_TS, k] = scale * late_ea[r] * (1.0 + rpar[r, ek.P_LATEG] * tri)
+        sc[_LB, k] = rpar[r, ek.P_LATEB]
+        sc[_LR, k] = rpar[r, ek.P_LATER]
+        sc[_ETAIL, k] = rpar[r, ek.P_ETAIL]
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _direct_path(x, y, z, k, sc, c0, c1, c2, c3, c4, c5, c6):  # pragma: no cover - compiled
+    """The direct path's energy (its kernel energy included, without the source power) at
+    the zone-local microphone ``(x, y, z)`` of the chunk's robot ``k`` (``sc``: see
+    :func:`_hear_gather`): :func:`_direct` with the air and kernel-energy polynomials
+    unrolled (degrees 3 and 6), branch-free, so that :func:`_hear_means` vectorizes."""
+    dx = x - sc[_PX, k]
+    dy = y - sc[_PY, k]
+    dz = z - sc[_PZ, k]
+    d2 = max(dx * dx + dy * dy + dz * dz, sc[_MIND2, k])
+    geo = math.sqrt(d2)
+    cos = (dx * sc[_FX, k] + dy * sc[_FY, k]) / geo
+    cos = min(max(cos, -1.0), 1.0)
+    gain = abs(sc[_P, k] + sc[_Q, k] * cos)
+    yv = min(2.0 * geo * sc[_IDM, k] - 1.0, 1.0)
+    ag = ((sc[_A0, k] * yv + sc[_A1, k]) * yv + sc[_A2, k]) * yv + sc[_A3, k]
+    amp2 = (sc[_DMP, k] / d2) * ag * (gain * gain)
+    t = geo * sc[_SPM, k]
+    u = 2.0 * (t - math.floor(t)) - 1.0
+    ke = (((((c0 * u + c1) * u + c2) * u + c3) * u + c4) * u + c5) * u + c6
+    return ke * amp2
+
+
+#: Taylor coefficients of exp near 0 (to x^12), for :func:`_exp_near0`.
+_EXP = tuple(1.0 / math.factorial(k) for k in range(13))
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _exp_near0(x, halvings):  # pragma: no cover - compiled
+    """``exp(x)`` as a polynomial (branch-free, so that it vectorizes; numba's ``exp`` is a
+    library call): Taylor to x^12 at ``x / 2^halvings``, squared ``halvings`` times. For
+    ``|x| / 2^halvings <= 1/8``, within 2 ulp per squaring (see :func:`exp_halvings`)."""
+    y = x * (0.5**halvings)
+    e = _EXP[12]
+    for j in range(11, -1, -1):  # unrolled: constant bounds
+        e = e * y + _EXP[j]
+    for _ in range(halvings):
+        e = e * e
+    return e
+
+
+def exp_halvings(bound: float) -> int:
+    """The halvings :func:`_exp_near0` needs for ``|x| <= bound``: ``|x| / 2^h <= 1/8``."""
+    h = 0
+    while bound / 2.0**h > 0.125:
+        h += 1
+    return h
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _hear_means(m, sc, height, coef, halvings):  # pragma: no cover - compiled
+    """The fast mode's mean energies (``sc[_M0]``, ``sc[_M1]``) and the direct path's share
+    (``sc[_SHARE]``) of the chunk's robots ``0..m-1`` from their gathered inputs
+    (:func:`_hear_gather`): the direct paths per pose (:func:`_direct_path`), the rest of
+    the image part from the reflection grids, the tail's scale per pose
+    (``tail_scale_at``'s, its exponential by :func:`_exp_near0`). Elementwise over the
+    robots, branch-free: the compiler vectorizes it (``coef``: the kernel-energy
+    polynomial, degree 6, highest power first)."""
+    c0, c1, c2, c3 = float(coef[0]), float(coef[1]), float(coef[2]), float(coef[3])
+    c4, c5, c6 = float(coef[4]), float(coef[5]), float(coef[6])
+    for k in range(m):
+        x0 = sc[_X0, k]
+        y0 = sc[_Y0, k]
+        x1 = sc[_X1, k]
+        y1 = sc[_Y1, k]
+        d0 = _direct_path(x0, y0, height, k, sc, c0, c1, c2, c3, c4, c5, c6)
+        d1 = _direct_path(x1, y1, height, k, sc, c0, c1, c2, c3, c4, c5, c6)
+        dx = sc[_PX, k] - 0.5 * (x0 + x1)
+        dy = sc[_PY, k] - 0.5 * (y0 + y1)
+        dz = sc[_PZ, k] - height
+        rm = min(math.sqrt(dx * dx + dy * dy + dz * dz), sc[_LR, k])
+        e_tail = sc[_ETAIL, k] * (sc[_TS, k] * _exp_near0(sc[_LB, k] * rm, halvings))
+        power = sc[_POWER, k]
+        noise = sc[_NOISE, k]
+        e_img0 = power * (d0 + sc[_REST0, k])
+        e_img1 = power * (d1 + sc[_REST1, k])
+        sc[_M0, k] = (e_img0 + e_tail) + noise
+        sc[_M1, k] = sc[_GAIN, k] * ((e_img1 + e_tail) + noise)
+        sc[_SHARE, k] = power * (d0 + d1) / (e_img0 + e_img1 + 2.0 * (e_tail + noise))
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -418,23 +521,30 @@ def zone_means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, par, r, acoef, 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv, kern, imt, r,
-                coef, acoef, inv_dmax, grid, gi, nx, ny, ginv, tab
+                coef, acoef, inv_dmax, grid, gi, nx, ny, ginv, rpar, late_ea, halvings, tab
                 ):  # fmt: skip  # pragma: no cover - compiled
     """The fast mode's table ``tab`` (K, 4) of one episode, sorted by direct share: at K
     microphone midpoints from ``near`` (the desired pose's) to ``far`` (the start's),
     facing the source, the last one the ``start`` pose itself, the direct share of the
-    energy (:func:`_means_grid`, the fast step's: room ``r`` of the stacked tables ``imt``
-    and ``acoef``, the episode's reflection grid ``grid[gi]``) and the full model's
-    covariance relative to the mean."""
+    energy (the fast step's, :func:`_hear_means`: room ``r`` of the stacked tables ``imt``,
+    ``acoef``, ``inv_dmax``, ``rpar`` (the rooms' scalars) and ``late_ea``, the episode's
+    reflection grid ``grid[gi]``) and the full model's covariance relative to the mean
+    (``par``: the robot's scalars, ``air`` ... ``kern``: its room's full tables)."""
     k_n = tab.shape[0]
     off = geom[0]
     full = np.zeros(5)
-    means = np.zeros((1, 5))
     nf, ni = ek.scratch_sizes(img.shape[0], wbv.size)
     fs = np.empty(nf)
     iscr = np.empty(ni, dtype=np.int64)
-    rpar = par[: ek.N_PAR].copy().reshape((1, ek.N_PAR))
-    noise = par[ek.P_NOISE] + par[ek.P_SELF]
+    # the step's hearing (_hear_gather, _hear_means) for a chunk of one: this robot
+    idx = np.zeros(1, dtype=np.int64)
+    room1 = np.full(1, r)
+    src1 = src.reshape((1, 3))
+    fxy1 = np.array([[fx, fy]])
+    noise1 = np.array([par[ek.P_NOISE] + par[ek.P_SELF]])
+    grid1 = grid[gi : gi + 1]
+    mic = np.empty((4, 1))
+    sc = np.empty((N_HEAR, 1))
     for k in range(k_n):
         w = k / (k_n - 1)
         mx = (1.0 - w) * near[0] + w * far[0]
@@ -448,20 +558,21 @@ def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv,
         a = ek.zone_stats_into(src[0], src[1], src[2], m[0], m[1], m[2], m[3], m[4], m[5], fx,
                                fy, 0.0, par, air, coh, img, g, wbv, kern, full, fs,
                                iscr)  # fmt: skip
-        ox = par[ek.P_OX]
-        oy = par[ek.P_OY]
-        rest0 = _bilinear(grid, gi, m[0] - ox, m[1] - oy, ginv[0], ginv[1], nx, ny)
-        rest1 = _bilinear(grid, gi, m[3] - ox, m[4] - oy, ginv[0], ginv[1], nx, ny)
-        b = _means_grid(src[0], src[1], src[2], m[0], m[1], m[3], m[4], m[2], fx, fy, rpar, 0,
-                        noise, r, acoef, inv_dmax, imt, coef, rest0, rest1, means,
-                        0)  # fmt: skip
+        mic[0, 0] = m[0]
+        mic[1, 0] = m[1]
+        mic[2, 0] = m[3]
+        mic[3, 0] = m[4]
+        _hear_gather(1, idx, mic, m[2], src1, fxy1, room1, rpar, noise1, acoef, inv_dmax, imt,
+                     late_ea, grid1, nx, ny, ginv, sc)  # fmt: skip
+        _hear_means(1, sc, m[2], coef, halvings)
+        b = ek.OK if sc[_OK, 0] == 1.0 else ek.MIC_OUTSIDE
         if a != ek.OK or b != ek.OK:  # both ends are inside the workspace
             for c in range(4):
                 tab[k, c] = tab[k - 1, c] if k > 0 else 0.0
             continue
         m0 = full[0]
         m1 = full[1]
-        tab[k, 0] = means[0, 2]
+        tab[k, 0] = sc[_SHARE, 0]
         tab[k, 1] = full[2] / (m0 * m0)
         tab[k, 2] = full[3] / (m0 * m1)
         tab[k, 3] = full[4] / (m1 * m1)
@@ -593,7 +704,7 @@ def _walls(lo, hi, idx, pose, box, ring, room, energies, status, mic
 def _chunk_fast(
     ch, n, which, moving, command, dt, limit, steps, pose, heading, source, fxy, geom, box, ring,
     room, rpar, noise, acoef, inv_dmax, pairs, npair, coh, imt, coef, kbar, rel_cov, grid, nx,
-    ny, ginv, normals, cursor, stats, energies, status,
+    ny, ginv, late_ea, halvings, normals, cursor, stats, energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Chunk ``ch`` of :data:`CHUNK` robots, stage by stage (module doc): move (if
     ``moving``), the walls, the means, the relative covariance and the draw; ``which``
@@ -603,7 +714,7 @@ def _chunk_fast(
     m = hi - lo
     mic = np.empty((5, CHUNK))
     idx = np.empty(CHUNK, dtype=np.int64)
-    rest = np.empty((2, CHUNK))
+    sc = np.empty((N_HEAR, CHUNK))
     height = geom[2]
     if moving:
         _move_chunk(lo, hi, command, dt, steps, pose, heading, geom, box, room, status, mic)
@@ -625,36 +736,26 @@ def _chunk_fast(
             mic[2, k] = mx + half * s
             mic[3, k] = my - half * c
             mic[4, k] = _HEARD
-    # the reflection grids' values first, in a loop of their own: their cache misses overlap
-    ox = rpar[0, ek.P_OX]  # one zone: every room has the scenario's
-    oy = rpar[0, ek.P_OY]
-    for k in range(m):
-        i = idx[k]
-        rest[0, k] = _bilinear(grid, i, mic[0, k] - ox, mic[1, k] - oy, ginv[0], ginv[1], nx, ny)
-        rest[1, k] = _bilinear(grid, i, mic[2, k] - ox, mic[3, k] - oy, ginv[0], ginv[1], nx, ny)
+    _hear_gather(m, idx, mic, height, source, fxy, room, rpar, noise, acoef, inv_dmax, imt,
+                 late_ea, grid, nx, ny, ginv, sc)  # fmt: skip
+    _hear_means(m, sc, height, coef, halvings)
     for k in range(m):
         if mic[4, k] != _HEARD:
             continue
         i = idx[k]
-        r = room[i]
-        got = _means_grid(source[i, 0], source[i, 1], source[i, 2], mic[0, k], mic[1, k],
-                          mic[2, k], mic[3, k], height, fxy[i, 0], fxy[i, 1], rpar, r, noise[i],
-                          r, acoef, inv_dmax[r], imt, coef, rest[0, k], rest[1, k], stats,
-                          i)  # fmt: skip
-        if got != ek.OK:
+        if sc[_OK, k] != 1.0:  # a microphone outside the zone
             mic[4, k] = _SKIP
             energies[i, 0] = np.nan
             energies[i, 1] = np.nan
-    for k in range(m):
-        if mic[4, k] != _HEARD:
             continue
-        i = idx[k]
-        m0 = stats[i, 0]
-        m1 = stats[i, 1]
-        r00, r01, r11 = _relative_at(rel_cov, i, stats[i, 2])
+        m0 = sc[_M0, k]
+        m1 = sc[_M1, k]
+        r00, r01, r11 = _relative_at(rel_cov, i, sc[_SHARE, k])
         c00 = r00 * m0 * m0
         c01 = r01 * m0 * m1
         c11 = r11 * m1 * m1
+        stats[i, 0] = m0
+        stats[i, 1] = m1
         stats[i, 2] = c00
         stats[i, 3] = c01
         stats[i, 4] = c11
@@ -673,29 +774,29 @@ def _chunk_fast(
 def run_fast(
     n, which, moving, command, dt, limit, steps, pose, heading, source, fxy, geom, box, ring,
     room, rpar, noise, acoef, inv_dmax, pairs, npair, coh, imt, coef, kbar, rel_cov, grid, nx,
-    ny, ginv, normals, cursor, stats, energies, status,
+    ny, ginv, late_ea, halvings, normals, cursor, stats, energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
     """:func:`._kernels.run` in the fast mode, in chunks over the threads; ``heading``
     (n, 2): each robot's heading cosine and sine (kept with ``pose``)."""
     for ch in prange((n + CHUNK - 1) // CHUNK):
         _chunk_fast(ch, n, which, moving, command, dt, limit, steps, pose, heading, source, fxy,
                     geom, box, ring, room, rpar, noise, acoef, inv_dmax, pairs, npair, coh, imt, coef,
-                    kbar, rel_cov, grid, nx, ny, ginv, normals, cursor, stats, energies,
-                    status)  # fmt: skip
+                    kbar, rel_cov, grid, nx, ny, ginv, late_ea, halvings, normals, cursor, stats,
+                    energies, status)  # fmt: skip
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def run_fast_serial(
     n, which, moving, command, dt, limit, steps, pose, heading, source, fxy, geom, box, ring,
     room, rpar, noise, acoef, inv_dmax, pairs, npair, coh, imt, coef, kbar, rel_cov, grid, nx,
-    ny, ginv, normals, cursor, stats, energies, status,
+    ny, ginv, late_ea, halvings, normals, cursor, stats, energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
     """:func:`run_fast` on the calling thread."""
     for ch in range((n + CHUNK - 1) // CHUNK):
         _chunk_fast(ch, n, which, moving, command, dt, limit, steps, pose, heading, source, fxy,
                     geom, box, ring, room, rpar, noise, acoef, inv_dmax, pairs, npair, coh, imt, coef,
-                    kbar, rel_cov, grid, nx, ny, ginv, normals, cursor, stats, energies,
-                    status)  # fmt: skip
+                    kbar, rel_cov, grid, nx, ny, ginv, late_ea, halvings, normals, cursor, stats,
+                    energies, status)  # fmt: skip
 
 
 bk._drop_stale_cache(_means, zone_means, share_table, _chunk_fast, run_fast, run_fast_serial)

@@ -114,6 +114,8 @@ class Tables(NamedTuple):
     par: np.ndarray  # the rooms' whole engine parameters (scalars and tables), concatenated
     par_off: np.ndarray
     rpar: np.ndarray  # (rooms, N_PAR): the rooms' scalars (a robot's differ by its noise only)
+    late_ea: np.ndarray  # (rooms,): exp(P_LATEA), the fast mode's late level at r = 0
+    halvings: int  # the fast mode's exponential's halvings (_fast_step.exp_halvings)
 
 
 class BatchedWorld:
@@ -268,9 +270,11 @@ class BatchedWorld:
                 pairs[k, :, : npair[k]] = r.pairs
             par, par_off = cat([r.par for r in self._rooms])
             rpar = np.ascontiguousarray(np.stack([r.par[: ek.N_PAR] for r in self._rooms]))
+            late_ea = np.exp(rpar[:, ek.P_LATEA])
+            halvings = fk.exp_halvings(float(np.max(np.abs(rpar[:, ek.P_LATEB] * rpar[:, ek.P_LATER]))))
             self._packed = Tables(img, img_off, g, g_off, wbv, wbv_off, box, imt, air, air_off,
-                                  self._coh, acoef, inv_dmax, pairs, npair, par, par_off,
-                                  rpar)  # fmt: skip
+                                  self._coh, acoef, inv_dmax, pairs, npair, par, par_off, rpar,
+                                  late_ea, halvings)  # fmt: skip
         return self._packed
 
     @property
@@ -415,8 +419,8 @@ class BatchedWorld:
                        rooms, noise_div, self_gain, t.par, t.par_off, t.img, t.img_off, t.g,
                        t.g_off, t.wbv, t.wbv_off, t.air, t.air_off, t.coh, self._kern, t.imt,
                        t.pairs, t.npair, self._coef, self._kbar, t.acoef, t.inv_dmax, tables,
-                       nx, ny, self._grid_inv, heading, fxy, par, desired, grid,
-                       tab)  # fmt: skip
+                       nx, ny, self._grid_inv, t.rpar, t.late_ea, t.halvings, heading, fxy, par,
+                       desired, grid, tab)  # fmt: skip
         if tables:
             if self._grid.shape[0] != self.n:  # the full mode's, made when first read
                 self._grid = np.zeros((self.n, nx * ny), dtype=np.float32)
@@ -513,8 +517,8 @@ class BatchedWorld:
                            nx, ny, grid[0])  # fmt: skip
         fk.share_table(src, fx, fy, near, far, np.array(ep.start, dtype=float), self._geom, par,
                        room.air, self._coh, room.img, room.g, room.wbv, self._kern, t.imt, r,
-                       self._coef, t.acoef, room.inv_dmax, grid, 0, nx, ny, self._grid_inv,
-                       tab)  # fmt: skip
+                       self._coef, t.acoef, t.inv_dmax, grid, 0, nx, ny, self._grid_inv, t.rpar,
+                       t.late_ea, t.halvings, tab)  # fmt: skip
         return tab, grid[0]
 
     def _refill(self) -> None:
@@ -537,7 +541,8 @@ class BatchedWorld:
             f(n, which, moving, cmd, self.dt, self.limit, self.steps, self.pose, self._heading,
               *head[8:14], t.rpar, self._noise, t.acoef, t.inv_dmax, t.pairs, t.npair, t.coh,
               t.imt, self._coef,
-              self._kbar, self._rel_cov, self._grid, *self._grid_shape, self._grid_inv, *tail)  # fmt: skip
+              self._kbar, self._rel_cov, self._grid, *self._grid_shape, self._grid_inv, t.late_ea,
+              t.halvings, *tail)  # fmt: skip
         else:
             f = bk.run_serial if serial else bk.run
             f(*head, t.img, t.img_off, t.g, t.g_off, t.wbv, t.wbv_off, t.air, t.air_off, t.coh,
