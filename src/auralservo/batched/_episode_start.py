@@ -27,7 +27,8 @@ from . import _kernels as bk
 def start_episodes(starts, sources, headings, height, teach_distance, geom, rooms, noise_div,
                    self_gain, par_cat, par_off, img, img_off, g, g_off, wbv, wbv_off, air,
                    air_off, coh, kern, imt, pairs, npair, coef, kbar, acoef, inv_dmax,
-                   tables, nx, ny, ginv, rpar, late_ea, halvings, heading_out, fxy_out, par_out, desired_out, grid_out, tab_out
+                   tables, nx, ny, ginv, rpar, late_ea, halvings, heading_out, fxy_out,
+                   par_out, desired_out, grid_out, tab_out
                    ):  # fmt: skip  # pragma: no cover - compiled
     """Robot ``k``'s episode (``starts[k]``, source ``sources[k]`` facing ``headings[k]``,
     in room ``rooms[k]``): its heading's cosine and sine, the source's, its parameters'

@@ -348,9 +348,14 @@ def _bilinear(tab, i, x, y, inv_hx, inv_hy, nx, ny):  # pragma: no cover - compi
 # path's squared damping, the room's scalars, the reflection grids' values, the tail's
 # factors, then the results
 (_X0, _Y0, _X1, _Y1, _PX, _PY, _PZ, _FX, _FY, _A0, _A1, _A2, _A3, _IDM, _DMP, _SPM, _MIND2, _P,
- _Q, _POWER, _GAIN, _NOISE, _REST0, _REST1, _TS, _LB, _LR, _ETAIL, _OK, _M0, _M1,
- _SHARE) = range(32)  # fmt: skip
-N_HEAR = 32
+ _Q, _POWER, _GAIN, _NOISE, _REST0, _REST1, _TS, _LB, _LR, _ETAIL,
+ _OK) = (j * CHUNK for j in range(29))  # fmt: skip
+#: The hearing scratch's length: its rows, each :data:`CHUNK` long, one after the other in
+#: one flat array (so that every row is a constant offset from the same base: the
+#: compiler can tell the rows apart, and vectorizes :func:`_hear_means`).
+N_HEAR = 29 * CHUNK
+# the rows of the hearing's results (``res``): the mean energies and the direct share
+_R0, _R1, _RS = 0, CHUNK, 2 * CHUNK
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -359,16 +364,16 @@ def _hear_gather(m, idx, mic, height, source, fxy, room, rpar, noise, acoef, inv
     """The chunk's robots ``idx[:m]`` (microphones ``mic[0:4, k]``, at ``height``): their
     inputs to :func:`_hear_means` into the scratch ``sc`` (``N_HEAR`` rows), one row per
     quantity: the reflection grids' values (:func:`_bilinear`) in a loop of their own, so
-    that their cache misses overlap, then the rest; ``sc[_OK, k]`` is 0 when a
+    that their cache misses overlap, then the rest; ``sc[_OK + k]`` is 0 when a
     microphone is outside the zone (``zone_geometry``'s test). ``rpar``: the rooms'
     scalars; ``late_ea``: ``exp(P_LATEA)`` per room."""
     ox = rpar[0, ek.P_OX]  # one zone: every room has the scenario's
     oy = rpar[0, ek.P_OY]
     for k in range(m):
         i = idx[k]
-        sc[_REST0, k] = _bilinear(grid, i, mic[0, k] - ox, mic[1, k] - oy, ginv[0], ginv[1], nx,
+        sc[_REST0 + k] = _bilinear(grid, i, mic[0, k] - ox, mic[1, k] - oy, ginv[0], ginv[1], nx,
                                   ny)  # fmt: skip
-        sc[_REST1, k] = _bilinear(grid, i, mic[2, k] - ox, mic[3, k] - oy, ginv[0], ginv[1], nx,
+        sc[_REST1 + k] = _bilinear(grid, i, mic[2, k] - ox, mic[3, k] - oy, ginv[0], ginv[1], nx,
                                   ny)  # fmt: skip
     for k in range(m):
         i = idx[k]
@@ -381,33 +386,33 @@ def _hear_gather(m, idx, mic, height, source, fxy, room, rpar, noise, acoef, inv
         y0 = mic[1, k] - oy
         x1 = mic[2, k] - ox
         y1 = mic[3, k] - oy
-        sc[_X0, k] = x0
-        sc[_Y0, k] = y0
-        sc[_X1, k] = x1
-        sc[_Y1, k] = y1
+        sc[_X0 + k] = x0
+        sc[_Y0 + k] = y0
+        sc[_X1 + k] = x1
+        sc[_Y1 + k] = y1
         inside = (-tol <= x0 <= lx + tol and -tol <= x1 <= lx + tol and -tol <= y0 <= ly + tol
                   and -tol <= y1 <= ly + tol and -tol <= height <= lz + tol)  # fmt: skip
-        sc[_OK, k] = 1.0 if inside else 0.0
+        sc[_OK + k] = 1.0 if inside else 0.0
         px = source[i, 0] - ox
         py = source[i, 1] - oy
         pz = source[i, 2]
-        sc[_PX, k] = px
-        sc[_PY, k] = py
-        sc[_PZ, k] = pz
-        sc[_FX, k] = imt[r, 0, 0] * fxy[i, 0]  # the direct path's signs (+1)
-        sc[_FY, k] = imt[r, 1, 0] * fxy[i, 1]
+        sc[_PX + k] = px
+        sc[_PY + k] = py
+        sc[_PZ + k] = pz
+        sc[_FX + k] = imt[r, 0, 0] * fxy[i, 0]  # the direct path's signs (+1)
+        sc[_FY + k] = imt[r, 1, 0] * fxy[i, 1]
         for c in range(4):  # AIR_DEGREE + 1
-            sc[_A0 + c, k] = acoef[r, c]
-        sc[_IDM, k] = inv_dmax[r]
-        sc[_DMP, k] = imt[r, 6, 0]
-        sc[_SPM, k] = rpar[r, ek.P_SPM]
-        sc[_MIND2, k] = rpar[r, ek.P_MIND2]
+            sc[_A0 + c * CHUNK + k] = acoef[r, c]
+        sc[_IDM + k] = inv_dmax[r]
+        sc[_DMP + k] = imt[r, 6, 0]
+        sc[_SPM + k] = rpar[r, ek.P_SPM]
+        sc[_MIND2 + k] = rpar[r, ek.P_MIND2]
         p = rpar[r, ek.P_P] if rpar[r, ek.P_MODE] == 1.0 else 1.0
-        sc[_P, k] = p
-        sc[_Q, k] = 1.0 - p
-        sc[_POWER, k] = rpar[r, ek.P_SIGNAL]
-        sc[_GAIN, k] = rpar[r, ek.P_GAIN]
-        sc[_NOISE, k] = noise[i]
+        sc[_P + k] = p
+        sc[_Q + k] = 1.0 - p
+        sc[_POWER + k] = rpar[r, ek.P_SIGNAL]
+        sc[_GAIN + k] = rpar[r, ek.P_GAIN]
+        sc[_NOISE + k] = noise[i]
         # the tail's scale but the late level's distance term (tail_scale_at): the outside
         # factor of a source outside the zone, exp(P_LATEA), the height triangle's gain
         scale = rpar[r, ek.P_TAILSCALE] * 1.0
@@ -420,30 +425,33 @@ def _hear_gather(m, idx, mic, height, source, fxy, room, rpar, noise, acoef, inv
             rr = rpar[r, ek.P_OUTREF] / (rpar[r, ek.P_OUTREF] + extra)
             scale = rpar[r, ek.P_TAILSCALE] * (rr * rr)
         tri = max(0.0, 1.0 - abs(pz - height) / rpar[r, ek.P_LATEW])
-        sc[_TS, k] = scale * late_ea[r] * (1.0 + rpar[r, ek.P_LATEG] * tri)
-        sc[_LB, k] = rpar[r, ek.P_LATEB]
-        sc[_LR, k] = rpar[r, ek.P_LATER]
-        sc[_ETAIL, k] = rpar[r, ek.P_ETAIL]
+        sc[_TS + k] = scale * late_ea[r] * (1.0 + rpar[r, ek.P_LATEG] * tri)
+        sc[_LB + k] = rpar[r, ek.P_LATEB]
+        sc[_LR + k] = rpar[r, ek.P_LATER]
+        sc[_ETAIL + k] = rpar[r, ek.P_ETAIL]
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _direct_path(x, y, z, k, sc, c0, c1, c2, c3, c4, c5, c6):  # pragma: no cover - compiled
+def _direct_path(x, y, z, px, py, pz, fx, fy, min_d2, p, q, idm, a0, a1, a2, a3, dmp, spm, c0, c1,
+                 c2, c3, c4, c5, c6):  # fmt: skip  # pragma: no cover - compiled
     """The direct path's energy (its kernel energy included, without the source power) at
-    the zone-local microphone ``(x, y, z)`` of the chunk's robot ``k`` (``sc``: see
-    :func:`_hear_gather`): :func:`_direct` with the air and kernel-energy polynomials
-    unrolled (degrees 3 and 6), branch-free, so that :func:`_hear_means` vectorizes."""
-    dx = x - sc[_PX, k]
-    dy = y - sc[_PY, k]
-    dz = z - sc[_PZ, k]
-    d2 = max(dx * dx + dy * dy + dz * dz, sc[_MIND2, k])
+    the zone-local microphone ``(x, y, z)`` from the source at ``p`` facing ``(fx, fy)``:
+    :func:`_direct` with the air polynomial (``a0..a3``, in ``2 d idm - 1``) and the
+    kernel-energy polynomial (``c0..c6``) unrolled, branch-free, scalars only (an array
+    argument would be reference-counted around each call, which stops the compiler from
+    vectorizing :func:`_hear_means`)."""
+    dx = x - px
+    dy = y - py
+    dz = z - pz
+    d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
     geo = math.sqrt(d2)
-    cos = (dx * sc[_FX, k] + dy * sc[_FY, k]) / geo
+    cos = (dx * fx + dy * fy) / geo
     cos = min(max(cos, -1.0), 1.0)
-    gain = abs(sc[_P, k] + sc[_Q, k] * cos)
-    yv = min(2.0 * geo * sc[_IDM, k] - 1.0, 1.0)
-    ag = ((sc[_A0, k] * yv + sc[_A1, k]) * yv + sc[_A2, k]) * yv + sc[_A3, k]
-    amp2 = (sc[_DMP, k] / d2) * ag * (gain * gain)
-    t = geo * sc[_SPM, k]
+    gain = abs(p + q * cos)
+    yv = min(2.0 * geo * idm - 1.0, 1.0)
+    ag = ((a0 * yv + a1) * yv + a2) * yv + a3
+    amp2 = (dmp / d2) * ag * (gain * gain)
+    t = geo * spm
     u = 2.0 * (t - math.floor(t)) - 1.0
     ke = (((((c0 * u + c1) * u + c2) * u + c3) * u + c4) * u + c5) * u + c6
     return ke * amp2
@@ -451,24 +459,30 @@ def _direct_path(x, y, z, k, sc, c0, c1, c2, c3, c4, c5, c6):  # pragma: no cove
 
 #: Taylor coefficients of exp near 0 (to x^12), for :func:`_exp_near0`.
 _EXP = tuple(1.0 / math.factorial(k) for k in range(13))
+#: The most halvings :func:`_exp_near0` takes: ``|x| <= 8``.
+MAX_HALVINGS = 6
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _exp_near0(x, halvings):  # pragma: no cover - compiled
+def _exp_near0(x, halvings, shrink):  # pragma: no cover - compiled
     """``exp(x)`` as a polynomial (branch-free, so that it vectorizes; numba's ``exp`` is a
-    library call): Taylor to x^12 at ``x / 2^halvings``, squared ``halvings`` times. For
-    ``|x| / 2^halvings <= 1/8``, within 2 ulp per squaring (see :func:`exp_halvings`)."""
-    y = x * (0.5**halvings)
+    library call): Taylor to x^12 at ``x shrink`` (``shrink = 2^-halvings``), squared
+    ``halvings`` times. For ``|x| shrink <= 1/8`` (:func:`exp_halvings`), within a few
+    ulp."""
+    y = x * shrink
     e = _EXP[12]
     for j in range(11, -1, -1):  # unrolled: constant bounds
         e = e * y + _EXP[j]
-    for _ in range(halvings):
-        e = e * e
+    for j in range(MAX_HALVINGS):
+        e = e * e if j < halvings else e
     return e
 
 
 def exp_halvings(bound: float) -> int:
     """The halvings :func:`_exp_near0` needs for ``|x| <= bound``: ``|x| / 2^h <= 1/8``."""
+    if not bound <= 0.125 * 2.0**MAX_HALVINGS:
+        raise ValueError(f"the fast mode's tail: the late level's exponent reaches {bound:g}, "
+                         f"beyond {0.125 * 2.0**MAX_HALVINGS:g}")  # fmt: skip
     h = 0
     while bound / 2.0**h > 0.125:
         h += 1
@@ -476,9 +490,9 @@ def exp_halvings(bound: float) -> int:
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _hear_means(m, sc, height, coef, halvings):  # pragma: no cover - compiled
-    """The fast mode's mean energies (``sc[_M0]``, ``sc[_M1]``) and the direct path's share
-    (``sc[_SHARE]``) of the chunk's robots ``0..m-1`` from their gathered inputs
+def _hear_means(m, sc, height, coef, halvings, res):  # pragma: no cover - compiled
+    """The fast mode's mean energies (``res[0]``, ``res[1]``) and the direct path's share
+    (``res[2]``) of the chunk's robots ``0..m-1`` from their gathered inputs
     (:func:`_hear_gather`): the direct paths per pose (:func:`_direct_path`), the rest of
     the image part from the reflection grids, the tail's scale per pose
     (``tail_scale_at``'s, its exponential by :func:`_exp_near0`). Elementwise over the
@@ -486,25 +500,45 @@ def _hear_means(m, sc, height, coef, halvings):  # pragma: no cover - compiled
     polynomial, degree 6, highest power first)."""
     c0, c1, c2, c3 = float(coef[0]), float(coef[1]), float(coef[2]), float(coef[3])
     c4, c5, c6 = float(coef[4]), float(coef[5]), float(coef[6])
+    shrink = 1.0
+    for _ in range(halvings):
+        shrink *= 0.5
     for k in range(m):
-        x0 = sc[_X0, k]
-        y0 = sc[_Y0, k]
-        x1 = sc[_X1, k]
-        y1 = sc[_Y1, k]
-        d0 = _direct_path(x0, y0, height, k, sc, c0, c1, c2, c3, c4, c5, c6)
-        d1 = _direct_path(x1, y1, height, k, sc, c0, c1, c2, c3, c4, c5, c6)
-        dx = sc[_PX, k] - 0.5 * (x0 + x1)
-        dy = sc[_PY, k] - 0.5 * (y0 + y1)
-        dz = sc[_PZ, k] - height
-        rm = min(math.sqrt(dx * dx + dy * dy + dz * dz), sc[_LR, k])
-        e_tail = sc[_ETAIL, k] * (sc[_TS, k] * _exp_near0(sc[_LB, k] * rm, halvings))
-        power = sc[_POWER, k]
-        noise = sc[_NOISE, k]
-        e_img0 = power * (d0 + sc[_REST0, k])
-        e_img1 = power * (d1 + sc[_REST1, k])
-        sc[_M0, k] = (e_img0 + e_tail) + noise
-        sc[_M1, k] = sc[_GAIN, k] * ((e_img1 + e_tail) + noise)
-        sc[_SHARE, k] = power * (d0 + d1) / (e_img0 + e_img1 + 2.0 * (e_tail + noise))
+        x0 = sc[_X0 + k]
+        y0 = sc[_Y0 + k]
+        x1 = sc[_X1 + k]
+        y1 = sc[_Y1 + k]
+        px = sc[_PX + k]
+        py = sc[_PY + k]
+        pz = sc[_PZ + k]
+        fx = sc[_FX + k]
+        fy = sc[_FY + k]
+        min_d2 = sc[_MIND2 + k]
+        p = sc[_P + k]
+        q = sc[_Q + k]
+        idm = sc[_IDM + k]
+        a0 = sc[_A0 + k]
+        a1 = sc[_A1 + k]
+        a2 = sc[_A2 + k]
+        a3 = sc[_A3 + k]
+        dmp = sc[_DMP + k]
+        spm = sc[_SPM + k]
+        d0 = _direct_path(x0, y0, height, px, py, pz, fx, fy, min_d2, p, q, idm, a0, a1, a2, a3,
+                          dmp, spm, c0, c1, c2, c3, c4, c5, c6)  # fmt: skip
+        d1 = _direct_path(x1, y1, height, px, py, pz, fx, fy, min_d2, p, q, idm, a0, a1, a2, a3,
+                          dmp, spm, c0, c1, c2, c3, c4, c5, c6)  # fmt: skip
+        dx = px - 0.5 * (x0 + x1)
+        dy = py - 0.5 * (y0 + y1)
+        dz = pz - height
+        rm = min(math.sqrt(dx * dx + dy * dy + dz * dz), sc[_LR + k])
+        e_tail = sc[_ETAIL + k] * (sc[_TS + k] * _exp_near0(sc[_LB + k] * rm, halvings, shrink))
+        power = sc[_POWER + k]
+        noise = sc[_NOISE + k]
+        e_img0 = power * (d0 + sc[_REST0 + k])
+        e_img1 = power * (d1 + sc[_REST1 + k])
+        res[_R0 + k] = (e_img0 + e_tail) + noise
+        res[_R1 + k] = sc[_GAIN + k] * ((e_img1 + e_tail) + noise)
+        res[_RS + k] = power * (d0 + d1) / (e_img0 + e_img1 + 2.0 * (e_tail + noise))
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -544,7 +578,8 @@ def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv,
     noise1 = np.array([par[ek.P_NOISE] + par[ek.P_SELF]])
     grid1 = grid[gi : gi + 1]
     mic = np.empty((4, 1))
-    sc = np.empty((N_HEAR, 1))
+    sc = np.empty(N_HEAR)
+    res = np.empty(3 * CHUNK)
     for k in range(k_n):
         w = k / (k_n - 1)
         mx = (1.0 - w) * near[0] + w * far[0]
@@ -564,15 +599,15 @@ def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv,
         mic[3, 0] = m[4]
         _hear_gather(1, idx, mic, m[2], src1, fxy1, room1, rpar, noise1, acoef, inv_dmax, imt,
                      late_ea, grid1, nx, ny, ginv, sc)  # fmt: skip
-        _hear_means(1, sc, m[2], coef, halvings)
-        b = ek.OK if sc[_OK, 0] == 1.0 else ek.MIC_OUTSIDE
+        _hear_means(1, sc, m[2], coef, halvings, res)
+        b = ek.OK if sc[_OK] == 1.0 else ek.MIC_OUTSIDE
         if a != ek.OK or b != ek.OK:  # both ends are inside the workspace
             for c in range(4):
                 tab[k, c] = tab[k - 1, c] if k > 0 else 0.0
             continue
         m0 = full[0]
         m1 = full[1]
-        tab[k, 0] = sc[_SHARE, 0]
+        tab[k, 0] = res[_RS]
         tab[k, 1] = full[2] / (m0 * m0)
         tab[k, 2] = full[3] / (m0 * m1)
         tab[k, 3] = full[4] / (m1 * m1)
@@ -714,7 +749,8 @@ def _chunk_fast(
     m = hi - lo
     mic = np.empty((5, CHUNK))
     idx = np.empty(CHUNK, dtype=np.int64)
-    sc = np.empty((N_HEAR, CHUNK))
+    sc = np.empty(N_HEAR)
+    res = np.empty(3 * CHUNK)
     height = geom[2]
     if moving:
         _move_chunk(lo, hi, command, dt, steps, pose, heading, geom, box, room, status, mic)
@@ -738,19 +774,19 @@ def _chunk_fast(
             mic[4, k] = _HEARD
     _hear_gather(m, idx, mic, height, source, fxy, room, rpar, noise, acoef, inv_dmax, imt,
                  late_ea, grid, nx, ny, ginv, sc)  # fmt: skip
-    _hear_means(m, sc, height, coef, halvings)
+    _hear_means(m, sc, height, coef, halvings, res)
     for k in range(m):
         if mic[4, k] != _HEARD:
             continue
         i = idx[k]
-        if sc[_OK, k] != 1.0:  # a microphone outside the zone
+        if sc[_OK + k] != 1.0:  # a microphone outside the zone
             mic[4, k] = _SKIP
             energies[i, 0] = np.nan
             energies[i, 1] = np.nan
             continue
-        m0 = sc[_M0, k]
-        m1 = sc[_M1, k]
-        r00, r01, r11 = _relative_at(rel_cov, i, sc[_SHARE, k])
+        m0 = res[_R0 + k]
+        m1 = res[_R1 + k]
+        r00, r01, r11 = _relative_at(rel_cov, i, res[_RS + k])
         c00 = r00 * m0 * m0
         c01 = r01 * m0 * m1
         c11 = r11 * m1 * m1
@@ -780,9 +816,9 @@ def run_fast(
     (n, 2): each robot's heading cosine and sine (kept with ``pose``)."""
     for ch in prange((n + CHUNK - 1) // CHUNK):
         _chunk_fast(ch, n, which, moving, command, dt, limit, steps, pose, heading, source, fxy,
-                    geom, box, ring, room, rpar, noise, acoef, inv_dmax, pairs, npair, coh, imt, coef,
-                    kbar, rel_cov, grid, nx, ny, ginv, late_ea, halvings, normals, cursor, stats,
-                    energies, status)  # fmt: skip
+                    geom, box, ring, room, rpar, noise, acoef, inv_dmax, pairs, npair, coh, imt,
+                    coef, kbar, rel_cov, grid, nx, ny, ginv, late_ea, halvings, normals, cursor,
+                    stats, energies, status)  # fmt: skip
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -794,9 +830,9 @@ def run_fast_serial(
     """:func:`run_fast` on the calling thread."""
     for ch in range((n + CHUNK - 1) // CHUNK):
         _chunk_fast(ch, n, which, moving, command, dt, limit, steps, pose, heading, source, fxy,
-                    geom, box, ring, room, rpar, noise, acoef, inv_dmax, pairs, npair, coh, imt, coef,
-                    kbar, rel_cov, grid, nx, ny, ginv, late_ea, halvings, normals, cursor, stats,
-                    energies, status)  # fmt: skip
+                    geom, box, ring, room, rpar, noise, acoef, inv_dmax, pairs, npair, coh, imt,
+                    coef, kbar, rel_cov, grid, nx, ny, ginv, late_ea, halvings, normals, cursor,
+                    stats, energies, status)  # fmt: skip
 
 
 bk._drop_stale_cache(_means, zone_means, share_table, _chunk_fast, run_fast, run_fast_serial)

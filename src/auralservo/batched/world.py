@@ -271,7 +271,8 @@ class BatchedWorld:
             par, par_off = cat([r.par for r in self._rooms])
             rpar = np.ascontiguousarray(np.stack([r.par[: ek.N_PAR] for r in self._rooms]))
             late_ea = np.exp(rpar[:, ek.P_LATEA])
-            halvings = fk.exp_halvings(float(np.max(np.abs(rpar[:, ek.P_LATEB] * rpar[:, ek.P_LATER]))))
+            late = np.abs(rpar[:, ek.P_LATEB] * rpar[:, ek.P_LATER])  # the exponent's reach
+            halvings = fk.exp_halvings(float(np.max(late)))
             self._packed = Tables(img, img_off, g, g_off, wbv, wbv_off, box, imt, air, air_off,
                                   self._coh, acoef, inv_dmax, pairs, npair, par, par_off, rpar,
                                   late_ea, halvings)  # fmt: skip
