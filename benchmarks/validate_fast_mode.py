@@ -6,9 +6,10 @@ anywhere, each with an episode's source, anywhere in the room and facing anywher
 that episode's fast-mode table, built between its own start and desired pose):
 
 - the bias of the mean level (E_M, dB) and of the mean ILD (dB) of the fast mode's
-  energies against the full model's (its mean energies: single precision, the fitted
-  kernel-energy and air polynomials, the reflections at the kernel energy's mean, and of
-  the coherent pairs only the floor/ceiling pairs);
+  energies against the full model's (its step's mean energies: the direct path per pose,
+  the rest of the image part from the episode's reflection grid, sampled in single
+  precision, with the fitted kernel-energy and air polynomials, the reflections at the
+  kernel energy's mean, and of the coherent pairs only the floor/ceiling pairs);
 - the bias of the level and ILD of the draws (mean of the dB values over 4000 draws per
   pose, the same normal deviates for both modes), and the ratio of the ILD draws' spread
   (the fast mode interpolates the relative covariance in the direct path's share of the
@@ -81,8 +82,8 @@ def bias(sc) -> dict:
     world = BatchedWorld(sc, POSES, ranges=ranges_for(sc, True), mode="fast")
     world.reset(1)
     t = world._tables()
-    img, img_off, g, g_off, wbv, wbv_off, imt = (t.img, t.img_off, t.g, t.g_off, t.wbv,
-                                                 t.wbv_off, t.imt)  # fmt: skip
+    img, img_off, g, g_off, wbv, wbv_off = (t.img, t.img_off, t.g, t.g_off, t.wbv,
+                                            t.wbv_off)  # fmt: skip
     full = np.zeros((POSES, 5))
     fast = np.zeros((POSES, 5))
     zone = sc["environment"]["zones"][0]
@@ -98,8 +99,10 @@ def bias(sc) -> dict:
         ek.zone_stats(*args, 0.0, world.engine_par(i), img[img_off[r]:img_off[r + 1]],
                       g[g_off[r]:g_off[r + 1]], wbv[wbv_off[r]:wbv_off[r + 1]], world._kern,
                       full[i])  # fmt: skip
-        fk.zone_means(*args, world.par[i], r, t.acoef, t.inv_dmax[r], t.coh, imt, t.pairs,
-                      t.npair[r], world._coef, world._kbar, fast[i])  # fmt: skip
+        fk.step_means(world.source[i], *args[9:11], m[0], m[1], m[3], m[4], m[2],
+                      float(world._noise[i]), r, t.rpar, t.acoef, t.inv_dmax, t.imt, t.late_ea,
+                      world._grid[i], *world._grid_shape, world._grid_inv, world._coef,
+                      t.halvings, fast[i])  # fmt: skip
         f0, f1 = fast[i, 0], fast[i, 1]
         rc = bk._relative(world.rel_cov[i], fast[i, 2])  # at this pose's direct share
         fast[i, 2:] = (rc[0] * f0 * f0, rc[1] * f0 * f1, rc[2] * f1 * f1)

@@ -478,6 +478,12 @@ def _exp_near0(x, halvings, shrink):  # pragma: no cover - compiled
     return e
 
 
+@njit(cache=True, nogil=True, error_model="numpy")
+def exp_near0(x, halvings):  # pragma: no cover - compiled
+    """:func:`_exp_near0` called on its own (its shrink computed)."""
+    return _exp_near0(x, halvings, 0.5**halvings)
+
+
 def exp_halvings(bound: float) -> int:
     """The halvings :func:`_exp_near0` needs for ``|x| <= bound``: ``|x| / 2^h <= 1/8``."""
     if not bound <= 0.125 * 2.0**MAX_HALVINGS:
@@ -554,13 +560,42 @@ def zone_means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, par, r, acoef, 
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def step_means(src, fx, fy, m0x, m0y, m1x, m1y, height, noise, r, rpar, acoef, inv_dmax, imt,
+               late_ea, grid, nx, ny, ginv, coef, halvings, out
+               ):  # fmt: skip  # pragma: no cover - compiled
+    """The fast step's mean energies and direct share (``out[0:3]``) at one pose: its
+    hearing (:func:`_hear_gather`, :func:`_hear_means`) for a chunk of one robot, in room
+    ``r``, its noise power ``noise``, its reflection grid ``grid`` (``nx * ny`` values),
+    the source at ``src`` facing ``(fx, fy)``, the microphones at ``m0``, ``m1`` (at
+    ``height``). Returns ``zone_stats``'s status codes (``out`` untouched when not OK)."""
+    idx = np.zeros(1, dtype=np.int64)
+    mic = np.empty((4, 1))
+    mic[0, 0] = m0x
+    mic[1, 0] = m0y
+    mic[2, 0] = m1x
+    mic[3, 0] = m1y
+    sc = np.empty(N_HEAR)
+    res = np.empty(3 * CHUNK)
+    _hear_gather(1, idx, mic, height, src.reshape((1, 3)), np.array([[fx, fy]]), np.full(1, r),
+                 rpar, np.full(1, noise), acoef, inv_dmax, imt, late_ea,
+                 grid.reshape((1, grid.size)), nx, ny, ginv, sc)  # fmt: skip
+    if sc[_OK] != 1.0:
+        return ek.MIC_OUTSIDE
+    _hear_means(1, sc, height, coef, halvings, res)
+    out[0] = res[_R0]
+    out[1] = res[_R1]
+    out[2] = res[_RS]
+    return ek.OK
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv, kern, imt, r,
                 coef, acoef, inv_dmax, grid, gi, nx, ny, ginv, rpar, late_ea, halvings, tab
                 ):  # fmt: skip  # pragma: no cover - compiled
     """The fast mode's table ``tab`` (K, 4) of one episode, sorted by direct share: at K
     microphone midpoints from ``near`` (the desired pose's) to ``far`` (the start's),
     facing the source, the last one the ``start`` pose itself, the direct share of the
-    energy (the fast step's, :func:`_hear_means`: room ``r`` of the stacked tables ``imt``,
+    energy (the fast step's, :func:`step_means`: room ``r`` of the stacked tables ``imt``,
     ``acoef``, ``inv_dmax``, ``rpar`` (the rooms' scalars) and ``late_ea``, the episode's
     reflection grid ``grid[gi]``) and the full model's covariance relative to the mean
     (``par``: the robot's scalars, ``air`` ... ``kern``: its room's full tables)."""
@@ -570,16 +605,8 @@ def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv,
     nf, ni = ek.scratch_sizes(img.shape[0], wbv.size)
     fs = np.empty(nf)
     iscr = np.empty(ni, dtype=np.int64)
-    # the step's hearing (_hear_gather, _hear_means) for a chunk of one: this robot
-    idx = np.zeros(1, dtype=np.int64)
-    room1 = np.full(1, r)
-    src1 = src.reshape((1, 3))
-    fxy1 = np.array([[fx, fy]])
-    noise1 = np.array([par[ek.P_NOISE] + par[ek.P_SELF]])
-    grid1 = grid[gi : gi + 1]
-    mic = np.empty((4, 1))
-    sc = np.empty(N_HEAR)
-    res = np.empty(3 * CHUNK)
+    noise = par[ek.P_NOISE] + par[ek.P_SELF]
+    means = np.zeros(3)
     for k in range(k_n):
         w = k / (k_n - 1)
         mx = (1.0 - w) * near[0] + w * far[0]
@@ -593,21 +620,16 @@ def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv,
         a = ek.zone_stats_into(src[0], src[1], src[2], m[0], m[1], m[2], m[3], m[4], m[5], fx,
                                fy, 0.0, par, air, coh, img, g, wbv, kern, full, fs,
                                iscr)  # fmt: skip
-        mic[0, 0] = m[0]
-        mic[1, 0] = m[1]
-        mic[2, 0] = m[3]
-        mic[3, 0] = m[4]
-        _hear_gather(1, idx, mic, m[2], src1, fxy1, room1, rpar, noise1, acoef, inv_dmax, imt,
-                     late_ea, grid1, nx, ny, ginv, sc)  # fmt: skip
-        _hear_means(1, sc, m[2], coef, halvings, res)
-        b = ek.OK if sc[_OK] == 1.0 else ek.MIC_OUTSIDE
+        b = step_means(src, fx, fy, m[0], m[1], m[3], m[4], m[2], noise, r, rpar, acoef,
+                       inv_dmax, imt, late_ea, grid[gi], nx, ny, ginv, coef, halvings,
+                       means)  # fmt: skip
         if a != ek.OK or b != ek.OK:  # both ends are inside the workspace
             for c in range(4):
                 tab[k, c] = tab[k - 1, c] if k > 0 else 0.0
             continue
         m0 = full[0]
         m1 = full[1]
-        tab[k, 0] = res[_RS]
+        tab[k, 0] = means[2]
         tab[k, 1] = full[2] / (m0 * m0)
         tab[k, 2] = full[3] / (m0 * m1)
         tab[k, 3] = full[4] / (m1 * m1)
