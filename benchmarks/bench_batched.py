@@ -9,17 +9,18 @@ Prints, in one run:
   robot-step (the process's CPU time over the timed calls: less sensitive to other work
   on the machine than the wall-clock rate, which is what the bars are stated in);
 - the cost of each stage per robot-step at N = 4096 on one thread (compiled loops over the
-  same robots' poses, thread CPU time): the geometry, the image sums, the coherent pairs,
-  the rest of the statistics (tail, bins), the relative covariance and the draw, the law,
-  the unicycle and its wall check, and the Python and dispatch overhead of a batch step;
-- the limit estimate: the image sums' irreducible arithmetic, 63 images x 2 microphones,
-  one square root and one division each (the rest of a robot-step is a few hundred
-  flops of scalar code), timed as a vectorized kernel in double and in single precision
-  in the same run; each mode's CPU time per robot-step as a multiple of it. The memory
-  traffic per robot-step (its per-robot arrays, read and written once; the room tables
-  are shared and stay in cache) against the streaming bandwidth measured by a copy, for
-  the memory-bound estimate.
-
+  same robots' poses, thread CPU time): the geometry, the full model's statistics and its
+  coherent pairs, the fast step's hearing (the gather of the reflection grids' values and
+  inputs, then its vectorized pass), the relative covariance and the draw, the law, the
+  unicycle and its wall check, and the Python and dispatch overhead of a batch step;
+- the limit estimates: for the full model, its image sums' irreducible arithmetic, 63
+  images x 2 microphones, one square root and one division each (the rest of a
+  robot-step is a few hundred flops of scalar code), timed as a vectorized float64
+  kernel in the same run; for both modes, the memory traffic per robot-step (the
+  per-robot arrays read and written once, and in the fast mode its relative-covariance
+  table and the four cache lines of its reflection grid; the room tables are shared and
+  stay in cache) against the streaming bandwidth measured by a copy. Each mode's CPU time
+  per robot-step is printed as a multiple of them.
 The scene is the positioning scenario's room (8 x 6 x 3 m, RT60 0.58 s, image order 3 and
 the diffuse tail, a loudspeaker source), starts drawn in front of the source so that most
 episodes run their 800 steps. Medians of the repeats; ended robots are reset outside the
@@ -170,28 +171,30 @@ def _t_rows(mics, src, fxy, par, imt, acoef, inv_dmax, reps):  # pragma: no cove
 
 
 @njit(cache=True)
-def _t_means(mics, src, fxy, par, acoef, inv_dmax, coh, imt, pairs, npair, coef, kbar, reps):
-    wk = np.empty((4, imt.shape[2]), dtype=np.float32)
-    out = np.zeros((1, 5))
+def _t_hear(means, mics, height, source, fxy, room, rpar, noise, acoef, inv_dmax, imt, late_ea,
+            grid, nx, ny, ginv, coef, halvings, reps):  # fmt: skip  # pragma: no cover
+    """The fast step's hearing over chunks: the gather (:func:`_fast_step._hear_gather`:
+    the grids' values, the inputs), then (``means``) the vectorized pass."""
+    n = mics.shape[0]
+    sc = np.empty(fk.N_HEAR)
+    res = np.zeros(3 * fk.CHUNK)
+    idx = np.empty(fk.CHUNK, dtype=np.int64)
+    mic = np.empty((4, fk.CHUNK))
     s = 0.0
     for _ in range(reps):
-        for i in range(mics.shape[0]):
-            m = mics[i]
-            fk._means(src[i, 0], src[i, 1], src[i, 2], m[0], m[1], m[2], m[3], m[4], m[5],
-                      fxy[i, 0], fxy[i, 1], par[i], 0, acoef, inv_dmax, coh, imt, pairs, npair,
-                      coef, kbar, out, 0, wk)  # fmt: skip
-            s += out[0, 0]
-    return s
-
-
-@njit(cache=True)
-def _t_pairs(wk_all, pairs, npair, coh, coh_dx, reps):  # pragma: no cover - compiled
-    span = (coh.size - 1) * coh_dx
-    s = 0.0
-    for _ in range(reps):
-        for i in range(wk_all.shape[0]):
-            s += fk._pair_sum(wk_all[i], 0, pairs, 0, npair, coh, 1.0 / coh_dx, span)
-            s += fk._pair_sum(wk_all[i], 2, pairs, 0, npair, coh, 1.0 / coh_dx, span)
+        for lo in range(0, n, fk.CHUNK):
+            m = min(n, lo + fk.CHUNK) - lo
+            for k in range(m):
+                idx[k] = lo + k
+                mic[0, k] = mics[lo + k, 0]
+                mic[1, k] = mics[lo + k, 1]
+                mic[2, k] = mics[lo + k, 3]
+                mic[3, k] = mics[lo + k, 4]
+            fk._hear_gather(m, idx, mic, height, source, fxy, room, rpar, noise, acoef, inv_dmax,
+                            imt, late_ea, grid, nx, ny, ginv, sc)  # fmt: skip
+            if means:
+                fk._hear_means(m, sc, height, coef, halvings, res)
+            s += res[0] + sc[0]
     return s
 
 
@@ -282,14 +285,9 @@ def stages(repeats: int) -> dict[str, float]:
     par = world.par
     mics = np.array([bk._mics(*p, *world._geom.tolist()) for p in world.pose.tolist()])
     src, fxy = world.source, world._fxy
-    npair = int(t.npair[0])
-    pairs = t.pairs[:1]
     out: dict[str, float] = {}
     out["geometry (zone_geometry)"] = _cpu(_t_geometry, src, mics, par, reps=40, n=n,
                                            repeats=repeats)  # fmt: skip
-    out["fast: image sums (128 image x mic paths, float32)"] = _cpu(
-        _t_rows, mics, src, fxy, par, t.imt[:1], t.acoef[:1], t.inv_dmax[0], reps=10, n=n,
-        repeats=repeats)  # fmt: skip
     wk_all = np.zeros((n, 4, t.imt.shape[2]), dtype=np.float32)
     for i in range(n):  # the image rows of each robot, for the pairs alone
         m = mics[i]
@@ -299,12 +297,13 @@ def stages(repeats: int) -> dict[str, float]:
                        par[i, ek.P_MIND2], par[i, ek.P_SPM], par[i, ek.P_P],
                        1.0 - par[i, ek.P_P], *fxy[i], t.acoef[:1], t.inv_dmax[0],
                        wk_all[i])  # fmt: skip
-    out["fast: coherent floor/ceiling pairs"] = _cpu(_t_pairs, wk_all, pairs, npair, t.coh,
-                                                     float(par[0, ek.P_COHDX]), reps=20, n=n,
-                                                     repeats=repeats)  # fmt: skip
-    out["fast: all means (_fast_step._means)"] = _cpu(
-        _t_means, mics, src, fxy, par, t.acoef[:1], t.inv_dmax[0], t.coh, t.imt[:1], pairs,
-        npair, world._coef, world._kbar, reps=10, n=n, repeats=repeats)  # fmt: skip
+    hear = (mics, world.mics.height, src, fxy, world.room, t.rpar, world._noise, t.acoef,
+            t.inv_dmax, t.imt, t.late_ea, world._grid, *world._grid_shape, world._grid_inv,
+            world._coef, t.halvings)  # fmt: skip
+    gather = _cpu(_t_hear, False, *hear, reps=20, n=n, repeats=repeats)
+    out["fast: hearing, gather (the grids' 2 x 4 values, the inputs)"] = gather
+    out["fast: hearing, pass (direct paths, tail, means; vectorized)"] = (
+        _cpu(_t_hear, True, *hear, reps=20, n=n, repeats=repeats) - gather)
     out["full: statistics (zone_stats_into)"] = _cpu(
         _t_full, mics, src, fxy, par, room.air, t.coh, room.img, room.g, room.wbv, world._kern,
         reps=2, n=n, repeats=repeats)  # fmt: skip
@@ -374,18 +373,15 @@ def _floor_kernel(pos, img, out, reps):  # pragma: no cover - compiled
             out[i, 1] = b
 
 
-def floors(n: int, repeats: int) -> tuple[float, float]:
-    """Thread CPU seconds per robot of the floor kernel in float64 and float32 (one
-    thread, as the stages are timed)."""
+def floors(n: int, repeats: int) -> float:
+    """Thread CPU seconds per robot of the floor kernel in float64 (one thread, as the
+    stages are timed)."""
     rng = np.random.default_rng(0)
-    res = []
-    for dtype in (np.float64, np.float32):
-        pos = rng.uniform(0.5, 2.5, size=(n, 6)).astype(dtype)
-        img = rng.uniform(-10, 10, size=(4, 63)).astype(dtype)
-        img[3] = 1.0
-        out = np.zeros((n, 2), dtype=dtype)
-        res.append(_cpu(_floor_kernel, pos, img, out, reps=20, n=n, repeats=max(3, repeats)))
-    return res[0], res[1]
+    pos = rng.uniform(0.5, 2.5, size=(n, 6))
+    img = rng.uniform(-10, 10, size=(4, 63))
+    img[3] = 1.0
+    out = np.zeros((n, 2))
+    return _cpu(_floor_kernel, pos, img, out, reps=20, n=n, repeats=max(3, repeats))
 
 
 def bandwidth() -> float:
@@ -407,8 +403,8 @@ def bytes_per_robot_step(mode: str) -> int:
            w.cursor]  # fmt: skip
     total = sum(a.nbytes for a in per) + 64  # + one cache line of the normal deviates
     total += 16 + 16  # the command in, the law's energies and E* in
-    if mode == "fast":
-        total += w.rel_cov.nbytes
+    if mode == "fast":  # its relative-covariance table and its grid's cache lines read
+        total += w.rel_cov.nbytes + 4 * 64
     return total
 
 
@@ -554,19 +550,19 @@ def main() -> None:
     for name, sec in stages(repeats).items():
         print(f"  {name:58s} {sec * 1e9:8.0f} ns")
     bw = bandwidth()
-    f64, f32 = floors(4096, repeats)
-    print(f"limit estimates (one thread, thread CPU time): the image sums' arithmetic floor "
-          f"(126 sqrt + div per robot, vectorized) {f64 * 1e9:.0f} ns (float64) / "
-          f"{f32 * 1e9:.0f} ns (float32) per robot-step; memory: streaming copy "
-          f"{bw / 1e9:.1f} GB/s")  # fmt: skip
-    for mode, fl, prec in (("full", f64, "float64"), ("fast", f32, "float32")):
+    f64 = floors(4096, repeats)
+    print(f"limit estimates (one thread, thread CPU time): the full model's image sums' "
+          f"arithmetic floor (126 sqrt + div per robot, vectorized, float64) {f64 * 1e9:.0f} ns "
+          f"per robot-step; memory: streaming copy {bw / 1e9:.1f} GB/s")  # fmt: skip
+    for mode in ("full", "fast"):
         b = bytes_per_robot_step(mode)
         for t_, m_, n, _rate, cpu in rows:
             if t_ == 1 and m_ == mode and n == 4096:
+                floor = (f" {cpu / f64:.1f} x its arithmetic floor (float64);" if mode == "full"
+                         else "")  # fmt: skip
                 print(f"  {mode} at N = 4096, 1 thread: CPU {cpu * 1e9:.0f} ns per robot-step ="
-                      f" {cpu / fl:.1f} x its arithmetic floor ({prec});"
-                      f" {b} bytes per robot-step, {b / bw * 1e9:.1f} ns at the copy's bandwidth"
-                      f" ({cpu / (b / bw):.0f} x)")  # fmt: skip
+                      f"{floor} {b} bytes per robot-step, {b / bw * 1e9:.1f} ns at the copy's"
+                      f" bandwidth ({cpu / (b / bw):.1f} x)")  # fmt: skip
     for mode in ("full", "fast"):
         cost = reset_cost(mode)
         print(f"a new episode ({mode}): {cost * 1e6:,.0f} us per robot, not in the rates above;"

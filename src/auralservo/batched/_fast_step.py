@@ -794,6 +794,11 @@ def _chunk_fast(
             mic[2, k] = mx + half * s
             mic[3, k] = my - half * c
             mic[4, k] = _HEARD
+    heard = 0
+    for k in range(m):
+        heard += 1 if mic[4, k] == _HEARD else 0
+    if heard == 0:  # every robot of the chunk has ended its episode or hit a wall
+        return
     _hear_gather(m, idx, mic, height, source, fxy, room, rpar, noise, acoef, inv_dmax, imt,
                  late_ea, grid, nx, ny, ginv, sc)  # fmt: skip
     _hear_means(m, sc, height, coef, halvings, res)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit, prange
 
 # ILD feature kinds
@@ -166,19 +167,142 @@ def law_one(e_left, e_right, rho_star, e_star, law):  # pragma: no cover - compi
     return _saturate(u, omega, law[L_LIN], law[L_ANG])
 
 
+#: Robots per chunk of the staged law (:func:`_law_chunk`).
+LAW_CHUNK = 256
+# what the staged law's first pass leaves for a robot
+_ZERO = 0.0  # the servo stops: a zero command
+_SOLVED = 1.0  # the undamped 2x2 solve: the gain and the saturation follow
+_SCALAR = 2.0  # anything else (the damped solve, a non-finite norm): law_one, per robot
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _ild_energy_ratio(e_left, e_right, rho_star, e_star, floor, d, lateral, depth, offset
+                      ):  # fmt: skip  # pragma: no cover - compiled
+    """:func:`law_one`'s two-feature task with the ratio ILD, up to the gain: ``(case, s0,
+    s1, norm)``, the case one of ``_ZERO``, ``_SOLVED``, ``_SCALAR``, ``(s0, s1)`` the
+    undamped solution, ``norm`` the error's infinity norm, which the gain reads. The same
+    operations in the same order as :func:`law_one` where the case is ``_SOLVED``; scalars
+    only and no exits (selects), so that :func:`_law_chunk`'s first pass vectorizes."""
+    heard = (math.isfinite(e_left) and math.isfinite(e_right) and e_left > floor
+             and e_right > floor)  # fmt: skip
+    rho = min(max(e_right / e_left, 1e-12), 1e12)
+    rho = rho if e_left > 0.0 else (1e12 if e_right > 0.0 else 1.0)
+    err0 = rho - rho_star
+    v = rho - 1.0
+    sgn = 1.0 if v > 0 else (-1.0 if v < 0 else 0.0)
+    x = sgn * lateral
+    y = depth
+    l1_sq = x * x + y * y + 0.25 * d * d - d * x
+    den = x * x + y * y + 0.25 * d * d - d * x
+    r0 = (2.0 * x * (rho - 1.0) - d * (rho + 1.0)) / den
+    r1 = 2.0 * y * (rho - 1.0) / den
+    r2 = y * d * (rho + 1.0) / den
+    a = r1
+    b = r2 - offset * r0
+    mean = 0.5 * e_left + 0.5 * e_right
+    s_e = min(mean / e_star, 1e12)
+    err1 = s_e - 1.0
+    l_sq = x * x + y * y
+    q0 = 2.0 * s_e * x / l_sq
+    q1 = 2.0 * s_e * y / l_sq
+    c = q1
+    dd = 0.0 - offset * q0
+    scale = 0.0
+    scale += a * a + b * b
+    scale += c * c + dd * dd
+    frob = 0.0
+    frob += a * a
+    frob += b * b
+    frob += c * c
+    frob += dd * dd
+    scale = scale if (math.isfinite(scale) and scale >= frob) else frob
+    det = a * dd - b * c
+    s0 = (dd * err0 - b * err1) / det
+    s1 = (a * err1 - c * err0) / det
+    norm = max(abs(err0), abs(err1))
+    stop = not heard or not l1_sq > 0.0 or not x * x + y * y > 0.0
+    solved = (math.isfinite(frob) and frob != 0.0 and abs(det) > SINGULAR_RATIO * scale
+              and math.isfinite(norm))  # fmt: skip
+    case = _ZERO if stop else (_SOLVED if solved else _SCALAR)
+    return case, s0, s1, norm
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _law_chunk(lo, hi, energies, rho_star, e_star, law, out, sc):  # pragma: no cover - compiled
+    """The robots ``lo..hi-1`` of :func:`law_batch`, staged: for the two-feature task with
+    the ratio ILD, a vectorized pass up to the gain's exponent
+    (:func:`_ild_energy_ratio`), the exponentials (a library call each), then the
+    commands and their saturation, elementwise; the robots the pass leaves (and every
+    robot of the other tasks) take :func:`law_one`. ``sc``: (4, LAW_CHUNK) scratch."""
+    m = hi - lo
+    if law[L_TASK] != ILD_ENERGY or law[L_ILD] != RATIO:
+        for i in range(lo, hi):
+            u, omega = law_one(energies[i, 0], energies[i, 1], rho_star[i], e_star[i], law)
+            out[i, 0] = u
+            out[i, 1] = omega
+        return
+    floor = law[L_FLOOR]
+    d = law[L_SPACING]
+    lateral = law[L_LATERAL]
+    depth = law[L_DEPTH]
+    offset = law[L_OFFSET]
+    g0 = law[L_G0]
+    ginf = law[L_GINF]
+    span = g0 - ginf
+    slope = law[L_GSLOPE]
+    lin = law[L_LIN]
+    ang = law[L_ANG]
+    # views of the chunk, indexed from 0: an index the compiler knows is not negative
+    # (an offset one gets a wraparound test, which stops it vectorizing)
+    e = energies[lo:hi]
+    rs = rho_star[lo:hi]
+    es = e_star[lo:hi]
+    o = out[lo:hi]
+    for k in range(m):  # vectorized: scalars in, selects, no exits
+        case, s0, s1, norm = _ild_energy_ratio(e[k, 0], e[k, 1], rs[k], es[k], floor, d,
+                                               lateral, depth, offset)  # fmt: skip
+        sc[0, k] = case
+        sc[1, k] = s0
+        sc[2, k] = s1
+        sc[3, k] = norm
+    for k in range(m):  # the gain: one library exponential per robot
+        sc[3, k] = span * math.exp(-slope * sc[3, k] / span) + ginf
+    for k in range(m):  # vectorized: the commands and their saturation (law_one's _saturate)
+        lam = sc[3, k]
+        u = -lam * sc[1, k]
+        omega = -lam * sc[2, k]
+        scale = max(abs(u) / lin, abs(omega) / ang)
+        finite = math.isfinite(u) and math.isfinite(omega)
+        keep = scale <= 1.0
+        case = sc[0, k]
+        case = _SCALAR if (case == _SOLVED and finite and math.isinf(scale)) else case
+        ok = case == _SOLVED and finite
+        o[k, 0] = (u if keep else u / scale) if ok else 0.0
+        o[k, 1] = (omega if keep else omega / scale) if ok else 0.0
+        sc[0, k] = case
+    for k in range(m):  # the rest, per robot
+        if sc[0, k] == _SCALAR:
+            i = lo + k
+            u, omega = law_one(energies[i, 0], energies[i, 1], rho_star[i], e_star[i], law)
+            out[i, 0] = u
+            out[i, 1] = omega
+
+
 @njit(cache=True, parallel=True, nogil=True, error_model="numpy")
 def law_batch(energies, rho_star, e_star, law, out):  # pragma: no cover - compiled
-    """``out[i] = (u, omega)`` of robot ``i`` for its energies ``(n, 2)`` (left, right)."""
-    for i in prange(energies.shape[0]):
-        u, omega = law_one(energies[i, 0], energies[i, 1], rho_star[i], e_star[i], law)
-        out[i, 0] = u
-        out[i, 1] = omega
+    """``out[i] = (u, omega)`` of robot ``i`` for its energies ``(n, 2)`` (left, right):
+    :func:`law_one`'s commands, in chunks over the threads (:func:`_law_chunk`)."""
+    n = energies.shape[0]
+    for ch in prange((n + LAW_CHUNK - 1) // LAW_CHUNK):
+        sc = np.empty((4, LAW_CHUNK))
+        _law_chunk(ch * LAW_CHUNK, min(n, (ch + 1) * LAW_CHUNK), energies, rho_star, e_star,
+                   law, out, sc)  # fmt: skip
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def law_serial(energies, rho_star, e_star, law, out):  # pragma: no cover - compiled
     """:func:`law_batch` on the calling thread (one thread: no hand-over to a worker)."""
-    for i in range(energies.shape[0]):
-        u, omega = law_one(energies[i, 0], energies[i, 1], rho_star[i], e_star[i], law)
-        out[i, 0] = u
-        out[i, 1] = omega
+    n = energies.shape[0]
+    sc = np.empty((4, LAW_CHUNK))
+    for lo in range(0, n, LAW_CHUNK):
+        _law_chunk(lo, min(n, lo + LAW_CHUNK), energies, rho_star, e_star, law, out, sc)
