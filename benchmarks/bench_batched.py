@@ -172,7 +172,8 @@ def _t_rows(mics, src, fxy, par, imt, acoef, inv_dmax, reps):  # pragma: no cove
 
 @njit(cache=True)
 def _t_hear(means, mics, height, source, fxy, room, rpar, noise, acoef, inv_dmax, imt, late_ea,
-            grid, nx, ny, ginv, coef, halvings, reps):  # fmt: skip  # pragma: no cover
+            grid, nx, ny, ginv, coh, pairs, npair, coef, kbar, halvings, reps
+            ):  # fmt: skip  # pragma: no cover - compiled
     """The fast step's hearing over chunks: the gather (:func:`_fast_step._hear_gather`:
     the grids' values, the inputs), then (``means``) the vectorized pass."""
     n = mics.shape[0]
@@ -191,7 +192,8 @@ def _t_hear(means, mics, height, source, fxy, room, rpar, noise, acoef, inv_dmax
                 mic[2, k] = mics[lo + k, 3]
                 mic[3, k] = mics[lo + k, 4]
             fk._hear_gather(m, idx, mic, height, source, fxy, room, rpar, noise, acoef, inv_dmax,
-                            imt, late_ea, grid, nx, ny, ginv, sc)  # fmt: skip
+                            imt, late_ea, grid, nx, ny, ginv, coh, pairs, npair, coef, kbar,
+                            sc)  # fmt: skip
             if means:
                 fk._hear_means(m, sc, height, coef, halvings, res)
             s += res[0] + sc[0]
@@ -299,7 +301,7 @@ def stages(repeats: int) -> dict[str, float]:
                        wk_all[i])  # fmt: skip
     hear = (mics, world.mics.height, src, fxy, world.room, t.rpar, world._noise, t.acoef,
             t.inv_dmax, t.imt, t.late_ea, world._grid, *world._grid_shape, world._grid_inv,
-            world._coef, t.halvings)  # fmt: skip
+            t.coh, t.pairs, t.npair, world._coef, world._kbar, t.halvings)  # fmt: skip
     gather = _cpu(_t_hear, False, *hear, reps=20, n=n, repeats=repeats)
     out["fast: hearing, gather (the grids' 2 x 4 values, the inputs)"] = gather
     out["fast: hearing, pass (direct paths, tail, means; vectorized)"] = (

@@ -101,8 +101,9 @@ def bias(sc) -> dict:
                       full[i])  # fmt: skip
         fk.step_means(world.source[i], *args[9:11], m[0], m[1], m[3], m[4], m[2],
                       float(world._noise[i]), r, t.rpar, t.acoef, t.inv_dmax, t.imt, t.late_ea,
-                      world._grid[i], *world._grid_shape, world._grid_inv, world._coef,
-                      t.halvings, fast[i])  # fmt: skip
+                      world._grid[i], *world._grid_shape, world._grid_inv, t.coh, t.pairs,
+                      t.npair, world._coef, world._kbar, t.halvings,
+                      fast[i])  # fmt: skip
         f0, f1 = fast[i, 0], fast[i, 1]
         rc = bk._relative(world.rel_cov[i], fast[i, 2])  # at this pose's direct share
         fast[i, 2:] = (rc[0] * f0 * f0, rc[1] * f0 * f1, rc[2] * f1 * f1)

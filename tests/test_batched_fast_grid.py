@@ -36,7 +36,8 @@ def _step_means(world: BatchedWorld, i: int, m) -> tuple[int, np.ndarray]:
     st = fk.step_means(world.source[i], *world._fxy[i], m[0], m[1], m[3], m[4], m[2],
                        float(world._noise[i]), int(world.room[i]), t.rpar, t.acoef, t.inv_dmax,
                        t.imt, t.late_ea, world._grid[i], *world._grid_shape, world._grid_inv,
-                       world._coef, t.halvings, out)  # fmt: skip
+                       t.coh, t.pairs, t.npair, world._coef, world._kbar,
+                       t.halvings, out)  # fmt: skip
     return st, out
 
 
@@ -135,4 +136,31 @@ def test_the_grid_spans_the_zone_with_its_corners_at_most_its_spacing_apart():
         assert 1.0 / inv <= fk.GRID_SPACING + 1e-12
         assert 1.0 / inv > fk.GRID_SPACING * (c - 2) / (c - 1)  # no node more than needed
     assert world._grid.shape == (2, world._grid_shape[0] * world._grid_shape[1])
-    assert np.all(world._grid > 0)  # every node hears reflections
+
+
+def test_the_grids_nodes_are_sampled_when_first_heard_as_the_whole_grid_would_be():
+    """A new episode samples only the cells its relative-covariance table's poses hear;
+    stepping samples the cells the microphones enter. Every sampled node is the value of
+    the grid sampled whole (``reflection_grid``), to float32 rounding; the others stay
+    NaN."""
+    world = _world("paper-positioning", n=8)
+    nodes = world._grid.shape[1]
+    sampled = np.isfinite(world._grid).sum(axis=1)
+    assert np.all(sampled > 0) and np.all(sampled < 0.2 * nodes)
+    law_cmd = np.column_stack([np.full(world.n, 0.3), np.full(world.n, 0.4)])
+    for _ in range(60):
+        world.step(law_cmd)
+    later = np.isfinite(world._grid).sum(axis=1)
+    assert np.all(later > sampled) and np.all(later < nodes)
+    t = world._tables()
+    nx, ny = world._grid_shape
+    for i in range(world.n):
+        r = int(world.room[i])
+        whole = np.zeros(nx * ny, dtype=np.float32)
+        fk.reflection_grid(world.source[i], *world._fxy[i], world.mics.height, world.par[i], r,
+                           t.acoef, t.inv_dmax[r], t.coh, t.imt, t.pairs, t.npair[r],
+                           world._coef, world._kbar, nx, ny, whole)  # fmt: skip
+        got = world._grid[i]
+        seen = np.isfinite(got)
+        assert np.all(whole > 0)  # every node hears reflections
+        np.testing.assert_allclose(got[seen], whole[seen], rtol=1e-6)

@@ -5,8 +5,8 @@
 (:func:`~auralservo.simulation.driver.teach_pose`, 80 cm in front of the source, Sec.
 VI-B) and its microphones, the reference power there (noise and self-noise off, gain
 one: ``ScenarioBuild.reference_power``), the noise floors it sets (the SNR's), the desired
-energy E* taught at the mean (rho* = 1), and the fast mode's reflection grid
-(:func:`._fast_step.reflection_grid`) and relative-covariance table
+energy E* taught at the mean (rho* = 1), and the fast mode's reflection grid (its
+nodes sampled when first heard) and relative-covariance table
 (:func:`._fast_step.share_table`). One call instead of one per robot: no Python, no
 array creation and no dispatch per robot.
 """
@@ -34,9 +34,9 @@ def start_episodes(starts, sources, headings, height, teach_distance, geom, room
     in room ``rooms[k]``): its heading's cosine and sine, the source's, its parameters'
     scalars (the noise floor: the reference power divided by ``noise_div[k]`` = 10^(SNR/10),
     inf for none; the self-noise: the reference times ``self_gain``), E* and, when
-    ``tables``, its reflection grid (``grid_out[k]``, ``nx x ny`` nodes:
-    :func:`._fast_step.reflection_grid`) and its table (``tab_out[k]``; else both
-    untouched).
+    ``tables``, its reflection grid (``grid_out[k]``, ``nx x ny`` nodes, NaN but for the
+    cells its table's poses sample: :func:`._fast_step._fill_cell`) and its table
+    (``tab_out[k]``; else both untouched).
 
     ``par_cat``/``par_off``: the rooms' whole engine parameters (scalars and tables)
     concatenated; the other tables are the world's (``BatchedWorld._tables``)."""
@@ -83,9 +83,8 @@ def start_episodes(starts, sources, headings, height, teach_distance, geom, room
         src = np.array([sx, sy, height])
         near = np.array([tx + off * math.cos(tth), ty + off * math.sin(tth)])
         far = np.array([x + off * math.cos(th), y + off * math.sin(th)])
-        fk.reflection_grid(src, fx, fy, geom[2], par_out[k], r, acoef, inv_dmax[r], coh, imt,
-                           pairs, npair[r], coef, kbar, nx, ny, grid_out[k])  # fmt: skip
+        grid_out[k, :] = np.nan  # no node sampled yet
         fk.share_table(src, fx, fy, near, far, starts[k], geom, par_out[k],
                        air[air_off[r] : air_off[r + 1]], coh, im, gg, wb, kern, imt, r, coef,
-                       acoef, inv_dmax, grid_out, k, nx, ny, ginv, rpar, late_ea, halvings,
-                       tab_out[k])  # fmt: skip
+                       acoef, inv_dmax, grid_out, k, nx, ny, ginv, rpar, late_ea, pairs,
+                       npair, kbar, halvings, tab_out[k])  # fmt: skip

@@ -328,19 +328,53 @@ def reflection_grid(src, fx, fy, height, par, r, acoef, inv_dmax, coh, imt, pair
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _bilinear(tab, i, x, y, inv_hx, inv_hy, nx, ny):  # pragma: no cover - compiled
-    """Robot ``i``'s reflection grid ``tab[i]`` (:func:`reflection_grid`) at the zone-local
-    point ``(x, y)``, bilinear, the point clamped to the zone."""
+def _cell(x, y, inv_hx, inv_hy, nx, ny):  # pragma: no cover - compiled
+    """The reflection grid's cell of the zone-local point ``(x, y)`` (clamped to the zone):
+    its first node ``b`` (its others ``b + 1``, ``b + nx``, ``b + nx + 1``) and the
+    point's bilinear weights ``(wx, wy)``."""
     u = min(max(x * inv_hx, 0.0), nx - 1.0)
     v = min(max(y * inv_hy, 0.0), ny - 1.0)
     jx = min(int(u), nx - 2)
     jy = min(int(v), ny - 2)
-    wx = u - jx
-    wy = v - jy
-    b = jy * nx + jx
-    lo = (1.0 - wx) * tab[i, b] + wx * tab[i, b + 1]
-    hi = (1.0 - wx) * tab[i, b + nx] + wx * tab[i, b + nx + 1]
+    return jy * nx + jx, u - jx, v - jy
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _blend(g00, g01, g10, g11, wx, wy):  # pragma: no cover - compiled
+    """Bilinear interpolation in a cell of the reflection grid (:func:`_cell`)."""
+    lo = (1.0 - wx) * g00 + wx * g01
+    hi = (1.0 - wx) * g10 + wx * g11
     return (1.0 - wy) * lo + wy * hi
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _fill_cell(grid, i, b, nx, ginv, src, fx, fy, height, par, r, acoef, inv_dmax, coh, imt,
+               pairs, npair, coef, kbar):  # fmt: skip  # pragma: no cover - compiled
+    """Robot ``i``'s reflection grid ``grid[i]``: the nodes of the cell ``b`` not sampled
+    yet (NaN) are sampled (:func:`_parts`' ``rest`` at the node, the cell's two rows a
+    pair of microphones each: :func:`reflection_grid`'s values to float32 rounding)."""
+    ox = par[ek.P_OX]
+    oy = par[ek.P_OY]
+    hx = 1.0 / ginv[0]
+    hy = 1.0 / ginv[1]
+    wk = np.empty((4, imt.shape[2]), dtype=np.float32)
+    for row in (b, b + nx):
+        if grid[i, row] == grid[i, row] and grid[i, row + 1] == grid[i, row + 1]:
+            continue  # both sampled
+        ax = ox + (row % nx) * hx
+        ay = oy + (row // nx) * hy
+        st, _, _, rest0, rest1, _, _, _, _, _, _, _, _, _, _ = _parts(
+            src[0], src[1], src[2], ax, ay, height, ax + hx, ay, height, fx, fy, par, r, acoef,
+            inv_dmax, coh, imt, pairs, npair, coef, kbar, wk)  # fmt: skip
+        grid[i, row] = rest0 if st == ek.OK else 0.0
+        grid[i, row + 1] = rest1 if st == ek.OK else 0.0
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _cell_rest(grid, i, b, wx, wy, nx):  # pragma: no cover - compiled
+    """The bilinear value in the cell ``b`` of robot ``i``'s grid; NaN while a node of it
+    is not sampled."""
+    return _blend(grid[i, b], grid[i, b + 1], grid[i, b + nx], grid[i, b + nx + 1], wx, wy)
 
 
 # rows of a chunk's hearing scratch (:func:`_hear_gather`, :func:`_hear_means`): the zone-local
@@ -360,21 +394,33 @@ _R0, _R1, _RS = 0, CHUNK, 2 * CHUNK
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _hear_gather(m, idx, mic, height, source, fxy, room, rpar, noise, acoef, inv_dmax, imt,
-                 late_ea, grid, nx, ny, ginv, sc):  # fmt: skip  # pragma: no cover - compiled
+                 late_ea, grid, nx, ny, ginv, coh, pairs, npair, coef, kbar, sc
+                 ):  # fmt: skip  # pragma: no cover - compiled
     """The chunk's robots ``idx[:m]`` (microphones ``mic[0:4, k]``, at ``height``): their
     inputs to :func:`_hear_means` into the scratch ``sc`` (``N_HEAR`` rows), one row per
-    quantity: the reflection grids' values (:func:`_bilinear`) in a loop of their own, so
-    that their cache misses overlap, then the rest; ``sc[_OK + k]`` is 0 when a
+    quantity: the reflection grids' values (bilinear in their cells, :func:`_cell`; a
+    cell's nodes sampled when first needed, :func:`_fill_cell`) in a loop of their own,
+    so that their cache misses overlap, then the rest; ``sc[_OK + k]`` is 0 when a
     microphone is outside the zone (``zone_geometry``'s test). ``rpar``: the rooms'
     scalars; ``late_ea``: ``exp(P_LATEA)`` per room."""
     ox = rpar[0, ek.P_OX]  # one zone: every room has the scenario's
     oy = rpar[0, ek.P_OY]
     for k in range(m):
         i = idx[k]
-        sc[_REST0 + k] = _bilinear(grid, i, mic[0, k] - ox, mic[1, k] - oy, ginv[0], ginv[1], nx,
-                                  ny)  # fmt: skip
-        sc[_REST1 + k] = _bilinear(grid, i, mic[2, k] - ox, mic[3, k] - oy, ginv[0], ginv[1], nx,
-                                  ny)  # fmt: skip
+        b0, wx0, wy0 = _cell(mic[0, k] - ox, mic[1, k] - oy, ginv[0], ginv[1], nx, ny)
+        b1, wx1, wy1 = _cell(mic[2, k] - ox, mic[3, k] - oy, ginv[0], ginv[1], nx, ny)
+        rest0 = _cell_rest(grid, i, b0, wx0, wy0, nx)
+        rest1 = _cell_rest(grid, i, b1, wx1, wy1, nx)
+        if not (rest0 == rest0 and rest1 == rest1):  # a cell not sampled yet (NaN)
+            r = room[i]
+            for b in (b0, b1):
+                _fill_cell(grid, i, b, nx, ginv, source[i], fxy[i, 0], fxy[i, 1], height,
+                           rpar[r], r, acoef, inv_dmax[r], coh, imt, pairs, npair[r], coef,
+                           kbar)  # fmt: skip
+            rest0 = _cell_rest(grid, i, b0, wx0, wy0, nx)
+            rest1 = _cell_rest(grid, i, b1, wx1, wy1, nx)
+        sc[_REST0 + k] = rest0
+        sc[_REST1 + k] = rest1
     for k in range(m):
         i = idx[k]
         r = room[i]
@@ -561,13 +607,14 @@ def zone_means(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, par, r, acoef, 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def step_means(src, fx, fy, m0x, m0y, m1x, m1y, height, noise, r, rpar, acoef, inv_dmax, imt,
-               late_ea, grid, nx, ny, ginv, coef, halvings, out
+               late_ea, grid, nx, ny, ginv, coh, pairs, npair, coef, kbar, halvings, out
                ):  # fmt: skip  # pragma: no cover - compiled
     """The fast step's mean energies and direct share (``out[0:3]``) at one pose: its
     hearing (:func:`_hear_gather`, :func:`_hear_means`) for a chunk of one robot, in room
     ``r``, its noise power ``noise``, its reflection grid ``grid`` (``nx * ny`` values),
     the source at ``src`` facing ``(fx, fy)``, the microphones at ``m0``, ``m1`` (at
-    ``height``). Returns ``zone_stats``'s status codes (``out`` untouched when not OK)."""
+    ``height``; its cells sampled when first needed). Returns ``zone_stats``'s status
+    codes (``out`` untouched when not OK)."""
     idx = np.zeros(1, dtype=np.int64)
     mic = np.empty((4, 1))
     mic[0, 0] = m0x
@@ -578,7 +625,8 @@ def step_means(src, fx, fy, m0x, m0y, m1x, m1y, height, noise, r, rpar, acoef, i
     res = np.empty(3 * CHUNK)
     _hear_gather(1, idx, mic, height, src.reshape((1, 3)), np.array([[fx, fy]]), np.full(1, r),
                  rpar, np.full(1, noise), acoef, inv_dmax, imt, late_ea,
-                 grid.reshape((1, grid.size)), nx, ny, ginv, sc)  # fmt: skip
+                 grid.reshape((1, grid.size)), nx, ny, ginv, coh, pairs, npair, coef, kbar,
+                 sc)  # fmt: skip
     if sc[_OK] != 1.0:
         return ek.MIC_OUTSIDE
     _hear_means(1, sc, height, coef, halvings, res)
@@ -590,8 +638,8 @@ def step_means(src, fx, fy, m0x, m0y, m1x, m1y, height, noise, r, rpar, acoef, i
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv, kern, imt, r,
-                coef, acoef, inv_dmax, grid, gi, nx, ny, ginv, rpar, late_ea, halvings, tab
-                ):  # fmt: skip  # pragma: no cover - compiled
+                coef, acoef, inv_dmax, grid, gi, nx, ny, ginv, rpar, late_ea, pairs, npair, kbar,
+                halvings, tab):  # fmt: skip  # pragma: no cover - compiled
     """The fast mode's table ``tab`` (K, 4) of one episode, sorted by direct share: at K
     microphone midpoints from ``near`` (the desired pose's) to ``far`` (the start's),
     facing the source, the last one the ``start`` pose itself, the direct share of the
@@ -621,8 +669,8 @@ def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv,
                                fy, 0.0, par, air, coh, img, g, wbv, kern, full, fs,
                                iscr)  # fmt: skip
         b = step_means(src, fx, fy, m[0], m[1], m[3], m[4], m[2], noise, r, rpar, acoef,
-                       inv_dmax, imt, late_ea, grid[gi], nx, ny, ginv, coef, halvings,
-                       means)  # fmt: skip
+                       inv_dmax, imt, late_ea, grid[gi], nx, ny, ginv, coh, pairs, npair, coef,
+                       kbar, halvings, means)  # fmt: skip
         if a != ek.OK or b != ek.OK:  # both ends are inside the workspace
             for c in range(4):
                 tab[k, c] = tab[k - 1, c] if k > 0 else 0.0
@@ -800,7 +848,7 @@ def _chunk_fast(
     if heard == 0:  # every robot of the chunk has ended its episode or hit a wall
         return
     _hear_gather(m, idx, mic, height, source, fxy, room, rpar, noise, acoef, inv_dmax, imt,
-                 late_ea, grid, nx, ny, ginv, sc)  # fmt: skip
+                 late_ea, grid, nx, ny, ginv, coh, pairs, npair, coef, kbar, sc)  # fmt: skip
     _hear_means(m, sc, height, coef, halvings, res)
     for k in range(m):
         if mic[4, k] != _HEARD:

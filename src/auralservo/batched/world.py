@@ -511,15 +511,13 @@ class BatchedWorld:
         t = self._tables()
         room = self._rooms[r]
         nx, ny = self._grid_shape
-        grid = np.zeros((1, nx * ny), dtype=np.float32)
+        grid = np.full((1, nx * ny), np.nan, dtype=np.float32)  # sampled when first heard
         fx, fy = math.cos(ep.heading), math.sin(ep.heading)
-        fk.reflection_grid(src, fx, fy, self.mics.height, par, r, t.acoef, room.inv_dmax,
-                           self._coh, t.imt, t.pairs, int(t.npair[r]), self._coef, self._kbar,
-                           nx, ny, grid[0])  # fmt: skip
         fk.share_table(src, fx, fy, near, far, np.array(ep.start, dtype=float), self._geom, par,
                        room.air, self._coh, room.img, room.g, room.wbv, self._kern, t.imt, r,
                        self._coef, t.acoef, t.inv_dmax, grid, 0, nx, ny, self._grid_inv, t.rpar,
-                       t.late_ea, t.halvings, tab)  # fmt: skip
+                       t.late_ea, t.pairs, t.npair, self._kbar, t.halvings,
+                       tab)  # fmt: skip
         return tab, grid[0]
 
     def _refill(self) -> None:
