@@ -1,10 +1,14 @@
 """The batched world's fast mode, stage by stage over chunks of robots (numba).
 
-The model (the world's module doc): the mean energies per pose from the engine's images
-and air absorption (:func:`_means`), of the coherent pairs only the room's fixed
-floor/ceiling pairs (:func:`._kernels.vertical_pairs`), the tail's scale from the
-engine's ``tail_scale_at``, the covariance relative to the mean interpolated in the
-direct path's share from a per-episode table (:func:`share_table`), the engine's draw.
+The model (the world's module doc): the image part of the mean energies from the
+engine's images and air absorption (:func:`_means` at one pose, :func:`_parts` its image
+part), of the coherent pairs only the room's fixed floor/ceiling pairs
+(:func:`._kernels.vertical_pairs`); the image part but the direct path (the reflections
+and the pairs) sampled per episode on a grid of the room's floor plan
+(:func:`reflection_grid` whole, :func:`_fill_cell` a cell when a microphone first enters
+it) and interpolated bilinearly at each step; the direct path and the tail's scale per
+pose; the covariance relative to the mean interpolated in the direct path's share from a
+per-episode table (:func:`share_table`); the engine's draw.
 
 :func:`run_fast` (parallel over chunks) and :func:`run_fast_serial` (the calling thread)
 run it. Each chunk of :data:`._kernels.CHUNK` robots runs its stages one after the
@@ -19,16 +23,21 @@ against:
    and rotated by the turn (Taylor polynomials, :func:`._kernels._turn`; libm beyond
    0.5 rad, in a separate loop), renormalised each step; the walls' inner-box test is
    branch-free, the margin ring checked only near a wall;
-2. the means (:func:`_means`, per robot): one loop over the images, the direct path
-   included, that the compiler vectorizes (:func:`_image_rows`): single precision, the
-   reciprocal square root's estimate and a Newton step instead of a square root and a
-   division, the air table as a polynomial of degree :data:`._kernels.AIR_DEGREE`, and
-   the kernel energy (a polynomial in the fractional delay) only on the direct path and
-   the coherent pairs' times: the reflections take its mean (:func:`kernel_mean`), as
-   their fractional delays are spread over [0, 1);
+2. the hearing: :func:`_hear_gather` (the grids' values, in a loop of their own so that
+   their cache misses overlap, then each robot's inputs into one flat scratch), then
+   :func:`_hear_means`, one elementwise pass over the chunk that the compiler vectorizes:
+   the direct paths (:func:`_direct_path`: the air table as a polynomial of degree
+   :data:`._kernels.AIR_DEGREE`, the kernel energy as a polynomial in the fractional
+   delay), the tail's scale (its exponential :func:`_exp_near0`), the means and the direct
+   share. :func:`step_means` is the same for one pose;
 3. the relative covariance (a branch-free search of the table) and the draw.
-"""
 
+The grid's nodes come from :func:`_parts`: one single-precision loop over the images that
+the compiler vectorizes (:func:`_image_rows`), the reciprocal square root's estimate and a
+Newton step instead of a square root and a division, the kernel energy only on the direct
+path and the coherent pairs' times: the reflections take its mean (:func:`kernel_mean`),
+as their fractional delays are spread over [0, 1).
+"""
 from __future__ import annotations
 
 import math

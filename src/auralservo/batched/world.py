@@ -12,20 +12,24 @@ Modes:
 - ``"full"`` (the default): each window's mean and covariance come from the energy
   engine's own kernel at the robot's pose, on the engine's tables of its room, shared by
   all robots in that room.
-- ``"fast"`` (:mod:`._fast_step`): the mean energies are computed per pose from the same
+- ``"fast"`` (:mod:`._fast_step`): the image part of the mean energies from the same
   images and air absorption, in single precision, with the air table as a fitted cubic
   (within 0.45 %) and the kernel-energy table as a fitted polynomial (within 4e-5) on the
   direct path, the reflections at its mean over the fractional delays (the kernel energy
-  spans 0.979-1.0), so that the image sum vectorizes; of the coherent image pairs
-  it keeps only the floor/ceiling images that coincide in pairs (the same horizontal mirror
-  image, equal vertical paths: a fixed list per room), and drops the pairs that come within
-  the kernel's span at particular poses only. The window fluctuation's covariance relative
-  to the mean is tabulated once per episode, by the full model at 8 poses from the desired
-  pose to the start, against the direct path's share of the energy, and interpolated in
-  that share at each step. It skips the arrival bins and the tail lookups. Its bias against
-  the full model is measured by ``benchmarks/validate_fast_mode.py`` (about -0.03 dB in
-  level and below 0.01 dB in ILD on average; up to 1-2 dB at poses where the dropped pairs
-  interfere).
+  spans 0.979-1.0), so that the image sum vectorizes; of the coherent image pairs it keeps
+  only the floor/ceiling images that coincide in pairs (the same horizontal mirror image,
+  equal vertical paths: a fixed list per room), and drops the pairs that come within the
+  kernel's span at particular poses only. The source of an episode does not move, so that
+  image part but the direct path is a smooth function of the microphone's position: it is
+  sampled on a grid of the room's floor plan (nodes at most ``GRID_SPACING`` apart, each
+  sampled when a microphone first enters its cell) and interpolated bilinearly at each
+  step; the direct path and the tail's scale are computed per pose. The window
+  fluctuation's covariance relative to the mean is tabulated once per episode, by the full
+  model at 8 poses from the desired pose to the start, against the direct path's share of
+  the energy, and interpolated in that share at each step. It skips the arrival bins and
+  the tail lookups. Its bias against the full model is measured by
+  ``benchmarks/validate_fast_mode.py`` (below 0.04 dB in level and 0.004 dB in ILD on
+  average; up to 0.6 and 1.0 dB at poses where the dropped pairs interfere).
 
 With one numba thread the compiled loops run on the calling thread; with more, in
 parallel over chunks of robots.
