@@ -53,6 +53,31 @@ def _saturate(u, omega, lin, ang):  # pragma: no cover - compiled
     return u / scale, omega / scale
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _energy_row(a, b, e_left, e_right, e_star, x, y, offset):  # pragma: no cover - compiled
+    """The energy feature's row of the 2x2 system and its error (eq. 41, the fixed
+    estimate ``(x, y)``), after the ILD row ``(a, b)``: ``(c, dd, err1, scale, frob)``,
+    ``scale`` and ``frob`` the system's squared norms the damping and the singularity
+    test read. Scalars only: the staged law's vectorized pass calls it too."""
+    mean = 0.5 * e_left + 0.5 * e_right
+    s_e = min(mean / e_star, 1e12)
+    err1 = s_e - 1.0
+    l_sq = x * x + y * y
+    q0 = 2.0 * s_e * x / l_sq
+    q1 = 2.0 * s_e * y / l_sq
+    c = q1
+    dd = 0.0 - offset * q0
+    scale = 0.0
+    scale += a * a + b * b
+    scale += c * c + dd * dd
+    frob = 0.0
+    frob += a * a
+    frob += b * b
+    frob += c * c
+    frob += dd * dd
+    return c, dd, err1, scale, frob
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def law_one(e_left, e_right, rho_star, e_star, law):  # pragma: no cover - compiled
     """(u, omega) for one robot; a zero command wherever the servo stops."""
@@ -122,22 +147,7 @@ def law_one(e_left, e_right, rho_star, e_star, law):  # pragma: no cover - compi
         return _saturate(0.0, omega, law[L_LIN], law[L_ANG])
     if not x * x + y * y > 0.0:
         return 0.0, 0.0  # the energy row is degenerate
-    mean = 0.5 * e_left + 0.5 * e_right
-    s_e = min(mean / e_star, 1e12)
-    err1 = s_e - 1.0
-    l_sq = x * x + y * y
-    q0 = 2.0 * s_e * x / l_sq
-    q1 = 2.0 * s_e * y / l_sq
-    c = q1
-    dd = 0.0 - offset * q0
-    scale = 0.0
-    scale += a * a + b * b
-    scale += c * c + dd * dd
-    frob = 0.0
-    frob += a * a
-    frob += b * b
-    frob += c * c
-    frob += dd * dd
+    c, dd, err1, scale, frob = _energy_row(a, b, e_left, e_right, e_star, x, y, offset)
     if not math.isfinite(frob) or frob == 0.0:
         s0 = 0.0
         s1 = 0.0
@@ -199,22 +209,7 @@ def _ild_energy_ratio(e_left, e_right, rho_star, e_star, floor, d, lateral, dept
     r2 = y * d * (rho + 1.0) / den
     a = r1
     b = r2 - offset * r0
-    mean = 0.5 * e_left + 0.5 * e_right
-    s_e = min(mean / e_star, 1e12)
-    err1 = s_e - 1.0
-    l_sq = x * x + y * y
-    q0 = 2.0 * s_e * x / l_sq
-    q1 = 2.0 * s_e * y / l_sq
-    c = q1
-    dd = 0.0 - offset * q0
-    scale = 0.0
-    scale += a * a + b * b
-    scale += c * c + dd * dd
-    frob = 0.0
-    frob += a * a
-    frob += b * b
-    frob += c * c
-    frob += dd * dd
+    c, dd, err1, scale, frob = _energy_row(a, b, e_left, e_right, e_star, x, y, offset)
     scale = scale if (math.isfinite(scale) and scale >= frob) else frob
     det = a * dd - b * c
     s0 = (dd * err0 - b * err1) / det
