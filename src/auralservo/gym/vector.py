@@ -43,7 +43,8 @@ class AuralServoVectorEnv(VectorEnv):
     """``num_envs`` robots of one batched world (see the module doc).
 
     ``mode`` is the batched world's: ``"full"`` (the energy engine's model per pose) or
-    ``"fast"`` (the fluctuation's covariance per episode). The other parameters are those
+    ``"fast"`` (the reflections from a per-episode grid, the fluctuation's covariance from
+    a per-episode table: see :mod:`auralservo.batched.world`). The other parameters are those
     of :class:`~.env.AuralServoEnv`; the scenario must have one room.
     """
 
