@@ -18,8 +18,9 @@ WIDE = {"start_x": (1.0, 7.0), "start_y": (1.0, 5.0), "start_theta": (-math.pi, 
         "source_x": (1.0, 7.0), "source_y": (1.0, 5.0),
         "source_heading": (-math.pi, math.pi), "rt60": (0.3, 0.9),
         "snr_db": (10.0, 30.0)}  # fmt: skip
-FIELDS = ("pose", "_heading", "source", "facing", "_fxy", "room", "par", "rel_cov",
-          "normals", "cursor", "steps", "status", "desired_energy", "energies")  # fmt: skip
+FIELDS = ("pose", "_heading", "source", "facing", "_fxy", "room", "par", "_noise", "rel_cov",
+          "_grid", "normals", "cursor", "steps", "status", "desired_energy",
+          "energies")  # fmt: skip
 
 
 def _reference(world: BatchedWorld, seed: int, episodes: int) -> BatchedWorld:

@@ -194,9 +194,9 @@ class BatchedWorld:
         self.room = np.zeros(n, dtype=np.int64)
         self.par = np.zeros((n, ek.N_PAR))
         self._rel_cov = np.zeros((n, SHARES, 4))  # the fast mode's table per robot
+        self._noise = np.zeros(n)  # each robot's noise power, ambient and self-noise
         zone = scenario["environment"]["zones"][0]
         # the fast mode's reflection grid: nodes per axis, the zone's corners included
-        self._noise = np.zeros(n)  # each robot's noise power, ambient and self-noise
         self._grid_shape = tuple(int(math.ceil(float(v) / fk.GRID_SPACING)) + 1
                                  for v in zone["size"][:2])  # fmt: skip
         self._grid = np.zeros((n if mode == "fast" else 0, self._grid_shape[0]
@@ -488,8 +488,9 @@ class BatchedWorld:
         m0, m1 = out[0], out[1]
         self.desired_energy[i] = 0.5 * m0 + 0.5 * m1  # E* taught at the mean, rho* = 1
         self._rel_cov[i], grid = self._share_table(ep, tp, par, r)
-        if self._grid.shape[0] == self.n:
-            self._grid[i] = grid
+        if self._grid.shape[0] != self.n:  # the full mode's, as _start makes it
+            self._grid = np.zeros((self.n, grid.size), dtype=np.float32)
+        self._grid[i] = grid
         self._pending = self._pending[self._pending != i]
         rng = np.random.default_rng(acoustic_ss)
         self._rngs[i] = rng
