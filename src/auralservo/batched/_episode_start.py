@@ -88,3 +88,6 @@ def start_episodes(starts, sources, headings, height, teach_distance, geom, room
                        air[air_off[r] : air_off[r + 1]], coh, im, gg, wb, kern, imt, r, coef,
                        acoef, inv_dmax, grid_out, k, nx, ny, ginv, rpar, late_ea, pairs,
                        npair, kbar, halvings, tab_out[k])  # fmt: skip
+
+
+bk._drop_stale_cache(start_episodes)

@@ -67,7 +67,7 @@ _INV_TWO_PI = 0.5 / math.pi
 
 #: The fast mode's reflection grid's spacing (m), at most: each episode samples the image
 #: part of its mean energy but the direct path (:func:`reflection_grid`) at the zone's
-#: nodes this far apart, and each step interpolates it (:func:`_bilinear`).
+#: nodes this far apart, and each step interpolates it (:func:`_cell`, :func:`_blend`).
 GRID_SPACING = 0.25
 
 # a heard robot's flag in the chunk's scratch
@@ -919,4 +919,5 @@ def run_fast_serial(
                     stats, energies, status)  # fmt: skip
 
 
-bk._drop_stale_cache(_means, zone_means, share_table, _chunk_fast, run_fast, run_fast_serial)
+bk._drop_stale_cache(_means, zone_means, reflection_grid, _fill_cell, step_means, share_table,
+                     _chunk_fast, run_fast, run_fast_serial)  # fmt: skip
