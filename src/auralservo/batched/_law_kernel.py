@@ -54,6 +54,18 @@ def _saturate(u, omega, lin, ang):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _ratio_row(rho, x, y, d):  # pragma: no cover - compiled
+    """The ratio ILD's interaction row at the fixed estimate ``(x, y)`` (eq. 40), before
+    the offset: ``(r0, r1, r2)``. Scalars only: the staged law's vectorized pass calls it
+    too."""
+    den = x * x + y * y + 0.25 * d * d - d * x
+    r0 = (2.0 * x * (rho - 1.0) - d * (rho + 1.0)) / den
+    r1 = 2.0 * y * (rho - 1.0) / den
+    r2 = y * d * (rho + 1.0) / den
+    return r0, r1, r2
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _energy_row(a, b, e_left, e_right, e_star, x, y, offset):  # pragma: no cover - compiled
     """The energy feature's row of the 2x2 system and its error (eq. 41, the fixed
     estimate ``(x, y)``), after the ILD row ``(a, b)``: ``(c, dd, err1, scale, frob)``,
@@ -116,10 +128,7 @@ def law_one(e_left, e_right, rho_star, e_star, law):  # pragma: no cover - compi
         r1 = 2.0 * y * (inv1 - inv2)
         r2 = d * y * (inv1 + inv2)
     else:
-        den = x * x + y * y + 0.25 * d * d - d * x
-        r0 = (2.0 * x * (rho - 1.0) - d * (rho + 1.0)) / den
-        r1 = 2.0 * y * (rho - 1.0) / den
-        r2 = y * d * (rho + 1.0) / den
+        r0, r1, r2 = _ratio_row(rho, x, y, d)
     a = r1
     b = r2 - offset * r0
     g0 = law[L_G0]
@@ -203,10 +212,7 @@ def _ild_energy_ratio(e_left, e_right, rho_star, e_star, floor, d, lateral, dept
     x = sgn * lateral
     y = depth
     l1_sq = x * x + y * y + 0.25 * d * d - d * x
-    den = x * x + y * y + 0.25 * d * d - d * x
-    r0 = (2.0 * x * (rho - 1.0) - d * (rho + 1.0)) / den
-    r1 = 2.0 * y * (rho - 1.0) / den
-    r2 = y * d * (rho + 1.0) / den
+    r0, r1, r2 = _ratio_row(rho, x, y, d)
     a = r1
     b = r2 - offset * r0
     c, dd, err1, scale, frob = _energy_row(a, b, e_left, e_right, e_star, x, y, offset)
