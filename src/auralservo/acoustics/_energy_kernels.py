@@ -285,42 +285,96 @@ def tail_scale_at(par, extra, px, py, pz, x0, y0, z0, x1, y1, z1):  # pragma: no
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _image_paths(px, py, pz, ax, ay, az, cx, cy, cz, rx, ry, rz, img, extra, min_d2, spm,
-                 cardioid, p, q, fx, fy, fz, air_dr, pre, gg, ua, times
-                 ):  # fmt: skip  # pragma: no cover - compiled
-    """One microphone's paths, elementwise over the images (image 0: the direct path from
-    the true source to the true microphone ``a``; the others from the reflections' start
-    ``c`` to ``r``): ``pre`` the squared damping over the squared path, ``gg`` the
-    directivity's energy gain ``|p + q cos|^2`` (1 when omnidirectional), ``ua`` the path
-    over the air table's spacing, ``times`` the arrival time (samples). Branch-free but for
-    the loop-invariant choices, so that the compiler vectorizes it."""
+def _reflection_paths(ax, ay, az, bx, by, bz, cx, cy, cz, img, extra, min_d2, spm, cardioid,
+                      p, q, fx, fy, fz, air_dr, pre0, gg0, ua0, times0, pre1, gg1, ua1, times1
+                      ):  # fmt: skip  # pragma: no cover - compiled
+    """The reflections' paths (images ``j >= 1``, from the reflections' start ``c``) at both
+    microphones (``a``, ``b``: the points their reflections are heard from), elementwise:
+    ``pre`` the squared damping over the squared path, ``gg`` the directivity's energy gain
+    ``|p + q cos|^2`` (1 when omnidirectional), ``ua`` the path over the air table's
+    spacing, ``times`` the arrival time (samples). One loop over the images, each image's
+    position once for both microphones; image 0 (the direct path) is :func:`_direct_path`."""
     n = img.shape[0]
     has_extra = extra > 0.0
-    for j in range(n):
-        direct = j == 0
-        ix = px if direct else img[j, 0] * cx + img[j, 3]
-        iy = py if direct else img[j, 1] * cy + img[j, 4]
-        iz = pz if direct else img[j, 2] * cz + img[j, 5]
-        mx = ax if direct else rx
-        my = ay if direct else ry
-        mz = az if direct else rz
-        dx = mx - ix
-        dy = my - iy
-        dz = mz - iz
-        d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
-        geo = math.sqrt(d2)
-        dist = geo + extra if (has_extra and not direct) else geo
-        den = dist * dist if has_extra else d2
-        pre[j] = img[j, 6] / den
-        if cardioid:
-            cos = (dx * (img[j, 0] * fx) + dy * (img[j, 1] * fy) + dz * (img[j, 2] * fz)) / geo
-            cos = min(max(cos, -1.0), 1.0)
-            gain = abs(p + q * cos)
-            gg[j] = gain * gain
-        else:
-            gg[j] = 1.0
-        ua[j] = dist / air_dr if air_dr > 0.0 else 0.0
-        times[j] = dist * spm
+    for j in range(1, n):
+        sx = img[j, 0]
+        sy = img[j, 1]
+        sz = img[j, 2]
+        ix = sx * cx + img[j, 3]
+        iy = sy * cy + img[j, 4]
+        iz = sz * cz + img[j, 5]
+        damp = img[j, 6]
+        for m in range(2):
+            if m == 0:
+                dx = ax - ix
+                dy = ay - iy
+                dz = az - iz
+            else:
+                dx = bx - ix
+                dy = by - iy
+                dz = bz - iz
+            d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
+            geo = math.sqrt(d2)
+            dist = geo + extra if has_extra else geo
+            den = dist * dist if has_extra else d2
+            if cardioid:
+                cos = (dx * (sx * fx) + dy * (sy * fy) + dz * (sz * fz)) / geo
+                cos = min(max(cos, -1.0), 1.0)
+                gain = abs(p + q * cos)
+                g2 = gain * gain
+            else:
+                g2 = 1.0
+            if m == 0:
+                pre0[j] = damp / den
+                gg0[j] = g2
+                ua0[j] = dist / air_dr if air_dr > 0.0 else 0.0
+                times0[j] = dist * spm
+            else:
+                pre1[j] = damp / den
+                gg1[j] = g2
+                ua1[j] = dist / air_dr if air_dr > 0.0 else 0.0
+                times1[j] = dist * spm
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _direct_path(px, py, pz, ax, ay, az, img, has_extra, min_d2, spm, cardioid, p, q, fx, fy,
+                 fz, air_dr, pre, gg, ua, times):  # fmt: skip  # pragma: no cover - compiled
+    """Image 0 of :func:`_reflection_paths`' outputs: the direct path from the true source
+    ``p`` to the true microphone ``a`` (no extra path; ``has_extra``: whether the
+    reflections have one, which decides how the squared path is formed, as there)."""
+    dx = ax - px
+    dy = ay - py
+    dz = az - pz
+    d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
+    geo = math.sqrt(d2)
+    pre[0] = img[0, 6] / (geo * geo if has_extra else d2)
+    if cardioid:
+        cos = (dx * (img[0, 0] * fx) + dy * (img[0, 1] * fy) + dz * (img[0, 2] * fz)) / geo
+        cos = min(max(cos, -1.0), 1.0)
+        gain = abs(p + q * cos)
+        gg[0] = gain * gain
+    else:
+        gg[0] = 1.0
+    ua[0] = geo / air_dr if air_dr > 0.0 else 0.0
+    times[0] = geo * spm
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _pow2_grid(x):  # pragma: no cover - compiled
+    """(True, 1 / h) if ``x`` is ``0, h, 2 h, ...`` exactly with ``h`` a power of two, else
+    (False, 0): then ``np.interp``'s segment is ``int(v / h)``, and its slope, a division
+    by ``h``, is the same number as a multiplication by ``1 / h``."""
+    n = x.size
+    if n < 2 or x[0] != 0.0:
+        return False, 0.0
+    h = x[1]
+    m, _ = math.frexp(h)
+    if m != 0.5:
+        return False, 0.0
+    ok = True
+    for k in range(n):
+        ok &= x[k] == k * h
+    return ok, (1.0 / h if ok else 0.0)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -350,6 +404,7 @@ def zone_stats_into(
     kx = kern[0]
     ky = kern[1]
     nk = kx.size
+    k_pow2, k_inv = _pow2_grid(kx)
     nb = wbv.size
     h0 = fs[0:nb]
     h1 = fs[nb : 2 * nb]
@@ -380,10 +435,13 @@ def zone_stats_into(
     gg1 = fs[base + 7 * n : base + 8 * n]
     ua0 = fs[base + 8 * n : base + 9 * n]  # dist / air spacing
     ua1 = fs[base + 9 * n : base + 10 * n]
-    _image_paths(px, py, pz, x0, y0, z0, cx, cy, cz, r0x, r0y, r0z, img, extra, min_d2, spm,
-                 cardioid, p, q, fx, fy, fz, air_dr, pre0, gg0, ua0, times0)  # fmt: skip
-    _image_paths(px, py, pz, x1, y1, z1, cx, cy, cz, r1x, r1y, r1z, img, extra, min_d2, spm,
-                 cardioid, p, q, fx, fy, fz, air_dr, pre1, gg1, ua1, times1)  # fmt: skip
+    _reflection_paths(r0x, r0y, r0z, r1x, r1y, r1z, cx, cy, cz, img, extra, min_d2, spm,
+                      cardioid, p, q, fx, fy, fz, air_dr, pre0, gg0, ua0, times0, pre1, gg1,
+                      ua1, times1)  # fmt: skip
+    _direct_path(px, py, pz, x0, y0, z0, img, extra > 0.0, min_d2, spm, cardioid, p, q, fx, fy,
+                 fz, air_dr, pre0, gg0, ua0, times0)  # fmt: skip
+    _direct_path(px, py, pz, x1, y1, z1, img, extra > 0.0, min_d2, spm, cardioid, p, q, fx, fy,
+                 fz, air_dr, pre1, gg1, ua1, times1)  # fmt: skip
     # pass 2, in the images' order (the sums as before): the tables' lookups, the bins
     for j in range(n):
         e_pair = 0.0
@@ -410,19 +468,23 @@ def zone_stats_into(
             if cardioid:
                 amp2 = amp2 * gain2
             frac = t - math.floor(t)
-            # np.interp on the kernel table (uniform grid: direct index, then adjust)
-            k = int(frac * (nk - 1))
-            if k > nk - 2:
-                k = nk - 2
-            while k > 0 and kx[k] > frac:
-                k -= 1
-            while k < nk - 2 and kx[k + 1] <= frac:
-                k += 1
-            if frac == kx[k]:
-                ke = ky[k]
-            else:
-                slope = (ky[k + 1] - ky[k]) / (kx[k + 1] - kx[k])
-                ke = slope * (frac - kx[k]) + ky[k]
+            # np.interp on the kernel table
+            if k_pow2:  # grid k h from 0, h a power of two: the same bits, no search
+                k = min(int(frac * k_inv), nk - 2)
+                ke = ((ky[k + 1] - ky[k]) * k_inv) * (frac - kx[k]) + ky[k]
+            else:  # any grid: direct index, then adjust
+                k = int(frac * (nk - 1))
+                if k > nk - 2:
+                    k = nk - 2
+                while k > 0 and kx[k] > frac:
+                    k -= 1
+                while k < nk - 2 and kx[k + 1] <= frac:
+                    k += 1
+                if frac == kx[k]:
+                    ke = ky[k]
+                else:
+                    slope = (ky[k + 1] - ky[k]) / (kx[k + 1] - kx[k])
+                    ke = slope * (frac - kx[k]) + ky[k]
             e = (power * ke) * amp2
             if m == 0:
                 amps0[j] = power * amp2
