@@ -115,70 +115,113 @@ def tables(par):  # pragma: no cover - compiled
 @njit(cache=True, nogil=True)
 def scratch_sizes(n_images, n_bins):  # pragma: no cover - compiled
     """Lengths of the float and integer scratch arrays of :func:`zone_stats_into`."""
-    return 2 * n_bins + 12 * n_images, 2 * n_images + 512
+    return 2 * n_bins + 14 * n_images + 2, 2 * n_images + 1
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def coherent_sum(a, t, n, coh, coh_dx, keys, order, cnt, srt):  # pragma: no cover - compiled
-    """``sum_{i<j} a_i a_j rho(|t_j - t_i|)`` over the pairs closer than the coherence span
-    (``rho``: the table ``coh``, spacing ``coh_dx``; 0 beyond it).
+def coherent_sums(a0, t0, a1, t1, n, coh, coh_dx, perm, cnt, srt):  # pragma: no cover - compiled
+    """``sum_{i<j} a_i a_j rho(|t_j - t_i|)`` at both microphones (amplitudes ``a0``,
+    ``a1``, arrival times ``t0``, ``t1`` in samples), over the pairs closer than the
+    coherence span (``rho``: the table ``coh``, spacing ``coh_dx``; 0 beyond it).
 
-    The images are bucketed by arrival time in buckets of the span's width (a counting
-    sort into ``order``, with the integer scratch ``keys`` and ``cnt``), so only the pairs
-    in the same or adjacent buckets are examined: linear in ``n`` instead of a sort.
-    ``srt``: float scratch of ``2 n`` values (the amplitudes and times in bucket order).
-    """
+    The images are sorted by arrival time, exactly: at microphone 0 by a counting sort
+    into ``n`` buckets, then insertion; at microphone 1 by insertion from microphone 0's
+    order (the two differ by a few swaps). In time order, each image's partners are the
+    images after it up to the first one beyond the span, a window whose end only moves
+    forward: every pair examined is a pair that counts. Integer scratch ``perm`` (``n``)
+    and ``cnt`` (``n + 1``), float scratch ``srt`` (``4 n + 2``)."""
     coh_n = coh.size
-    span = (coh_n - 1) * coh_dx
     if n < 2 or coh_n < 2:
-        return 0.0
-    tmin = t[0]
-    tmax = t[0]
-    for j in range(1, n):
-        tmin = min(tmin, t[j])
-        tmax = max(tmax, t[j])
-    # buckets a little wider than the span: a pair within it is never two buckets apart,
-    # whatever the rounding of the products below
-    inv_w = 1.0 / (span * 1.000001)
+        return 0.0, 0.0
     inv_dx = 1.0 / coh_dx
-    nbk = int((tmax - tmin) * inv_w) + 1
-    if nbk + 1 > cnt.size:
-        cnt = np.empty(nbk + 1, dtype=np.int64)
-    for k in range(nbk + 1):
+    su0 = srt[0 : n + 1]  # times in units of the table's spacing, in time order; a sentinel
+    sa0 = srt[n + 1 : 2 * n + 1]
+    su1 = srt[2 * n + 1 : 3 * n + 2]
+    sa1 = srt[3 * n + 2 : 4 * n + 2]
+    tmin = t0[0]
+    tmax = t0[0]
+    for j in range(1, n):
+        tmin = min(tmin, t0[j])
+        tmax = max(tmax, t0[j])
+    inv_w = (n - 1) / (tmax - tmin) if tmax > tmin else 0.0
+    for k in range(n + 1):
         cnt[k] = 0
     for j in range(n):
-        k = int((t[j] - tmin) * inv_w)
-        keys[j] = k
-        cnt[k + 1] += 1
-    for k in range(nbk):
+        cnt[min(int((t0[j] - tmin) * inv_w), n - 1) + 1] += 1
+    for k in range(n):
         cnt[k + 1] += cnt[k]
     for j in range(n):
-        k = keys[j]
-        order[cnt[k]] = j
-        cnt[k] += 1
-    # after the counting sort, cnt[k] is where bucket k ends: a pair's partner lies in its
-    # own bucket after it or in the next bucket, so each inner loop has a known end
-    # (no exit test per pair), and the span and the table's last value are applied by
-    # selects, not branches (the same terms added in the same order: the same sum)
-    top = coh_n - 1.0
-    sa = srt[0:n]
-    st = srt[n : 2 * n]
+        k = min(int((t0[j] - tmin) * inv_w), n - 1)
+        q = cnt[k]
+        perm[q] = j
+        su0[q] = t0[j]
+        cnt[k] = q + 1
+    _insertion(su0, perm, n)
     for q in range(n):
-        sa[q] = a[order[q]]
-        st[q] = t[order[q]]
+        j = perm[q]
+        su0[q] = su0[q] * inv_dx
+        sa0[q] = a0[j]
+        su1[q] = t1[j] * inv_dx
+        sa1[q] = a1[j]
+    _insertion_pair(su1, sa1, n)
+    su0[n] = math.inf
+    su1[n] = math.inf
+    return (_window_sum(su0, sa0, n, coh), _window_sum(su1, sa1, n, coh))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _insertion(t, idx, n):  # pragma: no cover - compiled
+    """Insertion sort of ``t[:n]`` ascending, ``idx`` moved alongside (stable)."""
+    for j in range(1, n):
+        u = t[j]
+        if t[j - 1] > u:
+            v = idx[j]
+            i = j - 1
+            while i >= 0 and t[i] > u:
+                t[i + 1] = t[i]
+                idx[i + 1] = idx[i]
+                i -= 1
+            t[i + 1] = u
+            idx[i + 1] = v
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _insertion_pair(t, a, n):  # pragma: no cover - compiled
+    """:func:`_insertion` with a float companion ``a``."""
+    for j in range(1, n):
+        u = t[j]
+        if t[j - 1] > u:
+            v = a[j]
+            i = j - 1
+            while i >= 0 and t[i] > u:
+                t[i + 1] = t[i]
+                a[i + 1] = a[i]
+                i -= 1
+            t[i + 1] = u
+            a[i + 1] = v
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _window_sum(su, sa, n, coh):  # pragma: no cover - compiled
+    """``sum_{p<q, su_q - su_p <= top} sa_p sa_q rho(su_q - su_p)`` for ascending ``su``
+    (times over the table's spacing; ``su[n]`` an infinite sentinel), ``rho`` interpolated
+    linearly in ``coh`` (``top``: its last index)."""
+    coh_n = coh.size
+    top = coh_n - 1.0
+    kmax = coh_n - 2
     total = 0.0
-    for p in range(n):
-        end = cnt[min(keys[order[p]] + 1, nbk - 1)]
-        ta = st[p]
+    e = 1
+    for p in range(n - 1):
+        ua = su[p]
+        lim = ua + top
+        while su[e] <= lim:
+            e += 1
         aa = sa[p]
-        for q in range(p + 1, end):
-            dt = abs(st[q] - ta)
-            u = min(dt * inv_dx, top)
-            k_c = min(int(u), coh_n - 2)
+        for q in range(p + 1, e):
+            u = su[q] - ua
+            k_c = min(int(u), kmax)
             w_c = u - k_c
-            rho = (1.0 - w_c) * coh[k_c] + w_c * coh[k_c + 1]
-            term = aa * sa[q] * rho
-            total += term if dt <= span else 0.0
+            total += aa * sa[q] * ((1.0 - w_c) * coh[k_c] + w_c * coh[k_c + 1])
     return total
 
 
@@ -514,12 +557,10 @@ def zone_stats_into(
     corr_same = corr_same / window
     # coherent images: interference of images closer than the coherence span
     coh_dx = par[P_COHDX]
-    keys = iscr[0:n]
-    order = iscr[n : 2 * n]
-    cnt = iscr[2 * n :]
-    srt = fs[base + 10 * n : base + 12 * n]
-    cross0 = 2.0 * coherent_sum(amps0, times0, n, coh, coh_dx, keys, order, cnt, srt)
-    cross1 = 2.0 * coherent_sum(amps1, times1, n, coh, coh_dx, keys, order, cnt, srt)
+    c0, c1 = coherent_sums(amps0, times0, amps1, times1, n, coh, coh_dx, iscr[0:n],
+                           iscr[n : 2 * n + 1], fs[base + 10 * n : base + 14 * n + 2])  # fmt: skip
+    cross0 = 2.0 * c0
+    cross1 = 2.0 * c1
     e_img0 += cross0
     e_img1 += cross1
     # lag-weighted image pairs, sum_jl e_j e_l w(bin_j - bin_l), over the occupied bins
