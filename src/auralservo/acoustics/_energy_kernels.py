@@ -221,7 +221,9 @@ def _window_sum(su, sa, n, coh):  # pragma: no cover - compiled
             u = su[q] - ua
             k_c = min(int(u), kmax)
             w_c = u - k_c
-            total += aa * sa[q] * ((1.0 - w_c) * coh[k_c] + w_c * coh[k_c + 1])
+            kc = np.uint64(k_c)  # unsigned indices: no negative-index wrap to test
+            qu = np.uint64(q)
+            total += aa * sa[qu] * ((1.0 - w_c) * coh[kc] + w_c * coh[kc + np.uint64(1)])
     return total
 
 
@@ -507,14 +509,16 @@ def zone_stats_into(
                     amp2 = amp2 * air[air_n - 1]
                 else:
                     w_air = u - k_air
-                    amp2 = amp2 * ((1.0 - w_air) * air[k_air] + w_air * air[k_air + 1])
+                    ka = np.uint64(k_air)  # unsigned indices (here and below): no wrap test
+                    amp2 = amp2 * ((1.0 - w_air) * air[ka] + w_air * air[ka + np.uint64(1)])
             if cardioid:
                 amp2 = amp2 * gain2
-            frac = t - math.floor(t)
+            frac = t - np.floor(t)
             # np.interp on the kernel table
             if k_pow2:  # grid k h from 0, h a power of two: the same bits, no search
-                k = min(int(frac * k_inv), nk - 2)
-                ke = ((ky[k + 1] - ky[k]) * k_inv) * (frac - kx[k]) + ky[k]
+                ku = np.uint64(min(int(frac * k_inv), nk - 2))
+                ke0 = ky[ku]
+                ke = ((ky[ku + np.uint64(1)] - ke0) * k_inv) * (frac - kx[ku]) + ke0
             else:  # any grid: direct index, then adjust
                 k = int(frac * (nk - 1))
                 if k > nk - 2:
@@ -537,19 +541,21 @@ def zone_stats_into(
             if idx > n_early:
                 idx = n_early
             b = idx // BIN
+            iu = np.uint64(idx)
+            bu = np.uint64(b)
             if m == 0:
                 e_img0 += e
                 e2_0 += e * e
-                h0[b] += e
-                it0 += e * g[idx]
+                h0[bu] += e
+                it0 += e * g[iu]
                 e_pair = e
                 b_pair = b
                 i_pair = idx
             else:
                 e_img1 += e
                 e2_1 += e * e
-                h1[b] += e
-                it1 += e * g[idx]
+                h1[bu] += e
+                it1 += e * g[iu]
                 corr_same += (e_pair * e) * float(abs(b_pair - b) * BIN - abs(i_pair - idx))
     for j in range(n):  # the amplitudes, elementwise
         amps0[j] = math.sqrt(amps0[j])
