@@ -146,19 +146,20 @@ def coherent_sums(a0, t0, a1, t1, n, coh, coh_dx, perm, cnt, srt):  # pragma: no
     inv_w = (n - 1) / (tmax - tmin) if tmax > tmin else 0.0
     for k in range(n + 1):
         cnt[k] = 0
+    one = np.uint64(1)  # unsigned indices (here and in the helpers): no negative-index wrap
     for j in range(n):
-        cnt[min(int((t0[j] - tmin) * inv_w), n - 1) + 1] += 1
+        cnt[np.uint64(min(int((t0[j] - tmin) * inv_w), n - 1)) + one] += 1
     for k in range(n):
         cnt[k + 1] += cnt[k]
     for j in range(n):
-        k = min(int((t0[j] - tmin) * inv_w), n - 1)
-        q = cnt[k]
+        k = np.uint64(min(int((t0[j] - tmin) * inv_w), n - 1))
+        q = np.uint64(cnt[k])
         perm[q] = j
         su0[q] = t0[j]
-        cnt[k] = q + 1
+        cnt[k] = q + one
     _insertion(su0, perm, n)
     for q in range(n):
-        j = perm[q]
+        j = np.uint64(perm[q])
         su0[q] = su0[q] * inv_dx
         sa0[q] = a0[j]
         su1[q] = t1[j] * inv_dx
@@ -172,33 +173,35 @@ def coherent_sums(a0, t0, a1, t1, n, coh, coh_dx, perm, cnt, srt):  # pragma: no
 @njit(cache=True, nogil=True, inline="always")
 def _insertion(t, idx, n):  # pragma: no cover - compiled
     """Insertion sort of ``t[:n]`` ascending, ``idx`` moved alongside (stable)."""
+    one = np.uint64(1)  # unsigned indices: no negative-index wrap
     for j in range(1, n):
         u = t[j]
         if t[j - 1] > u:
             v = idx[j]
-            i = j - 1
-            while i >= 0 and t[i] > u:
-                t[i + 1] = t[i]
-                idx[i + 1] = idx[i]
-                i -= 1
-            t[i + 1] = u
-            idx[i + 1] = v
+            i = np.uint64(j)
+            while i >= one and t[i - one] > u:
+                t[i] = t[i - one]
+                idx[i] = idx[i - one]
+                i -= one
+            t[i] = u
+            idx[i] = v
 
 
 @njit(cache=True, nogil=True, inline="always")
 def _insertion_pair(t, a, n):  # pragma: no cover - compiled
     """:func:`_insertion` with a float companion ``a``."""
+    one = np.uint64(1)  # unsigned indices: no negative-index wrap
     for j in range(1, n):
         u = t[j]
         if t[j - 1] > u:
             v = a[j]
-            i = j - 1
-            while i >= 0 and t[i] > u:
-                t[i + 1] = t[i]
-                a[i + 1] = a[i]
-                i -= 1
-            t[i + 1] = u
-            a[i + 1] = v
+            i = np.uint64(j)
+            while i >= one and t[i - one] > u:
+                t[i] = t[i - one]
+                a[i] = a[i - one]
+                i -= one
+            t[i] = u
+            a[i] = v
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -214,7 +217,7 @@ def _window_sum(su, sa, n, coh):  # pragma: no cover - compiled
     for p in range(n - 1):
         ua = su[p]
         lim = ua + top
-        while su[e] <= lim:
+        while su[np.uint64(e)] <= lim:
             e += 1
         aa = sa[p]
         for q in range(p + 1, e):
@@ -590,11 +593,12 @@ def zone_stats_into(
         c11 = 0.0
         c01 = 0.0
         c10 = 0.0
-        for a in range(lo, hi + 1 - k):
-            c00 += h0[a] * h0[a + k]
-            c11 += h1[a] * h1[a + k]
-            c01 += h0[a] * h1[a + k]
-            c10 += h1[a] * h0[a + k]
+        ku = np.uint64(k)  # unsigned indices: no negative-index wrap
+        for a in range(np.uint64(lo), np.uint64(hi + 1 - k)):
+            c00 += h0[a] * h0[a + ku]
+            c11 += h1[a] * h1[a + ku]
+            c01 += h0[a] * h1[a + ku]
+            c10 += h1[a] * h0[a + ku]
         w = wbv[k]
         if k == 0:
             pair00 += w * c00
