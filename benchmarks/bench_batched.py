@@ -215,16 +215,15 @@ def _t_full(mics, src, fxy, par, air, coh, img, g, wbv, kern, reps):  # pragma: 
 @njit(cache=True)
 def _t_coherent(amps, times, coh, coh_dx, reps):  # pragma: no cover - compiled
     n = amps.shape[2]
-    keys = np.empty(n, dtype=np.int64)
-    order = np.empty(n, dtype=np.int64)
-    cnt = np.empty(512, dtype=np.int64)
-    srt = np.empty(2 * n)
+    perm = np.empty(n, dtype=np.int64)
+    cnt = np.empty(n + 1, dtype=np.int64)
+    srt = np.empty(4 * n + 2)
     s = 0.0
     for _ in range(reps):
         for i in range(amps.shape[0]):
-            for m in range(2):
-                s += ek.coherent_sum(amps[i, m], times[i, m], n, coh, coh_dx, keys, order, cnt,
-                                     srt)  # fmt: skip
+            c0, c1 = ek.coherent_sums(amps[i, 0], times[i, 0], amps[i, 1], times[i, 1], n, coh,
+                                      coh_dx, perm, cnt, srt)  # fmt: skip
+            s += c0 + c1
     return s
 
 
@@ -315,7 +314,7 @@ def stages(repeats: int) -> dict[str, float]:
         for m in range(2):
             amps[i, m] = np.sqrt(wk_all[i, 2 * m, :n_img])  # the padding's zero rows left out
             times[i, m] = wk_all[i, 2 * m + 1, :n_img]
-    out["full: coherent pairs (coherent_sum, 2 mics)"] = _cpu(
+    out["full: coherent pairs (coherent_sums, 2 mics)"] = _cpu(
         _t_coherent, amps, times, t.coh, float(par[0, ek.P_COHDX]), reps=3, n=n,
         repeats=repeats)  # fmt: skip
     world.step(np.zeros((n, 2)))
