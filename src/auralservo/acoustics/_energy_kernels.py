@@ -115,7 +115,7 @@ def tables(par):  # pragma: no cover - compiled
 @njit(cache=True, nogil=True)
 def scratch_sizes(n_images, n_bins):  # pragma: no cover - compiled
     """Lengths of the float and integer scratch arrays of :func:`zone_stats_into`."""
-    return 2 * n_bins + 14 * n_images + 2, 2 * n_images + 1
+    return 2 * n_bins + 21 * n_images + 2, 2 * n_images + 1
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -333,61 +333,66 @@ def tail_scale_at(par, extra, px, py, pz, x0, y0, z0, x1, y1, z1):  # pragma: no
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _reflection_paths(ax, ay, az, bx, by, bz, cx, cy, cz, img, extra, min_d2, spm, cardioid,
-                      p, q, fx, fy, fz, air_dr, pre0, gg0, ua0, times0, pre1, gg1, ua1, times1
-                      ):  # fmt: skip  # pragma: no cover - compiled
-    """The reflections' paths (images ``j >= 1``, from the reflections' start ``c``) at both
-    microphones (``a``, ``b``: the points their reflections are heard from), elementwise:
-    ``pre`` the squared damping over the squared path, ``gg`` the directivity's energy gain
-    ``|p + q cos|^2`` (1 when omnidirectional), ``ua`` the path over the air table's
-    spacing, ``times`` the arrival time (samples). One loop over the images, each image's
-    position once for both microphones; image 0 (the direct path) is :func:`_direct_path`."""
-    n = img.shape[0]
-    has_extra = extra > 0.0
-    for j in range(1, n):
+def _image_points(img, cx, cy, cz, fx, fy, fz, pts):  # pragma: no cover - compiled
+    """The reflections' image points (images ``j >= 1``, from the reflections' start ``c``)
+    into the rows of ``pts`` ((7, n)): x, y, z, the facing's components with the image's
+    mirror signs (``s_x f_x``, ...), the squared damping; contiguous rows, so that the
+    paths' loop (:func:`_reflection_paths`) runs in vectors."""
+    for j in range(1, img.shape[0]):
         sx = img[j, 0]
         sy = img[j, 1]
         sz = img[j, 2]
-        ix = sx * cx + img[j, 3]
-        iy = sy * cy + img[j, 4]
-        iz = sz * cz + img[j, 5]
-        damp = img[j, 6]
-        for m in range(2):
-            if m == 0:
-                dx = ax - ix
-                dy = ay - iy
-                dz = az - iz
-            else:
-                dx = bx - ix
-                dy = by - iy
-                dz = bz - iz
-            d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
-            geo = math.sqrt(d2)
-            dist = geo + extra if has_extra else geo
-            den = dist * dist if has_extra else d2
-            if cardioid:
-                cos = (dx * (sx * fx) + dy * (sy * fy) + dz * (sz * fz)) / geo
-                cos = min(max(cos, -1.0), 1.0)
-                gain = abs(p + q * cos)
-                g2 = gain * gain
-            else:
-                g2 = 1.0
-            if m == 0:
-                pre0[j] = damp / den
-                gg0[j] = g2
-                ua0[j] = dist / air_dr if air_dr > 0.0 else 0.0
-                times0[j] = dist * spm
-            else:
-                pre1[j] = damp / den
-                gg1[j] = g2
-                ua1[j] = dist / air_dr if air_dr > 0.0 else 0.0
-                times1[j] = dist * spm
+        pts[0, j] = sx * cx + img[j, 3]
+        pts[1, j] = sy * cy + img[j, 4]
+        pts[2, j] = sz * cz + img[j, 5]
+        pts[3, j] = sx * fx
+        pts[4, j] = sy * fy
+        pts[5, j] = sz * fz
+        pts[6, j] = img[j, 6]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _reflection_paths(ax, ay, az, pts, n, extra, min_d2, spm, cardioid, p, q, air_dr, pre, gg,
+                      ua, times):  # fmt: skip  # pragma: no cover - compiled
+    """One microphone's reflection paths (images ``j >= 1``, points ``pts``:
+    :func:`_image_points`; ``a``: the point the microphone's reflections are heard from),
+    elementwise: ``pre`` the squared damping over the squared path, ``gg`` the
+    directivity's energy gain ``|p + q cos|^2`` (1 when omnidirectional), ``ua`` the path
+    over the air table's spacing, ``times`` the arrival time (samples). Branch-free but
+    for the loop-invariant choices, so that the compiler vectorizes it; image 0 (the
+    direct path) is :func:`_direct_path`."""
+    has_extra = extra > 0.0
+    ix = pts[0]
+    iy = pts[1]
+    iz = pts[2]
+    gx = pts[3]
+    gy = pts[4]
+    gz = pts[5]
+    dmp = pts[6]
+    for j in range(1, n):
+        dx = ax - ix[j]
+        dy = ay - iy[j]
+        dz = az - iz[j]
+        d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
+        geo = math.sqrt(d2)
+        dist = geo + extra if has_extra else geo
+        den = dist * dist if has_extra else d2
+        pre[j] = dmp[j] / den
+        if cardioid:
+            cos = (dx * gx[j] + dy * gy[j] + dz * gz[j]) / geo
+            cos = min(max(cos, -1.0), 1.0)
+            gain = abs(p + q * cos)
+            gg[j] = gain * gain
+        else:
+            gg[j] = 1.0
+        ua[j] = dist / air_dr if air_dr > 0.0 else 0.0
+        times[j] = dist * spm
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _direct_path(px, py, pz, ax, ay, az, img, has_extra, min_d2, spm, cardioid, p, q, fx, fy,
                  fz, air_dr, pre, gg, ua, times):  # fmt: skip  # pragma: no cover - compiled
-    """Image 0 of :func:`_reflection_paths`' outputs: the direct path from the true source
+    """Image 0 of :func:`_reflection_paths`: the direct path from the true source
     ``p`` to the true microphone ``a`` (no extra path; ``has_extra``: whether the
     reflections have one, which decides how the squared path is formed, as there)."""
     dx = ax - px
@@ -483,9 +488,12 @@ def zone_stats_into(
     gg1 = fs[base + 7 * n : base + 8 * n]
     ua0 = fs[base + 8 * n : base + 9 * n]  # dist / air spacing
     ua1 = fs[base + 9 * n : base + 10 * n]
-    _reflection_paths(r0x, r0y, r0z, r1x, r1y, r1z, cx, cy, cz, img, extra, min_d2, spm,
-                      cardioid, p, q, fx, fy, fz, air_dr, pre0, gg0, ua0, times0, pre1, gg1,
-                      ua1, times1)  # fmt: skip
+    pts = fs[base + 14 * n + 2 : base + 21 * n + 2].reshape((7, n))  # the image points
+    _image_points(img, cx, cy, cz, fx, fy, fz, pts)
+    _reflection_paths(r0x, r0y, r0z, pts, n, extra, min_d2, spm, cardioid, p, q, air_dr, pre0,
+                      gg0, ua0, times0)  # fmt: skip
+    _reflection_paths(r1x, r1y, r1z, pts, n, extra, min_d2, spm, cardioid, p, q, air_dr, pre1,
+                      gg1, ua1, times1)  # fmt: skip
     _direct_path(px, py, pz, x0, y0, z0, img, extra > 0.0, min_d2, spm, cardioid, p, q, fx, fy,
                  fz, air_dr, pre0, gg0, ua0, times0)  # fmt: skip
     _direct_path(px, py, pz, x1, y1, z1, img, extra > 0.0, min_d2, spm, cardioid, p, q, fx, fy,
