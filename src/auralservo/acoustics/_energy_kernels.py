@@ -412,6 +412,53 @@ def _direct_path(px, py, pz, ax, ay, az, img, has_extra, min_d2, spm, cardioid, 
     times[0] = geo * spm
 
 
+@njit(cache=True, nogil=True, error_model="numpy")
+def _energies(pre, ua, gg, times, amps, air, cardioid, k_pow2, k_inv, kx, ky, power
+              ):  # fmt: skip  # pragma: no cover - compiled
+    """One microphone's image energies, elementwise: ``pre`` times the air's gain
+    (``np.interp`` on ``air`` at ``ua``, held at its last value) and the directivity's
+    (``gg``, when ``cardioid``), times the kernel's energy at the arrival's fraction
+    (``np.interp`` on ``kx, ky``); into ``gg``, and ``power`` times the energy before the
+    kernel's into ``amps``."""
+    air_n = air.size
+    nk = kx.size
+    one = np.uint64(1)
+    for j in range(pre.size):
+        amp2 = pre[j]
+        if air_n > 0:
+            u = ua[j]
+            k_air = int(u)
+            if k_air >= air_n - 1:
+                amp2 = amp2 * air[air_n - 1]
+            else:
+                w_air = u - k_air
+                ka = np.uint64(k_air)  # unsigned indices: no negative-index wrap to test
+                amp2 = amp2 * ((1.0 - w_air) * air[ka] + w_air * air[ka + one])
+        if cardioid:
+            amp2 = amp2 * gg[j]
+        t = times[j]
+        frac = t - np.floor(t)
+        if k_pow2:  # grid k h from 0, h a power of two: the same bits, no search
+            ku = np.uint64(min(int(frac * k_inv), nk - 2))
+            ke0 = ky[ku]
+            ke = ((ky[ku + one] - ke0) * k_inv) * (frac - kx[ku]) + ke0
+        else:  # any grid: direct index, then adjust
+            k = int(frac * (nk - 1))
+            if k > nk - 2:
+                k = nk - 2
+            while k > 0 and kx[k] > frac:
+                k -= 1
+            while k < nk - 2 and kx[k + 1] <= frac:
+                k += 1
+            if frac == kx[k]:
+                ke = ky[k]
+            else:
+                slope = (ky[k + 1] - ky[k]) / (kx[k + 1] - kx[k])
+                ke = slope * (frac - kx[k]) + ky[k]
+        gg[j] = (power * ke) * amp2
+        amps[j] = power * amp2
+
+
 @njit(cache=True, nogil=True, inline="always")
 def _pow2_grid(x):  # pragma: no cover - compiled
     """(True, 1 / h) if ``x`` is ``0, h, 2 h, ...`` exactly with ``h`` a power of two, else
@@ -456,7 +503,6 @@ def zone_stats_into(
     window = par[P_WINDOW]
     kx = kern[0]
     ky = kern[1]
-    nk = kx.size
     k_pow2, k_inv = _pow2_grid(kx)
     nb = wbv.size
     h0 = fs[0:nb]
@@ -472,7 +518,6 @@ def zone_stats_into(
     it1 = 0.0
     corr_same = 0.0
     n = img.shape[0]
-    air_n = air.size
     air_dr = par[P_AIRDR]
     base = 2 * nb
     amps0 = fs[base : base + n]  # image amplitudes (sqrt of energy without the kernel's)
@@ -484,7 +529,7 @@ def zone_stats_into(
     # and the kernel, the directivity's gain, the air table's abscissa and the arrival time
     pre0 = fs[base + 4 * n : base + 5 * n]  # damp2 / d2
     pre1 = fs[base + 5 * n : base + 6 * n]
-    gg0 = fs[base + 6 * n : base + 7 * n]  # the directivity's energy gain (1: omni)
+    gg0 = fs[base + 6 * n : base + 7 * n]  # the directivity's energy gain, then the energy
     gg1 = fs[base + 7 * n : base + 8 * n]
     ua0 = fs[base + 8 * n : base + 9 * n]  # dist / air spacing
     ua1 = fs[base + 9 * n : base + 10 * n]
@@ -498,76 +543,39 @@ def zone_stats_into(
                  fz, air_dr, pre0, gg0, ua0, times0)  # fmt: skip
     _direct_path(px, py, pz, x1, y1, z1, img, extra > 0.0, min_d2, spm, cardioid, p, q, fx, fy,
                  fz, air_dr, pre1, gg1, ua1, times1)  # fmt: skip
-    # pass 2, in the images' order (the sums as before): the tables' lookups, the bins
+    # pass 2a, elementwise (no sums): the tables' lookups, each image's energy (into gg)
+    _energies(pre0, ua0, gg0, times0, amps0, air, cardioid, k_pow2, k_inv, kx, ky, power)
+    _energies(pre1, ua1, gg1, times1, amps1, air, cardioid, k_pow2, k_inv, kx, ky, power)
+    # pass 2b, in the images' order (the sums as before): the bins and the sums
     for j in range(n):
-        e_pair = 0.0
-        b_pair = 0
-        i_pair = 0
-        for m in range(2):
-            if m == 0:
-                amp2 = pre0[j]
-                u = ua0[j]
-                gain2 = gg0[j]
-                t = times0[j]
-            else:
-                amp2 = pre1[j]
-                u = ua1[j]
-                gain2 = gg1[j]
-                t = times1[j]
-            if air_n > 0:
-                k_air = int(u)
-                if k_air >= air_n - 1:
-                    amp2 = amp2 * air[air_n - 1]
-                else:
-                    w_air = u - k_air
-                    ka = np.uint64(k_air)  # unsigned indices (here and below): no wrap test
-                    amp2 = amp2 * ((1.0 - w_air) * air[ka] + w_air * air[ka + np.uint64(1)])
-            if cardioid:
-                amp2 = amp2 * gain2
-            frac = t - np.floor(t)
-            # np.interp on the kernel table
-            if k_pow2:  # grid k h from 0, h a power of two: the same bits, no search
-                ku = np.uint64(min(int(frac * k_inv), nk - 2))
-                ke0 = ky[ku]
-                ke = ((ky[ku + np.uint64(1)] - ke0) * k_inv) * (frac - kx[ku]) + ke0
-            else:  # any grid: direct index, then adjust
-                k = int(frac * (nk - 1))
-                if k > nk - 2:
-                    k = nk - 2
-                while k > 0 and kx[k] > frac:
-                    k -= 1
-                while k < nk - 2 and kx[k + 1] <= frac:
-                    k += 1
-                if frac == kx[k]:
-                    ke = ky[k]
-                else:
-                    slope = (ky[k + 1] - ky[k]) / (kx[k + 1] - kx[k])
-                    ke = slope * (frac - kx[k]) + ky[k]
-            e = (power * ke) * amp2
-            if m == 0:
-                amps0[j] = power * amp2
-            else:
-                amps1[j] = power * amp2
-            idx = int(t + delay)
-            if idx > n_early:
-                idx = n_early
-            b = idx // BIN
-            iu = np.uint64(idx)
-            bu = np.uint64(b)
-            if m == 0:
-                e_img0 += e
-                e2_0 += e * e
-                h0[bu] += e
-                it0 += e * g[iu]
-                e_pair = e
-                b_pair = b
-                i_pair = idx
-            else:
-                e_img1 += e
-                e2_1 += e * e
-                h1[bu] += e
-                it1 += e * g[iu]
-                corr_same += (e_pair * e) * float(abs(b_pair - b) * BIN - abs(i_pair - idx))
+        e = gg0[j]
+        t = times0[j]
+        idx = int(t + delay)
+        if idx > n_early:
+            idx = n_early
+        b = idx // BIN
+        iu = np.uint64(idx)
+        bu = np.uint64(b)
+        e_img0 += e
+        e2_0 += e * e
+        h0[bu] += e
+        it0 += e * g[iu]
+        e_pair = e
+        b_pair = b
+        i_pair = idx
+        e = gg1[j]
+        t = times1[j]
+        idx = int(t + delay)
+        if idx > n_early:
+            idx = n_early
+        b = idx // BIN
+        iu = np.uint64(idx)
+        bu = np.uint64(b)
+        e_img1 += e
+        e2_1 += e * e
+        h1[bu] += e
+        it1 += e * g[iu]
+        corr_same += (e_pair * e) * float(abs(b_pair - b) * BIN - abs(i_pair - idx))
     for j in range(n):  # the amplitudes, elementwise
         amps0[j] = math.sqrt(amps0[j])
         amps1[j] = math.sqrt(amps1[j])
