@@ -115,70 +115,118 @@ def tables(par):  # pragma: no cover - compiled
 @njit(cache=True, nogil=True)
 def scratch_sizes(n_images, n_bins):  # pragma: no cover - compiled
     """Lengths of the float and integer scratch arrays of :func:`zone_stats_into`."""
-    return 2 * n_bins + 12 * n_images, 2 * n_images + 512
+    return 2 * n_bins + 21 * n_images + 2, 2 * n_images + 1
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def coherent_sum(a, t, n, coh, coh_dx, keys, order, cnt, srt):  # pragma: no cover - compiled
-    """``sum_{i<j} a_i a_j rho(|t_j - t_i|)`` over the pairs closer than the coherence span
-    (``rho``: the table ``coh``, spacing ``coh_dx``; 0 beyond it).
+def coherent_sums(a0, t0, a1, t1, n, coh, coh_dx, perm, cnt, srt):  # pragma: no cover - compiled
+    """``sum_{i<j} a_i a_j rho(|t_j - t_i|)`` at both microphones (amplitudes ``a0``,
+    ``a1``, arrival times ``t0``, ``t1`` in samples), over the pairs closer than the
+    coherence span (``rho``: the table ``coh``, spacing ``coh_dx``; 0 beyond it).
 
-    The images are bucketed by arrival time in buckets of the span's width (a counting
-    sort into ``order``, with the integer scratch ``keys`` and ``cnt``), so only the pairs
-    in the same or adjacent buckets are examined: linear in ``n`` instead of a sort.
-    ``srt``: float scratch of ``2 n`` values (the amplitudes and times in bucket order).
-    """
+    The images are sorted by arrival time, exactly: at microphone 0 by a counting sort
+    into ``n`` buckets, then insertion; at microphone 1 by insertion from microphone 0's
+    order (the two differ by a few swaps). In time order, each image's partners are the
+    images after it up to the first one beyond the span, a window whose end only moves
+    forward: every pair examined is a pair that counts. Integer scratch ``perm`` (``n``)
+    and ``cnt`` (``n + 1``), float scratch ``srt`` (``4 n + 2``)."""
     coh_n = coh.size
-    span = (coh_n - 1) * coh_dx
     if n < 2 or coh_n < 2:
-        return 0.0
-    tmin = t[0]
-    tmax = t[0]
-    for j in range(1, n):
-        tmin = min(tmin, t[j])
-        tmax = max(tmax, t[j])
-    # buckets a little wider than the span: a pair within it is never two buckets apart,
-    # whatever the rounding of the products below
-    inv_w = 1.0 / (span * 1.000001)
+        return 0.0, 0.0
     inv_dx = 1.0 / coh_dx
-    nbk = int((tmax - tmin) * inv_w) + 1
-    if nbk + 1 > cnt.size:
-        cnt = np.empty(nbk + 1, dtype=np.int64)
-    for k in range(nbk + 1):
+    su0 = srt[0 : n + 1]  # times in units of the table's spacing, in time order; a sentinel
+    sa0 = srt[n + 1 : 2 * n + 1]
+    su1 = srt[2 * n + 1 : 3 * n + 2]
+    sa1 = srt[3 * n + 2 : 4 * n + 2]
+    tmin = t0[0]
+    tmax = t0[0]
+    for j in range(1, n):
+        tmin = min(tmin, t0[j])
+        tmax = max(tmax, t0[j])
+    inv_w = (n - 1) / (tmax - tmin) if tmax > tmin else 0.0
+    for k in range(n + 1):
         cnt[k] = 0
+    one = np.uint64(1)  # unsigned indices (here and in the helpers): no negative-index wrap
     for j in range(n):
-        k = int((t[j] - tmin) * inv_w)
-        keys[j] = k
-        cnt[k + 1] += 1
-    for k in range(nbk):
+        cnt[np.uint64(min(int((t0[j] - tmin) * inv_w), n - 1)) + one] += 1
+    for k in range(n):
         cnt[k + 1] += cnt[k]
     for j in range(n):
-        k = keys[j]
-        order[cnt[k]] = j
-        cnt[k] += 1
-    # after the counting sort, cnt[k] is where bucket k ends: a pair's partner lies in its
-    # own bucket after it or in the next bucket, so each inner loop has a known end
-    # (no exit test per pair), and the span and the table's last value are applied by
-    # selects, not branches (the same terms added in the same order: the same sum)
-    top = coh_n - 1.0
-    sa = srt[0:n]
-    st = srt[n : 2 * n]
+        k = np.uint64(min(int((t0[j] - tmin) * inv_w), n - 1))
+        q = np.uint64(cnt[k])
+        perm[q] = j
+        su0[q] = t0[j]
+        cnt[k] = q + one
+    _insertion(su0, perm, n)
     for q in range(n):
-        sa[q] = a[order[q]]
-        st[q] = t[order[q]]
+        j = np.uint64(perm[q])
+        su0[q] = su0[q] * inv_dx
+        sa0[q] = a0[j]
+        su1[q] = t1[j] * inv_dx
+        sa1[q] = a1[j]
+    _insertion_pair(su1, sa1, n)
+    su0[n] = math.inf
+    su1[n] = math.inf
+    return (_window_sum(su0, sa0, n, coh), _window_sum(su1, sa1, n, coh))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _insertion(t, idx, n):  # pragma: no cover - compiled
+    """Insertion sort of ``t[:n]`` ascending, ``idx`` moved alongside (stable)."""
+    one = np.uint64(1)  # unsigned indices: no negative-index wrap
+    for j in range(1, n):
+        u = t[j]
+        if t[j - 1] > u:
+            v = idx[j]
+            i = np.uint64(j)
+            while i >= one and t[i - one] > u:
+                t[i] = t[i - one]
+                idx[i] = idx[i - one]
+                i -= one
+            t[i] = u
+            idx[i] = v
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _insertion_pair(t, a, n):  # pragma: no cover - compiled
+    """:func:`_insertion` with a float companion ``a``."""
+    one = np.uint64(1)  # unsigned indices: no negative-index wrap
+    for j in range(1, n):
+        u = t[j]
+        if t[j - 1] > u:
+            v = a[j]
+            i = np.uint64(j)
+            while i >= one and t[i - one] > u:
+                t[i] = t[i - one]
+                a[i] = a[i - one]
+                i -= one
+            t[i] = u
+            a[i] = v
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _window_sum(su, sa, n, coh):  # pragma: no cover - compiled
+    """``sum_{p<q, su_q - su_p <= top} sa_p sa_q rho(su_q - su_p)`` for ascending ``su``
+    (times over the table's spacing; ``su[n]`` an infinite sentinel), ``rho`` interpolated
+    linearly in ``coh`` (``top``: its last index)."""
+    coh_n = coh.size
+    top = coh_n - 1.0
+    kmax = coh_n - 2
     total = 0.0
-    for p in range(n):
-        end = cnt[min(keys[order[p]] + 1, nbk - 1)]
-        ta = st[p]
+    e = 1
+    for p in range(n - 1):
+        ua = su[p]
+        lim = ua + top
+        while su[np.uint64(e)] <= lim:
+            e += 1
         aa = sa[p]
-        for q in range(p + 1, end):
-            dt = abs(st[q] - ta)
-            u = min(dt * inv_dx, top)
-            k_c = min(int(u), coh_n - 2)
+        for q in range(p + 1, e):
+            u = su[q] - ua
+            k_c = min(int(u), kmax)
             w_c = u - k_c
-            rho = (1.0 - w_c) * coh[k_c] + w_c * coh[k_c + 1]
-            term = aa * sa[q] * rho
-            total += term if dt <= span else 0.0
+            kc = np.uint64(k_c)  # unsigned indices: no negative-index wrap to test
+            qu = np.uint64(q)
+            total += aa * sa[qu] * ((1.0 - w_c) * coh[kc] + w_c * coh[kc + np.uint64(1)])
     return total
 
 
@@ -285,35 +333,53 @@ def tail_scale_at(par, extra, px, py, pz, x0, y0, z0, x1, y1, z1):  # pragma: no
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _image_paths(px, py, pz, ax, ay, az, cx, cy, cz, rx, ry, rz, img, extra, min_d2, spm,
-                 cardioid, p, q, fx, fy, fz, air_dr, pre, gg, ua, times
-                 ):  # fmt: skip  # pragma: no cover - compiled
-    """One microphone's paths, elementwise over the images (image 0: the direct path from
-    the true source to the true microphone ``a``; the others from the reflections' start
-    ``c`` to ``r``): ``pre`` the squared damping over the squared path, ``gg`` the
+def _image_points(img, cx, cy, cz, fx, fy, fz, pts):  # pragma: no cover - compiled
+    """The reflections' image points (images ``j >= 1``, from the reflections' start ``c``)
+    into the rows of ``pts`` ((7, n)): x, y, z, the facing's components with the image's
+    mirror signs (``s_x f_x``, ...), the squared damping; contiguous rows, so that the
+    paths' loop (:func:`_reflection_paths`) runs in vectors."""
+    for j in range(1, img.shape[0]):
+        sx = img[j, 0]
+        sy = img[j, 1]
+        sz = img[j, 2]
+        pts[0, j] = sx * cx + img[j, 3]
+        pts[1, j] = sy * cy + img[j, 4]
+        pts[2, j] = sz * cz + img[j, 5]
+        pts[3, j] = sx * fx
+        pts[4, j] = sy * fy
+        pts[5, j] = sz * fz
+        pts[6, j] = img[j, 6]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _reflection_paths(ax, ay, az, pts, n, extra, min_d2, spm, cardioid, p, q, air_dr, pre, gg,
+                      ua, times):  # fmt: skip  # pragma: no cover - compiled
+    """One microphone's reflection paths (images ``j >= 1``, points ``pts``:
+    :func:`_image_points`; ``a``: the point the microphone's reflections are heard from),
+    elementwise: ``pre`` the squared damping over the squared path, ``gg`` the
     directivity's energy gain ``|p + q cos|^2`` (1 when omnidirectional), ``ua`` the path
-    over the air table's spacing, ``times`` the arrival time (samples). Branch-free but for
-    the loop-invariant choices, so that the compiler vectorizes it."""
-    n = img.shape[0]
+    over the air table's spacing, ``times`` the arrival time (samples). Branch-free but
+    for the loop-invariant choices, so that the compiler vectorizes it; image 0 (the
+    direct path) is :func:`_direct_path`."""
     has_extra = extra > 0.0
-    for j in range(n):
-        direct = j == 0
-        ix = px if direct else img[j, 0] * cx + img[j, 3]
-        iy = py if direct else img[j, 1] * cy + img[j, 4]
-        iz = pz if direct else img[j, 2] * cz + img[j, 5]
-        mx = ax if direct else rx
-        my = ay if direct else ry
-        mz = az if direct else rz
-        dx = mx - ix
-        dy = my - iy
-        dz = mz - iz
+    ix = pts[0]
+    iy = pts[1]
+    iz = pts[2]
+    gx = pts[3]
+    gy = pts[4]
+    gz = pts[5]
+    dmp = pts[6]
+    for j in range(1, n):
+        dx = ax - ix[j]
+        dy = ay - iy[j]
+        dz = az - iz[j]
         d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
         geo = math.sqrt(d2)
-        dist = geo + extra if (has_extra and not direct) else geo
+        dist = geo + extra if has_extra else geo
         den = dist * dist if has_extra else d2
-        pre[j] = img[j, 6] / den
+        pre[j] = dmp[j] / den
         if cardioid:
-            cos = (dx * (img[j, 0] * fx) + dy * (img[j, 1] * fy) + dz * (img[j, 2] * fz)) / geo
+            cos = (dx * gx[j] + dy * gy[j] + dz * gz[j]) / geo
             cos = min(max(cos, -1.0), 1.0)
             gain = abs(p + q * cos)
             gg[j] = gain * gain
@@ -321,6 +387,94 @@ def _image_paths(px, py, pz, ax, ay, az, cx, cy, cz, rx, ry, rz, img, extra, min
             gg[j] = 1.0
         ua[j] = dist / air_dr if air_dr > 0.0 else 0.0
         times[j] = dist * spm
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _direct_path(px, py, pz, ax, ay, az, img, has_extra, min_d2, spm, cardioid, p, q, fx, fy,
+                 fz, air_dr, pre, gg, ua, times):  # fmt: skip  # pragma: no cover - compiled
+    """Image 0 of :func:`_reflection_paths`: the direct path from the true source
+    ``p`` to the true microphone ``a`` (no extra path; ``has_extra``: whether the
+    reflections have one, which decides how the squared path is formed, as there)."""
+    dx = ax - px
+    dy = ay - py
+    dz = az - pz
+    d2 = max(dx * dx + dy * dy + dz * dz, min_d2)
+    geo = math.sqrt(d2)
+    pre[0] = img[0, 6] / (geo * geo if has_extra else d2)
+    if cardioid:
+        cos = (dx * (img[0, 0] * fx) + dy * (img[0, 1] * fy) + dz * (img[0, 2] * fz)) / geo
+        cos = min(max(cos, -1.0), 1.0)
+        gain = abs(p + q * cos)
+        gg[0] = gain * gain
+    else:
+        gg[0] = 1.0
+    ua[0] = geo / air_dr if air_dr > 0.0 else 0.0
+    times[0] = geo * spm
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _energies(pre, ua, gg, times, amps, air, cardioid, k_pow2, k_inv, kx, ky, power
+              ):  # fmt: skip  # pragma: no cover - compiled
+    """One microphone's image energies, elementwise: ``pre`` times the air's gain
+    (``np.interp`` on ``air`` at ``ua``, held at its last value) and the directivity's
+    (``gg``, when ``cardioid``), times the kernel's energy at the arrival's fraction
+    (``np.interp`` on ``kx, ky``); into ``gg``, and ``power`` times the energy before the
+    kernel's into ``amps``."""
+    air_n = air.size
+    nk = kx.size
+    one = np.uint64(1)
+    for j in range(pre.size):
+        amp2 = pre[j]
+        if air_n > 0:
+            u = ua[j]
+            k_air = int(u)
+            if k_air >= air_n - 1:
+                amp2 = amp2 * air[air_n - 1]
+            else:
+                w_air = u - k_air
+                ka = np.uint64(k_air)  # unsigned indices: no negative-index wrap to test
+                amp2 = amp2 * ((1.0 - w_air) * air[ka] + w_air * air[ka + one])
+        if cardioid:
+            amp2 = amp2 * gg[j]
+        t = times[j]
+        frac = t - np.floor(t)
+        if k_pow2:  # grid k h from 0, h a power of two: the same bits, no search
+            ku = np.uint64(min(int(frac * k_inv), nk - 2))
+            ke0 = ky[ku]
+            ke = ((ky[ku + one] - ke0) * k_inv) * (frac - kx[ku]) + ke0
+        else:  # any grid: direct index, then adjust
+            k = int(frac * (nk - 1))
+            if k > nk - 2:
+                k = nk - 2
+            while k > 0 and kx[k] > frac:
+                k -= 1
+            while k < nk - 2 and kx[k + 1] <= frac:
+                k += 1
+            if frac == kx[k]:
+                ke = ky[k]
+            else:
+                slope = (ky[k + 1] - ky[k]) / (kx[k + 1] - kx[k])
+                ke = slope * (frac - kx[k]) + ky[k]
+        gg[j] = (power * ke) * amp2
+        amps[j] = power * amp2
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _pow2_grid(x):  # pragma: no cover - compiled
+    """(True, 1 / h) if ``x`` is ``0, h, 2 h, ...`` exactly with ``h`` a power of two, else
+    (False, 0): then ``np.interp``'s segment is ``int(v / h)``, and its slope, a division
+    by ``h``, is the same number as a multiplication by ``1 / h``."""
+    n = x.size
+    if n < 2 or x[0] != 0.0:
+        return False, 0.0
+    h = x[1]
+    m, _ = math.frexp(h)
+    if m != 0.5:
+        return False, 0.0
+    ok = True
+    for k in range(n):
+        ok &= x[k] == k * h
+    return ok, (1.0 / h if ok else 0.0)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -349,7 +503,7 @@ def zone_stats_into(
     window = par[P_WINDOW]
     kx = kern[0]
     ky = kern[1]
-    nk = kx.size
+    k_pow2, k_inv = _pow2_grid(kx)
     nb = wbv.size
     h0 = fs[0:nb]
     h1 = fs[nb : 2 * nb]
@@ -364,7 +518,6 @@ def zone_stats_into(
     it1 = 0.0
     corr_same = 0.0
     n = img.shape[0]
-    air_n = air.size
     air_dr = par[P_AIRDR]
     base = 2 * nb
     amps0 = fs[base : base + n]  # image amplitudes (sqrt of energy without the kernel's)
@@ -376,88 +529,63 @@ def zone_stats_into(
     # and the kernel, the directivity's gain, the air table's abscissa and the arrival time
     pre0 = fs[base + 4 * n : base + 5 * n]  # damp2 / d2
     pre1 = fs[base + 5 * n : base + 6 * n]
-    gg0 = fs[base + 6 * n : base + 7 * n]  # the directivity's energy gain (1: omni)
+    gg0 = fs[base + 6 * n : base + 7 * n]  # the directivity's energy gain, then the energy
     gg1 = fs[base + 7 * n : base + 8 * n]
     ua0 = fs[base + 8 * n : base + 9 * n]  # dist / air spacing
     ua1 = fs[base + 9 * n : base + 10 * n]
-    _image_paths(px, py, pz, x0, y0, z0, cx, cy, cz, r0x, r0y, r0z, img, extra, min_d2, spm,
-                 cardioid, p, q, fx, fy, fz, air_dr, pre0, gg0, ua0, times0)  # fmt: skip
-    _image_paths(px, py, pz, x1, y1, z1, cx, cy, cz, r1x, r1y, r1z, img, extra, min_d2, spm,
-                 cardioid, p, q, fx, fy, fz, air_dr, pre1, gg1, ua1, times1)  # fmt: skip
-    # pass 2, in the images' order (the sums as before): the tables' lookups, the bins
+    pts = fs[base + 14 * n + 2 : base + 21 * n + 2].reshape((7, n))  # the image points
+    _image_points(img, cx, cy, cz, fx, fy, fz, pts)
+    _reflection_paths(r0x, r0y, r0z, pts, n, extra, min_d2, spm, cardioid, p, q, air_dr, pre0,
+                      gg0, ua0, times0)  # fmt: skip
+    _reflection_paths(r1x, r1y, r1z, pts, n, extra, min_d2, spm, cardioid, p, q, air_dr, pre1,
+                      gg1, ua1, times1)  # fmt: skip
+    _direct_path(px, py, pz, x0, y0, z0, img, extra > 0.0, min_d2, spm, cardioid, p, q, fx, fy,
+                 fz, air_dr, pre0, gg0, ua0, times0)  # fmt: skip
+    _direct_path(px, py, pz, x1, y1, z1, img, extra > 0.0, min_d2, spm, cardioid, p, q, fx, fy,
+                 fz, air_dr, pre1, gg1, ua1, times1)  # fmt: skip
+    # pass 2a, elementwise (no sums): the tables' lookups, each image's energy (into gg)
+    _energies(pre0, ua0, gg0, times0, amps0, air, cardioid, k_pow2, k_inv, kx, ky, power)
+    _energies(pre1, ua1, gg1, times1, amps1, air, cardioid, k_pow2, k_inv, kx, ky, power)
+    # pass 2b, in the images' order (the sums as before): the bins and the sums
     for j in range(n):
-        e_pair = 0.0
-        b_pair = 0
-        i_pair = 0
-        for m in range(2):
-            if m == 0:
-                amp2 = pre0[j]
-                u = ua0[j]
-                gain2 = gg0[j]
-                t = times0[j]
-            else:
-                amp2 = pre1[j]
-                u = ua1[j]
-                gain2 = gg1[j]
-                t = times1[j]
-            if air_n > 0:
-                k_air = int(u)
-                if k_air >= air_n - 1:
-                    amp2 = amp2 * air[air_n - 1]
-                else:
-                    w_air = u - k_air
-                    amp2 = amp2 * ((1.0 - w_air) * air[k_air] + w_air * air[k_air + 1])
-            if cardioid:
-                amp2 = amp2 * gain2
-            frac = t - math.floor(t)
-            # np.interp on the kernel table (uniform grid: direct index, then adjust)
-            k = int(frac * (nk - 1))
-            if k > nk - 2:
-                k = nk - 2
-            while k > 0 and kx[k] > frac:
-                k -= 1
-            while k < nk - 2 and kx[k + 1] <= frac:
-                k += 1
-            if frac == kx[k]:
-                ke = ky[k]
-            else:
-                slope = (ky[k + 1] - ky[k]) / (kx[k + 1] - kx[k])
-                ke = slope * (frac - kx[k]) + ky[k]
-            e = (power * ke) * amp2
-            if m == 0:
-                amps0[j] = power * amp2
-            else:
-                amps1[j] = power * amp2
-            idx = int(t + delay)
-            if idx > n_early:
-                idx = n_early
-            b = idx // BIN
-            if m == 0:
-                e_img0 += e
-                e2_0 += e * e
-                h0[b] += e
-                it0 += e * g[idx]
-                e_pair = e
-                b_pair = b
-                i_pair = idx
-            else:
-                e_img1 += e
-                e2_1 += e * e
-                h1[b] += e
-                it1 += e * g[idx]
-                corr_same += (e_pair * e) * float(abs(b_pair - b) * BIN - abs(i_pair - idx))
+        e = gg0[j]
+        t = times0[j]
+        idx = int(t + delay)
+        if idx > n_early:
+            idx = n_early
+        b = idx // BIN
+        iu = np.uint64(idx)
+        bu = np.uint64(b)
+        e_img0 += e
+        e2_0 += e * e
+        h0[bu] += e
+        it0 += e * g[iu]
+        e_pair = e
+        b_pair = b
+        i_pair = idx
+        e = gg1[j]
+        t = times1[j]
+        idx = int(t + delay)
+        if idx > n_early:
+            idx = n_early
+        b = idx // BIN
+        iu = np.uint64(idx)
+        bu = np.uint64(b)
+        e_img1 += e
+        e2_1 += e * e
+        h1[bu] += e
+        it1 += e * g[iu]
+        corr_same += (e_pair * e) * float(abs(b_pair - b) * BIN - abs(i_pair - idx))
     for j in range(n):  # the amplitudes, elementwise
         amps0[j] = math.sqrt(amps0[j])
         amps1[j] = math.sqrt(amps1[j])
     corr_same = corr_same / window
     # coherent images: interference of images closer than the coherence span
     coh_dx = par[P_COHDX]
-    keys = iscr[0:n]
-    order = iscr[n : 2 * n]
-    cnt = iscr[2 * n :]
-    srt = fs[base + 10 * n : base + 12 * n]
-    cross0 = 2.0 * coherent_sum(amps0, times0, n, coh, coh_dx, keys, order, cnt, srt)
-    cross1 = 2.0 * coherent_sum(amps1, times1, n, coh, coh_dx, keys, order, cnt, srt)
+    c0, c1 = coherent_sums(amps0, times0, amps1, times1, n, coh, coh_dx, iscr[0:n],
+                           iscr[n : 2 * n + 1], fs[base + 10 * n : base + 14 * n + 2])  # fmt: skip
+    cross0 = 2.0 * c0
+    cross1 = 2.0 * c1
     e_img0 += cross0
     e_img1 += cross1
     # lag-weighted image pairs, sum_jl e_j e_l w(bin_j - bin_l), over the occupied bins
@@ -481,11 +609,12 @@ def zone_stats_into(
         c11 = 0.0
         c01 = 0.0
         c10 = 0.0
-        for a in range(lo, hi + 1 - k):
-            c00 += h0[a] * h0[a + k]
-            c11 += h1[a] * h1[a + k]
-            c01 += h0[a] * h1[a + k]
-            c10 += h1[a] * h0[a + k]
+        ku = np.uint64(k)  # unsigned indices: no negative-index wrap
+        for a in range(np.uint64(lo), np.uint64(hi + 1 - k)):
+            c00 += h0[a] * h0[a + ku]
+            c11 += h1[a] * h1[a + ku]
+            c01 += h0[a] * h1[a + ku]
+            c10 += h1[a] * h0[a + ku]
         w = wbv[k]
         if k == 0:
             pair00 += w * c00
