@@ -245,9 +245,11 @@ def _t_draw(stats, rel_cov, normals, out, reps):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def _t_law(e, e_star, law, out, reps):  # pragma: no cover - compiled
+    """The batched law as a batch step calls it (:func:`_law_kernel.law_serial`: staged
+    over chunks for the paper's task)."""
+    rho_star = np.ones(e.shape[0])
     for _ in range(reps):
-        for i in range(e.shape[0]):
-            out[i, 0], out[i, 1] = lk.law_one(e[i, 0], e[i, 1], 1.0, e_star[i], law)
+        lk.law_serial(e, rho_star, e_star, law, out)
 
 
 @njit(cache=True)
@@ -324,8 +326,8 @@ def stages(repeats: int) -> dict[str, float]:
     out["relative covariance + draw"] = _cpu(_t_draw, world.stats, world.rel_cov, world.normals,
                                              cmdo, reps=40, n=n, repeats=repeats)  # fmt: skip
     law = BatchedServo(ScenarioBuild(world.scenario).servo())
-    out["law (law_one)"] = _cpu(_t_law, e, world.desired_energy, law.params, cmdo, reps=40, n=n,
-                                repeats=repeats)  # fmt: skip
+    out["law (law_serial, staged)"] = _cpu(_t_law, e, world.desired_energy, law.params, cmdo,
+                                           reps=40, n=n, repeats=repeats)  # fmt: skip
     cmd = np.column_stack([np.full(n, 0.01), np.full(n, 0.3)])
     for fast in (False, True):
         name = "fast" if fast else "full"

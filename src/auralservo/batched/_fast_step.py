@@ -360,23 +360,30 @@ def _blend(g00, g01, g10, g11, wx, wy):  # pragma: no cover - compiled
 def _fill_cell(grid, i, b, nx, ginv, src, fx, fy, height, par, r, acoef, inv_dmax, coh, imt,
                pairs, npair, coef, kbar):  # fmt: skip  # pragma: no cover - compiled
     """Robot ``i``'s reflection grid ``grid[i]``: the nodes of the cell ``b`` not sampled
-    yet (NaN) are sampled (:func:`_parts`' ``rest`` at the node, the cell's two rows a
-    pair of microphones each: :func:`reflection_grid`'s values to float32 rounding)."""
+    yet (NaN) are sampled, two at a time as a pose's two microphones (:func:`_parts`'
+    ``rest`` at each node: :func:`reflection_grid`'s values to float32 rounding)."""
     ox = par[ek.P_OX]
     oy = par[ek.P_OY]
     hx = 1.0 / ginv[0]
     hy = 1.0 / ginv[1]
+    todo = np.empty(4, dtype=np.int64)
+    n_todo = 0
+    for node in (b, b + 1, b + nx, b + nx + 1):
+        if grid[i, node] != grid[i, node]:  # NaN: not sampled
+            todo[n_todo] = node
+            n_todo += 1
+    if n_todo == 0:
+        return
     wk = np.empty((4, imt.shape[2]), dtype=np.float32)
-    for row in (b, b + nx):
-        if grid[i, row] == grid[i, row] and grid[i, row + 1] == grid[i, row + 1]:
-            continue  # both sampled
-        ax = ox + (row % nx) * hx
-        ay = oy + (row // nx) * hy
+    for k in range(0, n_todo, 2):
+        na = todo[k]
+        nb = todo[min(k + 1, n_todo - 1)]
         st, _, _, rest0, rest1, _, _, _, _, _, _, _, _, _, _ = _parts(
-            src[0], src[1], src[2], ax, ay, height, ax + hx, ay, height, fx, fy, par, r, acoef,
-            inv_dmax, coh, imt, pairs, npair, coef, kbar, wk)  # fmt: skip
-        grid[i, row] = rest0 if st == ek.OK else 0.0
-        grid[i, row + 1] = rest1 if st == ek.OK else 0.0
+            src[0], src[1], src[2], ox + (na % nx) * hx, oy + (na // nx) * hy, height,
+            ox + (nb % nx) * hx, oy + (nb // nx) * hy, height, fx, fy, par, r, acoef, inv_dmax,
+            coh, imt, pairs, npair, coef, kbar, wk)  # fmt: skip
+        grid[i, na] = rest0 if st == ek.OK else 0.0
+        grid[i, nb] = rest1 if st == ek.OK else 0.0
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
