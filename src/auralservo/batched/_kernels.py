@@ -218,20 +218,14 @@ def _heard(i, stats, normals, cursor, energies):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _hear(
-    i, m, source, fxy, room, par, img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all,
-    air_off, coh, kern, normals, cursor, stats, energies, fs, iscr,
-):  # fmt: skip  # pragma: no cover - compiled
+def _hear(i, m, source, fxy, par, air, coh, img, g, wbv, kern, normals, cursor, stats, energies,
+          fs, iscr):  # fmt: skip  # pragma: no cover - compiled
     """Robot ``i`` hears one window with its microphones at ``m`` (:func:`_mics`; full
-    model): statistics, then one draw. ``fxy[i]``: the cosine and sine of its source's
-    heading."""
-    r = room[i]
+    model), on its room's tables ``air``, ``img``, ``g``, ``wbv``: statistics, then one
+    draw. ``fxy[i]``: the cosine and sine of its source's heading."""
     status = ek.zone_stats_into(source[i, 0], source[i, 1], source[i, 2], m[0], m[1], m[2], m[3],
-                                m[4], m[5], fxy[i, 0], fxy[i, 1], 0.0, par[i],
-                                air_all[air_off[r]:air_off[r + 1]], coh,
-                                img_all[img_off[r]:img_off[r + 1]], g_all[g_off[r]:g_off[r + 1]],
-                                wbv_all[wbv_off[r]:wbv_off[r + 1]], kern, stats[i], fs,
-                                iscr)  # fmt: skip
+                                m[4], m[5], fxy[i, 0], fxy[i, 1], 0.0, par[i], air, coh, img, g,
+                                wbv, kern, stats[i], fs, iscr)  # fmt: skip
     if status != ek.OK:
         energies[i, 0] = np.nan
         energies[i, 1] = np.nan
@@ -344,6 +338,13 @@ def _chunk(
     """Chunk ``ch`` of :data:`CHUNK` robots (full model): each moves (if ``moving``) and
     hears; ``which`` (when not ``moving``): the robots to hear, ``n`` of them."""
     fs, iscr = _scratch(img_off, wbv_off)
+    # the room's tables, sliced again only when the next robot's room differs (a slice is
+    # a new array: its reference count taken and dropped)
+    r = room[which[ch * CHUNK] if not moving else ch * CHUNK]
+    air = air_all[air_off[r] : air_off[r + 1]]
+    img = img_all[img_off[r] : img_off[r + 1]]
+    g = g_all[g_off[r] : g_off[r + 1]]
+    wbv = wbv_all[wbv_off[r] : wbv_off[r + 1]]
     for k in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
         if moving:
             i = k
@@ -355,9 +356,14 @@ def _chunk(
         else:
             i = which[k]
             m = _mics(pose[i, 0], pose[i, 1], pose[i, 2], geom[0], geom[1], geom[2])
-        _hear(i, m, source, fxy, room, par, img_all, img_off, g_all, g_off, wbv_all, wbv_off,
-              air_all, air_off, coh, kern, normals, cursor, stats, energies, fs,
-              iscr)  # fmt: skip
+        if room[i] != r:
+            r = room[i]
+            air = air_all[air_off[r] : air_off[r + 1]]
+            img = img_all[img_off[r] : img_off[r + 1]]
+            g = g_all[g_off[r] : g_off[r + 1]]
+            wbv = wbv_all[wbv_off[r] : wbv_off[r + 1]]
+        _hear(i, m, source, fxy, par, air, coh, img, g, wbv, kern, normals, cursor, stats,
+              energies, fs, iscr)  # fmt: skip
         if moving:
             status[i] = TIMEOUT if steps[i] >= limit else RUNNING
 
