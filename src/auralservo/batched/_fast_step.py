@@ -38,6 +38,7 @@ Newton step instead of a square root and a division, the kernel energy only on t
 path and the coherent pairs' times: the reflections take its mean (:func:`kernel_mean`),
 as their fractional delays are spread over [0, 1).
 """
+
 from __future__ import annotations
 
 import math
