@@ -4,6 +4,10 @@ A transcription of :meth:`auralservo.core.servo.Servo.step` for the two-feature 
 (ILD + energy, eqs. 40-41) and the ILD-only rotation task (Fig. 3), with the fixed
 estimate (Fig. 6), the adaptive gain and the current interaction matrix; the same
 operations in the same order, so one robot gets the scalar servo's command (tested).
+:func:`law_one` is the per-robot form; :func:`law_batch` and :func:`law_serial` run the
+paper's task (ratio ILD + energy) staged over chunks of robots (:func:`_law_chunk`: a
+vectorized pass, the exponentials, the saturation), with :func:`law_one`'s commands bit for
+bit (tested), and :func:`law_one` for the rest.
 """
 
 from __future__ import annotations
