@@ -164,7 +164,7 @@ def coherent_sums(a0, t0, a1, t1, n, coh, coh_dx, perm, cnt, srt):  # pragma: no
         sa0[q] = a0[j]
         su1[q] = t1[j] * inv_dx
         sa1[q] = a1[j]
-    _insertion_pair(su1, sa1, n)
+    _insertion(su1, sa1, n)
     su0[n] = math.inf
     su1[n] = math.inf
     return (_window_sum(su0, sa0, n, coh), _window_sum(su1, sa1, n, coh))
@@ -172,7 +172,8 @@ def coherent_sums(a0, t0, a1, t1, n, coh, coh_dx, perm, cnt, srt):  # pragma: no
 
 @njit(cache=True, nogil=True, inline="always")
 def _insertion(t, idx, n):  # pragma: no cover - compiled
-    """Insertion sort of ``t[:n]`` ascending, ``idx`` moved alongside (stable)."""
+    """Insertion sort of ``t[:n]`` ascending, ``idx`` (indices or values) moved alongside
+    (stable)."""
     one = np.uint64(1)  # unsigned indices: no negative-index wrap
     for j in range(1, n):
         u = t[j]
@@ -185,23 +186,6 @@ def _insertion(t, idx, n):  # pragma: no cover - compiled
                 i -= one
             t[i] = u
             idx[i] = v
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _insertion_pair(t, a, n):  # pragma: no cover - compiled
-    """:func:`_insertion` with a float companion ``a``."""
-    one = np.uint64(1)  # unsigned indices: no negative-index wrap
-    for j in range(1, n):
-        u = t[j]
-        if t[j - 1] > u:
-            v = a[j]
-            i = np.uint64(j)
-            while i >= one and t[i - one] > u:
-                t[i] = t[i - one]
-                a[i] = a[i - one]
-                i -= one
-            t[i] = u
-            a[i] = v
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
