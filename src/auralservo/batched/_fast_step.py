@@ -500,9 +500,9 @@ def _direct_path(x, y, z, px, py, pz, fx, fy, min_d2, p, q, idm, a0, a1, a2, a3,
     """The direct path's energy (its kernel energy included, without the source power) at
     the zone-local microphone ``(x, y, z)`` from the source at ``p`` facing ``(fx, fy)``:
     :func:`_direct` with the air polynomial (``a0..a3``, in ``2 d idm - 1``) and the
-    kernel-energy polynomial (``c0..c6``) unrolled, branch-free, scalars only (an array
-    argument would be reference-counted around each call, which stops the compiler from
-    vectorizing :func:`_hear_means`)."""
+    kernel-energy polynomial (``c0..c6``) unrolled, branch-free, scalars only (with the
+    scratch array as an argument the compiler did not vectorize :func:`_hear_means`; with
+    scalars it does)."""
     dx = x - px
     dy = y - py
     dz = z - pz
