@@ -335,6 +335,27 @@ def _image_points(img, cx, cy, cz, fx, fy, fz, pts):  # pragma: no cover - compi
         pts[6, j] = img[j, 6]
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _gain2(dx, dy, dz, gx, gy, gz, geo, p, q):  # pragma: no cover - compiled
+    """The first-order directivity's energy gain ``|p + q cos|^2`` for the path
+    ``(dx, dy, dz)`` of length ``geo`` and the source's facing ``g`` as its image sees it
+    (the cosine clamped to [-1, 1]). Scalars only, so that the paths' loop vectorizes."""
+    cos = (dx * gx + dy * gy + dz * gz) / geo
+    cos = min(max(cos, -1.0), 1.0)
+    gain = abs(p + q * cos)
+    return gain * gain
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _arrival_bin(t, delay, n_early):  # pragma: no cover - compiled
+    """An arrival at ``t`` samples: its index on the early RIR's grid (after the global
+    ``delay``, held at ``n_early``) and its arrival-time bin (:data:`BIN` samples)."""
+    idx = int(t + delay)
+    if idx > n_early:
+        idx = n_early
+    return idx, idx // BIN
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def _reflection_paths(ax, ay, az, pts, n, extra, min_d2, spm, cardioid, p, q, air_dr, pre, gg,
                       ua, times):  # fmt: skip  # pragma: no cover - compiled
@@ -362,13 +383,7 @@ def _reflection_paths(ax, ay, az, pts, n, extra, min_d2, spm, cardioid, p, q, ai
         dist = geo + extra if has_extra else geo
         den = dist * dist if has_extra else d2
         pre[j] = dmp[j] / den
-        if cardioid:
-            cos = (dx * gx[j] + dy * gy[j] + dz * gz[j]) / geo
-            cos = min(max(cos, -1.0), 1.0)
-            gain = abs(p + q * cos)
-            gg[j] = gain * gain
-        else:
-            gg[j] = 1.0
+        gg[j] = _gain2(dx, dy, dz, gx[j], gy[j], gz[j], geo, p, q) if cardioid else 1.0
         ua[j] = dist / air_dr if air_dr > 0.0 else 0.0
         times[j] = dist * spm
 
@@ -386,10 +401,7 @@ def _direct_path(px, py, pz, ax, ay, az, img, has_extra, min_d2, spm, cardioid, 
     geo = math.sqrt(d2)
     pre[0] = img[0, 6] / (geo * geo if has_extra else d2)
     if cardioid:
-        cos = (dx * (img[0, 0] * fx) + dy * (img[0, 1] * fy) + dz * (img[0, 2] * fz)) / geo
-        cos = min(max(cos, -1.0), 1.0)
-        gain = abs(p + q * cos)
-        gg[0] = gain * gain
+        gg[0] = _gain2(dx, dy, dz, img[0, 0] * fx, img[0, 1] * fy, img[0, 2] * fz, geo, p, q)
     else:
         gg[0] = 1.0
     ua[0] = geo / air_dr if air_dr > 0.0 else 0.0
@@ -533,11 +545,7 @@ def zone_stats_into(
     # pass 2b, in the images' order (the sums as before): the bins and the sums
     for j in range(n):
         e = gg0[j]
-        t = times0[j]
-        idx = int(t + delay)
-        if idx > n_early:
-            idx = n_early
-        b = idx // BIN
+        idx, b = _arrival_bin(times0[j], delay, n_early)
         iu = np.uint64(idx)
         bu = np.uint64(b)
         e_img0 += e
@@ -548,11 +556,7 @@ def zone_stats_into(
         b_pair = b
         i_pair = idx
         e = gg1[j]
-        t = times1[j]
-        idx = int(t + delay)
-        if idx > n_early:
-            idx = n_early
-        b = idx // BIN
+        idx, b = _arrival_bin(times1[j], delay, n_early)
         iu = np.uint64(idx)
         bu = np.uint64(b)
         e_img1 += e
