@@ -201,7 +201,8 @@ def _t_hear(means, mics, height, source, fxy, room, rpar, noise, acoef, inv_dmax
 
 
 @njit(cache=True)
-def _t_full(mics, src, fxy, par, air, coh, img, g, wbv, kern, reps):  # pragma: no cover
+def _t_full(keep, mics, src, fxy, par, air, coh, img, g, wbv, kern, order, reps
+            ):  # fmt: skip  # pragma: no cover - compiled
     nf, ni = ek.scratch_sizes(img.shape[0], wbv.size)
     fs = np.empty(nf)
     iscr = np.empty(ni, dtype=np.int64)
@@ -210,24 +211,27 @@ def _t_full(mics, src, fxy, par, air, coh, img, g, wbv, kern, reps):  # pragma: 
     for _ in range(reps):
         for i in range(mics.shape[0]):
             m = mics[i]
+            if not keep:
+                order[i, 0] = ek.NO_ORDER
             ek.zone_stats_into(src[i, 0], src[i, 1], src[i, 2], m[0], m[1], m[2], m[3], m[4],
                                m[5], fxy[i, 0], fxy[i, 1], 0.0, par[i], air, coh, img, g, wbv,
-                               kern, out, fs, iscr)  # fmt: skip
+                               kern, out, fs, iscr, order[i])  # fmt: skip
             s += out[2]
     return s
 
 
 @njit(cache=True)
-def _t_coherent(amps, times, coh, coh_dx, reps):  # pragma: no cover - compiled
+def _t_coherent(keep, amps, times, coh, coh_dx, order, reps):  # pragma: no cover - compiled
     n = amps.shape[2]
-    perm = np.empty(n, dtype=np.int64)
     cnt = np.empty(n + 1, dtype=np.int64)
     srt = np.empty(4 * n + 2)
     s = 0.0
     for _ in range(reps):
         for i in range(amps.shape[0]):
+            if not keep:
+                order[i, 0] = ek.NO_ORDER
             c0, c1 = ek.coherent_sums(amps[i, 0], times[i, 0], amps[i, 1], times[i, 1], n, coh,
-                                      coh_dx, perm, cnt, srt)  # fmt: skip
+                                      coh_dx, order[i], cnt, srt)  # fmt: skip
             s += c0 + c1
     return s
 
@@ -307,9 +311,12 @@ def stages(repeats: int) -> dict[str, float]:
     out["fast: hearing, gather (the grids' 2 x 4 values, the inputs)"] = gather
     out["fast: hearing, pass (direct paths, tail, means; vectorized)"] = (
         _cpu(_t_hear, True, *hear, reps=20, n=n, repeats=repeats) - gather)
-    out["full: statistics (zone_stats_into)"] = _cpu(
-        _t_full, mics, src, fxy, par, room.air, t.coh, room.img, room.g, room.wbv, world._kern,
-        reps=2, n=n, repeats=repeats)  # fmt: skip
+    order = np.zeros((n, 2 * room.img.shape[0]), dtype=np.int32)
+    for keep, how in ((False, "no order kept"), (True, "the pose's own order kept")):
+        order[:, 0] = ek.NO_ORDER
+        out[f"full: statistics (zone_stats_into), {how}"] = _cpu(
+            _t_full, keep, mics, src, fxy, par, room.air, t.coh, room.img, room.g, room.wbv,
+            world._kern, order, reps=2, n=n, repeats=repeats)  # fmt: skip
     n_img = room.img.shape[0]
     amps = np.zeros((n, 2, n_img))
     times = np.zeros((n, 2, n_img))
@@ -317,9 +324,11 @@ def stages(repeats: int) -> dict[str, float]:
         for m in range(2):
             amps[i, m] = np.sqrt(wk_all[i, 2 * m, :n_img])  # the padding's zero rows left out
             times[i, m] = wk_all[i, 2 * m + 1, :n_img]
-    out["full: coherent pairs (coherent_sums, 2 mics)"] = _cpu(
-        _t_coherent, amps, times, t.coh, float(par[0, ek.P_COHDX]), reps=3, n=n,
-        repeats=repeats)  # fmt: skip
+    for keep, how in ((False, "no order kept"), (True, "the pose's own order kept")):
+        order[:, 0] = ek.NO_ORDER
+        out[f"full: coherent pairs (coherent_sums, 2 mics), {how}"] = _cpu(
+            _t_coherent, keep, amps, times, t.coh, float(par[0, ek.P_COHDX]), order, reps=3,
+            n=n, repeats=repeats)  # fmt: skip
     world.step(np.zeros((n, 2)))
     e = np.ascontiguousarray(world.energies)
     cmdo = np.zeros((n, 2))

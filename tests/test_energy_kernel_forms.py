@@ -19,12 +19,23 @@ RTOL = 1e-12
 SPAN = rir.COHERENCE_SPAN  # samples
 
 
-def _kernel_pair_sums(amp: np.ndarray, times: np.ndarray, table: np.ndarray) -> np.ndarray:
+def _kernel_pair_sums(amp: np.ndarray, times: np.ndarray, table: np.ndarray,
+                      order: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
     n = amp.shape[1]
+    order = ek.new_order(n) if order is None else order
     c0, c1 = ek.coherent_sums(amp[0], times[0], amp[1], times[1], n, table,
-                              rir.COHERENCE_STEP, np.empty(n, dtype=np.int64),
-                              np.empty(n + 1, dtype=np.int64), np.empty(4 * n + 2))  # fmt: skip
+                              rir.COHERENCE_STEP, order, np.empty(n + 1, dtype=np.int64),
+                              np.empty(4 * n + 2))  # fmt: skip
     return 2.0 * np.array([c0, c1])
+
+
+def _arrival_order(times: np.ndarray) -> np.ndarray:
+    """The order the kernel defines: at microphone 0 by time, ties by index; at
+    microphone 1 by time, ties by the time at microphone 0, then by index."""
+    idx = np.arange(times.shape[1])
+    o0 = np.lexsort((idx, times[0]))
+    o1 = np.lexsort((idx, times[0], times[1] / rir.COHERENCE_STEP))
+    return np.concatenate([o0, o1]).astype(np.int32)
 
 
 def _cases():
@@ -60,6 +71,30 @@ def test_coherent_sums_match_the_pairwise_definition(name, amp, times):
         ref = rir.coherent_cross_energy(amp, times, table)
         np.testing.assert_allclose(got, ref, rtol=RTOL, atol=1e-14 * np.abs(ref).max(),
                                    err_msg=name)  # fmt: skip
+
+
+@pytest.mark.parametrize("name, amp, times", list(_cases()), ids=[c[0] for c in _cases()])
+def test_coherent_sums_do_not_depend_on_the_order_they_start_from(name, amp, times):
+    """A kept order (the batched world's, from the robot's last pose) gives the same bits as
+    none: the sort ends in one order, whatever the start. It also returns that order."""
+    table = rir.coherence_table()
+    n = amp.shape[1]
+    fresh = ek.new_order(n)
+    want = _kernel_pair_sums(amp, times, table, fresh)
+    np.testing.assert_array_equal(fresh, _arrival_order(times), err_msg=name)
+    rng = as_rng(11)
+    starts = [fresh.copy(), np.concatenate([np.arange(n)[::-1]] * 2),
+              np.concatenate([rng.permutation(n), rng.permutation(n)])]  # fmt: skip
+    # the order of a nearby pose: the times moved by a little
+    nudged = times + rng.uniform(-3.0, 3.0, size=times.shape)
+    near = ek.new_order(n)
+    _kernel_pair_sums(amp, nudged, table, near)
+    starts.append(near)
+    for start in starts:
+        order = start.astype(np.int32)
+        got = _kernel_pair_sums(amp, times, table, order)
+        assert got.tolist() == want.tolist(), name  # bit for bit
+        np.testing.assert_array_equal(order, fresh, err_msg=name)
 
 
 def test_coherent_sums_of_one_image_are_zero():

@@ -81,6 +81,8 @@ N_PAR = 38
 #: Status codes of :func:`zone_stats`.
 OK = 0
 MIC_OUTSIDE = 1
+#: ``order[0]`` of an arrival-order cache that holds no order (:func:`coherent_sums`).
+NO_ORDER = -1
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -97,11 +99,30 @@ def zone_stats(
     ``MIC_TOLERANCE`` outside the zone, else :data:`OK` with ``out = (mean_left,
     mean_right, var_left, cov, var_right)`` (the right channel's gain included).
     """
+    return zone_stats_ordered(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, img, g,
+                              wbv, kern, out, new_order(img.shape[0]))  # fmt: skip
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def zone_stats_ordered(
+    sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, img, g, wbv, kern, out, order
+):  # fmt: skip  # pragma: no cover - compiled (its equivalence to the reference is tested)
+    """:func:`zone_stats` with the caller's arrival-order cache ``order``
+    (:func:`new_order`), kept from one pose to the next (the same outputs; it saves the
+    sort's work, see :func:`coherent_sums`)."""
     air, coh = tables(par)
     nf, ni = scratch_sizes(img.shape[0], wbv.size)
     return zone_stats_into(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, air, coh,
                            img, g, wbv, kern, out, np.empty(nf),
-                           np.empty(ni, dtype=np.int64))  # fmt: skip
+                           np.empty(ni, dtype=np.int64), order)  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def new_order(n_images):  # pragma: no cover - compiled
+    """An empty arrival-order cache for ``n_images`` images (:func:`coherent_sums`)."""
+    order = np.zeros(2 * n_images, dtype=np.int32)
+    order[0] = NO_ORDER
+    return order
 
 
 @njit(cache=True, nogil=True)
@@ -115,21 +136,25 @@ def tables(par):  # pragma: no cover - compiled
 @njit(cache=True, nogil=True)
 def scratch_sizes(n_images, n_bins):  # pragma: no cover - compiled
     """Lengths of the float and integer scratch arrays of :func:`zone_stats_into`."""
-    return 2 * n_bins + 21 * n_images + 2, 2 * n_images + 1
+    return 2 * n_bins + 21 * n_images + 2, n_images + 1
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def coherent_sums(a0, t0, a1, t1, n, coh, coh_dx, perm, cnt, srt):  # pragma: no cover - compiled
+def coherent_sums(a0, t0, a1, t1, n, coh, coh_dx, order, cnt, srt):  # pragma: no cover - compiled
     """``sum_{i<j} a_i a_j rho(|t_j - t_i|)`` at both microphones (amplitudes ``a0``,
     ``a1``, arrival times ``t0``, ``t1`` in samples), over the pairs closer than the
     coherence span (``rho``: the table ``coh``, spacing ``coh_dx``; 0 beyond it).
 
-    The images are sorted by arrival time, exactly: at microphone 0 by a counting sort
-    into ``n`` buckets, then insertion; at microphone 1 by insertion from microphone 0's
-    order (the two differ by a few swaps). In time order, each image's partners are the
-    images after it up to the first one beyond the span, a window whose end only moves
-    forward: every pair examined is a pair that counts. Integer scratch ``perm`` (``n``)
-    and ``cnt`` (``n + 1``), float scratch ``srt`` (``4 n + 2``)."""
+    The images are put in arrival order, exactly: at microphone 0 by time, ties by index;
+    at microphone 1 by time, ties in microphone 0's order. That order is unique, so the
+    sums do not depend on where the sort starts. ``order`` (``2 n`` int32: microphone 0's
+    order, then microphone 1's) is where it starts and gets this pose's: the caller may
+    keep it from one pose to the next (a robot moves little in a period: a few swaps),
+    or set ``order[0] = NO_ORDER`` (:func:`new_order`), and then a counting sort into
+    ``n`` buckets gives the start. In time order, each image's partners are the images
+    after it up to the first one beyond the span, a window whose end only moves forward:
+    every pair examined is a pair that counts. Integer scratch ``cnt`` (``n + 1``), float
+    scratch ``srt`` (``4 n + 2``)."""
     coh_n = coh.size
     if n < 2 or coh_n < 2:
         return 0.0, 0.0
@@ -138,54 +163,84 @@ def coherent_sums(a0, t0, a1, t1, n, coh, coh_dx, perm, cnt, srt):  # pragma: no
     sa0 = srt[n + 1 : 2 * n + 1]
     su1 = srt[2 * n + 1 : 3 * n + 2]
     sa1 = srt[3 * n + 2 : 4 * n + 2]
-    tmin = t0[0]
-    tmax = t0[0]
-    for j in range(1, n):
-        tmin = min(tmin, t0[j])
-        tmax = max(tmax, t0[j])
-    inv_w = (n - 1) / (tmax - tmin) if tmax > tmin else 0.0
-    for k in range(n + 1):
-        cnt[k] = 0
-    one = np.uint64(1)  # unsigned indices (here and in the helpers): no negative-index wrap
-    for j in range(n):
-        cnt[np.uint64(min(int((t0[j] - tmin) * inv_w), n - 1)) + one] += 1
-    for k in range(n):
-        cnt[k + 1] += cnt[k]
-    for j in range(n):
-        k = np.uint64(min(int((t0[j] - tmin) * inv_w), n - 1))
-        q = np.uint64(cnt[k])
-        perm[q] = j
-        su0[q] = t0[j]
-        cnt[k] = q + one
-    _insertion(su0, perm, n)
+    o0 = order[0:n]
+    o1 = order[n : 2 * n]
+    fresh = order[0] == NO_ORDER
+    if fresh:
+        _bucket_order(t0, n, o0, cnt, su0)
+    else:
+        for q in range(n):
+            su0[q] = t0[np.uint64(o0[q])]
+    _keyed_insertion(su0, o0, n, t0)
+    if fresh:  # microphone 1 starts from microphone 0's order (they differ by a few swaps)
+        for q in range(n):
+            o1[q] = o0[q]
     for q in range(n):
-        j = np.uint64(perm[q])
         su0[q] = su0[q] * inv_dx
-        sa0[q] = a0[j]
-        su1[q] = t1[j] * inv_dx
-        sa1[q] = a1[j]
-    _insertion(su1, sa1, n)
+        su1[q] = t1[np.uint64(o1[q])] * inv_dx
+    _keyed_insertion(su1, o1, n, t0)
+    for q in range(n):
+        sa0[q] = a0[np.uint64(o0[q])]
+        sa1[q] = a1[np.uint64(o1[q])]
     su0[n] = math.inf
     su1[n] = math.inf
     return (_window_sum(su0, sa0, n, coh), _window_sum(su1, sa1, n, coh))
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _bucket_order(t, n, idx, cnt, st):  # pragma: no cover - compiled
+    """A counting sort of ``t[:n]`` into ``n`` buckets over its range (stable): the
+    images' indices into ``idx``, their times into ``st``, nearly in time order."""
+    tmin = t[0]
+    tmax = t[0]
+    for j in range(1, n):
+        tmin = min(tmin, t[j])
+        tmax = max(tmax, t[j])
+    inv_w = (n - 1) / (tmax - tmin) if tmax > tmin else 0.0
+    for k in range(n + 1):
+        cnt[k] = 0
+    one = np.uint64(1)  # unsigned indices (here and in the helpers): no negative-index wrap
+    for j in range(n):
+        cnt[np.uint64(min(int((t[j] - tmin) * inv_w), n - 1)) + one] += 1
+    for k in range(n):
+        cnt[k + 1] += cnt[k]
+    for j in range(n):
+        k = np.uint64(min(int((t[j] - tmin) * inv_w), n - 1))
+        q = np.uint64(cnt[k])
+        idx[q] = j
+        st[q] = t[j]
+        cnt[k] = q + one
+
+
 @njit(cache=True, nogil=True, inline="always")
-def _insertion(t, idx, n):  # pragma: no cover - compiled
-    """Insertion sort of ``t[:n]`` ascending, ``idx`` (indices or values) moved alongside
-    (stable)."""
+def _keyed_insertion(t, idx, n, t0):  # pragma: no cover - compiled
+    """Insertion sort of ``t[:n]`` ascending with the image indices ``idx`` alongside,
+    ties by the time ``t0`` of the images, then by index: one order whatever the start."""
     one = np.uint64(1)  # unsigned indices: no negative-index wrap
     for j in range(1, n):
         u = t[j]
-        if t[j - 1] > u:
-            v = idx[j]
+        v = idx[j]
+        if _after(t[j - 1], idx[j - 1], u, v, t0):
             i = np.uint64(j)
-            while i >= one and t[i - one] > u:
+            while i >= one and _after(t[i - one], idx[i - one], u, v, t0):
                 t[i] = t[i - one]
                 idx[i] = idx[i - one]
                 i -= one
             t[i] = u
             idx[i] = v
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _after(s, a, u, b, t0):  # pragma: no cover - compiled
+    """Whether image ``a`` at time ``s`` comes after image ``b`` at time ``u``: by time,
+    ties by ``t0``, then by index."""
+    if s != u:
+        return s > u
+    ta = t0[np.uint64(a)]
+    tb = t0[np.uint64(b)]
+    if ta != tb:
+        return ta > tb
+    return a > b
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -476,13 +531,14 @@ def _pow2_grid(x):  # pragma: no cover - compiled
 @njit(cache=True, nogil=True, error_model="numpy")
 def zone_stats_into(
     sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, air, coh, img, g, wbv, kern,
-    out, fs, iscr,
+    out, fs, iscr, order,
 ):  # fmt: skip  # pragma: no cover - compiled (its equivalence to the reference is tested)
     """:func:`zone_stats` with its tables and scratch given: ``par`` needs only the
     scalars (``N_PAR``), ``air`` and ``coh`` are the air and coherence tables
     (:func:`tables`), ``fs`` and ``iscr`` float and int64 scratch of at least
-    :func:`scratch_sizes` values (overwritten). No allocation: for callers that evaluate
-    many poses (the batched world), with tables shared between them."""
+    :func:`scratch_sizes` values (overwritten), ``order`` an arrival-order cache
+    (:func:`new_order`; kept per robot by the batched world). No allocation: for callers
+    that evaluate many poses (the batched world), with tables shared between them."""
     ok, x0, y0, z0, x1, y1, z1, r0x, r0y, r0z, r1x, r1y, r1z, px, py, pz, cx, cy, cz, extra = (
         zone_geometry(sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, par)
     )
@@ -570,8 +626,8 @@ def zone_stats_into(
     corr_same = corr_same / window
     # coherent images: interference of images closer than the coherence span
     coh_dx = par[P_COHDX]
-    c0, c1 = coherent_sums(amps0, times0, amps1, times1, n, coh, coh_dx, iscr[0:n],
-                           iscr[n : 2 * n + 1], fs[base + 10 * n : base + 14 * n + 2])  # fmt: skip
+    c0, c1 = coherent_sums(amps0, times0, amps1, times1, n, coh, coh_dx, order, iscr,
+                           fs[base + 10 * n : base + 14 * n + 2])  # fmt: skip
     cross0 = 2.0 * c0
     cross1 = 2.0 * c1
     e_img0 += cross0

@@ -385,8 +385,12 @@ class EnergyEngine:
         if self._use_kernel:
             for z in self._zones:
                 z.par = self._pack(z, mode)
+                # its arrival-order cache, kept from one pose to the next: the kernel's
+                # sort then starts from the last order (the same numbers, less work)
+                z.order = self._kernels.new_order(z.img.shape[0])
                 for _, zb in z.bands:
                     zb.par = self._pack(zb, mode)
+                    zb.order = self._kernels.new_order(zb.img.shape[0])
 
     def _pack(self, z: _Zone, mode: int) -> np.ndarray:
         """The compiled kernel's scalar parameters for zone ``z`` (see _energy_kernels)."""
@@ -509,7 +513,8 @@ class EnergyEngine:
             return acc
         if self._use_kernel:
             kernels = self._kernels
-            status = kernels.zone_stats(*pose, z.par, z.img, z.g, z.wbv, _KERNEL_TABLE, z.out)
+            status = kernels.zone_stats_ordered(*pose, z.par, z.img, z.g, z.wbv, _KERNEL_TABLE,
+                                                z.out, z.order)  # fmt: skip
             if status == kernels.OK:
                 z.valid = True
                 return z.out.tolist()

@@ -670,6 +670,7 @@ def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv,
     nf, ni = ek.scratch_sizes(img.shape[0], wbv.size)
     fs = np.empty(nf)
     iscr = np.empty(ni, dtype=np.int64)
+    order = ek.new_order(img.shape[0])  # kept from one pose to the next (the same numbers)
     noise = par[ek.P_NOISE] + par[ek.P_SELF]
     means = np.zeros(3)
     for k in range(k_n):
@@ -684,7 +685,7 @@ def share_table(src, fx, fy, near, far, start, geom, par, air, coh, img, g, wbv,
         m = bk._mics(x, y, th, geom[0], geom[1], geom[2])
         a = ek.zone_stats_into(src[0], src[1], src[2], m[0], m[1], m[2], m[3], m[4], m[5], fx,
                                fy, 0.0, par, air, coh, img, g, wbv, kern, full, fs,
-                               iscr)  # fmt: skip
+                               iscr, order)  # fmt: skip
         b = step_means(src, fx, fy, m[0], m[1], m[3], m[4], m[2], noise, r, rpar, acoef,
                        inv_dmax, imt, late_ea, grid[gi], nx, ny, ginv, coh, pairs, npair, coef,
                        kbar, halvings, means)  # fmt: skip

@@ -219,13 +219,14 @@ def _heard(i, stats, normals, cursor, energies):  # pragma: no cover - compiled
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _hear(i, m, source, fxy, par, air, coh, img, g, wbv, kern, normals, cursor, stats, energies,
-          fs, iscr):  # fmt: skip  # pragma: no cover - compiled
+          fs, iscr, order):  # fmt: skip  # pragma: no cover - compiled
     """Robot ``i`` hears one window with its microphones at ``m`` (:func:`_mics`; full
     model), on its room's tables ``air``, ``img``, ``g``, ``wbv``: statistics, then one
-    draw. ``fxy[i]``: the cosine and sine of its source's heading."""
+    draw. ``fxy[i]``: the cosine and sine of its source's heading; ``order[i]``: its
+    arrival-order cache (``ek.coherent_sums``), kept from its last window."""
     status = ek.zone_stats_into(source[i, 0], source[i, 1], source[i, 2], m[0], m[1], m[2], m[3],
                                 m[4], m[5], fxy[i, 0], fxy[i, 1], 0.0, par[i], air, coh, img, g,
-                                wbv, kern, stats[i], fs, iscr)  # fmt: skip
+                                wbv, kern, stats[i], fs, iscr, order[i])  # fmt: skip
     if status != ek.OK:
         energies[i, 0] = np.nan
         energies[i, 1] = np.nan
@@ -332,8 +333,8 @@ def _move_fast(i, command, dt, steps, pose, geom, box, ring, room, energies, sta
 @njit(cache=True, nogil=True, error_model="numpy")
 def _chunk(
     ch, n, which, moving, command, dt, limit, steps, pose, source, fxy, geom, box, ring, room,
-    par, img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all, air_off, coh, kern, normals,
-    cursor, stats, energies, status,
+    par, img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all, air_off, coh, kern, order,
+    normals, cursor, stats, energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Chunk ``ch`` of :data:`CHUNK` robots (full model): each moves (if ``moving``) and
     hears; ``which`` (when not ``moving``): the robots to hear, ``n`` of them."""
@@ -363,7 +364,7 @@ def _chunk(
             g = g_all[g_off[r] : g_off[r + 1]]
             wbv = wbv_all[wbv_off[r] : wbv_off[r + 1]]
         _hear(i, m, source, fxy, par, air, coh, img, g, wbv, kern, normals, cursor, stats,
-              energies, fs, iscr)  # fmt: skip
+              energies, fs, iscr, order)  # fmt: skip
         if moving:
             status[i] = TIMEOUT if steps[i] >= limit else RUNNING
 
@@ -371,8 +372,8 @@ def _chunk(
 @njit(cache=True, parallel=True, nogil=True, error_model="numpy")
 def run(
     n, which, moving, command, dt, limit, steps, pose, source, fxy, geom, box, ring, room, par,
-    img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all, air_off, coh, kern, normals,
-    cursor, stats, energies, status,
+    img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all, air_off, coh, kern, order,
+    normals, cursor, stats, energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
     """One control period for every robot (full model; ``moving``), or the first window
     of the robots ``which`` (after a reset), in chunks of :data:`CHUNK` over the threads.
@@ -385,20 +386,20 @@ def run(
     for ch in prange((n + CHUNK - 1) // CHUNK):
         _chunk(ch, n, which, moving, command, dt, limit, steps, pose, source, fxy, geom, box,
                ring, room, par, img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all,
-               air_off, coh, kern, normals, cursor, stats, energies, status)  # fmt: skip
+               air_off, coh, kern, order, normals, cursor, stats, energies, status)  # fmt: skip
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def run_serial(
     n, which, moving, command, dt, limit, steps, pose, source, fxy, geom, box, ring, room, par,
-    img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all, air_off, coh, kern, normals,
-    cursor, stats, energies, status,
+    img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all, air_off, coh, kern, order,
+    normals, cursor, stats, energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
     """:func:`run` on the calling thread (one thread: no hand-over to a worker)."""
     for ch in range((n + CHUNK - 1) // CHUNK):
         _chunk(ch, n, which, moving, command, dt, limit, steps, pose, source, fxy, geom, box,
                ring, room, par, img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all,
-               air_off, coh, kern, normals, cursor, stats, energies, status)  # fmt: skip
+               air_off, coh, kern, order, normals, cursor, stats, energies, status)  # fmt: skip
 
 
 def _drop_stale_cache(*dispatchers) -> None:

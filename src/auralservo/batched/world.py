@@ -204,6 +204,9 @@ class BatchedWorld:
         self._grid_inv = np.array([(c - 1.0) / float(v) for c, v in
                                    zip(self._grid_shape, zone["size"][:2])])  # fmt: skip
         self._pending = np.zeros(0, dtype=np.int64)  # the full mode's tables not yet made
+        # the full mode's arrival-order caches, one per robot (``ek.coherent_sums``): kept
+        # from each window to the next, emptied when an episode begins
+        self._order = np.zeros((n, 0), dtype=np.int32)
         self.normals = np.zeros((n, BUFFER))
         self.cursor = np.zeros(n, dtype=np.int64)
         self.stats = np.zeros((n, 5))
@@ -445,9 +448,21 @@ class BatchedWorld:
         self.par[which] = par
         self._noise[which] = par[:, ek.P_NOISE] + par[:, ek.P_SELF]
         self.desired_energy[which] = desired
+        self._forget_orders(which)
         self.cursor[which] = 0
         self.steps[which] = 0
         self.status[which] = RUNNING
+
+    def _forget_orders(self, which: np.ndarray) -> None:
+        """Empty the arrival-order caches of the robots ``which`` (full mode; their room
+        may have changed), made for the rooms' image count when first needed."""
+        if self.mode != "full":
+            return
+        width = 2 * max(r.img.shape[0] for r in self._rooms)
+        if self._order.shape[1] != width:
+            self._order = np.zeros((self.n, width), dtype=np.int32)
+            self._order[:, 0] = ek.NO_ORDER
+        self._order[which, 0] = ek.NO_ORDER
 
     def _start_reference(self, i: int, ep: Episode, acoustic_ss: np.random.SeedSequence
                          ) -> None:  # fmt: skip
@@ -495,6 +510,7 @@ class BatchedWorld:
         rng = np.random.default_rng(acoustic_ss)
         self._rngs[i] = rng
         self.normals[i] = rng.standard_normal(BUFFER)
+        self._forget_orders(np.array([i]))
         self.cursor[i] = 0
         self.steps[i] = 0
         self.status[i] = RUNNING
@@ -550,7 +566,7 @@ class BatchedWorld:
         else:
             f = bk.run_serial if serial else bk.run
             f(*head, t.img, t.img_off, t.g, t.g_off, t.wbv, t.wbv_off, t.air, t.air_off, t.coh,
-              self._kern, *tail)  # fmt: skip
+              self._kern, self._order, *tail)  # fmt: skip
 
     def _observe(self, which: np.ndarray) -> None:
         self._refill()
