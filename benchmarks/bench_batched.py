@@ -201,7 +201,7 @@ def _t_hear(means, mics, height, source, fxy, room, rpar, noise, acoef, inv_dmax
 
 
 @njit(cache=True)
-def _t_full(keep, mics, src, fxy, par, air, coh, img, g, wbv, kern, order, reps
+def _t_full(mics, src, fxy, par, air, coh, img, g, wbv, kern, order, reps
             ):  # fmt: skip  # pragma: no cover - compiled
     nf, ni = ek.scratch_sizes(img.shape[0], wbv.size)
     fs = np.empty(nf)
@@ -211,8 +211,6 @@ def _t_full(keep, mics, src, fxy, par, air, coh, img, g, wbv, kern, order, reps
     for _ in range(reps):
         for i in range(mics.shape[0]):
             m = mics[i]
-            if not keep:
-                order[i, 0] = ek.NO_ORDER
             ek.zone_stats_into(src[i, 0], src[i, 1], src[i, 2], m[0], m[1], m[2], m[3], m[4],
                                m[5], fxy[i, 0], fxy[i, 1], 0.0, par[i], air, coh, img, g, wbv,
                                kern, out, fs, iscr, order[i])  # fmt: skip
@@ -221,15 +219,13 @@ def _t_full(keep, mics, src, fxy, par, air, coh, img, g, wbv, kern, order, reps
 
 
 @njit(cache=True)
-def _t_coherent(keep, amps, times, coh, coh_dx, order, reps):  # pragma: no cover - compiled
+def _t_coherent(amps, times, coh, coh_dx, order, reps):  # pragma: no cover - compiled
     n = amps.shape[2]
     cnt = np.empty(n + 1, dtype=np.int64)
     srt = np.empty(4 * n + 2)
     s = 0.0
     for _ in range(reps):
         for i in range(amps.shape[0]):
-            if not keep:
-                order[i, 0] = ek.NO_ORDER
             c0, c1 = ek.coherent_sums(amps[i, 0], times[i, 0], amps[i, 1], times[i, 1], n, coh,
                                       coh_dx, order[i], cnt, srt)  # fmt: skip
             s += c0 + c1
@@ -270,15 +266,21 @@ def _t_move(fast, cmd, pose, heading, geom, box, ring, room, energies, status, s
                 bk._move(i, cmd, 0.0, steps, pose, geom, box, ring, room, energies, status)
 
 
-def _cpu(f, *args, reps: int, n: int, repeats: int = 3) -> float:
-    """Thread CPU seconds per robot of ``f(*args, reps)``, best of ``repeats``."""
+def _cpu(f, *args, reps: int, n: int, repeats: int = 3, forget: np.ndarray | None = None
+         ) -> float:  # fmt: skip
+    """Thread CPU seconds per robot of ``f(*args, reps)``, best of ``repeats``. ``forget``:
+    arrival-order caches emptied before each call (then one pass a call: every pose sorted
+    from no order); else they stay, and from the first pass on they hold the pose's own
+    order."""
     f(*args, 1)
     best = math.inf
     for _ in range(repeats):
+        if forget is not None:
+            forget[:, 0] = ek.NO_ORDER
         t = time.thread_time()
-        f(*args, reps)
+        f(*args, 1 if forget is not None else reps)
         best = min(best, time.thread_time() - t)
-    return best / (reps * n)
+    return best / ((1 if forget is not None else reps) * n)
 
 
 def stages(repeats: int) -> dict[str, float]:
@@ -311,12 +313,12 @@ def stages(repeats: int) -> dict[str, float]:
     out["fast: hearing, gather (the grids' 2 x 4 values, the inputs)"] = gather
     out["fast: hearing, pass (direct paths, tail, means; vectorized)"] = (
         _cpu(_t_hear, True, *hear, reps=20, n=n, repeats=repeats) - gather)
-    order = np.zeros((n, 2 * room.img.shape[0]), dtype=np.int32)
+    order = np.full((n, 2 * room.img.shape[0]), ek.NO_ORDER, dtype=np.int32)
     for keep, how in ((False, "no order kept"), (True, "the pose's own order kept")):
-        order[:, 0] = ek.NO_ORDER
         out[f"full: statistics (zone_stats_into), {how}"] = _cpu(
-            _t_full, keep, mics, src, fxy, par, room.air, t.coh, room.img, room.g, room.wbv,
-            world._kern, order, reps=2, n=n, repeats=repeats)  # fmt: skip
+            _t_full, mics, src, fxy, par, room.air, t.coh, room.img, room.g, room.wbv,
+            world._kern, order, reps=2, n=n, repeats=repeats,
+            forget=None if keep else order)  # fmt: skip
     n_img = room.img.shape[0]
     amps = np.zeros((n, 2, n_img))
     times = np.zeros((n, 2, n_img))
@@ -325,10 +327,9 @@ def stages(repeats: int) -> dict[str, float]:
             amps[i, m] = np.sqrt(wk_all[i, 2 * m, :n_img])  # the padding's zero rows left out
             times[i, m] = wk_all[i, 2 * m + 1, :n_img]
     for keep, how in ((False, "no order kept"), (True, "the pose's own order kept")):
-        order[:, 0] = ek.NO_ORDER
         out[f"full: coherent pairs (coherent_sums, 2 mics), {how}"] = _cpu(
-            _t_coherent, keep, amps, times, t.coh, float(par[0, ek.P_COHDX]), order, reps=3,
-            n=n, repeats=repeats)  # fmt: skip
+            _t_coherent, amps, times, t.coh, float(par[0, ek.P_COHDX]), order, reps=3, n=n,
+            repeats=repeats, forget=None if keep else order)  # fmt: skip
     world.step(np.zeros((n, 2)))
     e = np.ascontiguousarray(world.energies)
     cmdo = np.zeros((n, 2))
