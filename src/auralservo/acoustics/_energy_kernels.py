@@ -165,19 +165,18 @@ def coherent_sums(a0, t0, a1, t1, n, coh, coh_dx, order, cnt, srt):  # pragma: n
     sa1 = srt[3 * n + 2 : 4 * n + 2]
     o0 = order[0:n]
     o1 = order[n : 2 * n]
-    fresh = order[0] == NO_ORDER
-    if fresh:
-        _bucket_order(t0, n, o0, cnt, su0)
+    if order[0] == NO_ORDER:
+        _bucket_order(t0, n, inv_dx, o0, cnt, su0)
+        _keyed_insertion(su0, o0, n, t0)
+        for q in range(n):  # microphone 1 starts from microphone 0's order (a few swaps)
+            j = o0[q]
+            o1[q] = j
+            su1[q] = t1[np.uint64(j)] * inv_dx
     else:
         for q in range(n):
-            su0[q] = t0[np.uint64(o0[q])]
-    _keyed_insertion(su0, o0, n, t0)
-    if fresh:  # microphone 1 starts from microphone 0's order (they differ by a few swaps)
-        for q in range(n):
-            o1[q] = o0[q]
-    for q in range(n):
-        su0[q] = su0[q] * inv_dx
-        su1[q] = t1[np.uint64(o1[q])] * inv_dx
+            su0[q] = t0[np.uint64(o0[q])] * inv_dx
+            su1[q] = t1[np.uint64(o1[q])] * inv_dx
+        _keyed_insertion(su0, o0, n, t0)
     _keyed_insertion(su1, o1, n, t0)
     for q in range(n):
         sa0[q] = a0[np.uint64(o0[q])]
@@ -188,9 +187,10 @@ def coherent_sums(a0, t0, a1, t1, n, coh, coh_dx, order, cnt, srt):  # pragma: n
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _bucket_order(t, n, idx, cnt, st):  # pragma: no cover - compiled
+def _bucket_order(t, n, scale, idx, cnt, st):  # pragma: no cover - compiled
     """A counting sort of ``t[:n]`` into ``n`` buckets over its range (stable): the
-    images' indices into ``idx``, their times into ``st``, nearly in time order."""
+    images' indices into ``idx``, their times times ``scale`` into ``st``, nearly in
+    time order."""
     tmin = t[0]
     tmax = t[0]
     for j in range(1, n):
@@ -208,14 +208,15 @@ def _bucket_order(t, n, idx, cnt, st):  # pragma: no cover - compiled
         k = np.uint64(min(int((t[j] - tmin) * inv_w), n - 1))
         q = np.uint64(cnt[k])
         idx[q] = j
-        st[q] = t[j]
+        st[q] = t[j] * scale
         cnt[k] = q + one
 
 
 @njit(cache=True, nogil=True, inline="always")
 def _keyed_insertion(t, idx, n, t0):  # pragma: no cover - compiled
     """Insertion sort of ``t[:n]`` ascending with the image indices ``idx`` alongside,
-    ties by the time ``t0`` of the images, then by index: one order whatever the start."""
+    ties by the images' times ``t0``, then by index: one order whatever the start. (At
+    microphone 0, ``t`` is ``t0`` scaled: the same order as by ``t0`` and index.)"""
     one = np.uint64(1)  # unsigned indices: no negative-index wrap
     for j in range(1, n):
         u = t[j]
