@@ -248,7 +248,7 @@ def _after(s, a, u, b, t0):  # pragma: no cover - compiled
 def _window_sum(su, sa, n, coh):  # pragma: no cover - compiled
     """``sum_{p<q, su_q - su_p <= top} sa_p sa_q rho(su_q - su_p)`` for ascending ``su``
     (times over the table's spacing; ``su[n]`` an infinite sentinel), ``rho`` interpolated
-    linearly in ``coh`` (``top``: its last index)."""
+    linearly in ``coh`` (``top``: its last index) as ``c_k + w (c_{k+1} - c_k)``."""
     coh_n = coh.size
     top = coh_n - 1.0
     kmax = coh_n - 2
@@ -265,8 +265,8 @@ def _window_sum(su, sa, n, coh):  # pragma: no cover - compiled
             k_c = min(int(u), kmax)
             w_c = u - k_c
             kc = np.uint64(k_c)  # unsigned indices: no negative-index wrap to test
-            qu = np.uint64(q)
-            total += aa * sa[qu] * ((1.0 - w_c) * coh[kc] + w_c * coh[kc + np.uint64(1)])
+            c_k = coh[kc]
+            total += aa * sa[np.uint64(q)] * (c_k + w_c * (coh[kc + np.uint64(1)] - c_k))
     return total
 
 
