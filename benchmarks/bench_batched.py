@@ -28,11 +28,11 @@ timing, and the cost of a new episode is printed apart. The load average is prin
 figures are this machine's at that load.
 
     python benchmarks/bench_batched.py [--quick]
-    python benchmarks/bench_batched.py --baseline REV [--rounds K] [--modes fast,full]
+    python benchmarks/bench_batched.py --baseline REV [--rounds K] [--modes fast,full] [--threads T]
     python benchmarks/bench_batched.py --reset [--baseline REV] [--rounds K]
 
 ``--baseline REV`` measures, instead, this tree against the revision ``REV`` (its ``src``
-exported with ``git archive``) side by side: N = 4096, one thread, each mode, in
+exported with ``git archive``) side by side: N = 4096, one thread (``--threads``), each mode, in
 alternating child processes (``--rounds`` of each), and prints the medians and their
 ratio with the load average: a before/after figure that holds under load.
 ``--reset`` prints only the cost of a new episode per robot in each mode (256 robots,
@@ -141,7 +141,9 @@ def batched_rate(world: BatchedWorld, law: BatchedServo, steps: int, repeats: in
 
 
 # -- the stages, one at a time, over the robots' poses (one thread) ---------------------
-@njit(cache=True)
+# Compiled on each run, not cached on disk: they compile the engine's kernel in, and a
+# disk cache would check only this file's stamp, so it could time an older kernel.
+@njit
 def _t_geometry(src, mics, par, reps):  # pragma: no cover - compiled
     s = 0.0
     for _ in range(reps):
@@ -153,7 +155,7 @@ def _t_geometry(src, mics, par, reps):  # pragma: no cover - compiled
     return s
 
 
-@njit(cache=True)
+@njit
 def _t_rows(mics, src, fxy, par, imt, acoef, inv_dmax, reps):  # pragma: no cover
     wk = np.empty((4, imt.shape[2]), dtype=np.float32)
     s = 0.0
@@ -170,7 +172,7 @@ def _t_rows(mics, src, fxy, par, imt, acoef, inv_dmax, reps):  # pragma: no cove
     return s
 
 
-@njit(cache=True)
+@njit
 def _t_hear(means, mics, height, source, fxy, room, rpar, noise, acoef, inv_dmax, imt, late_ea,
             grid, nx, ny, ginv, coh, pairs, npair, coef, kbar, halvings, reps
             ):  # fmt: skip  # pragma: no cover - compiled
@@ -200,7 +202,7 @@ def _t_hear(means, mics, height, source, fxy, room, rpar, noise, acoef, inv_dmax
     return s
 
 
-@njit(cache=True)
+@njit
 def _t_full(mics, src, fxy, par, air, coh, img, g, wbv, kern, order, reps
             ):  # fmt: skip  # pragma: no cover - compiled
     nf, ni = ek.scratch_sizes(img.shape[0], wbv.size)
@@ -218,7 +220,7 @@ def _t_full(mics, src, fxy, par, air, coh, img, g, wbv, kern, order, reps
     return s
 
 
-@njit(cache=True)
+@njit
 def _t_coherent(amps, times, coh, coh_dx, order, reps):  # pragma: no cover - compiled
     n = amps.shape[2]
     cnt = np.empty(n + 1, dtype=np.int64)
@@ -232,7 +234,7 @@ def _t_coherent(amps, times, coh, coh_dx, order, reps):  # pragma: no cover - co
     return s
 
 
-@njit(cache=True)
+@njit
 def _t_draw(stats, rel_cov, normals, out, reps):  # pragma: no cover - compiled
     for _ in range(reps):
         for i in range(stats.shape[0]):
@@ -243,7 +245,7 @@ def _t_draw(stats, rel_cov, normals, out, reps):  # pragma: no cover - compiled
                                                  normals[i, 0], normals[i, 1])  # fmt: skip
 
 
-@njit(cache=True)
+@njit
 def _t_law(e, e_star, law, out, reps):  # pragma: no cover - compiled
     """The batched law as a batch step calls it (:func:`_law_kernel.law_serial`: staged
     over chunks for the paper's task)."""
@@ -252,7 +254,7 @@ def _t_law(e, e_star, law, out, reps):  # pragma: no cover - compiled
         lk.law_serial(e, rho_star, e_star, law, out)
 
 
-@njit(cache=True)
+@njit
 def _t_move(fast, cmd, pose, heading, geom, box, ring, room, energies, status, steps, reps):
     mic = np.empty((5, bk.CHUNK))
     n = pose.shape[0]
@@ -357,7 +359,7 @@ def stages(repeats: int) -> dict[str, float]:
     return out
 
 
-@njit(cache=True, error_model="numpy", fastmath={"reassoc", "contract"})
+@njit(error_model="numpy", fastmath={"reassoc", "contract"})
 def _floor_rows(ax, ay, az, bx, by, bz, img):  # pragma: no cover - compiled
     """Both microphones' sums over 63 images of one square root and one division each:
     one loop, as the fast mode's image sum (the compiler vectorizes it)."""
@@ -375,7 +377,7 @@ def _floor_rows(ax, ay, az, bx, by, bz, img):  # pragma: no cover - compiled
     return acc0, acc1
 
 
-@njit(cache=True)
+@njit
 def _floor_kernel(pos, img, out, reps):  # pragma: no cover - compiled
     """The image sums' irreducible work: per robot, 2 mics x 63 images, sqrt + division."""
     for _ in range(reps):
@@ -480,19 +482,22 @@ def reset_report(rev: str | None, rounds: int, modes: list[str]) -> None:
     print(f"load average at the end {os.getloadavg()[0]:.2f}")
 
 
-def against_baseline(rev: str, rounds: int, modes: list[str], n: int = 4096) -> None:
+def against_baseline(rev: str, rounds: int, modes: list[str], n: int = 4096, threads: int = 1
+                     ) -> None:  # fmt: skip
     """This tree against revision ``rev``, alternating child processes (module doc)."""
     here = Path(__file__).resolve()
     with tempfile.TemporaryDirectory() as tmp:
         trees = _baseline_tree(rev, tmp)
-        print(f"N = {n}, one thread; load average {os.getloadavg()[0]:.2f} at the start")
+        print(f"N = {n}, {threads} thread(s); load average {os.getloadavg()[0]:.2f} at the "
+              f"start")  # fmt: skip
         for mode in modes:
             got: dict[str, list[tuple[float, float]]] = {k: [] for k in trees}
             for _ in range(rounds):
                 for label, path in trees.items():
                     env = dict(os.environ, PYTHONPATH=path)
-                    out = subprocess.run([sys.executable, str(here), "--rate", mode, str(n)],
-                                         check=True, capture_output=True, text=True,
+                    out = subprocess.run([sys.executable, str(here), "--rate", mode, str(n),
+                                          "--threads", str(threads)], check=True,
+                                         capture_output=True, text=True,
                                          env=env).stdout  # fmt: skip
                     got[label].append(tuple(json.loads(out.strip().splitlines()[-1])))
             med = {k: (statistics.median(r for r, _ in v), statistics.median(c for _, c in v))
@@ -513,13 +518,14 @@ def main() -> None:
     ap.add_argument("--baseline", metavar="REV", help="compare this tree with revision REV")
     ap.add_argument("--rounds", type=int, default=3, help="child processes per tree and mode")
     ap.add_argument("--modes", default="fast,full", help="modes for --baseline")
+    ap.add_argument("--threads", type=int, default=1, help="numba threads for --baseline")
     ap.add_argument("--reset", action="store_true",
                     help="only the cost of a new episode (with --baseline: beside REV's)")
     ap.add_argument("--rate", nargs=2, metavar=("MODE", "N"), help=argparse.SUPPRESS)
     ap.add_argument("--reset-cost", metavar="MODE", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.rate:
-        print(json.dumps(one_rate(args.rate[0], 1, int(args.rate[1]))))
+        print(json.dumps(one_rate(args.rate[0], args.threads, int(args.rate[1]))))
         return
     if args.reset_cost:
         numba.set_num_threads(1)
@@ -529,7 +535,8 @@ def main() -> None:
         reset_report(args.baseline, args.rounds, args.modes.split(","))
         return
     if args.baseline:
-        against_baseline(args.baseline, args.rounds, args.modes.split(","))
+        against_baseline(args.baseline, args.rounds, args.modes.split(","),
+                         threads=args.threads)
         return
     repeats = 1 if args.quick else 3
     print(f"numba {numba.__version__}, threading layer requested "

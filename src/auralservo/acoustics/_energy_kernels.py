@@ -33,6 +33,12 @@ import math
 import numpy as np
 from numba import njit
 
+# The kernels that allocate nothing and return no array are compiled without numba's
+# reference counting (``_nrt=False``): each view they take of their scratch and tables
+# (about forty a pose) would otherwise cost an atomic increment and decrement, shared
+# between the threads for the tables, about a sixth of a pose's time. Their callers
+# hold the arrays.
+
 #: Samples per arrival-time bin for the image-pair sums.
 BIN = 128
 
@@ -139,7 +145,7 @@ def scratch_sizes(n_images, n_bins):  # pragma: no cover - compiled
     return 2 * n_bins + 21 * n_images + 2, n_images + 1
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 def coherent_sums(a0, t0, a1, t1, n, coh, coh_dx, order, cnt, srt):  # pragma: no cover - compiled
     """``sum_{i<j} a_i a_j rho(|t_j - t_i|)`` at both microphones (amplitudes ``a0``,
     ``a1``, arrival times ``t0``, ``t1`` in samples), over the pairs closer than the
@@ -372,7 +378,7 @@ def tail_scale_at(par, extra, px, py, pz, x0, y0, z0, x1, y1, z1):  # pragma: no
     return scale * late_factor(px, py, pz, x0, y0, z0, x1, y1, z1, par)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 def _image_points(img, cx, cy, cz, fx, fy, fz, pts):  # pragma: no cover - compiled
     """The reflections' image points (images ``j >= 1``, from the reflections' start ``c``)
     into the rows of ``pts`` ((7, n)): x, y, z, the facing's components with the image's
@@ -412,7 +418,7 @@ def _arrival_bin(t, delay, n_early):  # pragma: no cover - compiled
     return idx, idx // BIN
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 def _reflection_paths(ax, ay, az, pts, n, extra, min_d2, spm, cardioid, p, q, air_dr, pre, gg,
                       ua, times):  # fmt: skip  # pragma: no cover - compiled
     """One microphone's reflection paths (images ``j >= 1``, points ``pts``:
@@ -464,7 +470,7 @@ def _direct_path(px, py, pz, ax, ay, az, img, has_extra, min_d2, spm, cardioid, 
     times[0] = geo * spm
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 def _energies(pre, ua, gg, times, amps, air, cardioid, k_pow2, k_inv, kx, ky, power
               ):  # fmt: skip  # pragma: no cover - compiled
     """One microphone's image energies, elementwise: ``pre`` times the air's gain
@@ -529,7 +535,7 @@ def _pow2_grid(x):  # pragma: no cover - compiled
     return ok, (1.0 / h if ok else 0.0)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 def zone_stats_into(
     sx, sy, sz, m0x, m0y, m0z, m1x, m1y, m1z, fx, fy, fz, par, air, coh, img, g, wbv, kern,
     out, fs, iscr, order,

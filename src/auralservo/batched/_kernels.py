@@ -217,7 +217,7 @@ def _heard(i, stats, normals, cursor, energies):  # pragma: no cover - compiled
     cursor[i] = c + 2
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 def _hear(i, m, source, fxy, par, air, coh, img, g, wbv, kern, normals, cursor, stats, energies,
           fs, iscr, order):  # fmt: skip  # pragma: no cover - compiled
     """Robot ``i`` hears one window with its microphones at ``m`` (:func:`_mics`; full
@@ -247,7 +247,7 @@ def _walls(i, x, y, m, box, ring, room, energies, status):  # pragma: no cover -
     return False
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 def _move(i, command, dt, steps, pose, geom, box, ring, room, energies, status
           ):  # fmt: skip  # pragma: no cover - compiled
     """Robot ``i`` moves along its arc: (False, and COLLISION) if it left the workspace,
