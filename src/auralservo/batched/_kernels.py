@@ -195,37 +195,15 @@ CHUNK = 64
 
 
 @njit(cache=True, nogil=True)
-def _scratch(img_off, wbv_off, air_off, kern):  # pragma: no cover - compiled
-    """Float and int64 scratch for any room's full kernel: the float scratch is followed
-    by room for a copy of the small tables (air, kernel energy, bin lag weights; see
-    :func:`_local_tables`). Returns (float scratch, int scratch, the kernel's length of
-    the float scratch)."""
+def _scratch(img_off, wbv_off):  # pragma: no cover - compiled
+    """Float and int64 scratch large enough for any room's full kernel."""
     nb = 0
     n_img = 0
-    n_air = 0
     for r in range(wbv_off.size - 1):
         nb = max(nb, wbv_off[r + 1] - wbv_off[r])
         n_img = max(n_img, img_off[r + 1] - img_off[r])
-        n_air = max(n_air, air_off[r + 1] - air_off[r])
     nf, ni = ek.scratch_sizes(n_img, nb)
-    return np.empty(nf + n_air + kern.size + nb), np.empty(ni, dtype=np.int64), nf
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _local_tables(fs, nf, air, kern, wbv):  # pragma: no cover - compiled
-    """Copies of a room's small tables in the chunk's scratch, after the kernel's part:
-    (air, kernel energy (2, k), bin lag weights). Next to the scratch, their place
-    relative to it is the same in every process; apart, some placements made the kernel
-    about 1.5x slower (arrays whose addresses collide in the first-level cache)."""
-    a = fs[nf : nf + air.size]
-    a[:] = air
-    k0 = nf + air.size
-    k = fs[k0 : k0 + kern.size].reshape(kern.shape)
-    k[:] = kern
-    w0 = k0 + kern.size
-    w = fs[w0 : w0 + wbv.size]
-    w[:] = wbv
-    return a, k, w
+    return np.empty(nf), np.empty(ni, dtype=np.int64)
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -360,15 +338,14 @@ def _chunk(
 ):  # fmt: skip  # pragma: no cover - compiled
     """Chunk ``ch`` of :data:`CHUNK` robots (full model): each moves (if ``moving``) and
     hears; ``which`` (when not ``moving``): the robots to hear, ``n`` of them."""
-    fs, iscr, nf = _scratch(img_off, wbv_off, air_off, kern)
+    fs, iscr = _scratch(img_off, wbv_off)
     # the room's tables, sliced again only when the next robot's room differs (a slice is
-    # a new array: its reference count taken and dropped); the small ones copied next to
-    # the scratch (_local_tables)
+    # a new array: its reference count taken and dropped)
     r = room[which[ch * CHUNK] if not moving else ch * CHUNK]
+    air = air_all[air_off[r] : air_off[r + 1]]
     img = img_all[img_off[r] : img_off[r + 1]]
     g = g_all[g_off[r] : g_off[r + 1]]
-    air, kern_c, wbv = _local_tables(fs, nf, air_all[air_off[r] : air_off[r + 1]], kern,
-                                     wbv_all[wbv_off[r] : wbv_off[r + 1]])  # fmt: skip
+    wbv = wbv_all[wbv_off[r] : wbv_off[r + 1]]
     for k in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
         if moving:
             i = k
@@ -382,11 +359,11 @@ def _chunk(
             m = _mics(pose[i, 0], pose[i, 1], pose[i, 2], geom[0], geom[1], geom[2])
         if room[i] != r:
             r = room[i]
+            air = air_all[air_off[r] : air_off[r + 1]]
             img = img_all[img_off[r] : img_off[r + 1]]
             g = g_all[g_off[r] : g_off[r + 1]]
-            air, kern_c, wbv = _local_tables(fs, nf, air_all[air_off[r] : air_off[r + 1]],
-                                             kern, wbv_all[wbv_off[r] : wbv_off[r + 1]])  # fmt: skip
-        _hear(i, m, source, fxy, par, air, coh, img, g, wbv, kern_c, normals, cursor, stats,
+            wbv = wbv_all[wbv_off[r] : wbv_off[r + 1]]
+        _hear(i, m, source, fxy, par, air, coh, img, g, wbv, kern, normals, cursor, stats,
               energies, fs, iscr, order)  # fmt: skip
         if moving:
             status[i] = TIMEOUT if steps[i] >= limit else RUNNING
