@@ -142,7 +142,7 @@ def tables(par):  # pragma: no cover - compiled
 @njit(cache=True, nogil=True)
 def scratch_sizes(n_images, n_bins):  # pragma: no cover - compiled
     """Lengths of the float and integer scratch arrays of :func:`zone_stats_into`."""
-    return 2 * n_bins + 21 * n_images + 2, n_images + 1
+    return 2 * n_bins + 17 * n_images + 2, n_images + 1
 
 
 @njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
@@ -592,7 +592,7 @@ def zone_stats_into(
     gg1 = fs[base + 7 * n : base + 8 * n]
     ua0 = fs[base + 8 * n : base + 9 * n]  # dist / air spacing
     ua1 = fs[base + 9 * n : base + 10 * n]
-    pts = fs[base + 14 * n + 2 : base + 21 * n + 2].reshape((7, n))  # the image points
+    pts = fs[base + 10 * n : base + 17 * n].reshape((7, n))  # the image points
     _image_points(img, cx, cy, cz, fx, fy, fz, pts)
     _reflection_paths(r0x, r0y, r0z, pts, n, extra, min_d2, spm, cardioid, p, q, air_dr, pre0,
                       gg0, ua0, times0)  # fmt: skip
@@ -633,8 +633,9 @@ def zone_stats_into(
     corr_same = corr_same / window
     # coherent images: interference of images closer than the coherence span
     coh_dx = par[P_COHDX]
+    # (its sorted copies over pre, gg and ua, which are no longer read: a smaller scratch)
     c0, c1 = coherent_sums(amps0, times0, amps1, times1, n, coh, coh_dx, order, iscr,
-                           fs[base + 10 * n : base + 14 * n + 2])  # fmt: skip
+                           fs[base + 4 * n : base + 8 * n + 2])  # fmt: skip
     cross0 = 2.0 * c0
     cross1 = 2.0 * c1
     e_img0 += cross0
