@@ -35,9 +35,8 @@ from numba import njit
 
 # The kernels that allocate nothing and return no array are compiled without numba's
 # reference counting (``_nrt=False``): each view they take of their scratch and tables
-# (about forty a pose) would otherwise cost an atomic increment and decrement, shared
-# between the threads for the tables, about a sixth of a pose's time. Their callers
-# hold the arrays.
+# (about forty a pose) would otherwise cost an atomic increment and decrement. Their
+# callers hold the arrays.
 
 #: Samples per arrival-time bin for the image-pair sums.
 BIN = 128
