@@ -170,18 +170,17 @@ def coherent_sums(a0, t0, a1, t1, n, coh, coh_dx, order, cnt, srt):  # pragma: n
     sa1 = srt[3 * n + 2 : 4 * n + 2]
     o0 = order[0:n]
     o1 = order[n : 2 * n]
-    if order[0] == NO_ORDER:
+    fresh = order[0] == NO_ORDER
+    if fresh:
         _bucket_order(t0, n, inv_dx, o0, cnt, su0)
-        _keyed_insertion(su0, o0, n, t0)
-        for q in range(n):  # microphone 1 starts from microphone 0's order (a few swaps)
-            j = o0[q]
-            o1[q] = j
-            su1[q] = t1[np.uint64(j)] * inv_dx
     else:
         for q in range(n):
             su0[q] = t0[np.uint64(o0[q])] * inv_dx
-            su1[q] = t1[np.uint64(o1[q])] * inv_dx
-        _keyed_insertion(su0, o0, n, t0)
+    _keyed_insertion(su0, o0, n, t0)
+    for q in range(n):
+        if fresh:  # microphone 1 starts from microphone 0's order (a few swaps)
+            o1[q] = o0[q]
+        su1[q] = t1[np.uint64(o1[q])] * inv_dx
     _keyed_insertion(su1, o1, n, t0)
     for q in range(n):
         sa0[q] = a0[np.uint64(o0[q])]
