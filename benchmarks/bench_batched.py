@@ -46,6 +46,7 @@ import argparse
 import json
 import math
 import os
+import platform
 import statistics
 import subprocess
 import sys
@@ -482,14 +483,27 @@ def reset_report(rev: str | None, rounds: int, modes: list[str]) -> None:
     print(f"load average at the end {os.getloadavg()[0]:.2f}")
 
 
+def processor() -> str:
+    """The processor's model name (``/proc/cpuinfo``; else ``platform``): the figures
+    differ by machine, and by a factor of 2 or more between the machines of this
+    project's CI."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def against_baseline(rev: str, rounds: int, modes: list[str], n: int = 4096, threads: int = 1
                      ) -> None:  # fmt: skip
     """This tree against revision ``rev``, alternating child processes (module doc)."""
     here = Path(__file__).resolve()
     with tempfile.TemporaryDirectory() as tmp:
         trees = _baseline_tree(rev, tmp)
-        print(f"N = {n}, {threads} thread(s); load average {os.getloadavg()[0]:.2f} at the "
-              f"start")  # fmt: skip
+        print(f"{processor()}; N = {n}, {threads} thread(s); load average "
+              f"{os.getloadavg()[0]:.2f} at the start")  # fmt: skip
         for mode in modes:
             got: dict[str, list[tuple[float, float]]] = {k: [] for k in trees}
             for _ in range(rounds):
@@ -539,7 +553,7 @@ def main() -> None:
                          threads=args.threads)
         return
     repeats = 1 if args.quick else 3
-    print(f"numba {numba.__version__}, threading layer requested "
+    print(f"{processor()}; numba {numba.__version__}, threading layer requested "
           f"{numba.config.THREADING_LAYER}, OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY')}, "
           f"cores {os.cpu_count()}, load average {os.getloadavg()[0]:.2f}")  # fmt: skip
     sc = load_scenario(SCENARIO)
