@@ -20,7 +20,9 @@ Prints, in one run:
   per-robot arrays read and written once, and in the fast mode its relative-covariance
   table and the four cache lines of its reflection grid; the room tables are shared and
   stay in cache) against the streaming bandwidth measured by a copy. Each mode's CPU time
-  per robot-step is printed as a multiple of them.
+  per robot-step is printed as a multiple of them. Beside them, the time of one link of a
+  dependent multiply-then-add chain: the machine's speed on serial code, for comparing the
+  figures of two machines (the processor's name heads the output).
 The scene is the positioning scenario's room (8 x 6 x 3 m, RT60 0.58 s, image order 3 and
 the diffuse tail, a loudspeaker source), starts drawn in front of the source so that most
 episodes run their 800 steps. Medians of the repeats; ended robots are reset outside the
@@ -400,6 +402,27 @@ def floors(n: int, repeats: int) -> float:
     return _cpu(_floor_kernel, pos, img, out, reps=20, n=n, repeats=max(3, repeats))
 
 
+@njit
+def _chain(n):  # pragma: no cover - compiled
+    x = 1.0
+    for _ in range(n):
+        x = x * 1.0000001 + 1e-9  # not contracted: a multiplication, then an addition
+    return x
+
+
+def latency(n: int = 50_000_000) -> float:
+    """Thread CPU seconds per link of a dependent multiply-then-add chain, best of 3: the
+    machine's speed on serial code (a link is 6-8 cycles on current x86 cores), a yardstick
+    for comparing the figures of two machines."""
+    _chain(10)
+    best = math.inf
+    for _ in range(3):
+        t = time.thread_time()
+        _chain(n)
+        best = min(best, time.thread_time() - t)
+    return best / n
+
+
 def bandwidth() -> float:
     """Streaming bandwidth (bytes/s) of a 64 MB copy, read + write, best of 5."""
     a = np.ones(8 << 20)
@@ -587,7 +610,8 @@ def main() -> None:
     f64 = floors(4096, repeats)
     print(f"limit estimates (one thread, thread CPU time): the full model's image sums' "
           f"arithmetic floor (126 sqrt + div per robot, vectorized, float64) {f64 * 1e9:.0f} ns "
-          f"per robot-step; memory: streaming copy {bw / 1e9:.1f} GB/s")  # fmt: skip
+          f"per robot-step; memory: streaming copy {bw / 1e9:.1f} GB/s; serial code: "
+          f"{latency() * 1e9:.2f} ns per link of a dependent multiply-add chain")  # fmt: skip
     for mode in ("full", "fast"):
         b = bytes_per_robot_step(mode)
         for t_, m_, n, _rate, cpu in rows:
