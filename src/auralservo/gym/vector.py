@@ -28,11 +28,14 @@ from gymnasium.vector.utils import batch_space
 from ..batched.episodes import EpisodeRanges
 from ..batched.world import COLLISION, TIMEOUT, BatchedWorld
 from ..experiments.schema import Scenario
+from . import _step_kernel as sk
 from . import spaces as sp
 from .env import DEFAULT_SCENARIO, _load
 from .render import top_view
 
 __all__ = ["AuralServoVectorEnv"]
+
+_NONE = np.zeros(0, dtype=np.int64)
 
 #: When rendering, the poses of steps before every robot's current episode are dropped
 #: once there are this many.
@@ -86,6 +89,7 @@ class AuralServoVectorEnv(VectorEnv):
         self.desired_distance = float(sc["teach"]["distance"])
         self.dt = self.world.dt
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._n_ended = 0  # robots in self._autoreset
         self._command = np.zeros((self.num_envs, 2))
         self._last: np.ndarray | None = None
 
@@ -95,8 +99,9 @@ class AuralServoVectorEnv(VectorEnv):
             raise ValueError(f"unknown reset options {sorted(options)}")
         world_seed = int(self.np_random.integers(2**63))
         self.world.reset(world_seed)
-        self._autoreset[:] = False
-        self._command[:] = 0.0
+        self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._n_ended = 0
+        self._command = np.zeros((self.num_envs, 2))
         self._last = None
         obs = self._observe()
         if self.render_mode is not None:
@@ -105,29 +110,32 @@ class AuralServoVectorEnv(VectorEnv):
         return obs, self._info()
 
     def step(self, actions):
-        a = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 2)
-        if not np.isfinite(a).all():
+        n = self.num_envs
+        a = np.asarray(actions, dtype=np.float64).reshape(n, 2)
+        ended = self._autoreset
+        cmd = np.empty((n, 2))
+        if not sk.actions_into(a, self.limits[0], self.limits[1], ended, cmd):
             raise ValueError("actions must be finite")
-        lim = np.array(self.limits)
-        a = np.clip(a, -lim, lim)
-        ended = self._autoreset.copy()
-        a[ended] = 0.0
-        st = self.world.step(a)
-        self._command = a
-        done = np.flatnonzero(ended)
+        self.world.step(cmd)
+        self._command = cmd
+        done = np.flatnonzero(ended) if self._n_ended else _NONE
         if done.size:
             self.world.reset_robots(done)
-            self._command[done] = 0.0
-        status = st.status.copy()
-        status[ended] = 0
-        terminated = status == COLLISION
-        truncated = status == TIMEOUT
+            cmd[done] = 0.0
         obs = self._observe()
-        info = self._info()
-        left = (self.world.limit - self.world.steps) * self.dt
-        reward = sp.reward(self.reward_config, info["distance"], info["bearing"], terminated,
-                           self.desired_distance, self.dt, left)  # fmt: skip
-        reward[ended] = 0.0
+        w = self.world
+        reward = np.empty(n)
+        terminated = np.empty(n, dtype=bool)
+        truncated = np.empty(n, dtype=bool)
+        distance = np.empty(n)
+        bearing = np.empty(n)
+        self._n_ended = sk.outcomes_into(
+            w.pose, w.source, w.mics.offset, w.status, COLLISION, TIMEOUT, ended, w.steps,
+            w.limit, self.dt,
+            self.desired_distance, self.reward_config.bearing_weight,
+            self.reward_config.wall_penalty, reward, terminated, truncated, distance,
+            bearing)  # fmt: skip
+        info = {"distance": distance, "bearing": bearing, "pose": w.pose.copy()}
         self._autoreset = terminated | truncated
         if self.render_mode is not None and self._trace:
             self._trace.append(self.world.pose.copy())
@@ -161,8 +169,12 @@ class AuralServoVectorEnv(VectorEnv):
         return self._observe()
 
     def _observe(self) -> np.ndarray:
-        obs = sp.observe(self.obs_config, self.world.energies, self.world.desired_energy,
-                         self._command, self._last)  # fmt: skip
+        cfg = self.obs_config
+        obs = np.empty((self.num_envs, cfg.size), dtype=np.float32)
+        last = self._last if self._last is not None else obs[:0]
+        sk.observe_into(self.world.energies, self.world.desired_energy, self._command, last,
+                        cfg.include_energies, cfg.include_command, sp.LN_RHO_MAX,
+                        sp.ENERGY_RATIO_MAX, sp.ENERGY_MAX, obs)  # fmt: skip
         self._last = obs
         return obs
 
