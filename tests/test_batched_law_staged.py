@@ -59,3 +59,26 @@ def test_the_staged_law_takes_the_damped_solve_where_law_one_does():
     lk.law_serial(e, rho_star, e_star, law, got)
     np.testing.assert_array_equal(got, want)
     assert np.isfinite(got).all() and np.count_nonzero(got[:, 1]) > e.shape[0] // 2
+
+
+def test_commands_take_scalar_or_per_robot_targets_and_refuse_bad_ones():
+    servo = BatchedServo(Servo(MicPair(), task="ild+energy", ild="ratio"))
+    n = 50
+    e, rho_star, e_star = _inputs(n, 6)
+    got = servo.commands(e, e_star, rho_star)
+    want = np.zeros((n, 2))
+    lk.law_serial(e, rho_star, e_star, servo.params, want)
+    np.testing.assert_array_equal(got, want)
+    # a scalar, a 0-d and a length-1 array are every robot's
+    for e1 in (2.5, np.float64(2.5), np.array(2.5), np.array([2.5])):
+        np.testing.assert_array_equal(servo.commands(e, e1),
+                                      servo.commands(e, np.full(n, 2.5), np.ones(n)))
+    for bad in (0.0, -1.0, np.nan, np.inf):
+        target = e_star.copy()
+        target[n // 2] = bad
+        with pytest.raises(ValueError, match="desired_energy"):
+            servo.commands(e, target)
+        with pytest.raises(ValueError, match="desired_rho"):
+            servo.commands(e, e_star, np.where(np.arange(n) == 7, bad, 1.0))
+    with pytest.raises(ValueError):
+        servo.commands(e, e_star[:-1])  # one target short

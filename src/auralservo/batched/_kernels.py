@@ -165,6 +165,25 @@ def _draw_bases(m0, m1, c00, c01, c11, g0, g1):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
+def all_finite(a):  # pragma: no cover - compiled
+    """Whether every value of the 2-D array ``a`` is finite (one call, no temporaries)."""
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            if not math.isfinite(a[i, j]):
+                return False
+    return True
+
+
+@njit(cache=True, nogil=True)
+def max_int(a):  # pragma: no cover - compiled
+    """The largest value of the 1-D integer array ``a`` (its first for an empty one: -1)."""
+    m = -1
+    for i in range(a.shape[0]):
+        m = max(m, a[i])
+    return m
+
+
+@njit(cache=True, nogil=True)
 def _clear(x, y, box, ring):  # pragma: no cover - compiled
     """The workspace test of ``experiments.build._inside_zones`` for one zone."""
     if box[0] <= x <= box[2] and box[1] <= y <= box[3]:

@@ -311,3 +311,16 @@ def law_serial(energies, rho_star, e_star, law, out):  # pragma: no cover - comp
     sc = np.empty((4, LAW_CHUNK))
     for lo in range(0, n, LAW_CHUNK):
         _law_chunk(lo, min(n, lo + LAW_CHUNK), energies, rho_star, e_star, law, out, sc)
+
+
+@njit(cache=True, nogil=True)
+def first_bad_desired(rho_star, e_star):  # pragma: no cover - compiled
+    """0 if every robot's rho* and E* are finite and > 0, else 1 (an E*) or 2 (a rho*):
+    the check of ``BatchedServo.commands`` in one call (NumPy's took some 40 us a step)."""
+    for i in range(e_star.shape[0]):
+        if not (math.isfinite(e_star[i]) and e_star[i] > 0.0):
+            return 1
+    for i in range(rho_star.shape[0]):
+        if not (math.isfinite(rho_star[i]) and rho_star[i] > 0.0):
+            return 2
+    return 0

@@ -91,14 +91,26 @@ class BatchedServo:
         if e.ndim != 2 or e.shape[1] != 2:
             raise ValueError(f"energies must have shape (n, 2), got {e.shape}")
         n = e.shape[0]
-        e_star = np.broadcast_to(np.asarray(desired_energy, dtype=np.float64), (n,))
-        rho_star = np.broadcast_to(np.asarray(desired_rho, dtype=np.float64), (n,))
-        if not (np.all(e_star > 0) and np.all(np.isfinite(e_star))):
+        e_star = _per_robot(desired_energy, n)
+        rho_star = _per_robot(desired_rho, n)
+        bad = lk.first_bad_desired(rho_star, e_star)
+        if bad == 1:
             raise ValueError("desired_energy must be finite and > 0 for every robot")
-        if not (np.all(rho_star > 0) and np.all(np.isfinite(rho_star))):
+        if bad == 2:
             raise ValueError("desired_rho must be finite and > 0 for every robot")
         if out is None:
             out = np.empty((n, 2))
         f = lk.law_serial if numba.get_num_threads() == 1 else lk.law_batch
-        f(e, np.ascontiguousarray(rho_star), np.ascontiguousarray(e_star), self.params, out)
+        f(e, rho_star, e_star, self.params, out)
         return out
+
+
+def _per_robot(value: np.ndarray | float, n: int) -> np.ndarray:
+    """``value`` as a contiguous float64 array of ``n`` values (a scalar or a length-1 array
+    repeated; any other shape but (n,) raises ValueError)."""
+    a = np.asarray(value, dtype=np.float64)
+    if a.shape == (n,):
+        return np.ascontiguousarray(a)
+    if a.size == 1 and a.ndim <= 1:
+        return np.full(n, a.reshape(()))
+    return np.ascontiguousarray(np.broadcast_to(a, (n,)))

@@ -542,6 +542,8 @@ class BatchedWorld:
         return tab, grid[0]
 
     def _refill(self) -> None:
+        if bk.max_int(self.cursor) <= BUFFER - 2:  # the usual case, in one compiled call
+            return
         for i in np.flatnonzero(self.cursor > BUFFER - 2).tolist():
             self.normals[i] = self._rngs[i].standard_normal(BUFFER)
             self.cursor[i] = 0
@@ -584,7 +586,7 @@ class BatchedWorld:
         cmd = np.ascontiguousarray(commands, dtype=np.float64)
         if cmd.shape != (self.n, 2):
             raise ValueError(f"commands must have shape ({self.n}, 2), got {cmd.shape}")
-        if not np.isfinite(cmd).all():
+        if not bk.all_finite(cmd):
             raise ValueError("commands must be finite")
         self._refill()
         self._run(self._no_robots, True, cmd)
