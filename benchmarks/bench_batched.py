@@ -13,6 +13,8 @@ Prints, in one run:
   coherent pairs, the fast step's hearing (the gather of the reflection grids' values and
   inputs, then its vectorized pass), the relative covariance and the draw, the law, the
   unicycle and its wall check, and the Python and dispatch overhead of a batch step;
+- the vector environment's step (made by ``gymnasium.make_vec``), N = 64 and 4096, one
+  thread, both modes: a learner's loop without its policy, autoresets included;
 - the limit estimates: for the full model, its image sums' irreducible arithmetic, 63
   images x 2 microphones, one square root and one division each (the rest of a
   robot-step is a few hundred flops of scalar code), timed as a vectorized float64
@@ -30,13 +32,17 @@ timing, and the cost of a new episode is printed apart. The load average is prin
 figures are this machine's at that load.
 
     python benchmarks/bench_batched.py [--quick]
-    python benchmarks/bench_batched.py --baseline REV [--rounds K] [--modes fast,full] [--threads T]
+    python benchmarks/bench_batched.py --baseline REV [--rounds K] [--modes fast,full]
+                                       [--threads T] [--n N]
     python benchmarks/bench_batched.py --reset [--baseline REV] [--rounds K]
 
 ``--baseline REV`` measures, instead, this tree against the revision ``REV`` (its ``src``
-exported with ``git archive``) side by side: N = 4096, one thread (``--threads``), each mode, in
-alternating child processes (``--rounds`` of each), and prints the medians and their
-ratio with the load average: a before/after figure that holds under load.
+exported with ``git archive``) side by side: N = 4096 (``--n``), one thread
+(``--threads``), each mode, in alternating child processes (``--rounds`` of each), and
+prints the medians and their ratio with the load average: a before/after figure that
+holds under load.
+``--modes env-full,env-fast`` compares the vector environment's step instead (made by
+``gymnasium.make_vec``, its robots on a slow arc, autoresets included).
 ``--reset`` prints only the cost of a new episode per robot in each mode (256 robots,
 one thread, wall and CPU time, medians of five resets in each of ``--rounds`` child
 processes); with ``--baseline REV``, beside revision ``REV``'s, alternating, with the ratio.
@@ -447,9 +453,39 @@ def bytes_per_robot_step(mode: str) -> int:
     return total
 
 
+def env_rate(mode: str, n: int, steps: int = 60, repeats: int = 3) -> tuple[float, float]:
+    """(robot-steps/s, CPU s per robot-step) of the vector environment's ``step`` (made by
+    ``gymnasium.make_vec``, the batched world's ``mode``), medians of ``repeats`` runs of
+    ``steps`` steps; every robot drives the same slow arc (0.1 m/s, 0.3 rad/s), so that
+    the fast mode's robots cross new cells of their grids; episodes end and start again
+    by the environment's autoreset, inside the timing."""
+    import gymnasium
+
+    import auralservo.gym  # noqa: F401  (registers the environment)
+
+    env = gymnasium.make_vec("auralservo/AuralServo-v0", num_envs=n, scenario=SCENARIO,
+                             ranges=RANGES, vectorization_mode="vector_entry_point",
+                             mode=mode)  # fmt: skip
+    env.reset(seed=0)
+    action = np.tile(np.array([0.1, 0.3], dtype=np.float32), (n, 1))
+    for _ in range(3):  # warm: compile
+        env.step(action)
+    rates, cpus = [], []
+    for _ in range(repeats):
+        t, c = time.perf_counter(), time.process_time()
+        for _ in range(steps):
+            env.step(action)
+        rates.append(n * steps / (time.perf_counter() - t))
+        cpus.append((time.process_time() - c) / (n * steps))
+    return statistics.median(rates), statistics.median(cpus)
+
+
 def one_rate(mode: str, threads: int, n: int) -> tuple[float, float]:
-    """(robot-steps/s, CPU s per robot-step) of one mode, as in :func:`main` (quick)."""
+    """(robot-steps/s, CPU s per robot-step) of one mode, as in :func:`main` (quick);
+    ``env-full`` and ``env-fast``: the vector environment's step (:func:`env_rate`)."""
     numba.set_num_threads(threads)
+    if mode.startswith("env-"):
+        return env_rate(mode[4:], n, steps=max(10, min(200, 100_000 // n)))
     world = BatchedWorld(load_scenario(SCENARIO), n, ranges=RANGES, mode=mode)
     world.reset(n)
     law = BatchedServo(ScenarioBuild(world.scenario).servo())
@@ -556,6 +592,7 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3, help="child processes per tree and mode")
     ap.add_argument("--modes", default="fast,full", help="modes for --baseline")
     ap.add_argument("--threads", type=int, default=1, help="numba threads for --baseline")
+    ap.add_argument("--n", type=int, default=4096, help="robots for --baseline")
     ap.add_argument("--reset", action="store_true",
                     help="only the cost of a new episode (with --baseline: beside REV's)")
     ap.add_argument("--rate", nargs=2, metavar=("MODE", "N"), help=argparse.SUPPRESS)
@@ -572,7 +609,7 @@ def main() -> None:
         reset_report(args.baseline, args.rounds, args.modes.split(","))
         return
     if args.baseline:
-        against_baseline(args.baseline, args.rounds, args.modes.split(","),
+        against_baseline(args.baseline, args.rounds, args.modes.split(","), n=args.n,
                          threads=args.threads)
         return
     repeats = 1 if args.quick else 3
@@ -603,6 +640,14 @@ def main() -> None:
                       f"robot-step)")  # fmt: skip
     print(f"load average after the rates: {os.getloadavg()[0]:.2f}")
     numba.set_num_threads(1)
+    print("the vector environment's step (gymnasium.make_vec, one thread; a learner's "
+          "loop without its policy):")
+    for mode in ("full", "fast"):
+        for n in (64, 4096):
+            steps = max(10, min(200, (30_000 if mode == "full" else 300_000) // n))
+            rate, cpu = env_rate(mode, n, steps=steps, repeats=repeats)
+            print(f"  {mode:4s}  N = {n:5d}: {rate:12,.0f} robot-steps/s  (CPU {cpu * 1e9:7.0f}"
+                  f" ns per robot-step)")  # fmt: skip
     print("stages, N = 4096, one thread (thread CPU time per robot-step, best of the repeats):")
     for name, sec in stages(repeats).items():
         print(f"  {name:58s} {sec * 1e9:8.0f} ns")
