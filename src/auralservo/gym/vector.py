@@ -3,8 +3,9 @@
 ``gymnasium.make_vec("auralservo/AuralServo-v0", num_envs=N,
 vectorization_mode="vector_entry_point")`` gives it. Every sub-environment is one robot of
 a :class:`~auralservo.batched.world.BatchedWorld`: the same observations and rewards as
-:class:`~.env.AuralServoEnv` (:mod:`.spaces`), stepped in one compiled call. A robot whose
-episode ended is reset at the next step, whose action it ignores (Gymnasium's
+:class:`~.env.AuralServoEnv` (:mod:`.spaces`' formulas, to rounding), the world stepped
+in one compiled call and the step's outputs computed in another (:mod:`._step_kernel`).
+A robot whose episode ended is reset at the next step, whose action it ignores (Gymnasium's
 ``AutoresetMode.NEXT_STEP``): that step returns its first observation, reward 0 and
 neither terminated nor truncated.
 
