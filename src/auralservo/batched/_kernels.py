@@ -176,7 +176,7 @@ def all_finite(a):  # pragma: no cover - compiled
 
 @njit(cache=True, nogil=True)
 def max_int(a):  # pragma: no cover - compiled
-    """The largest value of the 1-D integer array ``a`` (its first for an empty one: -1)."""
+    """The largest value of the 1-D array ``a`` of non-negative integers (-1 if empty)."""
     m = -1
     for i in range(a.shape[0]):
         m = max(m, a[i])

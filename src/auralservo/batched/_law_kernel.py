@@ -316,7 +316,8 @@ def law_serial(energies, rho_star, e_star, law, out):  # pragma: no cover - comp
 @njit(cache=True, nogil=True)
 def first_bad_desired(rho_star, e_star):  # pragma: no cover - compiled
     """0 if every robot's rho* and E* are finite and > 0, else 1 (an E*) or 2 (a rho*):
-    the check of ``BatchedServo.commands`` in one call (NumPy's took some 40 us a step)."""
+    the check of ``BatchedServo.commands`` in one call (its NumPy form had taken about
+    40 us a call, whatever the number of robots)."""
     for i in range(e_star.shape[0]):
         if not (math.isfinite(e_star[i]) and e_star[i] > 0.0):
             return 1

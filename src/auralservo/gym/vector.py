@@ -130,12 +130,11 @@ class AuralServoVectorEnv(VectorEnv):
         truncated = np.empty(n, dtype=bool)
         distance = np.empty(n)
         bearing = np.empty(n)
+        rc = self.reward_config
         self._n_ended = sk.outcomes_into(
             w.pose, w.source, w.mics.offset, w.status, COLLISION, TIMEOUT, ended, w.steps,
-            w.limit, self.dt,
-            self.desired_distance, self.reward_config.bearing_weight,
-            self.reward_config.wall_penalty, reward, terminated, truncated, distance,
-            bearing)  # fmt: skip
+            w.limit, self.dt, self.desired_distance, rc.bearing_weight, rc.wall_penalty,
+            reward, terminated, truncated, distance, bearing)  # fmt: skip
         info = {"distance": distance, "bearing": bearing, "pose": w.pose.copy()}
         self._autoreset = terminated | truncated
         if self.render_mode is not None and self._trace:
