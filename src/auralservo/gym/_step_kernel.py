@@ -74,7 +74,7 @@ def outcomes_into(pose, source, offset, status, collision, timeout, ended, steps
                   desired_distance, bearing_weight, wall_penalty, reward, terminated,
                   truncated, distance, bearing):  # fmt: skip  # pragma: no cover - compiled
     """Per robot: the ground truth (``BatchedWorld.truth``: distance from the microphone
-    midpoint to the source, bearing in (-pi, pi]), the ends (``status`` equal to
+    midpoint to the source, bearing in [-pi, pi]), the ends (``status`` equal to
     ``collision``: terminated, to ``timeout``: truncated; a robot ``ended`` at the last
     step is starting again: neither) and ``spaces.reward`` (0 for those robots); returns
     how many robots ended."""
