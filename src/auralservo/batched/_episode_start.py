@@ -35,7 +35,7 @@ def start_episodes(starts, sources, headings, height, teach_distance, geom, room
     scalars (the noise floor: the reference power divided by ``noise_div[k]`` = 10^(SNR/10),
     inf for none; the self-noise: the reference times ``self_gain``), E* and, when
     ``tables``, its reflection grid (``grid_out[k]``, ``nx x ny`` nodes, NaN but for the
-    cells its table's poses sample: :func:`._fast_step._fill_cell`) and its table
+    cells its table's poses sample: :func:`._fast_step._fill_cells`) and its table
     (``tab_out[k]``; else both untouched).
 
     ``par_cat``/``par_off``: the rooms' whole engine parameters (scalars and tables)

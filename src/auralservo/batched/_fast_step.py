@@ -5,7 +5,7 @@ engine's images and air absorption (:func:`_means` at one pose, :func:`_parts` i
 part), of the coherent pairs only the room's fixed floor/ceiling pairs
 (:func:`._kernels.vertical_pairs`); the image part but the direct path (the reflections
 and the pairs) sampled per episode on a grid of the room's floor plan
-(:func:`reflection_grid` whole, :func:`_fill_cell` a cell when a microphone first enters
+(:func:`reflection_grid` whole, :func:`_fill_cells` a cell when a microphone first enters
 it) and interpolated bilinearly at each step; the direct path and the tail's scale per
 pose; the covariance relative to the mean interpolated in the direct path's share from a
 per-episode table (:func:`share_table`); the engine's draw.
@@ -357,25 +357,53 @@ def _blend(g00, g01, g10, g11, wx, wy):  # pragma: no cover - compiled
     return (1.0 - wy) * lo + wy * hi
 
 
+#: Length of :func:`_fill_cells`' integer scratch: the two cells' nodes and a partner.
+N_TODO = 10
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _add_unsampled(grid, i, node, todo, n_todo):  # pragma: no cover - compiled
+    """``todo[:n_todo]`` with robot ``i``'s ``node`` appended if it is not sampled yet (NaN)
+    and not listed; returns the new count."""
+    if grid[i, node] == grid[i, node]:
+        return n_todo
+    for k in range(n_todo):
+        if todo[k] == node:
+            return n_todo
+    todo[n_todo] = node
+    return n_todo + 1
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
-def _fill_cell(grid, i, b, nx, ginv, src, fx, fy, height, par, r, acoef, inv_dmax, coh, imt,
-               pairs, npair, coef, kbar):  # fmt: skip  # pragma: no cover - compiled
-    """Robot ``i``'s reflection grid ``grid[i]``: the nodes of the cell ``b`` not sampled
-    yet (NaN) are sampled, two at a time as a pose's two microphones (:func:`_parts`'
-    ``rest`` at each node: :func:`reflection_grid`'s values to float32 rounding)."""
+def _fill_cells(grid, i, b0, b1, nx, ny, ginv, src, fx, fy, height, par, r, acoef, inv_dmax,
+                coh, imt, pairs, npair, coef, kbar, wk, todo
+                ):  # fmt: skip  # pragma: no cover - compiled
+    """Robot ``i``'s reflection grid ``grid[i]``: the nodes of the cells ``b0`` and ``b1``
+    (a pose's two microphones' cells) not sampled yet (NaN) are sampled, two at a time as a
+    pose's two microphones (:func:`_parts`' ``rest`` at each node: :func:`reflection_grid`'s
+    values to float32 rounding). An odd count takes a partner, an unsampled node next to
+    the cell ``b0`` (the one a microphone enters next, most likely), so that no evaluation
+    is spent twice on one node. Scratch: ``wk`` ((4, n) float32), ``todo``
+    (:data:`N_TODO` int64); nothing allocated."""
+    n_todo = 0
+    for b in (b0, b1):
+        for node in (b, b + 1, b + nx, b + nx + 1):
+            n_todo = _add_unsampled(grid, i, node, todo, n_todo)
+    if n_todo == 0:
+        return
+    if n_todo % 2 == 1:  # a partner from the ring of nodes around the cell b0
+        jx = b0 % nx
+        jy = b0 // nx
+        for dy in (0, 1, -1, 2):
+            for dx in (0, 1, -1, 2):
+                ux = jx + dx
+                uy = jy + dy
+                if n_todo % 2 == 1 and 0 <= ux < nx and 0 <= uy < ny:
+                    n_todo = _add_unsampled(grid, i, uy * nx + ux, todo, n_todo)
     ox = par[ek.P_OX]
     oy = par[ek.P_OY]
     hx = 1.0 / ginv[0]
     hy = 1.0 / ginv[1]
-    todo = np.empty(4, dtype=np.int64)
-    n_todo = 0
-    for node in (b, b + 1, b + nx, b + nx + 1):
-        if grid[i, node] != grid[i, node]:  # NaN: not sampled
-            todo[n_todo] = node
-            n_todo += 1
-    if n_todo == 0:
-        return
-    wk = np.empty((4, imt.shape[2]), dtype=np.float32)
     for k in range(0, n_todo, 2):
         na = todo[k]
         nb = todo[min(k + 1, n_todo - 1)]
@@ -411,33 +439,41 @@ _R0, _R1, _RS = 0, CHUNK, 2 * CHUNK
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _hear_gather(m, idx, mic, height, source, fxy, room, rpar, noise, acoef, inv_dmax, imt,
-                 late_ea, grid, nx, ny, ginv, coh, pairs, npair, coef, kbar, sc
+                 late_ea, grid, nx, ny, ginv, coh, pairs, npair, coef, kbar, sc, wk, todo, pend
                  ):  # fmt: skip  # pragma: no cover - compiled
     """The chunk's robots ``idx[:m]`` (microphones ``mic[0:4, k]``, at ``height``): their
     inputs to :func:`_hear_means` into the scratch ``sc`` (``N_HEAR`` rows), one row per
-    quantity: the reflection grids' values (bilinear in their cells, :func:`_cell`; a
-    cell's nodes sampled when first needed, :func:`_fill_cell`) in a loop of their own,
-    so that their cache misses overlap, then the rest; ``sc[_OK + k]`` is 0 when a
-    microphone is outside the zone (``zone_geometry``'s test). ``rpar``: the rooms'
-    scalars; ``late_ea``: ``exp(P_LATEA)`` per room."""
+    quantity: the reflection grids' values (bilinear in their cells, :func:`_cell`) in a
+    loop of their own, so that their cache misses overlap; the cells not sampled yet
+    after it (:func:`_fill_cells`, with the scratch ``wk`` and ``todo``; ``pend``: CHUNK
+    int64, the robots waiting for one), so that the loop stays small; then the rest.
+    ``sc[_OK + k]`` is 0 when a microphone is outside the zone (``zone_geometry``'s
+    test). ``rpar``: the rooms' scalars; ``late_ea``: ``exp(P_LATEA)`` per room."""
     ox = rpar[0, ek.P_OX]  # one zone: every room has the scenario's
     oy = rpar[0, ek.P_OY]
+    n_pend = 0
     for k in range(m):
         i = idx[k]
         b0, wx0, wy0 = _cell(mic[0, k] - ox, mic[1, k] - oy, ginv[0], ginv[1], nx, ny)
         b1, wx1, wy1 = _cell(mic[2, k] - ox, mic[3, k] - oy, ginv[0], ginv[1], nx, ny)
         rest0 = _cell_rest(grid, i, b0, wx0, wy0, nx)
         rest1 = _cell_rest(grid, i, b1, wx1, wy1, nx)
-        if not (rest0 == rest0 and rest1 == rest1):  # a cell not sampled yet (NaN)
-            r = room[i]
-            for b in (b0, b1):
-                _fill_cell(grid, i, b, nx, ginv, source[i], fxy[i, 0], fxy[i, 1], height,
-                           rpar[r], r, acoef, inv_dmax[r], coh, imt, pairs, npair[r], coef,
-                           kbar)  # fmt: skip
-            rest0 = _cell_rest(grid, i, b0, wx0, wy0, nx)
-            rest1 = _cell_rest(grid, i, b1, wx1, wy1, nx)
         sc[_REST0 + k] = rest0
         sc[_REST1 + k] = rest1
+        if not (rest0 == rest0 and rest1 == rest1):  # a cell not sampled yet (NaN)
+            pend[n_pend] = k
+            n_pend += 1
+    for j in range(n_pend):
+        k = pend[j]
+        i = idx[k]
+        r = room[i]
+        b0, wx0, wy0 = _cell(mic[0, k] - ox, mic[1, k] - oy, ginv[0], ginv[1], nx, ny)
+        b1, wx1, wy1 = _cell(mic[2, k] - ox, mic[3, k] - oy, ginv[0], ginv[1], nx, ny)
+        _fill_cells(grid, i, b0, b1, nx, ny, ginv, source[i], fxy[i, 0], fxy[i, 1], height,
+                    rpar[r], r, acoef, inv_dmax[r], coh, imt, pairs, npair[r], coef, kbar, wk,
+                    todo)  # fmt: skip
+        sc[_REST0 + k] = _cell_rest(grid, i, b0, wx0, wy0, nx)
+        sc[_REST1 + k] = _cell_rest(grid, i, b1, wx1, wy1, nx)
     for k in range(m):
         i = idx[k]
         r = room[i]
@@ -640,10 +676,13 @@ def step_means(src, fx, fy, m0x, m0y, m1x, m1y, height, noise, r, rpar, acoef, i
     mic[3, 0] = m1y
     sc = np.empty(N_HEAR)
     res = np.empty(3 * CHUNK)
+    wk = np.empty((4, imt.shape[2]), dtype=np.float32)
+    todo = np.empty(N_TODO, dtype=np.int64)
+    pend = np.empty(1, dtype=np.int64)
     _hear_gather(1, idx, mic, height, src.reshape((1, 3)), np.array([[fx, fy]]), np.full(1, r),
                  rpar, np.full(1, noise), acoef, inv_dmax, imt, late_ea,
                  grid.reshape((1, grid.size)), nx, ny, ginv, coh, pairs, npair, coef, kbar,
-                 sc)  # fmt: skip
+                 sc, wk, todo, pend)  # fmt: skip
     if sc[_OK] != 1.0:
         return ek.MIC_OUTSIDE
     _hear_means(1, sc, height, coef, halvings, res)
@@ -865,8 +904,12 @@ def _chunk_fast(
         heard += 1 if mic[4, k] == _HEARD else 0
     if heard == 0:  # every robot of the chunk has ended its episode or hit a wall
         return
+    wk = np.empty((4, imt.shape[2]), dtype=np.float32)  # the grids' new nodes' scratch
+    todo = np.empty(N_TODO, dtype=np.int64)
+    pend = np.empty(CHUNK, dtype=np.int64)
     _hear_gather(m, idx, mic, height, source, fxy, room, rpar, noise, acoef, inv_dmax, imt,
-                 late_ea, grid, nx, ny, ginv, coh, pairs, npair, coef, kbar, sc)  # fmt: skip
+                 late_ea, grid, nx, ny, ginv, coh, pairs, npair, coef, kbar, sc, wk, todo,
+                 pend)  # fmt: skip
     _hear_means(m, sc, height, coef, halvings, res)
     for k in range(m):
         if mic[4, k] != _HEARD:
@@ -928,5 +971,5 @@ def run_fast_serial(
                     stats, energies, status)  # fmt: skip
 
 
-bk._drop_stale_cache(_means, zone_means, reflection_grid, _fill_cell, step_means, share_table,
+bk._drop_stale_cache(_means, zone_means, reflection_grid, _fill_cells, step_means, share_table,
                      _chunk_fast, run_fast, run_fast_serial)  # fmt: skip
