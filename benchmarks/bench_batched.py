@@ -34,6 +34,8 @@ figures are this machine's at that load.
     python benchmarks/bench_batched.py [--quick]
     python benchmarks/bench_batched.py --baseline REV [--rounds K] [--modes fast,full]
                                        [--threads T] [--n N]
+    python benchmarks/bench_batched.py --baseline REV --in-process [--steps S] [--modes ...]
+                                       [--threads T] [--n N]
     python benchmarks/bench_batched.py --reset [--baseline REV] [--rounds K]
 
 ``--baseline REV`` measures, instead, this tree against the revision ``REV`` (its ``src``
@@ -41,6 +43,11 @@ exported with ``git archive``) side by side: N = 4096 (``--n``), one thread
 (``--threads``), each mode, in alternating child processes (``--rounds`` of each), and
 prints the medians and their ratio with the load average: a before/after figure that
 holds under load.
+With ``--in-process`` both trees run in this process instead (``REV``'s package imported
+as ``auralservo_baseline``), their worlds built from the same seed and stepped
+alternately, ``--steps`` each, the order swapped every step: both see the machine's same
+minutes, which on a shared machine change its speed by up to 1.5x from one process to
+the next. It prints each tree's rate, its median step and the ratio of the total times.
 ``--modes env-full,env-fast`` compares the vector environment's step instead (made by
 ``gymnasium.make_vec``, its robots on a slow arc, autoresets included).
 ``--reset`` prints only the cost of a new episode per robot in each mode (256 robots,
@@ -588,6 +595,87 @@ def against_baseline(rev: str, rounds: int, modes: list[str], n: int = 4096, thr
         print(f"load average at the end {os.getloadavg()[0]:.2f}")
 
 
+def _baseline_package(rev: str, tmp: str) -> str:
+    """The directory in ``tmp`` that holds revision ``rev``'s package as
+    ``auralservo_baseline`` (exported with ``git archive``). Its modules must import one
+    another relatively, else they would import this tree's: refused."""
+    repo = Path(__file__).resolve().parents[1]
+    blob = subprocess.run(["git", "-C", str(repo), "archive", rev, "src/auralservo"], check=True,
+                          capture_output=True).stdout  # fmt: skip
+    tar = Path(tmp) / "pkg.tar"
+    tar.write_bytes(blob)
+    with tarfile.open(tar) as tf:
+        tf.extractall(tmp, filter="data")
+    pkg = Path(tmp) / "auralservo_baseline"
+    (Path(tmp) / "src" / "auralservo").rename(pkg)
+    for f in pkg.rglob("*.py"):
+        for line in f.read_text().splitlines():
+            if line.lstrip().startswith(("from auralservo", "import auralservo")):
+                raise SystemExit(f"--in-process: {rev}'s {f.relative_to(tmp)} imports the "
+                                 f"package absolutely ({line.strip()!r}); use --baseline "
+                                 "without --in-process")  # fmt: skip
+    return tmp
+
+
+def against_baseline_in_process(rev: str, modes: list[str], n: int = 4096, threads: int = 1,
+                                steps: int = 100) -> None:  # fmt: skip
+    """This tree against revision ``rev`` in one process: both worlds built from the same
+    seed and stepped alternately (law and world step, the order swapped every step), so that
+    both run in the machine's same minutes; the median time per robot-step of each and the
+    ratio of their total times (module doc)."""
+    if any(m.startswith("env-") for m in modes):
+        raise SystemExit("--in-process compares the world's modes (fast, full) only")
+    import importlib
+
+    with tempfile.TemporaryDirectory() as tmp:
+        sys.path.insert(0, _baseline_package(rev, tmp))
+        try:
+            base = {k: importlib.import_module(f"auralservo_baseline.{k}")
+                    for k in ("batched", "experiments.schema", "experiments.build")}  # fmt: skip
+        finally:
+            sys.path.remove(tmp)
+        numba.set_num_threads(threads)
+        print(f"{processor()}; N = {n}, {threads} thread(s), {steps} steps each, alternating in "
+              f"one process; load average {os.getloadavg()[0]:.2f} at the start")  # fmt: skip
+        trees = {"this tree": (BatchedWorld, BatchedServo, load_scenario, ScenarioBuild, RUNNING),
+                 f"baseline {rev}": (base["batched"].BatchedWorld, base["batched"].BatchedServo,
+                                     base["experiments.schema"].load_scenario,
+                                     base["experiments.build"].ScenarioBuild,
+                                     base["batched"].RUNNING)}  # fmt: skip
+        for mode in modes:
+            runs = {}
+            for label, (world_cls, law_cls, load, build, running) in trees.items():
+                world = world_cls(load(SCENARIO), n, ranges=RANGES, mode=mode)
+                world.reset(n)
+                law = law_cls(build(world.scenario).servo())
+                cmd = np.zeros((n, 2))
+                for _ in range(3):  # warm: compile, first rooms
+                    law.commands(world.energies, world.desired_energy, out=cmd)
+                    world.step(cmd)
+                runs[label] = (world, law, cmd, running, [])
+            labels = list(runs)
+            for k in range(steps):
+                for label in labels if k % 2 == 0 else labels[::-1]:
+                    world, law, cmd, running, times = runs[label]
+                    done = np.flatnonzero(world.status != running)
+                    if done.size:
+                        world.reset_robots(done)  # not timed
+                    live = int(np.count_nonzero(world.status == running))
+                    t = time.perf_counter()
+                    law.commands(world.energies, world.desired_energy, out=cmd)
+                    world.step(cmd)
+                    times.append(((time.perf_counter() - t), live))
+            total = {}
+            for label, (*_, times) in runs.items():
+                per = [t / live for t, live in times]
+                total[label] = sum(t for t, _ in times) / sum(live for _, live in times)
+                print(f"  {mode:4s} {label:24s} {1 / total[label]:12,.0f} robot-steps/s  "
+                      f"(median step {statistics.median(per) * 1e9:6.0f} ns per robot-step)")
+            new, old = total.values()
+            print(f"  {mode:4s} ratio this / baseline: {old / new:.3f}x")
+        print(f"load average at the end {os.getloadavg()[0]:.2f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer steps and repeats")
@@ -596,6 +684,9 @@ def main() -> None:
     ap.add_argument("--modes", default="fast,full", help="modes for --baseline")
     ap.add_argument("--threads", type=int, default=1, help="numba threads for --baseline")
     ap.add_argument("--n", type=int, default=4096, help="robots for --baseline")
+    ap.add_argument("--in-process", action="store_true",
+                    help="with --baseline: both trees in one process, stepped alternately")
+    ap.add_argument("--steps", type=int, default=100, help="steps of each for --in-process")
     ap.add_argument("--reset", action="store_true",
                     help="only the cost of a new episode (with --baseline: beside REV's)")
     ap.add_argument("--rate", nargs=2, metavar=("MODE", "N"), help=argparse.SUPPRESS)
@@ -610,6 +701,10 @@ def main() -> None:
         return
     if args.reset:
         reset_report(args.baseline, args.rounds, args.modes.split(","))
+        return
+    if args.baseline and args.in_process:
+        against_baseline_in_process(args.baseline, args.modes.split(","), n=args.n,
+                                    threads=args.threads, steps=args.steps)
         return
     if args.baseline:
         against_baseline(args.baseline, args.rounds, args.modes.split(","), n=args.n,
