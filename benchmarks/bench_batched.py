@@ -24,7 +24,10 @@ Prints, in one run:
   stay in cache) against the streaming bandwidth measured by a copy. Each mode's CPU time
   per robot-step is printed as a multiple of them. Beside them, the time of one link of a
   dependent multiply-then-add chain: the machine's speed on serial code, for comparing the
-  figures of two machines (the processor's name heads the output).
+  figures of two machines (the processor's name heads the output), and the second
+  thread's speed-up on the floor's kernel (throughput-bound) and on such chains
+  (latency-bound): about 2x on both when the two threads have a core each, well under 2x
+  on the first when they share one.
 The scene is the positioning scenario's room (8 x 6 x 3 m, RT60 0.58 s, image order 3 and
 the diffuse tail, a loudspeaker source), starts drawn in front of the source so that most
 episodes run their 800 steps. Medians of the repeats; ended robots are reset outside the
@@ -72,7 +75,7 @@ from pathlib import Path
 
 import numba
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from auralservo.acoustics import _energy_kernels as ek
 from auralservo.batched import RUNNING, BatchedServo, BatchedWorld
@@ -439,6 +442,52 @@ def latency(n: int = 50_000_000) -> float:
     return best / n
 
 
+@njit(parallel=True)
+def _floor_parallel(pos, img, out, reps):  # pragma: no cover - compiled
+    """:func:`_floor_kernel` over the threads."""
+    for _ in range(reps):
+        for i in prange(pos.shape[0]):
+            a, b = _floor_rows(pos[i, 0], pos[i, 1], pos[i, 2], pos[i, 3], pos[i, 4], pos[i, 5],
+                               img)  # fmt: skip
+            out[i, 0] = a
+            out[i, 1] = b
+
+
+@njit(parallel=True)
+def _chains(x, n):  # pragma: no cover - compiled
+    """:func:`_chain` once per entry of ``x``, over the threads."""
+    for i in prange(x.size):
+        x[i] = _chain(n)
+
+
+def second_thread() -> tuple[float, float]:
+    """The second thread's speed-up (wall time, 1 thread over 2) on the image sums' floor
+    (vector square roots and divisions: throughput-bound) and on dependent multiply-add
+    chains (latency-bound), best of 3 each. Two full cores give about 2x on both; two
+    hyperthreads of one core share its vector and division units and give well under 2x
+    on the first."""
+    rng = np.random.default_rng(0)
+    pos = rng.uniform(0.5, 2.5, size=(4096, 6))
+    img = rng.uniform(-10, 10, size=(4, 63))
+    img[3] = 1.0
+    out = np.zeros((4096, 2))
+    x = np.zeros(64)
+    jobs = ((_floor_parallel, (pos, img, out, 40)), (_chains, (x, 2_000_000)))
+    before = numba.get_num_threads()
+    gains = []
+    for f, args in jobs:
+        f(*args[:-1], 1)  # compile
+        best = {}
+        for threads in (1, 2, 1, 2, 1, 2):
+            numba.set_num_threads(threads)
+            t = time.perf_counter()
+            f(*args)
+            best[threads] = min(best.get(threads, math.inf), time.perf_counter() - t)
+        gains.append(best[1] / best[2])
+    numba.set_num_threads(before)
+    return gains[0], gains[1]
+
+
 def bandwidth() -> float:
     """Streaming bandwidth (bytes/s) of a 64 MB copy, read + write, best of 5."""
     a = np.ones(8 << 20)
@@ -755,6 +804,11 @@ def main() -> None:
           f"arithmetic floor (126 sqrt + div per robot, vectorized, float64) {f64 * 1e9:.0f} ns "
           f"per robot-step; memory: streaming copy {bw / 1e9:.1f} GB/s; serial code: "
           f"{latency() * 1e9:.2f} ns per link of a dependent multiply-add chain")  # fmt: skip
+    if (os.cpu_count() or 1) >= 2:
+        vec, chain = second_thread()
+        print(f"the second thread's speed-up on the same kernels: the image sums' floor "
+              f"(vector sqrt + div) {vec:.2f}x, dependent multiply-add chains {chain:.2f}x "
+              f"(two full cores: about 2x on both)")  # fmt: skip
     for mode in ("full", "fast"):
         b = bytes_per_robot_step(mode)
         for t_, m_, n, _rate, cpu in rows:
