@@ -8,8 +8,9 @@ OUT ?= out/demo
 .PHONY: demo test lint bench clean system-deps
 
 # Debian packages for live audio: PortAudio for sounddevice, and the PulseAudio server and
-# ALSA plugin that the live-audio tests play through. Installed only when missing.
-DEB_PACKAGES := pulseaudio pulseaudio-utils libasound2-plugins libportaudio2
+# ALSA plugin that the live-audio tests play through; GNU OpenMP for numba's OpenMP
+# threading layer (the batched world's first choice). Installed only when missing.
+DEB_PACKAGES := pulseaudio pulseaudio-utils libasound2-plugins libportaudio2 libgomp1
 
 system-deps:
 	@missing=""; for p in $(DEB_PACKAGES); do \

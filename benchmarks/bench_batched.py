@@ -761,7 +761,8 @@ def main() -> None:
         return
     repeats = 1 if args.quick else 3
     print(f"{processor()}; numba {numba.__version__}, threading layer requested "
-          f"{numba.config.THREADING_LAYER}, OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY')}, "
+          f"{numba.config.THREADING_LAYER} ({', '.join(numba.config.THREADING_LAYER_PRIORITY)}), "
+          f"OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY')}, "
           f"cores {os.cpu_count()}, load average {os.getloadavg()[0]:.2f}")  # fmt: skip
     sc = load_scenario(SCENARIO)
     law = None

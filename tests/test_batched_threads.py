@@ -1,0 +1,98 @@
+"""The batched world on two threads: the same numbers as on one, through numba's OpenMP
+threading layer, which importing ``auralservo.batched`` asks for (README, Threads).
+
+Each check runs in a child process, so that the threading layer it starts is its own."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+WORLD = r"""
+import json, sys
+import numpy as np
+import numba
+from auralservo.batched import BatchedServo, BatchedWorld
+from auralservo.experiments.build import ScenarioBuild
+from auralservo.experiments.schema import load_scenario
+
+mode, n = sys.argv[1], int(sys.argv[2])
+ranges = {"start_x": (1.0, 7.0), "start_y": (1.0, 5.0), "start_theta": (-3.1, 3.1)}
+runs = {}
+for threads in (1, 2):
+    numba.set_num_threads(threads)
+    world = BatchedWorld(load_scenario("paper-positioning"), n, ranges=ranges, mode=mode)
+    world.reset(7)
+    law = BatchedServo(ScenarioBuild(world.scenario).servo())
+    cmd = np.zeros((n, 2))
+    ended = 0
+    for _ in range(25):
+        law.commands(world.energies, world.desired_energy, out=cmd)
+        cmd *= 3.0  # fast enough that some robots reach a wall
+        world.step(cmd)
+        done = np.flatnonzero(world.status != 0)
+        ended += done.size
+        if done.size:
+            world.reset_robots(done)
+    runs[threads] = {"pose": world.pose.tolist(), "energies": world.energies.tolist(),
+                     "status": world.status.tolist(), "steps": world.steps.tolist(),
+                     "ended": ended}
+print(json.dumps({"layer": numba.threading_layer(), "runs": runs}))
+"""
+
+LAYER = r"""
+import json
+import numba
+import numpy as np
+import auralservo.batched  # noqa: F401
+from numba import njit, prange
+
+@njit(parallel=True)
+def twice(x):
+    for i in prange(x.size):
+        x[i] *= 2.0
+
+numba.set_num_threads(2)
+x = np.ones(64)
+twice(x)
+print(json.dumps({"layer": numba.threading_layer(), "sum": float(x.sum()),
+                  "priority": list(numba.config.THREADING_LAYER_PRIORITY)}))
+"""
+
+
+def _child(script: str, *args: str, **env: str) -> dict:
+    full = dict(os.environ, NUMBA_NUM_THREADS="2")
+    full.pop("NUMBA_THREADING_LAYER", None)
+    full.update(env)
+    out = subprocess.run([sys.executable, "-c", script, *args], check=True, capture_output=True,
+                         text=True, env=full, timeout=900).stdout  # fmt: skip
+    return json.loads(out.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("mode", ["fast", "full"])
+def test_two_threads_give_the_one_thread_numbers_through_openmp(mode):
+    """Chunks are independent: two threads give the same bits as one, wall hits and new
+    episodes included (130 robots: two full chunks and a partial one)."""
+    got = _child(WORLD, mode, "130")
+    assert got["layer"] == "omp"
+    one, two = got["runs"]["1"], got["runs"]["2"]
+    assert max(two["steps"]) > 0
+    assert two["ended"] > 0  # some robots hit a wall and started a new episode
+    for key in ("pose", "energies", "status", "steps", "ended"):
+        np.testing.assert_array_equal(np.array(two[key], dtype=float),
+                                      np.array(one[key], dtype=float), err_msg=key)  # fmt: skip
+
+
+def test_a_chosen_threading_layer_is_kept():
+    """``NUMBA_THREADING_LAYER`` wins over the package's preference."""
+    got = _child(LAYER, NUMBA_THREADING_LAYER="workqueue")
+    assert got["layer"] == "workqueue"
+    assert got["sum"] == 128.0
+    default = _child(LAYER)
+    assert default["layer"] == "omp"
+    assert default["priority"][0] == "omp"
