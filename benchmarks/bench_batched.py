@@ -399,26 +399,44 @@ def _floor_rows(ax, ay, az, bx, by, bz, img):  # pragma: no cover - compiled
     return acc0, acc1
 
 
+@njit(inline="always")
+def _floor_robot(i, pos, img, out):  # pragma: no cover - compiled
+    """Robot ``i``'s image sums (:func:`_floor_rows`) into ``out[i]``."""
+    a, b = _floor_rows(pos[i, 0], pos[i, 1], pos[i, 2], pos[i, 3], pos[i, 4], pos[i, 5], img)
+    out[i, 0] = a
+    out[i, 1] = b
+
+
 @njit
 def _floor_kernel(pos, img, out, reps):  # pragma: no cover - compiled
     """The image sums' irreducible work: per robot, 2 mics x 63 images, sqrt + division."""
     for _ in range(reps):
         for i in range(pos.shape[0]):
-            a, b = _floor_rows(pos[i, 0], pos[i, 1], pos[i, 2], pos[i, 3], pos[i, 4], pos[i, 5],
-                               img)  # fmt: skip
-            out[i, 0] = a
-            out[i, 1] = b
+            _floor_robot(i, pos, img, out)
+
+
+@njit(parallel=True)
+def _floor_parallel(pos, img, out, reps):  # pragma: no cover - compiled
+    """:func:`_floor_kernel` over the threads."""
+    for _ in range(reps):
+        for i in prange(pos.shape[0]):
+            _floor_robot(i, pos, img, out)
+
+
+def _floor_inputs(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The floor kernel's robots (two microphone positions each), 63 image points with
+    unit weights and its output, seeded."""
+    rng = np.random.default_rng(0)
+    pos = rng.uniform(0.5, 2.5, size=(n, 6))
+    img = rng.uniform(-10, 10, size=(4, 63))
+    img[3] = 1.0
+    return pos, img, np.zeros((n, 2))
 
 
 def floors(n: int, repeats: int) -> float:
     """Thread CPU seconds per robot of the floor kernel in float64 (one thread, as the
     stages are timed)."""
-    rng = np.random.default_rng(0)
-    pos = rng.uniform(0.5, 2.5, size=(n, 6))
-    img = rng.uniform(-10, 10, size=(4, 63))
-    img[3] = 1.0
-    out = np.zeros((n, 2))
-    return _cpu(_floor_kernel, pos, img, out, reps=20, n=n, repeats=max(3, repeats))
+    return _cpu(_floor_kernel, *_floor_inputs(n), reps=20, n=n, repeats=max(3, repeats))
 
 
 @njit
@@ -443,17 +461,6 @@ def latency(n: int = 50_000_000) -> float:
 
 
 @njit(parallel=True)
-def _floor_parallel(pos, img, out, reps):  # pragma: no cover - compiled
-    """:func:`_floor_kernel` over the threads."""
-    for _ in range(reps):
-        for i in prange(pos.shape[0]):
-            a, b = _floor_rows(pos[i, 0], pos[i, 1], pos[i, 2], pos[i, 3], pos[i, 4], pos[i, 5],
-                               img)  # fmt: skip
-            out[i, 0] = a
-            out[i, 1] = b
-
-
-@njit(parallel=True)
 def _chains(x, n):  # pragma: no cover - compiled
     """:func:`_chain` once per entry of ``x``, over the threads."""
     for i in prange(x.size):
@@ -466,13 +473,8 @@ def second_thread() -> tuple[float, float]:
     chains (latency-bound), best of 3 each. Two full cores give about 2x on both; two
     hyperthreads of one core share its vector and division units and give well under 2x
     on the first."""
-    rng = np.random.default_rng(0)
-    pos = rng.uniform(0.5, 2.5, size=(4096, 6))
-    img = rng.uniform(-10, 10, size=(4, 63))
-    img[3] = 1.0
-    out = np.zeros((4096, 2))
     x = np.zeros(64)
-    jobs = ((_floor_parallel, (pos, img, out, 40)), (_chains, (x, 2_000_000)))
+    jobs = ((_floor_parallel, (*_floor_inputs(4096), 40)), (_chains, (x, 2_000_000)))
     before = numba.get_num_threads()
     gains = []
     for f, args in jobs:
@@ -554,8 +556,8 @@ def one_rate(mode: str, threads: int, n: int) -> tuple[float, float]:
     return batched_rate(world, law, steps, 3)
 
 
-def _baseline_tree(rev: str, tmp: str) -> dict[str, str]:
-    """``{label: src directory}`` of this tree and of revision ``rev`` exported to ``tmp``."""
+def _export_src(rev: str, tmp: str) -> Path:
+    """Revision ``rev``'s ``src`` directory, exported to ``tmp`` with ``git archive``."""
     repo = Path(__file__).resolve().parents[1]
     blob = subprocess.run(["git", "-C", str(repo), "archive", rev, "src"], check=True,
                           capture_output=True).stdout  # fmt: skip
@@ -563,7 +565,13 @@ def _baseline_tree(rev: str, tmp: str) -> dict[str, str]:
     tar.write_bytes(blob)
     with tarfile.open(tar) as tf:
         tf.extractall(tmp, filter="data")
-    return {"this tree": str(repo / "src"), f"baseline {rev}": str(Path(tmp) / "src")}
+    return Path(tmp) / "src"
+
+
+def _baseline_tree(rev: str, tmp: str) -> dict[str, str]:
+    """``{label: src directory}`` of this tree and of revision ``rev`` exported to ``tmp``."""
+    here = Path(__file__).resolve().parents[1] / "src"
+    return {"this tree": str(here), f"baseline {rev}": str(_export_src(rev, tmp))}
 
 
 def _child(path: str, *args: str) -> list[float]:
@@ -648,15 +656,8 @@ def _baseline_package(rev: str, tmp: str) -> str:
     """The directory in ``tmp`` that holds revision ``rev``'s package as
     ``auralservo_baseline`` (exported with ``git archive``). Its modules must import one
     another relatively, else they would import this tree's: refused."""
-    repo = Path(__file__).resolve().parents[1]
-    blob = subprocess.run(["git", "-C", str(repo), "archive", rev, "src/auralservo"], check=True,
-                          capture_output=True).stdout  # fmt: skip
-    tar = Path(tmp) / "pkg.tar"
-    tar.write_bytes(blob)
-    with tarfile.open(tar) as tf:
-        tf.extractall(tmp, filter="data")
     pkg = Path(tmp) / "auralservo_baseline"
-    (Path(tmp) / "src" / "auralservo").rename(pkg)
+    (_export_src(rev, tmp) / "auralservo").rename(pkg)
     for f in pkg.rglob("*.py"):
         for line in f.read_text().splitlines():
             if line.lstrip().startswith(("from auralservo", "import auralservo")):
