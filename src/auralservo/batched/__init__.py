@@ -3,9 +3,9 @@
 Importing this package makes numba prefer its OpenMP threading layer, then ``workqueue``
 (then TBB), unless the user chose one (``NUMBA_THREADING_LAYER``), and sets OpenMP's wait
 policy to passive unless set (``OMP_WAIT_POLICY``): spinning worker threads were seen to
-collapse the throughput when the other core is busy. OpenMP's sleeping workers resumed
-faster than ``workqueue``'s on a virtual machine whose idle second core took milliseconds to
-wake (README, Throughput). GNU OpenMP is not fork-safe: a process that has run a batched
+collapse the throughput when the other core is busy. OpenMP's sleeping workers started
+again faster than ``workqueue``'s on a virtual machine where those took milliseconds
+(README, Throughput). GNU OpenMP is not fork-safe: a process that has run a batched
 world on several threads should start its children with ``spawn`` or ``forkserver`` (numba
 ends a forked child that would use it). Set the number of threads with
 ``numba.set_num_threads``; with one thread the world runs on the calling thread and starts

@@ -381,10 +381,10 @@ def _fill_cells(grid, i, b0, b1, nx, ny, ginv, src, fx, fy, height, par, r, acoe
     """Robot ``i``'s reflection grid ``grid[i]``: the nodes of the cells ``b0`` and ``b1``
     (a pose's two microphones' cells) not sampled yet (NaN) are sampled, two at a time as a
     pose's two microphones (:func:`_parts`' ``rest`` at each node: :func:`reflection_grid`'s
-    values to float32 rounding). An odd count takes a partner, an unsampled node next to
-    the cell ``b0`` (the one a microphone enters next, most likely), so that no evaluation
-    is spent twice on one node. Scratch: ``wk`` ((4, n) float32), ``todo``
-    (:data:`N_TODO` int64); nothing allocated."""
+    values to float32 rounding). An odd count takes a partner, an unsampled node of the
+    ring around the cell ``b0``, so that no evaluation is spent twice on one node.
+    Scratch: ``wk`` ((4, n) float32), ``todo`` (:data:`N_TODO` int64); nothing
+    allocated."""
     n_todo = 0
     for b in (b0, b1):
         for node in (b, b + 1, b + nx, b + nx + 1):
