@@ -672,7 +672,8 @@ def against_baseline_in_process(rev: str, modes: list[str], n: int = 4096, threa
     """This tree against revision ``rev`` in one process: both worlds built from the same
     seed and stepped alternately (law and world step, the order swapped every step), so that
     both run in the machine's same minutes; the median time per robot-step of each and the
-    ratio of their total times (module doc)."""
+    ratio of their total times (module doc). Both share the process's numba threading layer
+    (with ``--threads`` above 1, whichever the packages' imports asked for last)."""
     if any(m.startswith("env-") for m in modes):
         raise SystemExit("--in-process compares the world's modes (fast, full) only")
     import importlib
