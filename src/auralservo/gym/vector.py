@@ -120,9 +120,8 @@ class AuralServoVectorEnv(VectorEnv):
         self.world.step(cmd)
         self._command = cmd
         done = np.flatnonzero(ended) if self._n_ended else _NONE
-        if done.size:
+        if done.size:  # their commands are already zero (actions_into)
             self.world.reset_robots(done)
-            cmd[done] = 0.0
         obs = self._observe()
         w = self.world
         reward = np.empty(n)
