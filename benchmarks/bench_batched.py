@@ -202,9 +202,6 @@ def _t_hear(means, mics, height, source, fxy, room, rpar, noise, acoef, inv_dmax
     res = np.zeros(3 * fk.CHUNK)
     idx = np.empty(fk.CHUNK, dtype=np.int64)
     mic = np.empty((4, fk.CHUNK))
-    wk = np.empty((4, imt.shape[2]), dtype=np.float32)
-    todo = np.empty(fk.N_TODO, dtype=np.int64)
-    pend = np.empty(fk.CHUNK, dtype=np.int64)
     s = 0.0
     for _ in range(reps):
         for lo in range(0, n, fk.CHUNK):
@@ -217,7 +214,7 @@ def _t_hear(means, mics, height, source, fxy, room, rpar, noise, acoef, inv_dmax
                 mic[3, k] = mics[lo + k, 4]
             fk._hear_gather(m, idx, mic, height, source, fxy, room, rpar, noise, acoef, inv_dmax,
                             imt, late_ea, grid, nx, ny, ginv, coh, pairs, npair, coef, kbar,
-                            sc, wk, todo, pend)  # fmt: skip
+                            sc)  # fmt: skip
             if means:
                 fk._hear_means(m, sc, height, coef, halvings, res)
             s += res[0] + sc[0]

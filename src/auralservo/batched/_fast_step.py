@@ -439,14 +439,14 @@ _R0, _R1, _RS = 0, CHUNK, 2 * CHUNK
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _hear_gather(m, idx, mic, height, source, fxy, room, rpar, noise, acoef, inv_dmax, imt,
-                 late_ea, grid, nx, ny, ginv, coh, pairs, npair, coef, kbar, sc, wk, todo, pend
+                 late_ea, grid, nx, ny, ginv, coh, pairs, npair, coef, kbar, sc
                  ):  # fmt: skip  # pragma: no cover - compiled
     """The chunk's robots ``idx[:m]`` (microphones ``mic[0:4, k]``, at ``height``): their
     inputs to :func:`_hear_means` into the scratch ``sc`` (``N_HEAR`` rows), one row per
     quantity: the reflection grids' values (bilinear in their cells, :func:`_cell`) in a
-    loop of their own, so that their cache misses overlap; the cells not sampled yet
-    after it (:func:`_fill_cells`, with the scratch ``wk`` and ``todo``; ``pend``: CHUNK
-    int64, the robots waiting for one), so that the loop stays small; then the rest.
+    loop of their own, so that their cache misses overlap; the cells not sampled yet (a
+    NaN value) after it (:func:`_fill_cells`, its scratch allocated once for the chunk,
+    only when a cell waits), so that the loop stays small; then the rest.
     ``sc[_OK + k]`` is 0 when a microphone is outside the zone (``zone_geometry``'s
     test). ``rpar``: the rooms' scalars; ``late_ea``: ``exp(P_LATEA)`` per room."""
     ox = rpar[0, ek.P_OX]  # one zone: every room has the scenario's
@@ -460,20 +460,22 @@ def _hear_gather(m, idx, mic, height, source, fxy, room, rpar, noise, acoef, inv
         rest1 = _cell_rest(grid, i, b1, wx1, wy1, nx)
         sc[_REST0 + k] = rest0
         sc[_REST1 + k] = rest1
-        if not (rest0 == rest0 and rest1 == rest1):  # a cell not sampled yet (NaN)
-            pend[n_pend] = k
-            n_pend += 1
-    for j in range(n_pend):
-        k = pend[j]
-        i = idx[k]
-        r = room[i]
-        b0, wx0, wy0 = _cell(mic[0, k] - ox, mic[1, k] - oy, ginv[0], ginv[1], nx, ny)
-        b1, wx1, wy1 = _cell(mic[2, k] - ox, mic[3, k] - oy, ginv[0], ginv[1], nx, ny)
-        _fill_cells(grid, i, b0, b1, nx, ny, ginv, source[i], fxy[i, 0], fxy[i, 1], height,
-                    rpar[r], r, acoef, inv_dmax[r], coh, imt, pairs, npair[r], coef, kbar, wk,
-                    todo)  # fmt: skip
-        sc[_REST0 + k] = _cell_rest(grid, i, b0, wx0, wy0, nx)
-        sc[_REST1 + k] = _cell_rest(grid, i, b1, wx1, wy1, nx)
+        n_pend += 0 if rest0 == rest0 and rest1 == rest1 else 1  # NaN: a cell not sampled
+    if n_pend > 0:
+        wk = np.empty((4, imt.shape[2]), dtype=np.float32)
+        todo = np.empty(N_TODO, dtype=np.int64)
+        for k in range(m):
+            if sc[_REST0 + k] == sc[_REST0 + k] and sc[_REST1 + k] == sc[_REST1 + k]:
+                continue
+            i = idx[k]
+            r = room[i]
+            b0, wx0, wy0 = _cell(mic[0, k] - ox, mic[1, k] - oy, ginv[0], ginv[1], nx, ny)
+            b1, wx1, wy1 = _cell(mic[2, k] - ox, mic[3, k] - oy, ginv[0], ginv[1], nx, ny)
+            _fill_cells(grid, i, b0, b1, nx, ny, ginv, source[i], fxy[i, 0], fxy[i, 1],
+                        height, rpar[r], r, acoef, inv_dmax[r], coh, imt, pairs, npair[r],
+                        coef, kbar, wk, todo)  # fmt: skip
+            sc[_REST0 + k] = _cell_rest(grid, i, b0, wx0, wy0, nx)
+            sc[_REST1 + k] = _cell_rest(grid, i, b1, wx1, wy1, nx)
     for k in range(m):
         i = idx[k]
         r = room[i]
@@ -676,13 +678,10 @@ def step_means(src, fx, fy, m0x, m0y, m1x, m1y, height, noise, r, rpar, acoef, i
     mic[3, 0] = m1y
     sc = np.empty(N_HEAR)
     res = np.empty(3 * CHUNK)
-    wk = np.empty((4, imt.shape[2]), dtype=np.float32)
-    todo = np.empty(N_TODO, dtype=np.int64)
-    pend = np.empty(1, dtype=np.int64)
     _hear_gather(1, idx, mic, height, src.reshape((1, 3)), np.array([[fx, fy]]), np.full(1, r),
                  rpar, np.full(1, noise), acoef, inv_dmax, imt, late_ea,
                  grid.reshape((1, grid.size)), nx, ny, ginv, coh, pairs, npair, coef, kbar,
-                 sc, wk, todo, pend)  # fmt: skip
+                 sc)  # fmt: skip
     if sc[_OK] != 1.0:
         return ek.MIC_OUTSIDE
     _hear_means(1, sc, height, coef, halvings, res)
@@ -904,12 +903,8 @@ def _chunk_fast(
         heard += 1 if mic[4, k] == _HEARD else 0
     if heard == 0:  # every robot of the chunk has ended its episode or hit a wall
         return
-    wk = np.empty((4, imt.shape[2]), dtype=np.float32)  # the grids' new nodes' scratch
-    todo = np.empty(N_TODO, dtype=np.int64)
-    pend = np.empty(CHUNK, dtype=np.int64)
     _hear_gather(m, idx, mic, height, source, fxy, room, rpar, noise, acoef, inv_dmax, imt,
-                 late_ea, grid, nx, ny, ginv, coh, pairs, npair, coef, kbar, sc, wk, todo,
-                 pend)  # fmt: skip
+                 late_ea, grid, nx, ny, ginv, coh, pairs, npair, coef, kbar, sc)  # fmt: skip
     _hear_means(m, sc, height, coef, halvings, res)
     for k in range(m):
         if mic[4, k] != _HEARD:
