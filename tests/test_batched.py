@@ -71,6 +71,56 @@ def test_one_batched_robot_follows_the_scalar_worlds_trajectory_from_the_same_se
     np.testing.assert_allclose(energies[:k, 1], run.e_right, rtol=1e-12)
 
 
+def _batched_run_with_sources(world: BatchedWorld, law: BatchedServo):
+    poses, energies, sources = [world.pose[0].copy()], [world.energies[0].copy()], []
+    sources.append(world.source[0, :2].copy())
+    while True:
+        st = world.step(law.commands(world.energies, world.desired_energy))
+        poses.append(world.pose[0].copy())
+        energies.append(world.energies[0].copy())
+        sources.append(world.source[0, :2].copy())
+        if st.status[0] != RUNNING:
+            return np.array(poses), np.array(energies), np.array(sources)
+
+
+@pytest.mark.parametrize("name", ["paper-following", "hall-following"])
+def test_one_batched_robot_follows_a_moving_source_as_the_scalar_world_does(name):
+    # the paper's following task (Fig. 7) and a looping walk in a hall, in the full mode
+    scenario = load_scenario(name)
+    world = BatchedWorld(scenario, 1)
+    world.reset(5)
+    law = BatchedServo(ScenarioBuild(world.scenario).servo())
+    poses, energies, sources = _batched_run_with_sources(world, law)
+    run, _ = _scalar_run(scenario, world, "ratio")
+    k = len(run.t)
+    assert world.status[0] == TIMEOUT and poses.shape[0] == k + 1
+    assert np.ptp(run.source[:, 0]) > 4.0  # the source walked across the room
+    np.testing.assert_array_equal(sources[:k], run.source)
+    np.testing.assert_allclose(poses[:k], run.pose, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(energies[:k, 0], run.e_left, rtol=1e-12)
+    np.testing.assert_allclose(energies[:k, 1], run.e_right, rtol=1e-12)
+    # the ground truth is taken to the moving source
+    truth = world.truth()
+    mid = poses[-1, :2] + world.mics.offset * np.array([np.cos(poses[-1, 2]),
+                                                         np.sin(poses[-1, 2])])  # fmt: skip
+    assert truth["distance"][0] == pytest.approx(np.hypot(*(sources[-1] - mid)), abs=1e-12)
+
+
+def test_each_robot_hears_the_moving_source_at_its_own_episodes_time():
+    world = BatchedWorld("paper-following", 3)
+    world.reset(1)
+    law = BatchedServo(ScenarioBuild(world.scenario).servo())
+    for _ in range(150):  # 7.5 s: the source set off at 5 s
+        world.step(law.commands(world.energies, world.desired_energy))
+    world.reset_robots(np.array([1]))  # robot 1 begins again: its source too
+    world.step(law.commands(world.energies, world.desired_energy))
+    path = world._path
+    np.testing.assert_array_equal(world.source[[0, 2], :2], path[[151, 151], :2])
+    np.testing.assert_array_equal(world.source[1, :2], path[1, :2])
+    assert world.source[0, 0] > world.source[1, 0] + 0.3  # 2.5 s at 0.15 m/s apart
+    assert world.steps.tolist() == [151, 1, 151]
+
+
 def test_one_batched_robot_hits_the_wall_where_the_scalar_world_does():
     scenario = load_scenario("paper-positioning")
     # facing away from the source, towards the near wall: the law drives into it
@@ -309,7 +359,19 @@ def test_bad_input_is_refused_with_a_clear_error():
     with pytest.raises(ValueError, match="one zone"):
         BatchedWorld("freefield", 1)
     with pytest.raises(ValueError, match="static source"):
-        BatchedWorld("paper-following", 1)
+        BatchedWorld("paper-following", 1, mode="fast")
+    with pytest.raises(ValueError, match="moving source"):
+        BatchedWorld("paper-following", 1, ranges={"source_x": (1.0, 2.0)})
+    with pytest.raises(ValueError, match="gates it"):
+        BatchedWorld("intermittent-following", 1)
+    with pytest.raises(ValueError, match="needs engine"):
+        BatchedWorld("paper-quadrotor", 1)  # a non-stationary signal: no energy engine
+    following = BatchedWorld("paper-following", 1)
+    following.reset(0)
+    ep = following.episodes[0]
+    with pytest.raises(ValueError, match="trajectory"):
+        following.reset_robots([0], [Episode(ep.start, (2.0, 3.0), ep.heading, ep.rt60,
+                                             ep.snr_db)])  # fmt: skip
     with pytest.raises(ValueError, match="unknown key"):
         EpisodeRanges({"start_z": (0, 1)})
     with pytest.raises(ValueError, match="low <= high"):

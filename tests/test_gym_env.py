@@ -214,3 +214,27 @@ def test_any_scenario_file_defines_episodes_moving_sources_and_zones_included(na
     if moves:
         with pytest.raises(ValueError, match="moving source"):
             AuralServoEnv(name, ranges={"source_x": (1.0, 2.0)})
+
+
+def test_the_vector_environment_follows_a_moving_source_in_the_full_mode():
+    venv = gymnasium.make_vec(ag.ENV_ID, num_envs=3, vectorization_mode="vector_entry_point",
+                              scenario="paper-following",
+                              ranges={"start_y": (2.6, 3.4)})  # fmt: skip
+    obs, info = venv.reset(seed=3)
+    first = info["source"].copy()
+    np.testing.assert_array_equal(first, np.tile([1.5, 3.0], (3, 1)))  # the line's start
+    seen = {}
+    for k in range(1, 141):  # 7 s: the source sets off at 5 s, at 0.15 m/s
+        obs, r, terminated, truncated, info = venv.step(np.zeros((3, 2)))
+        if k in (100, 140):
+            seen[k] = info["distance"].copy()  # t = 5 s and 7 s
+    assert venv.observation_space.contains(obs) and np.isfinite(r).all()
+    np.testing.assert_allclose(info["source"][:, 0], 1.5 + 0.15 * 2.0, atol=1e-12)
+    np.testing.assert_array_equal(info["source"][:, 1], 3.0)
+    # standing still while the source walks 0.3 m away: the distance grows by nearly that
+    grew = seen[140] - seen[100]
+    assert ((grew > 0.2) & (grew < 0.3 + 1e-9)).all()
+    with pytest.raises(ValueError, match="static source"):
+        AuralServoVectorEnv(2, "paper-following", mode="fast")
+    with pytest.raises(ValueError, match="moving source"):
+        AuralServoVectorEnv(2, "paper-following", ranges={"source_heading": (0.0, 1.0)})

@@ -254,6 +254,17 @@ def _hear(i, m, source, fxy, par, air, coh, img, g, wbv, kern, normals, cursor, 
 
 
 @njit(cache=True, nogil=True, inline="always")
+def _follow(i, steps, path, source, fxy):  # pragma: no cover - compiled
+    """A moving source: robot ``i``'s source where ``path`` puts it at the robot's step
+    (``path[k]``: x, y and the cosine and sine of the heading at time k dt)."""
+    k = steps[i]
+    source[i, 0] = path[k, 0]
+    source[i, 1] = path[k, 1]
+    fxy[i, 0] = path[k, 2]
+    fxy[i, 1] = path[k, 3]
+
+
+@njit(cache=True, nogil=True, inline="always")
 def _walls(i, x, y, m, box, ring, room, energies, status):  # pragma: no cover - compiled
     """Whether robot ``i`` (axle at ``x, y``, microphones ``m``: :func:`_mics`) is inside
     its room's workspace; if not, its energies are NaN and its status COLLISION."""
@@ -351,12 +362,13 @@ def _move_fast(i, command, dt, steps, pose, geom, box, ring, room, energies, sta
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _chunk(
-    ch, n, which, moving, command, dt, limit, steps, pose, source, fxy, geom, box, ring, room,
-    par, img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all, air_off, coh, kern, order,
-    normals, cursor, stats, energies, status,
+    ch, n, which, moving, command, dt, limit, steps, pose, source, fxy, path, geom, box, ring,
+    room, par, img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all, air_off, coh, kern,
+    order, normals, cursor, stats, energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Chunk ``ch`` of :data:`CHUNK` robots (full model): each moves (if ``moving``) and
-    hears; ``which`` (when not ``moving``): the robots to hear, ``n`` of them."""
+    hears; ``which`` (when not ``moving``): the robots to hear, ``n`` of them. A non-empty
+    ``path`` moves each robot's source with its step (:func:`_follow`)."""
     fs, iscr = _scratch(img_off, wbv_off)
     # the room's tables, sliced again only when the next robot's room differs (a slice is
     # a new array: its reference count taken and dropped)
@@ -365,12 +377,15 @@ def _chunk(
     img = img_all[img_off[r] : img_off[r + 1]]
     g = g_all[g_off[r] : g_off[r + 1]]
     wbv = wbv_all[wbv_off[r] : wbv_off[r + 1]]
+    follows = path.shape[0] > 0
     for k in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
         if moving:
             i = k
             if status[i] != RUNNING:
                 continue  # an episode that ended: left as it is until it is reset
             ok, m = _move(i, command, dt, steps, pose, geom, box, ring, room, energies, status)
+            if follows:  # before the wall check: a robot in a wall still has its truth
+                _follow(i, steps, path, source, fxy)
             if not ok:
                 continue
         else:
@@ -390,8 +405,8 @@ def _chunk(
 
 @njit(cache=True, parallel=True, nogil=True, error_model="numpy")
 def run(
-    n, which, moving, command, dt, limit, steps, pose, source, fxy, geom, box, ring, room, par,
-    img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all, air_off, coh, kern, order,
+    n, which, moving, command, dt, limit, steps, pose, source, fxy, path, geom, box, ring, room,
+    par, img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all, air_off, coh, kern, order,
     normals, cursor, stats, energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
     """One control period for every robot (full model; ``moving``), or the first window
@@ -399,25 +414,27 @@ def run(
 
     Moving: robots whose ``status`` is not RUNNING are skipped; ``status`` gets RUNNING,
     COLLISION (the pose left the workspace: energies NaN, no draw) or TIMEOUT (``steps``
-    reached ``limit``); ``steps`` counts each robot's steps. ``geom`` is (offset D_x,
-    spacing d, microphone height); ``box[room]`` the workspace of a room.
+    reached ``limit``); ``steps`` counts each robot's steps. ``path`` (``limit + 1`` rows,
+    or none for static sources): a moving source's place at each step (:func:`_follow`).
+    ``geom`` is (offset D_x, spacing d, microphone height); ``box[room]`` the workspace of
+    a room.
     """
     for ch in prange((n + CHUNK - 1) // CHUNK):
-        _chunk(ch, n, which, moving, command, dt, limit, steps, pose, source, fxy, geom, box,
-               ring, room, par, img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all,
+        _chunk(ch, n, which, moving, command, dt, limit, steps, pose, source, fxy, path, geom,
+               box, ring, room, par, img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all,
                air_off, coh, kern, order, normals, cursor, stats, energies, status)  # fmt: skip
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def run_serial(
-    n, which, moving, command, dt, limit, steps, pose, source, fxy, geom, box, ring, room, par,
-    img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all, air_off, coh, kern, order,
+    n, which, moving, command, dt, limit, steps, pose, source, fxy, path, geom, box, ring, room,
+    par, img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all, air_off, coh, kern, order,
     normals, cursor, stats, energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
     """:func:`run` on the calling thread (one thread: no hand-over to a worker)."""
     for ch in range((n + CHUNK - 1) // CHUNK):
-        _chunk(ch, n, which, moving, command, dt, limit, steps, pose, source, fxy, geom, box,
-               ring, room, par, img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all,
+        _chunk(ch, n, which, moving, command, dt, limit, steps, pose, source, fxy, path, geom,
+               box, ring, room, par, img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all,
                air_off, coh, kern, order, normals, cursor, stats, energies, status)  # fmt: skip
 
 
@@ -447,4 +464,5 @@ def _drop_stale_cache(*dispatchers) -> None:
             pass
 
 
-_drop_stale_cache(_scratch, _walls, _heard, _hear, _move, _move_fast, _chunk, run, run_serial)
+_drop_stale_cache(_scratch, _follow, _walls, _heard, _hear, _move, _move_fast, _chunk, run,
+                  run_serial)

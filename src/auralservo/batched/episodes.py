@@ -19,8 +19,8 @@ from ..experiments.schema import Scenario
 from ..simulation.driver import teach_pose
 from ..simulation.robot import Unicycle
 
-__all__ = ["Episode", "EpisodeRanges", "RANGE_KEYS", "base_episode", "moving_source",
-           "scenario_for", "screen", "validity"]  # fmt: skip
+__all__ = ["Episode", "EpisodeRanges", "RANGE_KEYS", "base_episode", "check_ranges",
+           "moving_source", "scenario_for", "screen", "validity"]  # fmt: skip
 
 #: What a range may be declared for (bounds in m, rad, s and dB).
 RANGE_KEYS = (
@@ -128,6 +128,18 @@ class EpisodeRanges:
 def moving_source(scenario: Scenario) -> bool:
     """Whether the scenario's source moves (any trajectory but ``static``)."""
     return scenario["source"]["trajectory"].get("kind") != "static"
+
+
+def check_ranges(scenario: Scenario, ranges: EpisodeRanges) -> None:
+    """ValueError where ``ranges`` draw what the scenario fixes: a moving source's position
+    or heading (its trajectory holds them), or one RT60 for several zones (or none)."""
+    bounds = ranges.bounds
+    if moving_source(scenario) and any(k.startswith("source") for k in bounds):
+        raise ValueError(f"scenario {scenario.name!r} has a moving source: its ranges "
+                         "cannot draw the source's position or heading")  # fmt: skip
+    if len(scenario["environment"]["zones"]) != 1 and "rt60" in bounds:
+        raise ValueError(f"scenario {scenario.name!r} has several zones (or none): its "
+                         "ranges cannot draw one RT60")  # fmt: skip
 
 
 def base_episode(scenario: Scenario, allow_moving: bool = False) -> Episode:

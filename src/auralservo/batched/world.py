@@ -34,6 +34,13 @@ Modes:
 With one numba thread the compiled loops run on the calling thread; with more, in
 parallel over chunks of robots.
 
+Sources: static, or moving along the scenario's trajectory in the full mode (the paper's
+following task, Fig. 7). A moving source's place and heading are tabulated once, at each
+step's time k dt, and each robot hears it where its own step puts it (its episode's
+clock), as the scalar world does; its episodes draw no source position. The fast mode
+needs a static source (its grid is sampled for one). A gated source (``source.gate``) is
+refused: the batched world hears the source at all times.
+
 Rooms: RT60 draws are rounded to a grid (``EpisodeRanges.rt60_step``) and one engine is
 built per grid value, on the first episode that needs it.
 """
@@ -60,6 +67,8 @@ from .episodes import (
     Episode,
     EpisodeRanges,
     base_episode,
+    check_ranges,
+    moving_source,
     scenario_for,
     screen,
     validity,
@@ -129,7 +138,8 @@ class BatchedWorld:
     ----------
     scenario:
         A :class:`~auralservo.experiments.schema.Scenario` or a scenario name or file:
-        one zone (a room), a static source. Its engine is replaced by the energy engine.
+        one zone (a room); a static source, or a moving one in the full mode; no gate. Its
+        engine is replaced by the energy engine.
     n:
         Number of robots.
     ranges:
@@ -159,11 +169,21 @@ class BatchedWorld:
                 f"the batched world needs a scenario with exactly one zone (a room); "
                 f"{scenario.name!r} has {len(scenario['environment']['zones'])}"
             )
+        gate = scenario["source"]["gate"]
+        if gate["onset"] > 0 or gate["off"] > 0:
+            raise ValueError(f"the batched world hears its source at all times; scenario "
+                             f"{scenario.name!r} gates it (source.gate)")  # fmt: skip
+        self.follows = moving_source(scenario)
+        if self.follows and mode == "fast":
+            raise ValueError(f"the fast mode needs a static source (its reflection grid is "
+                             f"sampled for one); scenario {scenario.name!r} has a moving "
+                             f"source: use mode='full'")  # fmt: skip
         if scenario["engine"] != "energy":
             scenario = scenario.with_overrides(engine="energy")
         self.scenario = scenario
-        self.base = base_episode(scenario)
+        self.base = base_episode(scenario, allow_moving=True)
         self.ranges = ranges if isinstance(ranges, EpisodeRanges) else EpisodeRanges(ranges)
+        check_ranges(scenario, self.ranges)
         self._valid = validity(scenario, self.ranges.min_distance)
         self._screen = screen(scenario, self.ranges.min_distance)
         build = ScenarioBuild(scenario)
@@ -173,6 +193,7 @@ class BatchedWorld:
         self.dt = float(scenario["dt"])
         self.limit = int(round(scenario["duration"] / self.dt))
         self.height = float(scenario["source"]["height"])
+        self._path = self._source_path(build) if self.follows else np.zeros((0, 4))
         self.teach_distance = float(scenario["teach"]["distance"])
         ac = scenario["acoustics"]
         self._self_noise_db = float(ac["self_noise_db"])
@@ -220,6 +241,18 @@ class BatchedWorld:
         self._streams: list[tuple] = []
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._packed: tuple | None = None
+
+    def _source_path(self, build: ScenarioBuild) -> np.ndarray:
+        """A moving source at each step k = 0 .. limit: x, y and its heading's cosine and
+        sine at time k dt, each from the trajectory as the scalar world evaluates it."""
+        traj = build.source.trajectory
+        path = np.empty((self.limit + 1, 4))
+        for k in range(self.limit + 1):
+            t = k * self.dt
+            xy = traj.position(t)
+            h = float(traj.heading(t))
+            path[k] = (float(xy[0]), float(xy[1]), math.cos(h), math.sin(h))
+        return path
 
     # -- rooms ------------------------------------------------------------------------
     def _room_index(self, rt60: float) -> int:
@@ -366,6 +399,11 @@ class BatchedWorld:
                                     ss.n_children_spawned)  # fmt: skip
         if episodes is not None and len(episodes) != which.size:
             raise ValueError(f"episodes: need one per robot ({which.size}), got {len(episodes)}")
+        if episodes is not None and self.follows:
+            b = self.base
+            if any(ep.source != b.source or ep.heading != b.heading for ep in episodes):
+                raise ValueError("episodes: the moving source starts where its trajectory "
+                                 f"does, {b.source} heading {b.heading}")  # fmt: skip
         eps, scene_rngs = [], []
         for k, i in enumerate(which.tolist()):
             scene_ss, acoustic_ss = self._next_seeds(i)
@@ -557,6 +595,7 @@ class BatchedWorld:
         n = self.n if moving else which.size
         head = (n, which, moving, cmd, self.dt, self.limit, self.steps, self.pose, self.source,
                 self._fxy, self._geom, t.box, self._ring, self.room, self.par)  # fmt: skip
+        full_head = head[:10] + (self._path,) + head[10:]
         tail = (self.normals, self.cursor, self.stats, self.energies, self.status)
         if self.mode == "fast":
             f = fk.run_fast_serial if serial else fk.run_fast
@@ -567,7 +606,7 @@ class BatchedWorld:
               t.halvings, *tail)  # fmt: skip
         else:
             f = bk.run_serial if serial else bk.run
-            f(*head, t.img, t.img_off, t.g, t.g_off, t.wbv, t.wbv_off, t.air, t.air_off, t.coh,
+            f(*full_head, t.img, t.img_off, t.g, t.g_off, t.wbv, t.wbv_off, t.air, t.air_off, t.coh,
               self._kern, self._order, *tail)  # fmt: skip
 
     def _observe(self, which: np.ndarray) -> None:
@@ -601,7 +640,7 @@ class BatchedWorld:
 
     def truth(self) -> dict[str, np.ndarray]:
         """Distance from the microphone midpoint to the source, bearing (rad, counter-
-        clockwise from forward) and pose, per robot."""
+        clockwise from forward), pose and the source's position (x, y), per robot."""
         off = self.mics.offset
         th = self.pose[:, 2]
         mx = self.pose[:, 0] + off * np.cos(th)
@@ -609,4 +648,5 @@ class BatchedWorld:
         dx, dy = self.source[:, 0] - mx, self.source[:, 1] - my
         bearing = np.arctan2(dy, dx) - th
         bearing = np.arctan2(np.sin(bearing), np.cos(bearing))
-        return {"distance": np.hypot(dx, dy), "bearing": bearing, "pose": self.pose.copy()}
+        return {"distance": np.hypot(dx, dy), "bearing": bearing, "pose": self.pose.copy(),
+                "source": self.source[:, :2].copy()}

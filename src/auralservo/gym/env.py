@@ -21,7 +21,7 @@ from ..batched.episodes import (
     Episode,
     EpisodeRanges,
     base_episode,
-    moving_source,
+    check_ranges,
     scenario_for,
     validity,
 )
@@ -110,13 +110,7 @@ class AuralServoEnv(gymnasium.Env):
                 f"scenario {scenario.name!r} has velocity limits {limits}, the environment's "
                 f"action space {self.limits}: make a new environment"
             )
-        bounds = self.ranges.bounds
-        if moving_source(scenario) and any(k.startswith("source") for k in bounds):
-            raise ValueError(f"scenario {scenario.name!r} has a moving source: its ranges "
-                             "cannot draw the source's position or heading")  # fmt: skip
-        if len(scenario["environment"]["zones"]) != 1 and "rt60" in bounds:
-            raise ValueError(f"scenario {scenario.name!r} has several zones (or none): its "
-                             "ranges cannot draw one RT60")  # fmt: skip
+        check_ranges(scenario, self.ranges)
         self.limits = limits
         self.scenario = scenario
         self.base = base_episode(scenario, allow_moving=True)

@@ -49,7 +49,9 @@ class AuralServoVectorEnv(VectorEnv):
     ``mode`` is the batched world's: ``"full"`` (the energy engine's model per pose) or
     ``"fast"`` (the reflections from a per-episode grid, the fluctuation's covariance from
     a per-episode table: see :mod:`auralservo.batched.world`). The other parameters are those
-    of :class:`~.env.AuralServoEnv`; the scenario must have one room.
+    of :class:`~.env.AuralServoEnv`; the scenario must have one room, and a moving source
+    needs the full mode (:class:`~auralservo.batched.world.BatchedWorld`). ``info`` holds
+    each robot's distance, bearing, pose and source position.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"],
@@ -134,7 +136,8 @@ class AuralServoVectorEnv(VectorEnv):
             w.pose, w.source, w.mics.offset, w.status, COLLISION, TIMEOUT, ended, w.steps,
             w.limit, self.dt, self.desired_distance, rc.bearing_weight, rc.wall_penalty,
             reward, terminated, truncated, distance, bearing)  # fmt: skip
-        info = {"distance": distance, "bearing": bearing, "pose": w.pose.copy()}
+        info = {"distance": distance, "bearing": bearing, "pose": w.pose.copy(),
+                "source": w.source[:, :2].copy()}
         self._autoreset = terminated | truncated
         if self.render_mode is not None and self._trace:
             self._trace.append(self.world.pose.copy())
