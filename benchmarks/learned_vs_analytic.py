@@ -5,22 +5,32 @@ of linear maps of ln rho, ln(E / E*), the energy's trend (its one memory) and th
 command, mirror-symmetric in left and right. The search (:func:`auralservo.gym.cem.train`,
 NumPy only) starts at the policy fitted to the log-ILD law's commands on its own rollouts
 of other episodes (:func:`~auralservo.gym.cem.fit_to_law`, 128 by default), runs every
-candidate on the same training episodes of the vector environment (fast mode) and scores
-it by the comparison's own success criterion, smoothed
-(:func:`~auralservo.gym.cem.episode_score`).
+candidate on the same training episodes of the vector environment (the fast mode; the
+full one for a moving source) and scores it by the comparison's own success criterion,
+smoothed (:func:`~auralservo.gym.cem.episode_score`).
 
 Then, on the same held-out episodes (other seeds) in the full model, the script runs the
 learned policy, its starting point (the fit to the log-ILD law), the paper's law
-(s = rho) and the log-ILD law (s = ln rho), and the learned policy again in the fast mode,
-and prints a table: success rate (final distance within 10 % of the teaching distance and
+(s = rho) and the log-ILD law (s = ln rho), and the learned policy again in the fast mode
+(positioning only), and prints a table: success rate (final distance within 10 % of the teaching distance and
 bearing within 5 degrees, no wall hit) and wall hits with Wilson 95 % intervals, median
 final distance and bearing errors, mean path length.
 
-The task: the positioning scenario's room and source; starts anywhere in the room, facing
-anywhere; RT60 0.3-0.9 s and SNR 15-25 dB drawn per episode.
+The tasks (``--task``):
 
-    python benchmarks/learned_vs_analytic.py [--iterations 8] [--population 24]
-        [--episodes 24] [--held-out 512] [--threads 1] [--out table.md]
+- ``positioning`` (the default): the positioning scenario's room and source; starts
+  anywhere in the room, facing anywhere; RT60 0.3-0.9 s and SNR 15-25 dB drawn per
+  episode.
+- ``following``: the paper's following scenario (Fig. 7): the source walks 5 m across
+  the room at 0.15 m/s from t = 5 s, then stands; starts within 2 m of its start, facing
+  anywhere; the same RT60 and SNR draws. A moving source runs in the full mode only, so
+  the search runs there too, and there is no fast-mode row.
+
+The table also gives each controller's mean tracking error: |distance - d*| averaged over
+each episode's steps, then over the episodes.
+
+    python benchmarks/learned_vs_analytic.py [--task positioning] [--iterations 8]
+        [--population 24] [--episodes 24] [--held-out 512] [--threads 1] [--out table.md]
 """
 
 from __future__ import annotations
@@ -29,6 +39,7 @@ import argparse
 import math
 import os
 import time
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -40,24 +51,46 @@ from auralservo.experiments.sweep import wilson_interval
 from auralservo.gym import AuralServoVectorEnv, cem
 from auralservo.simulation.results import BEARING_TOL_DEG, DISTANCE_TOL
 
-SCENARIO = "paper-positioning"
-RANGES = {"start_x": (2.0, 7.5), "start_y": (0.7, 5.3), "start_theta": (-math.pi, math.pi),
-          "rt60": (0.3, 0.9), "snr_db": (15.0, 25.0)}  # fmt: skip
+ACOUSTICS = {"rt60": (0.3, 0.9), "snr_db": (15.0, 25.0)}
 
 
-def draw_episodes(n: int, seed: int):
+class Task(NamedTuple):
+    scenario: str
+    ranges: dict
+    train_mode: str  # where the search and the fit run
+    words: str  # the table's description of the episodes
+
+
+TASKS = {
+    "positioning": Task(
+        "paper-positioning",
+        {"start_x": (2.0, 7.5), "start_y": (0.7, 5.3), "start_theta": (-math.pi, math.pi),
+         **ACOUSTICS},  # fmt: skip
+        "fast", "starts anywhere in the 8 x 6 m room facing anywhere"),
+    "following": Task(
+        "paper-following",
+        {"start_x": (0.5, 3.0), "start_y": (1.5, 4.5), "start_theta": (-math.pi, math.pi),
+         **ACOUSTICS},  # fmt: skip
+        "full", "the source walking 5 m at 0.15 m/s from t = 5 s (paper-following), starts "
+        "within 2 m of its start facing anywhere"),
+}
+
+
+def draw_episodes(task: Task, n: int, seed: int):
     """``n`` episodes drawn from the ranges (robot i's first episode of a world seeded so)."""
-    world = BatchedWorld(load_scenario(SCENARIO), n, ranges=RANGES, mode="fast")
+    world = BatchedWorld(load_scenario(task.scenario), n, ranges=task.ranges,
+                         mode=task.train_mode)  # fmt: skip
     world.reset(seed)
     return list(world.episodes)
 
 
-def env(n: int, mode: str) -> AuralServoVectorEnv:
-    return AuralServoVectorEnv(n, SCENARIO, ranges=RANGES, mode=mode, include_command=True)
+def env(task: Task, n: int, mode: str) -> AuralServoVectorEnv:
+    return AuralServoVectorEnv(n, task.scenario, ranges=task.ranges, mode=mode,
+                               include_command=True)  # fmt: skip
 
 
-def analytic(venv: AuralServoVectorEnv, ild: str):
-    sc = load_scenario(SCENARIO).with_overrides(**{"servo.ild": ild})
+def analytic(task: Task, venv: AuralServoVectorEnv, ild: str):
+    sc = load_scenario(task.scenario).with_overrides(**{"servo.ild": ild})
     law = BatchedServo(ScenarioBuild(sc).servo())
     return lambda obs, alive: law.commands(venv.world.energies, venv.world.desired_energy)
 
@@ -76,11 +109,12 @@ def row(name: str, run: dict, d_star: float) -> str:
     (slo, shi), (wlo, whi) = wilson_interval(k, n), wilson_interval(w, n)
     return (f"| {name} | {k / n:.1%} ({slo:.1%}-{shi:.1%}) | {w / n:.1%} ({wlo:.1%}-{whi:.1%}) "
             f"| {np.median(d_err):.3f} | {np.median(b_err):.1f} | {run['path'].mean():.2f} "
-            f"| {run['return'].mean():.2f} |")
+            f"| {np.mean(run['tracking']):.3f} | {run['return'].mean():.2f} |")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--task", choices=sorted(TASKS), default="positioning")
     ap.add_argument("--iterations", type=int, default=8)
     ap.add_argument("--population", type=int, default=24)
     ap.add_argument("--episodes", type=int, default=24, help="training episodes per candidate")
@@ -97,17 +131,19 @@ def main() -> None:
     ap.add_argument("--spread", type=float, default=0.5, help="the search's first spread")
     ap.add_argument("--out", help="also write the table to this Markdown file")
     args = ap.parse_args()
+    task = TASKS[args.task]
+    mode = task.train_mode
     numba.set_num_threads(args.threads)
     load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
-    train_eps = draw_episodes(args.episodes, args.seed)
-    fit_eps = draw_episodes(args.fit_episodes, args.seed + 500)
-    fit = cem.fit_to_law(env(args.fit_episodes, "fast"), fit_eps, args.seed + 500)
+    train_eps = draw_episodes(task, args.episodes, args.seed)
+    fit_eps = draw_episodes(task, args.fit_episodes, args.seed + 500)
+    fit = cem.fit_to_law(env(task, args.fit_episodes, mode), fit_eps, args.seed + 500)
     t_fit = time.perf_counter() - t0
     print(f"fitted to the log-ILD law on {args.fit_episodes} episodes in {t_fit:.0f} s: "
           f"{np.array2string(fit, precision=3)}")
     start = fit if args.start == "law" else np.zeros(cem.N_PARAMS)
-    venv = env(args.population * args.episodes, "fast")
+    venv = env(task, args.population * args.episodes, mode)
     t1 = time.perf_counter()
     res = cem.train(venv, train_eps, iterations=args.iterations, population=args.population,
                     seed=args.seed, start=start, spread=args.spread,
@@ -118,30 +154,32 @@ def main() -> None:
           f"the start, {res.score:.3f} at the end; parameters "
           f"{np.array2string(res.theta, precision=3)}")  # fmt: skip
 
-    held = draw_episodes(args.held_out, args.seed + 1000)
-    full, fast = env(args.held_out, "full"), env(args.held_out, "fast")
+    held = draw_episodes(task, args.held_out, args.seed + 1000)
+    full = env(task, args.held_out, "full")
     d_star = full.desired_distance
-    rows = [
-        ("learned (CEM), full model", full, learned(full, res.theta)),
-        ("learned (CEM), fast mode", fast, learned(fast, res.theta)),
+    rows = [("learned (CEM), full model", full, learned(full, res.theta))]
+    if mode == "fast":
+        fast = env(task, args.held_out, "fast")
+        rows.append(("learned (CEM), fast mode", fast, learned(fast, res.theta)))
+    rows += [
         ("the policy fitted to the log-ILD law (the default start), full model", full,
          learned(full, fit)),
-        ("paper's law (rho), full model", full, analytic(full, "ratio")),
-        ("log-ILD law (ln rho), full model", full, analytic(full, "log")),
+        ("paper's law (rho), full model", full, analytic(task, full, "ratio")),
+        ("log-ILD law (ln rho), full model", full, analytic(task, full, "log")),
     ]
     lines = [
         f"Held-out: {args.held_out} episodes (seed {args.seed + 1000}); the fit: "
         f"{args.fit_episodes} episodes (seed {args.seed + 500}); training: "
         f"{args.episodes} episodes (seed {args.seed}), {args.population} candidates x "
         f"{args.iterations} iterations, objective {args.objective}, start {args.start}, "
-        f"spread {args.spread}, "
-        f"{t_fit + t_train:.0f} s; starts anywhere in the "
-        f"8 x 6 m room facing anywhere, RT60 0.3-0.9 s, SNR 15-25 dB. Success and wall hits "
-        f"with Wilson 95 % intervals.",
+        f"spread {args.spread}, search in the {mode} mode, "
+        f"{t_fit + t_train:.0f} s; task {args.task}: {task.words}, RT60 0.3-0.9 s, SNR "
+        f"15-25 dB. Success and wall hits with Wilson 95 % intervals.",
         "",
         "| controller | success | wall hits | median final distance error (m) | "
-        "median final bearing error (deg) | mean path length (m) | mean return |",
-        "|---|---|---|---|---|---|---|",
+        "median final bearing error (deg) | mean path length (m) | mean tracking error (m) "
+        "| mean return |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name, venv_eval, controller in rows:
         t = time.perf_counter()

@@ -153,3 +153,24 @@ def test_rendering_keeps_only_the_poses_of_the_episodes_in_progress(monkeypatch)
     venv.step([[0.5, 0.0]])  # the autoreset: the old episode's poses go
     assert len(venv._trace) == 1 and venv._began[0] == 0
     np.testing.assert_array_equal(venv._trace[0][0], venv.world.pose[0])
+
+
+def test_the_rollouts_tracking_error_is_the_mean_distance_error_over_each_episode():
+    eps = _episodes(4, 7)
+    venv = AuralServoVectorEnv(4, _short(2.0), mode="fast", include_command=True)
+    still = cem.rollout(venv, lambda obs, alive: np.zeros((4, 2)), eps, 7)
+    # standing still: the distance never changes, so its mean error is the final one
+    np.testing.assert_allclose(still["tracking"], np.abs(still["distance"] - 0.8), rtol=1e-12)
+    # turning on the spot swings the microphones' midpoint round the axle: the distance
+    # changes every step; the controller sees each step's distance before the next
+    seen = []
+
+    def turn(obs, alive):
+        seen.append(venv.world.truth()["distance"])
+        return np.tile([0.0, 0.5], (4, 1))
+
+    turning = cem.rollout(venv, turn, eps, 7)
+    steps = np.vstack(seen[1:] + [turning["distance"]])  # after steps 1 .. 40
+    assert steps.shape == (40, 4) and np.ptp(steps, axis=0).min() > 0.02
+    np.testing.assert_allclose(turning["tracking"], np.abs(steps - 0.8).mean(axis=0),
+                               rtol=1e-12)  # fmt: skip

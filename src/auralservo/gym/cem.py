@@ -144,8 +144,9 @@ def rollout(env: AuralServoVectorEnv, controller: Callable[[np.ndarray, np.ndarr
     still in their episode; what follows an end is not counted). With ``common`` = k,
     robots i and j with i = j (mod k) also share their acoustic stream (common random
     numbers: the same policy on the same episode hears the same). Returns each robot's
-    final distance (m), bearing (rad), wall hit, path length (m) and return (the sum of
-    the environment's rewards, :mod:`.spaces`)."""
+    final distance (m), bearing (rad), wall hit, path length (m), return (the sum of
+    the environment's rewards, :mod:`.spaces`) and tracking error (the mean of
+    |distance - d*| over its episode's steps, m: how well a moving source was followed)."""
     n = env.num_envs
     if len(episodes) != n:
         raise ValueError(f"episodes: need {n}, got {len(episodes)}")
@@ -164,6 +165,7 @@ def rollout(env: AuralServoVectorEnv, controller: Callable[[np.ndarray, np.ndarr
     obs = env.observe()
     alive = np.ones(n, dtype=bool)
     final_d, final_b, path, ret = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
+    off, count = np.zeros(n), np.zeros(n)
     wall = np.zeros(n, dtype=bool)
     while alive.any():
         cmd = controller(obs, alive)
@@ -172,11 +174,15 @@ def rollout(env: AuralServoVectorEnv, controller: Callable[[np.ndarray, np.ndarr
         ret += np.where(alive, reward, 0.0)
         path += np.where(alive, np.hypot(*(info["pose"][:, :2] - before).T), 0.0)
         new = alive & (terminated | truncated)
+        off += np.where(alive, np.abs(info["distance"] - env.desired_distance), 0.0)
+        count += alive
         final_d[new] = info["distance"][new]
         final_b[new] = info["bearing"][new]
         wall[new] = terminated[new]
         alive &= ~new
-    return {"distance": final_d, "bearing": final_b, "wall": wall, "path": path, "return": ret}
+    tracking = np.divide(off, count, out=np.full(n, np.nan), where=count > 0)
+    return {"distance": final_d, "bearing": final_b, "wall": wall, "path": path, "return": ret,
+            "tracking": tracking}
 
 
 def log_ild_law(env: AuralServoVectorEnv) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
