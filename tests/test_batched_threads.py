@@ -21,12 +21,16 @@ from auralservo.batched import BatchedServo, BatchedWorld
 from auralservo.experiments.build import ScenarioBuild
 from auralservo.experiments.schema import load_scenario
 
-mode, n = sys.argv[1], int(sys.argv[2])
+mode, n, name = sys.argv[1], int(sys.argv[2]), sys.argv[3]
 ranges = {"start_x": (1.0, 7.0), "start_y": (1.0, 5.0), "start_theta": (-3.1, 3.1)}
+scenario = load_scenario(name)
+if name == "paper-following":  # the source sets off at once, at 1 m/s
+    scenario = scenario.with_overrides(**{"source.trajectory": {
+        "kind": "line", "start": [1.5, 3.0], "end": [6.5, 3.0], "speed": 1.0}})
 runs = {}
 for threads in (1, 2):
     numba.set_num_threads(threads)
-    world = BatchedWorld(load_scenario("paper-positioning"), n, ranges=ranges, mode=mode)
+    world = BatchedWorld(scenario, n, ranges=ranges, mode=mode)
     world.reset(7)
     law = BatchedServo(ScenarioBuild(world.scenario).servo())
     cmd = np.zeros((n, 2))
@@ -41,7 +45,7 @@ for threads in (1, 2):
             world.reset_robots(done)
     runs[threads] = {"pose": world.pose.tolist(), "energies": world.energies.tolist(),
                      "status": world.status.tolist(), "steps": world.steps.tolist(),
-                     "ended": ended}
+                     "ended": ended, "source": world.source.tolist()}
 print(json.dumps({"layer": numba.threading_layer(), "runs": runs}))
 """
 
@@ -74,16 +78,21 @@ def _child(script: str, *args: str, **env: str) -> dict:
     return json.loads(out.strip().splitlines()[-1])
 
 
-@pytest.mark.parametrize("mode", ["fast", "full"])
-def test_two_threads_give_the_one_thread_numbers_through_openmp(mode):
+@pytest.mark.parametrize(("mode", "name"), [("fast", "paper-positioning"),
+                                           ("full", "paper-positioning"),
+                                           ("full", "paper-following")])  # fmt: skip
+def test_two_threads_give_the_one_thread_numbers_through_openmp(mode, name):
     """Chunks are independent: two threads give the same bits as one, wall hits and new
-    episodes included (130 robots: two full chunks and a partial one)."""
-    got = _child(WORLD, mode, "130")
+    episodes included (130 robots: two full chunks and a partial one), a moving source
+    too."""
+    got = _child(WORLD, mode, "130", name)
     assert got["layer"] == "omp"
     one, two = got["runs"]["1"], got["runs"]["2"]
     assert max(two["steps"]) > 0
     assert two["ended"] > 0  # some robots hit a wall and started a new episode
-    for key in ("pose", "energies", "status", "steps", "ended"):
+    moved = np.ptp(np.array(two["source"])[:, 0])
+    assert (moved > 0.5) == (name == "paper-following")  # robots' sources at their own times
+    for key in ("pose", "energies", "status", "steps", "ended", "source"):
         np.testing.assert_array_equal(np.array(two[key], dtype=float),
                                       np.array(one[key], dtype=float), err_msg=key)  # fmt: skip
 
