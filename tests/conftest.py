@@ -1,11 +1,17 @@
 import math
 import os
 
-import numpy as np
-import pytest
-from hypothesis import settings
+# The suite runs on two xdist workers, one per core: each steps its worlds on one numba
+# thread (read when numba is first imported, so before anything imports it), instead of
+# two workers of two threads each on two cores. The parallel kernels are checked on two
+# threads, in processes of their own, by test_batched_threads.py.
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
-import auralservo as asv
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from hypothesis import settings  # noqa: E402
+
+import auralservo as asv  # noqa: E402
 
 
 @pytest.fixture(scope="session")

@@ -69,6 +69,43 @@ print(json.dumps({"layer": numba.threading_layer(), "sum": float(x.sum()),
 """
 
 
+FORK = r"""
+import json, os
+import numba
+import numpy as np
+from auralservo.batched import BatchedServo, BatchedWorld
+from auralservo.experiments.build import ScenarioBuild
+from auralservo.experiments.schema import load_scenario
+
+def run():
+    world = BatchedWorld(load_scenario("paper-positioning"), 70, mode="fast",
+                         ranges={"start_x": (1.0, 7.0), "start_theta": (-3.1, 3.1)})
+    world.reset(3)
+    law = BatchedServo(ScenarioBuild(world.scenario).servo())
+    for _ in range(10):
+        world.step(law.commands(world.energies, world.desired_energy))
+    return world.pose.tolist()
+
+numba.set_num_threads(2)
+parent = run()  # parallel regions on the OpenMP layer
+r, w = os.pipe()
+pid = os.fork()
+if pid == 0:  # the child steps a world again
+    os.close(r)
+    out = {"threads": numba.get_num_threads(), "pose": run()}
+    os.write(w, json.dumps(out).encode())
+    os._exit(0)
+os.close(w)
+data = b""
+while chunk := os.read(r, 1 << 16):
+    data += chunk
+_, status = os.waitpid(pid, 0)
+print(json.dumps({"layer": numba.threading_layer(), "status": status,
+                  "child": json.loads(data) if data else None, "parent": parent,
+                  "parent_threads": numba.get_num_threads()}))
+"""
+
+
 def _child(script: str, *args: str, **env: str) -> dict:
     full = dict(os.environ, NUMBA_NUM_THREADS="2")
     full.pop("NUMBA_THREADING_LAYER", None)
@@ -105,3 +142,13 @@ def test_a_chosen_threading_layer_is_kept():
     default = _child(LAYER)
     assert default["layer"] == "omp"
     assert default["priority"][0] == "omp"
+
+
+def test_a_child_forked_after_openmp_runs_its_worlds_on_one_thread():
+    """numba ends a forked child that starts an OpenMP parallel region; the package sets
+    such a child to one thread, so that it runs the serial kernels (the same numbers)."""
+    got = _child(FORK)
+    assert got["layer"] == "omp" and got["parent_threads"] == 2
+    assert got["status"] == 0 and got["child"] is not None  # not ended by SIGTERM
+    assert got["child"]["threads"] == 1
+    assert got["child"]["pose"] == got["parent"]
