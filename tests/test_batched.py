@@ -114,7 +114,9 @@ def test_each_robot_hears_the_moving_source_at_its_own_episodes_time():
         world.step(law.commands(world.energies, world.desired_energy))
     world.reset_robots(np.array([1]))  # robot 1 begins again: its source too
     world.step(law.commands(world.energies, world.desired_energy))
-    path = world._path
+    path = world.source_path
+    assert path.shape == (world.limit + 1, 4) and not path.flags.writeable
+    assert BatchedWorld("paper-positioning", 1).source_path is None
     np.testing.assert_array_equal(world.source[[0, 2], :2], path[[151, 151], :2])
     np.testing.assert_array_equal(world.source[1, :2], path[1, :2])
     assert world.source[0, 0] > world.source[1, 0] + 0.3  # 2.5 s at 0.15 m/s apart

@@ -341,6 +341,16 @@ class BatchedWorld:
         return tuple(self._stream(i) for i in range(len(self._streams)))
 
     @property
+    def source_path(self) -> np.ndarray | None:
+        """A moving source's place at each step k = 0 .. limit, ``(limit + 1, 4)``: x, y
+        and its heading's cosine and sine at time k dt (read-only); None for a static one."""
+        if not self.follows:
+            return None
+        view = self._path.view()
+        view.flags.writeable = False
+        return view
+
+    @property
     def n_rooms(self) -> int:
         """Rooms built so far (one per RT60 grid value drawn)."""
         return len(self._rooms)
