@@ -238,3 +238,17 @@ def test_the_vector_environment_follows_a_moving_source_in_the_full_mode():
         AuralServoVectorEnv(2, "paper-following", mode="fast")
     with pytest.raises(ValueError, match="moving source"):
         AuralServoVectorEnv(2, "paper-following", ranges={"source_heading": (0.0, 1.0)})
+
+
+def test_a_gated_source_falls_silent_in_the_environment_as_in_a_run():
+    # intermittent-following: silent before 1 s, then 1 s on and 1 s off in turn
+    env = AuralServoEnv("intermittent-following")
+    obs, _ = env.reset(seed=0)
+    level = {True: [], False: []}
+    for k in range(1, 81):  # 4 s, standing still
+        obs, *_ = env.step([0.0, 0.0])
+        t = k * env.dt
+        level[t >= 1.0 and (t - 1.0) % 2.0 < 1.0].append(obs[1])  # E / E*
+    on, off = np.median(level[True]), np.median(level[False])
+    assert 0.2 < on < 5.0  # the source heard from its start, 0.9 m away
+    assert off < 0.1 * on  # the ambient noise alone, 20 dB below the source at E*

@@ -5,7 +5,9 @@ SNR drawn from the declared ranges (:class:`~auralservo.batched.episodes.Episode
 with ``self.np_random``; the scene is the project's own
 :class:`~auralservo.simulation.world.SimulatedWorld`, so any scenario file can define the
 episodes (rooms, free field, the signal engine if asked). What it observes and how a step
-is scored: :mod:`.spaces`. Ground truth (distance, bearing, pose) goes in ``info``.
+is scored: :mod:`.spaces`. A gated source (``source.gate``) falls silent as the scenario
+says; E* is taught from it sounding. Ground truth (distance, bearing, pose) goes in
+``info``.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from ..batched.episodes import (
 )
 from ..experiments.build import ScenarioBuild
 from ..experiments.schema import Scenario, load_scenario
+from ..simulation.listeners import GatedListener
 from ..simulation.world import SimulatedWorld
 from . import spaces as sp
 from .render import top_view
@@ -137,14 +140,15 @@ class AuralServoEnv(gymnasium.Env):
         self.episode = episode
         build = ScenarioBuild(scenario_for(self.scenario, episode))
         build.check()
-        listener = build.listener()
+        listener = build.listener(gated=True)  # a gated source falls silent, as in a run
+        teacher = listener.active if isinstance(listener, GatedListener) else listener
         world = build.world(listener)
         self._world = world
         self._build = build
         self._acoustic_state = acoustic.bit_generator.state
         self._actions: list[tuple[float, float]] = []
         first = world.reset(acoustic)
-        self.desired_energy = float(np.mean(listener.expected(*build.teach_geometry())))
+        self.desired_energy = float(np.mean(teacher.expected(*build.teach_geometry())))
         self._command = np.zeros((1, 2))
         self._last = None
         self._path = [world.pose]
