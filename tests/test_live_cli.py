@@ -20,8 +20,8 @@ from pulse_server import noise
 
 def _run(pulse, desired, *extra):
     return subprocess.Popen(
-        [sys.executable, "-m", "auralservo.cli", "run", "--desired", str(desired),
-         "--device", pulse.device, "--output", "json", *extra],
+        [sys.executable, "-X", "faulthandler", "-m", "auralservo.cli", "run", "--desired",
+         str(desired), "--device", pulse.device, "--output", "json", *extra],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy(),
     )  # fmt: skip
 
@@ -43,7 +43,14 @@ def test_run_publishes_zero_before_exiting_on_a_signal(pulse, tmp_path, sig, cod
         if lines[-1]["command"]["omega"] < -0.05:
             break
     proc.send_signal(sig)
-    out, err = proc.communicate(timeout=10)
+    try:
+        out, err = proc.communicate(timeout=10)
+    except subprocess.TimeoutExpired:  # SIGABRT: faulthandler prints every thread's stack
+        proc.send_signal(signal.SIGABRT)
+        out, err = proc.communicate(timeout=30)
+        pytest.fail(f"the run had not exited 10 s after {sig.name} (it had heard "
+                    f"{len(lines)} windows, the last at t = {lines[-1]['t'] if lines else None});"
+                    f" its threads:\n{err[-8000:]}")
     player.terminate()
     player.wait()
     lines += [json.loads(x) for x in out.splitlines()]
