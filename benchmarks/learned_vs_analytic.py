@@ -12,9 +12,9 @@ smoothed (:func:`~auralservo.gym.cem.episode_score`).
 Then, on the same held-out episodes (other seeds) in the full model, the script runs the
 learned policy, its starting point (the fit to the log-ILD law), the paper's law
 (s = rho) and the log-ILD law (s = ln rho), and the learned policy again in the fast mode
-(positioning only), and prints a table: success rate (final distance within 10 % of the teaching distance and
-bearing within 5 degrees, no wall hit) and wall hits with Wilson 95 % intervals, median
-final distance and bearing errors, mean path length.
+(positioning only), and prints a table: success rate (final distance within 10 % of the
+teaching distance and bearing within 5 degrees, no wall hit) and wall hits with Wilson
+95 % intervals, median final distance and bearing errors, mean path length.
 
 The tasks (``--task``):
 
