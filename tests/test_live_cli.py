@@ -18,21 +18,31 @@ from auralservo.live.desired import DesiredFeatures, save_desired
 from pulse_server import noise
 
 
-def _run(pulse, desired, *extra):
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _run(pulse, desired, *extra, sigint_ignored=False):
     return subprocess.Popen(
         [sys.executable, "-X", "faulthandler", "-m", "auralservo.cli", "run", "--desired",
          str(desired), "--device", pulse.device, "--output", "json", *extra],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy(),
+        preexec_fn=_ignore_sigint if sigint_ignored else None,
     )  # fmt: skip
 
 
-@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
-def test_run_publishes_zero_before_exiting_on_a_signal(pulse, tmp_path, sig, code):
+# The last case: started with SIGINT ignored, as a non-interactive shell starts a job in
+# the background (``auralservo run ... &`` in a script); the run still stops on it.
+@pytest.mark.parametrize("sig, code, sigint_ignored", [(signal.SIGTERM, 143, False),
+                                                       (signal.SIGINT, 130, False),
+                                                       (signal.SIGINT, 130, True)])  # fmt: skip
+def test_run_publishes_zero_before_exiting_on_a_signal(pulse, tmp_path, sig, code,
+                                                       sigint_ignored):  # fmt: skip
     desired = save_desired(DesiredFeatures(rho=1.0, energy=0.05**2), tmp_path / "d.toml")
     # The noise outlasts the run's start-up by far: on a loaded machine importing the
     # package can take longer than a short clip, which then ends before the first window.
     player = pulse.play(noise(30.0, left_db=-1.5, right_db=1.5, seed=8))
-    proc = _run(pulse, desired)
+    proc = _run(pulse, desired, sigint_ignored=sigint_ignored)
     lines = []
     deadline = time.monotonic() + 45
     while time.monotonic() < deadline:  # until the robot is turning

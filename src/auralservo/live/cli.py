@@ -282,7 +282,10 @@ def _run(args: argparse.Namespace) -> int:
     def on_term(signum: int, frame: Any) -> None:
         raise _Terminated()
 
-    previous = signal.signal(signal.SIGTERM, on_term)
+    # Both handlers are set here, whatever the process inherited: a job started in the
+    # background by a non-interactive shell has SIGINT ignored, and would not stop on it.
+    previous = {signal.SIGTERM: signal.signal(signal.SIGTERM, on_term),
+                signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler)}
     code, reason = 0, "end of run"
     try:
         try:
@@ -297,10 +300,13 @@ def _run(args: argparse.Namespace) -> int:
         except RuntimeError as exc:  # no audio ever arrived before a stop
             code, reason = 1, str(exc)
             print(f"auralservo run: {exc}", file=sys.stderr)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # the stop is published, whatever comes
+        for s in previous:  # the stop is published, whatever comes
+            signal.signal(s, signal.SIG_IGN)
         world.shutdown(reason)
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for s, handler in previous.items():
+            if handler is not None:  # None: set outside Python, which cannot restore it
+                signal.signal(s, handler)
     lat = world.latency_summary()
     print(f"auralservo run: {reason}; loop latency median {lat['median_ms']:.2f} ms, p99 "
           f"{lat['p99_ms']:.2f} ms over {lat['n']} windows", file=sys.stderr)  # fmt: skip
