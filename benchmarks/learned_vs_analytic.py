@@ -59,6 +59,7 @@ class Task(NamedTuple):
     ranges: dict
     train_mode: str  # where the search and the fit run
     words: str  # the table's description of the episodes
+    spread: float  # the search's first spread
 
 
 TASKS = {
@@ -66,13 +67,16 @@ TASKS = {
         "paper-positioning",
         {"start_x": (2.0, 7.5), "start_y": (0.7, 5.3), "start_theta": (-math.pi, math.pi),
          **ACOUSTICS},  # fmt: skip
-        "fast", "starts anywhere in the 8 x 6 m room facing anywhere"),
+        "fast", "starts anywhere in the 8 x 6 m room facing anywhere", 0.5),
     "following": Task(
         "paper-following",
         {"start_x": (0.5, 3.0), "start_y": (1.5, 4.5), "start_theta": (-math.pi, math.pi),
          **ACOUSTICS},  # fmt: skip
         "full", "the source walking 5 m at 0.15 m/s from t = 5 s (paper-following), starts "
-        "within 2 m of its start facing anywhere"),
+        "within 2 m of its start facing anywhere",
+        # 0.5 found no candidate better than the start in 8 iterations (training score
+        # 1.147 throughout); 0.2 raised it to 1.288 (README)
+        0.2),
 }
 
 
@@ -128,11 +132,15 @@ def main() -> None:
                          "return")  # fmt: skip
     ap.add_argument("--start", choices=("law", "zero"), default="law",
                     help="the search's first mean: the fit to the log-ILD law, or zeros")
-    ap.add_argument("--spread", type=float, default=0.5, help="the search's first spread")
+    ap.add_argument("--spread", type=float, default=None,
+                    help="the search's first spread (the task's: 0.5 positioning, 0.2 "
+                         "following)")  # fmt: skip
     ap.add_argument("--out", help="also write the table to this Markdown file")
     args = ap.parse_args()
     task = TASKS[args.task]
     mode = task.train_mode
+    if args.spread is None:
+        args.spread = task.spread
     numba.set_num_threads(args.threads)
     load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
