@@ -104,7 +104,18 @@ def learned(venv: AuralServoVectorEnv, theta: np.ndarray):
     return lambda obs, alive: policy.act(theta, obs)
 
 
-def row(name: str, run: dict, d_star: float) -> str:
+def source_behind(episodes, offset: float) -> np.ndarray:
+    """Whether each episode starts with its source behind the robot: its bearing from the
+    microphones' midpoint more than 90 degrees off the heading."""
+    start = np.array([ep.start for ep in episodes], dtype=float)
+    src = np.array([ep.source for ep in episodes], dtype=float)
+    th = start[:, 2]
+    mx, my = start[:, 0] + offset * np.cos(th), start[:, 1] + offset * np.sin(th)
+    b = np.arctan2(src[:, 1] - my, src[:, 0] - mx) - th
+    return np.abs(np.arctan2(np.sin(b), np.cos(b))) > math.pi / 2
+
+
+def row(name: str, run: dict, d_star: float, behind: np.ndarray) -> str:
     n = run["wall"].size
     d_err = np.abs(run["distance"] - d_star)
     b_err = np.degrees(np.abs(run["bearing"]))
@@ -112,6 +123,7 @@ def row(name: str, run: dict, d_star: float) -> str:
     k, w = int(ok.sum()), int(run["wall"].sum())
     (slo, shi), (wlo, whi) = wilson_interval(k, n), wilson_interval(w, n)
     return (f"| {name} | {k / n:.1%} ({slo:.1%}-{shi:.1%}) | {w / n:.1%} ({wlo:.1%}-{whi:.1%}) "
+            f"| {run['wall'][behind].mean():.1%} / {run['wall'][~behind].mean():.1%} "
             f"| {np.median(d_err):.3f} | {np.median(b_err):.1f} | {run['path'].mean():.2f} "
             f"| {np.mean(run['tracking']):.3f} | {run['return'].mean():.2f} |")
 
@@ -165,6 +177,7 @@ def main() -> None:
     held = draw_episodes(task, args.held_out, args.seed + 1000)
     full = env(task, args.held_out, "full")
     d_star = full.desired_distance
+    behind = source_behind(held, full.world.mics.offset)
     rows = [("learned (CEM), full model", full, learned(full, res.theta))]
     if mode == "fast":
         fast = env(task, args.held_out, "fast")
@@ -182,17 +195,19 @@ def main() -> None:
         f"{args.iterations} iterations, objective {args.objective}, start {args.start}, "
         f"spread {args.spread}, search in the {mode} mode, "
         f"{t_fit + t_train:.0f} s; task {args.task}: {task.words}, RT60 0.3-0.9 s, SNR "
-        f"15-25 dB. Success and wall hits with Wilson 95 % intervals.",
+        f"15-25 dB. Success and wall hits with Wilson 95 % intervals; {int(behind.sum())} "
+        f"of the episodes start with the source behind the robot (more than 90 degrees off "
+        f"its heading).",
         "",
-        "| controller | success | wall hits | median final distance error (m) | "
-        "median final bearing error (deg) | mean path length (m) | mean tracking error (m) "
-        "| mean return |",
-        "|---|---|---|---|---|---|---|---|",
+        "| controller | success | wall hits | wall hits, source behind / ahead at the start "
+        "| median final distance error (m) | median final bearing error (deg) | mean path "
+        "length (m) | mean tracking error (m) | mean return |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name, venv_eval, controller in rows:
         t = time.perf_counter()
         lines.append(row(name, cem.rollout(venv_eval, controller, held, args.seed + 1000),
-                         d_star))  # fmt: skip
+                         d_star, behind))  # fmt: skip
         print(f"{name}: {time.perf_counter() - t:.0f} s")
     lines.append("")
     lines.append(f"load average {load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end")
