@@ -93,6 +93,18 @@ except ImportError:  # pragma: no cover - only the --rate child of an older tree
 SCENARIO = "paper-positioning"
 RANGES = {"start_x": (3.5, 6.5), "start_y": (1.5, 4.5), "start_theta": (2.6, 3.7)}
 SIZES = (1, 64, 1024, 4096)
+#: A moving source (the full mode only): the following scenario with its source setting off
+#: at once (the file's waits 5 s), its robots near the source's start.
+FOLLOWING = "paper-following"
+FOLLOWING_RANGES = {"start_x": (0.5, 3.0), "start_y": (1.5, 4.5), "start_theta": (-3.1, 3.1)}
+
+
+def following_world(n: int) -> BatchedWorld:
+    """``n`` robots following the moving source of :data:`FOLLOWING` (full mode)."""
+    sc = load_scenario(FOLLOWING)
+    walk = dict(sc["source"]["trajectory"], start_time=0.0)
+    sc = sc.with_overrides(**{"source.trajectory": walk})
+    return BatchedWorld(sc, n, ranges=FOLLOWING_RANGES, mode="full")
 
 
 def scalar_steps_per_second(repeats: int) -> float:
@@ -786,6 +798,17 @@ def main() -> None:
                       f"  ({rate / scalar:7.1f} x scalar; CPU {cpu * 1e9:7.0f} ns per "
                       f"robot-step)")  # fmt: skip
     print(f"load average after the rates: {os.getloadavg()[0]:.2f}")
+    numba.set_num_threads(1)
+    fw = following_world(4096)
+    fw.reset(4096)
+    budget = 100_000 * (1 if args.quick else 4)
+    steps = max(10, min(200, budget // 4096))
+    batched_rate(fw, law, 3, 1)
+    moving, _ = batched_rate(fw, law, steps, repeats)
+    static = next(r for t_, m_, n, r, _c in rows if (t_, m_, n) == (1, "full", 4096))
+    print(f"a moving source ({FOLLOWING}, walking from t = 0), full, N = 4096, 1 thread: "
+          f"{moving:,.0f} robot-steps/s ({moving / static:.2f} x the static source's rate "
+          f"above)")  # fmt: skip
     numba.set_num_threads(1)
     print("the vector environment's step (gymnasium.make_vec, one thread; a learner's "
           "loop without its policy):")
