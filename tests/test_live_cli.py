@@ -58,6 +58,7 @@ def test_run_publishes_zero_before_exiting_on_a_signal(pulse, tmp_path, sig, cod
     except subprocess.TimeoutExpired:  # SIGABRT: faulthandler prints every thread's stack
         proc.send_signal(signal.SIGABRT)
         out, err = proc.communicate(timeout=30)
+        player.terminate()
         pytest.fail(f"the run had not exited 10 s after {sig.name} (it had heard "
                     f"{len(lines)} windows, the last at t = {lines[-1]['t'] if lines else None});"
                     f" its threads:\n{err[-8000:]}")
