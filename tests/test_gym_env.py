@@ -252,3 +252,36 @@ def test_a_gated_source_falls_silent_in_the_environment_as_in_a_run():
     on, off = np.median(level[True]), np.median(level[False])
     assert 0.2 < on < 5.0  # the source heard from its start, 0.9 m away
     assert off < 0.1 * on  # the ambient noise alone, 20 dB below the source at E*
+
+
+def _red_pixels(frame: np.ndarray) -> int:
+    """Reddish pixels (the source is drawn in matplotlib's tab:red, 214 39 40; a thin
+    line's antialiased pixels are paler)."""
+    f = frame.astype(int)
+    return int(((f[..., 0] - f[..., 1] > 60) & (f[..., 0] - f[..., 2] > 60)).sum())
+
+
+def test_the_top_view_draws_a_moving_sources_path_so_far():
+    from auralservo.gym.render import top_view
+
+    env = AuralServoEnv("paper-following", render_mode="rgb_array")
+    env.reset(seed=0)
+    for _ in range(300):  # 15 s: the source has walked 1.5 m since 5 s
+        env.step([0.0, 0.0])
+    frame = env.render()
+    rooms = [((0.0, 0.0), (8.0, 6.0))]
+    bare = top_view(rooms, env._source, np.array(env._path), 0.30)
+    assert _red_pixels(frame) > _red_pixels(bare) + 30  # the dashed trail, 1.5 m long
+    venv = AuralServoVectorEnv(2, "paper-following", render_mode="rgb_array")
+    venv.reset(seed=0)
+    for _ in range(300):
+        venv.step(np.zeros((2, 2)))
+    frames = venv.render()
+    bare = top_view(rooms, venv.world.source[0, :2], venv.world.pose[0][None], 0.30)
+    assert _red_pixels(frames[0]) > _red_pixels(bare) + 30
+    static = AuralServoEnv(render_mode="rgb_array")  # a static source: no trail drawn
+    static.reset(seed=0)
+    static.step([0.0, 0.0])
+    drawn = static.render()
+    assert _red_pixels(drawn) == _red_pixels(
+        top_view(rooms, static._source, np.array(static._path), 0.30))

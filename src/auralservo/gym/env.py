@@ -24,6 +24,7 @@ from ..batched.episodes import (
     EpisodeRanges,
     base_episode,
     check_ranges,
+    moving_source,
     scenario_for,
     validity,
 )
@@ -152,6 +153,7 @@ class AuralServoEnv(gymnasium.Env):
         self._command = np.zeros((1, 2))
         self._last = None
         self._path = [world.pose]
+        self._source_path: list[np.ndarray] = []  # the source at each step (_info)
         obs = self._observe(first)
         return obs, self._info(first, "")
 
@@ -183,8 +185,9 @@ class AuralServoEnv(gymnasium.Env):
             raise RuntimeError("call reset() before render()")
         env = self._build.environment
         rooms = [] if env is None else [(tuple(z.origin), tuple(z.size[:2])) for z in env.zones]
-        return top_view(rooms, self._source, np.array(self._path),
-                        self._build.mics.offset)  # fmt: skip
+        walk = np.array(self._source_path) if moving_source(self.scenario) else None
+        return top_view(rooms, self._source, np.array(self._path), self._build.mics.offset,
+                        source_path=walk)  # fmt: skip
 
     # -- pickling: the constructor's arguments, the random state and the episode so far;
     # the world is rebuilt and the episode's actions replayed (the same state exactly) ----
@@ -222,6 +225,7 @@ class AuralServoEnv(gymnasium.Env):
         mx, my = pose[0] + off * math.cos(pose[2]), pose[1] + off * math.sin(pose[2])
         sx, sy = (float(v) for v in ob.truth.source)
         self._source = np.array([sx, sy])
+        self._source_path.append(self._source)
         b = math.atan2(sy - my, sx - mx) - pose[2]
         return {
             "distance": math.hypot(sx - mx, sy - my),

@@ -16,11 +16,13 @@ def top_view(
     path: np.ndarray,
     offset: float,
     size: tuple[int, int] = (480, 400),
+    source_path: np.ndarray | None = None,
 ) -> np.ndarray:
     """(height, width, 3) uint8 image: rooms ((origin, size) in m), source, path, robot.
 
     The robot is drawn at the last pose of ``path`` ((k, 3) poses of the wheel axis), with
-    an arrow along its heading to its microphone midpoint (``offset`` ahead).
+    an arrow along its heading to its microphone midpoint (``offset`` ahead). A moving
+    source's positions so far, ``source_path`` ((k, 2)), are drawn as a dashed line.
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -46,6 +48,11 @@ def top_view(
                     arrowprops={"arrowstyle": "->", "color": "tab:blue"})  # fmt: skip
         xs += list(path[:, 0])
         ys += list(path[:, 1])
+    if source_path is not None and len(source_path) > 1:
+        trail = np.asarray(source_path, dtype=float).reshape(-1, 2)
+        ax.plot(trail[:, 0], trail[:, 1], "--", color="tab:red", lw=1.2)
+        xs += list(trail[:, 0])
+        ys += list(trail[:, 1])
     ax.plot([source[0]], [source[1]], "*", ms=14, color="tab:red")
     pad = 0.3
     ax.set_xlim(min(xs) - pad, max(xs) + pad)

@@ -12,9 +12,9 @@ neither terminated nor truncated.
 With ``render_mode="rgb_array"``, :meth:`~AuralServoVectorEnv.render` returns a tuple of
 frames, one per sub-environment (Gymnasium's vector convention, which its
 ``RecordVideo`` and ``HumanRendering`` vector wrappers tile): each the single
-environment's top view (:func:`.render.top_view`) of the room, that robot's source and
-its path since its episode began. Each frame is drawn by matplotlib (tens of ms): render
-a few robots' environments, not thousands.
+environment's top view (:func:`.render.top_view`) of the room, that robot's source (a
+moving one's path so far too) and its path since its episode began. Each frame is drawn
+by matplotlib (tens of ms): render a few robots' environments, not thousands.
 """
 
 from __future__ import annotations
@@ -159,9 +159,11 @@ class AuralServoVectorEnv(VectorEnv):
         rooms = [(tuple(float(v) for v in zone["origin"][:2]),
                   tuple(float(v) for v in zone["size"][:2]))]  # fmt: skip
         trace = np.stack(self._trace)  # (steps, n, 3)
+        walk = self.world.source_path  # a moving source's place at each step, or None
         return tuple(
             top_view(rooms, self.world.source[i, :2], trace[self._began[i]:, i],
-                     self.world.mics.offset)  # fmt: skip
+                     self.world.mics.offset, source_path=None if walk is None
+                     else walk[: int(self.world.steps[i]) + 1, :2])  # fmt: skip
             for i in range(self.num_envs)
         )
 
