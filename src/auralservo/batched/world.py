@@ -55,7 +55,7 @@ import numba
 import numpy as np
 
 from ..acoustics import _energy_kernels as ek
-from ..experiments.build import WALL_MARGIN, ScenarioBuild
+from ..experiments.build import WALL_MARGIN, ScenarioBuild, gates_source
 from ..experiments.schema import Scenario, load_scenario
 from ..simulation.driver import teach_pose
 from . import _fast_step as fk
@@ -169,8 +169,7 @@ class BatchedWorld:
                 f"the batched world needs a scenario with exactly one zone (a room); "
                 f"{scenario.name!r} has {len(scenario['environment']['zones'])}"
             )
-        gate = scenario["source"]["gate"]
-        if gate["onset"] > 0 or gate["off"] > 0:
+        if gates_source(scenario["source"]["gate"]):
             raise ValueError(f"the batched world hears its source at all times; scenario "
                              f"{scenario.name!r} gates it (source.gate)")  # fmt: skip
         self.follows = moving_source(scenario)

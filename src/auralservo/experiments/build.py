@@ -380,7 +380,7 @@ class ScenarioBuild:
         """
         sc = self.scenario
         gate = sc["source"]["gate"]
-        gating = gated and (gate["onset"] > 0 or gate["off"] > 0)
+        gating = gated and gates_source(gate)
         spectrum = self.spectrum  # raises for a band mode the engine does not simulate
         if gating and sc["engine"] != "signal":
             from ..simulation.listeners import GatedListener, source_gate
@@ -604,7 +604,7 @@ class ScenarioBuild:
         servo = self.servo()
         gate = sc["source"]["gate"]
         teach_noise = self.teach_noise_powers
-        separate = sc["engine"] == "signal" or gate["onset"] > 0 or gate["off"] > 0 or (
+        separate = sc["engine"] == "signal" or gates_source(gate) or (
             teach_noise != self.noise_powers
         )  # fmt: skip
         if separate:
@@ -642,6 +642,11 @@ class _at_power:
         x = self.signal.generate(duration, fs, rng)
         ms = float(np.mean(x**2))
         return x * math.sqrt(self.power / ms) if ms > 0 else x
+
+
+def gates_source(gate: dict[str, float]) -> bool:
+    """Whether ``source.gate`` ever silences the source (an onset, or off periods)."""
+    return gate["onset"] > 0 or gate["off"] > 0
 
 
 def gate_mask(gate: dict[str, float], n: int) -> np.ndarray:
