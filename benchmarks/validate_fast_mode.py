@@ -1,9 +1,11 @@
 """The batched world's fast mode against its full model, in the built-in scenarios' rooms.
 
 For each one-room built-in scenario (its room; a static white source where the scenario's
-moves or is not stationary), at 512 random poses (robot anywhere in the room facing
-anywhere, each with an episode's source, anywhere in the room and facing anywhere, and
-that episode's fast-mode table, built between its own start and desired pose):
+moves or is not stationary; a source that always sounds, and the paper's law without the
+servo's activity detector and feed-forward, where the scenario gates it), at 512 random
+poses (robot anywhere in the room facing anywhere, each with an episode's source, anywhere
+in the room and facing anywhere, and that episode's fast-mode table, built between its
+own start and desired pose):
 
 - the bias of the mean level (E_M, dB) and of the mean ILD (dB) of the fast mode's
   energies against the full model's (its step's mean energies: the direct path per pose,
@@ -64,6 +66,11 @@ def room_scenario(name: str):
         changes["source.trajectory"] = {"kind": "static", "position": [1.5, 3.0]}
     if sc["source"]["signal"]["kind"] not in ("white", "pink"):
         changes["source.signal"] = {"kind": "white", "power": 1.0}
+    # the room's acoustics and the paper's law: a source that always sounds, no extras
+    changes["source.gate"] = {"onset": 0.0, "on": 0.0, "off": 0.0}
+    changes.update({"servo.activity.enabled": False, "servo.activity.subtract": False,
+                    "servo.activity.start_silent": False, "servo.feedforward.enabled": False,
+                    "servo.frontback.enabled": False})  # fmt: skip
     return sc.with_overrides(**changes)
 
 

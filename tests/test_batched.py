@@ -123,6 +123,84 @@ def test_each_robot_hears_the_moving_source_at_its_own_episodes_time():
     assert world.steps.tolist() == [151, 1, 151]
 
 
+#: The scalar servo's additions to the paper's law, off: the batched law refuses them.
+PAPERS_LAW = {"servo.activity.enabled": False, "servo.activity.subtract": False,
+              "servo.activity.start_silent": False, "servo.feedforward.enabled": False}
+
+
+@pytest.mark.parametrize("name", ["noisy-positioning", "intermittent-following"])
+def test_one_batched_robot_hears_a_gated_source_fall_silent_as_the_scalar_world_does(name):
+    # silent for the first 2 s; silent before 1 s, then 1 s on and 1 s off, moving from 5 s
+    scenario = load_scenario(name).with_overrides(**PAPERS_LAW)
+    world = BatchedWorld(scenario, 1)
+    world.reset(3)
+    law = BatchedServo(ScenarioBuild(world.scenario).servo())
+    poses, energies, status = _batched_run(world, law)
+    ep = world.episodes[0]
+    build = ScenarioBuild(scenario.with_overrides(**{"engine": "energy",
+                                                     "robot.start": list(ep.start)}))
+    servo = build.servo()
+    servo.set_desired(rho=1.0, energy=float(world.desired_energy[0]))
+    seed = np.random.default_rng(world.acoustic_seeds[0])
+    run = drive(servo, build.world(build.listener(gated=True)), seed=seed)  # a run's listener
+    k = len(run.t)
+    assert poses.shape[0] in (k, k + 1)  # a wall hit is recorded, a timeout's last step not
+    np.testing.assert_allclose(poses[:k], run.pose, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(energies[:k, 0], run.e_left, rtol=1e-12)
+    np.testing.assert_allclose(energies[:k, 1], run.e_right, rtol=1e-12)
+    sounding = world.source_sounding
+    assert sounding.shape == (world.limit + 1,) and not sounding.flags.writeable
+    on = sounding[:k]
+    assert 10 < np.count_nonzero(~on) < k - 10  # both were heard
+    # the silences are the noise alone: 20 and 10 dB below the source near E*
+    assert np.median(energies[:k][~on]) < 0.2 * np.median(energies[:k][on])
+    np.testing.assert_array_equal(sounding[:40], np.arange(40) * world.dt >= (
+        1.0 if name == "intermittent-following" else 2.0 - 1e-9))
+
+
+def test_a_gated_sources_silence_does_not_depend_on_the_pose_and_the_fast_mode_draws_it():
+    scenario = load_scenario("noisy-positioning").with_overrides(**PAPERS_LAW)
+    n = 32
+    worlds = {m: BatchedWorld(scenario, n, ranges=ROOMY, mode=m) for m in ("full", "fast")}
+    for w in worlds.values():
+        w.reset(7)
+    full, fast = worlds["full"], worlds["fast"]
+    np.testing.assert_array_equal(full._quiet, fast._quiet)
+    # the engine's statistics at zero source power, here at poses all over the room
+    i = 3
+    par = full.engine_par(i)
+    par[ek.P_SIGNAL] = par[ek.P_TAILSCALE] = 0.0
+    room = full._rooms[int(full.room[i])]
+    out = np.zeros(5)
+    for x, y, th in [(1.2, 1.1, 0.3), (6.5, 4.8, -2.0), (4.0, 3.0, 1.0)]:
+        m = bk._mics(x, y, th, *full._geom.tolist())
+        ek.zone_stats(*full.source[i].tolist(), *m, *full._fxy[i].tolist(), 0.0, par, room.img,
+                      room.g, room.wbv, full._kern, out)  # fmt: skip
+        np.testing.assert_array_equal(out, full._quiet[i])
+    noise = full.par[:, ek.P_NOISE] + full.par[:, ek.P_SELF]
+    np.testing.assert_array_equal(full._quiet[:, 0], noise)  # the mean: the noise power
+    assert (noise > 0).all()
+    # silent for 2 s: both modes draw the silence's statistics with its own deviates
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        qc = fast._qcursor.copy()
+        cmd = np.column_stack([rng.uniform(-0.1, 0.1, n), rng.uniform(-0.5, 0.5, n)])
+        full.step(cmd)
+        fast.step(cmd)
+        np.testing.assert_array_equal(full.stats, full._quiet)
+        np.testing.assert_array_equal(fast.stats, fast._quiet)
+        for j in range(n):
+            want = bk._draw(*full._quiet[j], fast._qnormals[j, qc[j]], fast._qnormals[j, qc[j] + 1])
+            np.testing.assert_allclose(fast.energies[j], want, rtol=1e-13)
+            np.testing.assert_allclose(full.energies[j], want, rtol=1e-13)
+    # the source's deviates wait (silent from the first window): 21 windows of silence
+    assert (fast.cursor == 0).all() and (fast._qcursor == 42).all()
+    for _ in range(30):  # 2.5 s: the source sounds, its deviates drawn again
+        full.step(np.zeros((n, 2)))
+    assert (full.stats[:, 0] > noise).all() and (full.cursor == 22).all()  # 2.0-2.5 s
+    assert np.median(full.energies) > 10 * np.median(noise)  # SNR 10-30 dB at E*
+
+
 def test_one_batched_robot_hits_the_wall_where_the_scalar_world_does():
     scenario = load_scenario("paper-positioning")
     # facing away from the source, towards the near wall: the law drives into it
@@ -171,6 +249,20 @@ def test_the_batched_law_refuses_what_it_does_not_run():
         BatchedServo(Servo(MicPair(), task="energy"))
     with pytest.raises(TypeError, match="Servo"):
         BatchedServo("ild")  # type: ignore[arg-type]
+    for name in ("noisy-positioning", "intermittent-following"):  # the scalar servo's extras
+        servo = ScenarioBuild(load_scenario(name)).servo()
+        with pytest.raises(ValueError, match="no activity detector"):
+            BatchedServo(servo)
+    sc = load_scenario("intermittent-following").with_overrides(**{
+        "servo.activity.enabled": False})
+    with pytest.raises(ValueError, match="no feed-forward"):
+        BatchedServo(ScenarioBuild(sc).servo())
+    from auralservo.core.frontback import FrontBackProbe
+
+    with pytest.raises(ValueError, match="no front-back probe"):
+        BatchedServo(Servo(MicPair(), frontback=FrontBackProbe()))
+    with pytest.raises(ValueError, match="saturates by scaling"):
+        BatchedServo(Servo(MicPair(), saturation="clip"))
     law = BatchedServo(Servo(MicPair()))
     with pytest.raises(ValueError, match="shape"):
         law.commands(np.ones(4), 1.0)
@@ -364,8 +456,6 @@ def test_bad_input_is_refused_with_a_clear_error():
         BatchedWorld("paper-following", 1, mode="fast")
     with pytest.raises(ValueError, match="moving source"):
         BatchedWorld("paper-following", 1, ranges={"source_x": (1.0, 2.0)})
-    with pytest.raises(ValueError, match="gates it"):
-        BatchedWorld("intermittent-following", 1)
     with pytest.raises(ValueError, match="needs engine"):
         BatchedWorld("paper-quadrotor", 1)  # a non-stationary signal: no energy engine
     following = BatchedWorld("paper-following", 1)

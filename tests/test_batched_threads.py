@@ -27,6 +27,9 @@ scenario = load_scenario(name)
 if name == "paper-following":  # the source sets off at once, at 1 m/s
     scenario = scenario.with_overrides(**{"source.trajectory": {
         "kind": "line", "start": [1.5, 3.0], "end": [6.5, 3.0], "speed": 1.0}})
+if name == "intermittent-following":  # a gated source (silent before 1 s); the paper's law
+    scenario = scenario.with_overrides(**{
+        "servo.activity.enabled": False, "servo.feedforward.enabled": False})
 runs = {}
 for threads in (1, 2):
     numba.set_num_threads(threads)
@@ -117,11 +120,12 @@ def _child(script: str, *args: str, **env: str) -> dict:
 
 @pytest.mark.parametrize(("mode", "name"), [("fast", "paper-positioning"),
                                            ("full", "paper-positioning"),
-                                           ("full", "paper-following")])  # fmt: skip
+                                           ("full", "paper-following"),
+                                           ("full", "intermittent-following")])  # fmt: skip
 def test_two_threads_give_the_one_thread_numbers_through_openmp(mode, name):
     """Chunks are independent: two threads give the same bits as one, wall hits and new
     episodes included (130 robots: two full chunks and a partial one), a moving source
-    too."""
+    and a gated one too."""
     got = _child(WORLD, mode, "130", name)
     assert got["layer"] == "omp"
     one, two = got["runs"]["1"], got["runs"]["2"]

@@ -252,6 +252,15 @@ def test_a_gated_source_falls_silent_in_the_environment_as_in_a_run():
     on, off = np.median(level[True]), np.median(level[False])
     assert 0.2 < on < 5.0  # the source heard from its start, 0.9 m away
     assert off < 0.1 * on  # the ambient noise alone, 20 dB below the source at E*
+    venv = AuralServoVectorEnv(3, "intermittent-following")  # the batched world: the same
+    obs, _ = venv.reset(seed=0)
+    level = {True: [], False: []}
+    for k in range(1, 81):
+        obs, *_ = venv.step(np.zeros((3, 2)))
+        t = k * venv.world.dt
+        level[t >= 1.0 and (t - 1.0) % 2.0 < 1.0].append(obs[:, 1])
+    on, off = np.median(level[True], axis=0), np.median(level[False], axis=0)
+    assert ((0.2 < on) & (on < 5.0)).all() and (off < 0.1 * on).all()
 
 
 def _red_pixels(frame: np.ndarray) -> int:

@@ -863,13 +863,16 @@ def _walls(lo, hi, idx, pose, box, ring, room, energies, status, mic
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _chunk_fast(
-    ch, n, which, moving, command, dt, limit, steps, pose, heading, source, fxy, geom, box, ring,
-    room, rpar, noise, acoef, inv_dmax, pairs, npair, coh, imt, coef, kbar, rel_cov, grid, nx,
-    ny, ginv, late_ea, halvings, normals, cursor, stats, energies, status,
+    ch, n, which, moving, command, dt, limit, steps, pose, heading, source, fxy, sounding,
+    quiet, qnormals, qcursor, geom, box, ring, room, rpar, noise, acoef, inv_dmax, pairs, npair,
+    coh, imt, coef, kbar, rel_cov, grid, nx, ny, ginv, late_ea, halvings, normals, cursor,
+    stats, energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Chunk ``ch`` of :data:`CHUNK` robots, stage by stage (module doc): move (if
     ``moving``), the walls, the means, the relative covariance and the draw; ``which``
-    (when not ``moving``): the robots to hear, ``n`` of them."""
+    (when not ``moving``): the robots to hear, ``n`` of them. A gated source
+    (``sounding``, ``quiet``, ``qnormals``, ``qcursor``: :func:`._kernels.run`) is silent at
+    the steps where ``sounding`` is 0: there the window is drawn from the noise alone."""
     lo = ch * CHUNK
     hi = min(n, lo + CHUNK)
     m = hi - lo
@@ -878,6 +881,7 @@ def _chunk_fast(
     sc = np.empty(N_HEAR)
     res = np.empty(3 * CHUNK)
     height = geom[2]
+    gated = sounding.shape[0] > 0
     if moving:
         _move_chunk(lo, hi, command, dt, steps, pose, heading, geom, box, room, status, mic)
         for k in range(m):
@@ -915,6 +919,16 @@ def _chunk_fast(
             energies[i, 0] = np.nan
             energies[i, 1] = np.nan
             continue
+        if gated and sounding[steps[i]] == 0:  # the source's silence: the noise alone
+            for v in range(5):
+                stats[i, v] = quiet[i, v]
+            q = qcursor[i]
+            e0, e1 = bk._draw_fast(quiet[i, 0], quiet[i, 1], quiet[i, 2], quiet[i, 3],
+                                   quiet[i, 4], qnormals[i, q], qnormals[i, q + 1])  # fmt: skip
+            energies[i, 0] = e0
+            energies[i, 1] = e1
+            qcursor[i] = q + 2
+            continue
         m0 = res[_R0 + k]
         m1 = res[_R1 + k]
         r00, r01, r11 = _relative_at(rel_cov, i, res[_RS + k])
@@ -939,31 +953,33 @@ def _chunk_fast(
 
 @njit(cache=True, parallel=True, nogil=True, error_model="numpy")
 def run_fast(
-    n, which, moving, command, dt, limit, steps, pose, heading, source, fxy, geom, box, ring,
-    room, rpar, noise, acoef, inv_dmax, pairs, npair, coh, imt, coef, kbar, rel_cov, grid, nx,
-    ny, ginv, late_ea, halvings, normals, cursor, stats, energies, status,
+    n, which, moving, command, dt, limit, steps, pose, heading, source, fxy, sounding,
+    quiet, qnormals, qcursor, geom, box, ring, room, rpar, noise, acoef, inv_dmax, pairs, npair,
+    coh, imt, coef, kbar, rel_cov, grid, nx, ny, ginv, late_ea, halvings, normals, cursor,
+    stats, energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
     """:func:`._kernels.run` in the fast mode, in chunks over the threads; ``heading``
     (n, 2): each robot's heading cosine and sine (kept with ``pose``)."""
     for ch in prange((n + CHUNK - 1) // CHUNK):
         _chunk_fast(ch, n, which, moving, command, dt, limit, steps, pose, heading, source, fxy,
-                    geom, box, ring, room, rpar, noise, acoef, inv_dmax, pairs, npair, coh, imt,
-                    coef, kbar, rel_cov, grid, nx, ny, ginv, late_ea, halvings, normals, cursor,
-                    stats, energies, status)  # fmt: skip
+                    sounding, quiet, qnormals, qcursor, geom, box, ring, room, rpar, noise, acoef,
+                    inv_dmax, pairs, npair, coh, imt, coef, kbar, rel_cov, grid, nx, ny, ginv,
+                    late_ea, halvings, normals, cursor, stats, energies, status)  # fmt: skip
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def run_fast_serial(
-    n, which, moving, command, dt, limit, steps, pose, heading, source, fxy, geom, box, ring,
-    room, rpar, noise, acoef, inv_dmax, pairs, npair, coh, imt, coef, kbar, rel_cov, grid, nx,
-    ny, ginv, late_ea, halvings, normals, cursor, stats, energies, status,
+    n, which, moving, command, dt, limit, steps, pose, heading, source, fxy, sounding,
+    quiet, qnormals, qcursor, geom, box, ring, room, rpar, noise, acoef, inv_dmax, pairs, npair,
+    coh, imt, coef, kbar, rel_cov, grid, nx, ny, ginv, late_ea, halvings, normals, cursor,
+    stats, energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
     """:func:`run_fast` on the calling thread."""
     for ch in range((n + CHUNK - 1) // CHUNK):
         _chunk_fast(ch, n, which, moving, command, dt, limit, steps, pose, heading, source, fxy,
-                    geom, box, ring, room, rpar, noise, acoef, inv_dmax, pairs, npair, coh, imt,
-                    coef, kbar, rel_cov, grid, nx, ny, ginv, late_ea, halvings, normals, cursor,
-                    stats, energies, status)  # fmt: skip
+                    sounding, quiet, qnormals, qcursor, geom, box, ring, room, rpar, noise, acoef,
+                    inv_dmax, pairs, npair, coh, imt, coef, kbar, rel_cov, grid, nx, ny, ginv,
+                    late_ea, halvings, normals, cursor, stats, energies, status)  # fmt: skip
 
 
 bk._drop_stale_cache(_means, zone_means, reflection_grid, _fill_cells, step_means, share_table,

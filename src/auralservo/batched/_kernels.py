@@ -253,6 +253,25 @@ def _hear(i, m, source, fxy, par, air, coh, img, g, wbv, kern, normals, cursor, 
     _heard(i, stats, normals, cursor, energies)
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _silent(i, m, source, par, quiet, qnormals, qcursor, stats, energies
+            ):  # fmt: skip  # pragma: no cover - compiled
+    """Robot ``i`` hears one window of a gated source's silence (``source.gate``): the
+    statistics ``quiet[i]`` (the ambient noise alone: the engine's at zero source power,
+    which do not depend on the pose), one draw from its silence's own deviates
+    ``qnormals`` (``GatedListener``: a stream apart from the source's). NaN if a
+    microphone at ``m`` is outside the zone, as :func:`_hear`."""
+    inside = ek.zone_geometry(source[i, 0], source[i, 1], source[i, 2], m[0], m[1], m[2], m[3],
+                              m[4], m[5], par[i])[0]  # fmt: skip
+    if not inside:
+        energies[i, 0] = np.nan
+        energies[i, 1] = np.nan
+        return
+    for v in range(5):
+        stats[i, v] = quiet[i, v]
+    _heard(i, stats, qnormals, qcursor, energies)
+
+
 @njit(cache=True, nogil=True, inline="always")
 def _follow(i, steps, path, source, fxy):  # pragma: no cover - compiled
     """A moving source: robot ``i``'s source where ``path`` puts it at the robot's step
@@ -362,13 +381,15 @@ def _move_fast(i, command, dt, steps, pose, geom, box, ring, room, energies, sta
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _chunk(
-    ch, n, which, moving, command, dt, limit, steps, pose, source, fxy, path, geom, box, ring,
-    room, par, img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all, air_off, coh, kern,
-    order, normals, cursor, stats, energies, status,
+    ch, n, which, moving, command, dt, limit, steps, pose, source, fxy, path, sounding, quiet,
+    qnormals, qcursor, geom, box, ring, room, par, img_all, img_off, g_all, g_off, wbv_all,
+    wbv_off, air_all, air_off, coh, kern, order, normals, cursor, stats, energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Chunk ``ch`` of :data:`CHUNK` robots (full model): each moves (if ``moving``) and
     hears; ``which`` (when not ``moving``): the robots to hear, ``n`` of them. A non-empty
-    ``path`` moves each robot's source with its step (:func:`_follow`)."""
+    ``path`` moves each robot's source with its step (:func:`_follow`); a non-empty
+    ``sounding`` gates it: at a step ``k`` where ``sounding[k]`` is 0 the robot hears the
+    silence (:func:`_silent`)."""
     fs, iscr = _scratch(img_off, wbv_off)
     # the room's tables, sliced again only when the next robot's room differs (a slice is
     # a new array: its reference count taken and dropped)
@@ -378,6 +399,7 @@ def _chunk(
     g = g_all[g_off[r] : g_off[r + 1]]
     wbv = wbv_all[wbv_off[r] : wbv_off[r + 1]]
     follows = path.shape[0] > 0
+    gated = sounding.shape[0] > 0
     for k in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
         if moving:
             i = k
@@ -397,17 +419,20 @@ def _chunk(
             img = img_all[img_off[r] : img_off[r + 1]]
             g = g_all[g_off[r] : g_off[r + 1]]
             wbv = wbv_all[wbv_off[r] : wbv_off[r + 1]]
-        _hear(i, m, source, fxy, par, air, coh, img, g, wbv, kern, normals, cursor, stats,
-              energies, fs, iscr, order)  # fmt: skip
+        if gated and sounding[steps[i]] == 0:
+            _silent(i, m, source, par, quiet, qnormals, qcursor, stats, energies)
+        else:
+            _hear(i, m, source, fxy, par, air, coh, img, g, wbv, kern, normals, cursor, stats,
+                  energies, fs, iscr, order)  # fmt: skip
         if moving:
             status[i] = TIMEOUT if steps[i] >= limit else RUNNING
 
 
 @njit(cache=True, parallel=True, nogil=True, error_model="numpy")
 def run(
-    n, which, moving, command, dt, limit, steps, pose, source, fxy, path, geom, box, ring, room,
-    par, img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all, air_off, coh, kern, order,
-    normals, cursor, stats, energies, status,
+    n, which, moving, command, dt, limit, steps, pose, source, fxy, path, sounding, quiet,
+    qnormals, qcursor, geom, box, ring, room, par, img_all, img_off, g_all, g_off, wbv_all,
+    wbv_off, air_all, air_off, coh, kern, order, normals, cursor, stats, energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
     """One control period for every robot (full model; ``moving``), or the first window
     of the robots ``which`` (after a reset), in chunks of :data:`CHUNK` over the threads.
@@ -416,26 +441,31 @@ def run(
     COLLISION (the pose left the workspace: energies NaN, no draw) or TIMEOUT (``steps``
     reached ``limit``); ``steps`` counts each robot's steps. ``path`` (``limit + 1`` rows,
     or none for static sources): a moving source's place at each step (:func:`_follow`).
+    ``sounding`` (``limit + 1`` values, or none for a source that always sounds): whether a
+    gated source sounds at each step; in its silences robot ``i``'s window is drawn from
+    ``quiet[i]`` with its own deviates ``qnormals[i]`` from ``qcursor[i]`` (:func:`_silent`).
     ``geom`` is (offset D_x, spacing d, microphone height); ``box[room]`` the workspace of
     a room.
     """
     for ch in prange((n + CHUNK - 1) // CHUNK):
-        _chunk(ch, n, which, moving, command, dt, limit, steps, pose, source, fxy, path, geom,
-               box, ring, room, par, img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all,
-               air_off, coh, kern, order, normals, cursor, stats, energies, status)  # fmt: skip
+        _chunk(ch, n, which, moving, command, dt, limit, steps, pose, source, fxy, path,
+               sounding, quiet, qnormals, qcursor, geom, box, ring, room, par, img_all, img_off,
+               g_all, g_off, wbv_all, wbv_off, air_all, air_off, coh, kern, order, normals,
+               cursor, stats, energies, status)  # fmt: skip
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def run_serial(
-    n, which, moving, command, dt, limit, steps, pose, source, fxy, path, geom, box, ring, room,
-    par, img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all, air_off, coh, kern, order,
-    normals, cursor, stats, energies, status,
+    n, which, moving, command, dt, limit, steps, pose, source, fxy, path, sounding, quiet,
+    qnormals, qcursor, geom, box, ring, room, par, img_all, img_off, g_all, g_off, wbv_all,
+    wbv_off, air_all, air_off, coh, kern, order, normals, cursor, stats, energies, status,
 ):  # fmt: skip  # pragma: no cover - compiled
     """:func:`run` on the calling thread (one thread: no hand-over to a worker)."""
     for ch in range((n + CHUNK - 1) // CHUNK):
-        _chunk(ch, n, which, moving, command, dt, limit, steps, pose, source, fxy, path, geom,
-               box, ring, room, par, img_all, img_off, g_all, g_off, wbv_all, wbv_off, air_all,
-               air_off, coh, kern, order, normals, cursor, stats, energies, status)  # fmt: skip
+        _chunk(ch, n, which, moving, command, dt, limit, steps, pose, source, fxy, path,
+               sounding, quiet, qnormals, qcursor, geom, box, ring, room, par, img_all, img_off,
+               g_all, g_off, wbv_all, wbv_off, air_all, air_off, coh, kern, order, normals,
+               cursor, stats, energies, status)  # fmt: skip
 
 
 def _drop_stale_cache(*dispatchers) -> None:
@@ -464,5 +494,5 @@ def _drop_stale_cache(*dispatchers) -> None:
             pass
 
 
-_drop_stale_cache(_scratch, _follow, _walls, _heard, _hear, _move, _move_fast, _chunk, run,
-                  run_serial)
+_drop_stale_cache(_scratch, _follow, _walls, _heard, _hear, _silent, _move, _move_fast, _chunk,
+                  run, run_serial)

@@ -25,9 +25,10 @@ class BatchedServo:
 
     It supports what the paper runs: the tasks ``"ild+energy"`` (eq. 40) and ``"ild"``
     (rotation only, Fig. 3), the ratio or log ILD, the fixed estimate (Fig. 6), the adaptive
-    or a constant gain reading ||e||_inf, and L-hat at the current features. Anything else
-    raises ValueError. Each robot has its own desired features (rho*, E*); one robot gets
-    exactly the scalar servo's command (tested).
+    or a constant gain reading ||e||_inf, L-hat at the current features and the scaling
+    saturation. Anything else (an activity detector, the feed-forward, the front-back
+    probe among them) raises ValueError. Each robot has its own desired features (rho*,
+    E*); one robot gets exactly the scalar servo's command (tested).
     """
 
     def __init__(self, servo: Servo) -> None:
@@ -47,6 +48,18 @@ class BatchedServo:
             raise ValueError(f"the batched law needs the fixed estimate, got {config.estimate!r}")
         if config.interaction is not InteractionAt.CURRENT:
             raise ValueError("the batched law evaluates L-hat at the current features only")
+        # what the scalar servo adds to the paper's law: refused, not silently left out
+        for name, on, key in (
+            ("activity detector", config.activity is not None, "servo.activity.enabled"),
+            ("feed-forward", config.feedforward is not None, "servo.feedforward.enabled"),
+            ("front-back probe", config.frontback is not None, "servo.frontback.enabled"),
+        ):  # fmt: skip
+            if on:
+                raise ValueError(f"the batched law has no {name}: it runs the paper's law on "
+                                 f"every window (set {key} = false)")
+        if config.saturation != "scale":
+            raise ValueError("the batched law saturates by scaling both commands (saturation "
+                             f"= 'scale'), got {config.saturation!r}")  # fmt: skip
         if config.gain_norm is not GainNorm.ERROR:
             raise ValueError("the batched law's gain reads ||e||_inf (gain_norm='error') only")
         gain = config.gain

@@ -38,8 +38,12 @@ Sources: static, or moving along the scenario's trajectory in the full mode (the
 following task, Fig. 7). A moving source's place and heading are tabulated once, at each
 step's time k dt, and each robot hears it where its own step puts it (its episode's
 clock), as the scalar world does; its episodes draw no source position. The fast mode
-needs a static source (its grid is sampled for one). A gated source (``source.gate``) is
-refused: the batched world hears the source at all times.
+needs a static source (its grid is sampled for one). A gated source (``source.gate``)
+falls silent as the scenario says, in both modes, tabulated at each step's time k dt as
+the path is: in its silences a robot hears the ambient noise alone (the engine's
+statistics at zero source power, which do not depend on the pose), drawn from a stream of
+its own, as the scalar world's ``GatedListener`` does; E* is taught from the source
+sounding.
 
 Rooms: RT60 draws are rounded to a grid (``EpisodeRanges.rt60_step``) and one engine is
 built per grid value, on the first episode that needs it.
@@ -58,6 +62,7 @@ from ..acoustics import _energy_kernels as ek
 from ..experiments.build import WALL_MARGIN, ScenarioBuild, gates_source
 from ..experiments.schema import Scenario, load_scenario
 from ..simulation.driver import teach_pose
+from ..simulation.listeners import source_gate
 from . import _fast_step as fk
 from . import _kernels as bk
 from ._episode_start import start_episodes
@@ -138,8 +143,8 @@ class BatchedWorld:
     ----------
     scenario:
         A :class:`~auralservo.experiments.schema.Scenario` or a scenario name or file:
-        one zone (a room); a static source, or a moving one in the full mode; no gate. Its
-        engine is replaced by the energy engine.
+        one zone (a room); a static source, or a moving one in the full mode; a gate, if
+        any, silences the source as in a run. Its engine is replaced by the energy engine.
     n:
         Number of robots.
     ranges:
@@ -169,9 +174,6 @@ class BatchedWorld:
                 f"the batched world needs a scenario with exactly one zone (a room); "
                 f"{scenario.name!r} has {len(scenario['environment']['zones'])}"
             )
-        if gates_source(scenario["source"]["gate"]):
-            raise ValueError(f"the batched world hears its source at all times; scenario "
-                             f"{scenario.name!r} gates it (source.gate)")  # fmt: skip
         self.follows = moving_source(scenario)
         if self.follows and mode == "fast":
             raise ValueError(f"the fast mode needs a static source (its reflection grid is "
@@ -193,6 +195,8 @@ class BatchedWorld:
         self.limit = int(round(scenario["duration"] / self.dt))
         self.height = float(scenario["source"]["height"])
         self._path = self._source_path(build) if self.follows else np.zeros((0, 4))
+        self.gated = gates_source(scenario["source"]["gate"])
+        self._sounding = self._source_gate(scenario) if self.gated else np.zeros(0, np.uint8)
         self.teach_distance = float(scenario["teach"]["distance"])
         ac = scenario["acoustics"]
         self._self_noise_db = float(ac["self_noise_db"])
@@ -229,6 +233,12 @@ class BatchedWorld:
         self._order = np.zeros((n, 0), dtype=np.int32)
         self.normals = np.zeros((n, BUFFER))
         self.cursor = np.zeros(n, dtype=np.int64)
+        # a gated source's silences: each robot's statistics and deviates (none ungated)
+        quiet = n if self.gated else 0
+        self._quiet = np.zeros((quiet, 5))
+        self._qnormals = np.zeros((quiet, BUFFER))
+        self._qcursor = np.zeros(quiet, dtype=np.int64)
+        self._qrngs: list[np.random.Generator | None] = [None] * quiet
         self.stats = np.zeros((n, 5))
         self.energies = np.full((n, 2), np.nan)
         self.status = np.zeros(n, dtype=np.int64)
@@ -252,6 +262,57 @@ class BatchedWorld:
             h = float(traj.heading(t))
             path[k] = (float(xy[0]), float(xy[1]), math.cos(h), math.sin(h))
         return path
+
+    def _source_gate(self, scenario: Scenario) -> np.ndarray:
+        """A gated source at each step k = 0 .. limit: 1 where it sounds at time k dt, as
+        the scalar world's ``GatedListener`` asks the gate, else 0."""
+        g = scenario["source"]["gate"]
+        gate = source_gate(g["onset"], g["on"], g["off"])
+        return np.array([bool(gate(k * self.dt)) for k in range(self.limit + 1)], np.uint8)
+
+    @property
+    def source_sounding(self) -> np.ndarray | None:
+        """A gated source's on/off at each step k = 0 .. limit (read-only bools), or None
+        for a source that always sounds."""
+        if not self.gated:
+            return None
+        view = self._sounding.view(bool)
+        view.flags.writeable = False
+        return view
+
+    def _seed_acoustics(self, i: int, ss: np.random.SeedSequence) -> None:
+        """Robot ``i``'s acoustic streams from ``ss``, as the scalar world's listener takes
+        them: the source's draws from ``default_rng(ss)``; for a gated source
+        (``GatedListener.reset``) from its first spawned child, the silences' from its
+        second. ``ss`` itself is left as it is (spawning from a copy)."""
+        rng = np.random.default_rng(np.random.SeedSequence(
+            ss.entropy, spawn_key=ss.spawn_key, pool_size=ss.pool_size,
+            n_children_spawned=ss.n_children_spawned))  # fmt: skip
+        if self.gated:
+            rng, quiet = rng.spawn(2)
+            self._qrngs[i] = quiet
+            self._qnormals[i] = quiet.standard_normal(BUFFER)
+            self._qcursor[i] = 0
+        self._rngs[i] = rng
+        self.normals[i] = rng.standard_normal(BUFFER)
+
+    def _silences(self, which: np.ndarray) -> None:
+        """The statistics of the robots ``which`` in a gated source's silences: the energy
+        engine's kernel on each robot's parameters at zero source power (its images and
+        tail scale with the power: the noise alone is left), at its start pose."""
+        if not self.gated:
+            return
+        out = np.zeros(5)
+        for i in which.tolist():
+            par = self.engine_par(i)
+            par[ek.P_SIGNAL] = 0.0
+            par[ek.P_TAILSCALE] = 0.0
+            room = self._rooms[int(self.room[i])]
+            m = bk._mics(*self.pose[i].tolist(), *self._geom.tolist())
+            ek.zone_stats(*self.source[i].tolist(), *m, float(self._fxy[i, 0]),
+                          float(self._fxy[i, 1]), 0.0, par, room.img, room.g, room.wbv,
+                          self._kern, out)  # fmt: skip
+            self._quiet[i] = out
 
     # -- rooms ------------------------------------------------------------------------
     def _room_index(self, rt60: float) -> int:
@@ -422,9 +483,7 @@ class BatchedWorld:
                 scene_rngs.append(scene)
             else:
                 eps.append(episodes[k])
-            rng = np.random.default_rng(acoustic_ss)
-            self._rngs[i] = rng
-            self.normals[i] = rng.standard_normal(BUFFER)
+            self._seed_acoustics(i, acoustic_ss)
             self.acoustic_seeds[i] = acoustic_ss
         if episodes is None and self.ranges.bounds and eps:
             self._check_draws(eps, scene_rngs)
@@ -499,6 +558,7 @@ class BatchedWorld:
         self.cursor[which] = 0
         self.steps[which] = 0
         self.status[which] = RUNNING
+        self._silences(which)
 
     def _forget_orders(self, which: np.ndarray) -> None:
         """Empty the arrival-order caches of the robots ``which`` (full mode; their room
@@ -554,15 +614,14 @@ class BatchedWorld:
             self._grid = np.zeros((self.n, grid.size), dtype=np.float32)
         self._grid[i] = grid
         self._pending = self._pending[self._pending != i]
-        rng = np.random.default_rng(acoustic_ss)
-        self._rngs[i] = rng
-        self.normals[i] = rng.standard_normal(BUFFER)
+        self._seed_acoustics(i, acoustic_ss)
         self._forget_orders(np.array([i]))
         self.cursor[i] = 0
         self.steps[i] = 0
         self.status[i] = RUNNING
         self.episodes[i] = ep
         self.acoustic_seeds[i] = acoustic_ss
+        self._silences(np.array([i]))
 
     def _share_table(self, ep: Episode, teach, par: np.ndarray, r: int
                      ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
@@ -589,11 +648,15 @@ class BatchedWorld:
         return tab, grid[0]
 
     def _refill(self) -> None:
-        if bk.max_int(self.cursor) <= BUFFER - 2:  # the usual case, in one compiled call
-            return
-        for i in np.flatnonzero(self.cursor > BUFFER - 2).tolist():
-            self.normals[i] = self._rngs[i].standard_normal(BUFFER)
-            self.cursor[i] = 0
+        """Draw the next deviates of each robot whose buffer has fewer than one window's
+        left: the source's, and a gated source's silences' (each from its own stream)."""
+        for normals, cursor, rngs in ((self.normals, self.cursor, self._rngs),
+                                      (self._qnormals, self._qcursor, self._qrngs)):
+            if cursor.size == 0 or bk.max_int(cursor) <= BUFFER - 2:  # the usual case
+                continue
+            for i in np.flatnonzero(cursor > BUFFER - 2).tolist():
+                normals[i] = rngs[i].standard_normal(BUFFER)
+                cursor[i] = 0
 
     def _run(self, which: np.ndarray, moving: bool, cmd: np.ndarray) -> None:
         """The compiled loop over robots: all of them moving one period (``moving``), or
@@ -602,14 +665,15 @@ class BatchedWorld:
         t = self._tables()
         serial = numba.get_num_threads() == 1
         n = self.n if moving else which.size
+        gate = (self._sounding, self._quiet, self._qnormals, self._qcursor)
         head = (n, which, moving, cmd, self.dt, self.limit, self.steps, self.pose, self.source,
-                self._fxy, self._geom, t.box, self._ring, self.room, self.par)  # fmt: skip
+                self._fxy, *gate, self._geom, t.box, self._ring, self.room, self.par)  # fmt: skip
         full_head = head[:10] + (self._path,) + head[10:]
         tail = (self.normals, self.cursor, self.stats, self.energies, self.status)
         if self.mode == "fast":
             f = fk.run_fast_serial if serial else fk.run_fast
             f(n, which, moving, cmd, self.dt, self.limit, self.steps, self.pose, self._heading,
-              *head[8:14], t.rpar, self._noise, t.acoef, t.inv_dmax, t.pairs, t.npair, t.coh,
+              *head[8:18], t.rpar, self._noise, t.acoef, t.inv_dmax, t.pairs, t.npair, t.coh,
               t.imt, self._coef,
               self._kbar, self._rel_cov, self._grid, *self._grid_shape, self._grid_inv, t.late_ea,
               t.halvings, *tail)  # fmt: skip
