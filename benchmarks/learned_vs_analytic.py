@@ -25,12 +25,22 @@ The tasks (``--task``):
   the room at 0.15 m/s from t = 5 s, then stands; starts within 2 m of its start, facing
   anywhere; the same RT60 and SNR draws. A moving source runs in the full mode only, so
   the search runs there too, and there is no fast-mode row.
+- ``intermittent``: beyond the paper: a speaker talking half the time (silent before 1 s,
+  then 1 s on and 1 s off) walks 5 m across the room at 0.1 m/s from t = 5 s
+  (``intermittent-following``); the same starts and draws as ``following``, in the full
+  mode. The learned policy and the two laws run without the scenario's activity detector
+  and feed-forward (the batched law has neither: through the silences they servo on the
+  noise). A last row runs the scenario's own servo, with both, in the scalar world
+  (``SimulatedWorld`` and ``Servo``, the gated source, ``--jobs`` processes) on the same
+  episodes, from the same acoustic streams and with the same E*: what the project's
+  hand-made answer to the silences does.
 
 The table also gives each controller's mean tracking error: |distance - d*| averaged over
 each episode's steps, then over the episodes.
 
     python benchmarks/learned_vs_analytic.py [--task positioning] [--iterations 8]
-        [--population 24] [--episodes 24] [--held-out 512] [--threads 1] [--out table.md]
+        [--population 24] [--episodes 24] [--held-out 512] [--threads 1] [--jobs 2]
+        [--out table.md]
 """
 
 from __future__ import annotations
@@ -43,12 +53,15 @@ from typing import NamedTuple
 
 import numba
 import numpy as np
+from joblib import Parallel, delayed
 
 from auralservo.batched import BatchedServo, BatchedWorld
+from auralservo.batched.episodes import scenario_for
 from auralservo.experiments.build import ScenarioBuild
 from auralservo.experiments.schema import load_scenario
 from auralservo.experiments.sweep import wilson_interval
 from auralservo.gym import AuralServoVectorEnv, cem
+from auralservo.loop import drive
 from auralservo.simulation.results import BEARING_TOL_DEG, DISTANCE_TOL
 
 ACOUSTICS = {"rt60": (0.3, 0.9), "snr_db": (15.0, 25.0)}
@@ -60,6 +73,13 @@ class Task(NamedTuple):
     train_mode: str  # where the search and the fit run
     words: str  # the table's description of the episodes
     spread: float  # the search's first spread
+    overrides: dict | None = None  # the scenario as the batched law and the policy run it
+    servo_row: bool = False  # also the scenario's own servo, in the scalar world
+
+
+#: The scalar servo's additions to the paper's law, off (the batched law has none).
+PAPERS_LAW = {"servo.activity.enabled": False, "servo.activity.subtract": False,
+              "servo.activity.start_silent": False, "servo.feedforward.enabled": False}
 
 
 TASKS = {
@@ -77,24 +97,35 @@ TASKS = {
         # 0.5 found no candidate better than the start in 8 iterations (training score
         # 1.147 throughout); 0.2 raised it to 1.288 (README)
         0.2),
+    "intermittent": Task(
+        "intermittent-following",
+        {"start_x": (0.5, 3.0), "start_y": (1.5, 4.5), "start_theta": (-math.pi, math.pi),
+         **ACOUSTICS},  # fmt: skip
+        "full", "a speaker talking 1 s on, 1 s off (silent before 1 s) walking 5 m at "
+        "0.1 m/s from t = 5 s (intermittent-following), starts within 2 m of its start "
+        "facing anywhere", 0.2, PAPERS_LAW, True),
 }
+
+
+def scenario(task: Task):
+    """The task's scenario as the batched law and the learned policy run it."""
+    return load_scenario(task.scenario).with_overrides(**(task.overrides or {}))
 
 
 def draw_episodes(task: Task, n: int, seed: int):
     """``n`` episodes drawn from the ranges (robot i's first episode of a world seeded so)."""
-    world = BatchedWorld(load_scenario(task.scenario), n, ranges=task.ranges,
-                         mode=task.train_mode)  # fmt: skip
+    world = BatchedWorld(scenario(task), n, ranges=task.ranges, mode=task.train_mode)
     world.reset(seed)
     return list(world.episodes)
 
 
 def env(task: Task, n: int, mode: str) -> AuralServoVectorEnv:
-    return AuralServoVectorEnv(n, task.scenario, ranges=task.ranges, mode=mode,
+    return AuralServoVectorEnv(n, scenario(task), ranges=task.ranges, mode=mode,
                                include_command=True)  # fmt: skip
 
 
 def analytic(task: Task, venv: AuralServoVectorEnv, ild: str):
-    sc = load_scenario(task.scenario).with_overrides(**{"servo.ild": ild})
+    sc = scenario(task).with_overrides(**{"servo.ild": ild})
     law = BatchedServo(ScenarioBuild(sc).servo())
     return lambda obs, alive: law.commands(venv.world.energies, venv.world.desired_energy)
 
@@ -102,6 +133,55 @@ def analytic(task: Task, venv: AuralServoVectorEnv, ild: str):
 def learned(venv: AuralServoVectorEnv, theta: np.ndarray):
     policy = cem.MirrorPolicy(venv.num_envs, venv.limits)
     return lambda obs, alive: policy.act(theta, obs)
+
+
+def _servo_episode(sc, ep, stream: np.random.SeedSequence, e_star: float, d_star: float,
+                   seed: int) -> tuple[float, float, bool, float, float]:
+    """One episode of the scenario's own servo in the scalar world: the noise floor
+    learned at the teaching pose with the source silent (as a run teaches it), E* given,
+    the run's listener (the gate) on the acoustic stream ``stream``. (final distance,
+    bearing, wall hit, path length, tracking error), measured as :func:`cem.rollout` does:
+    after each step, to the microphones' midpoint."""
+    build = ScenarioBuild(scenario_for(sc, ep))
+    servo = build.servo()
+    if servo.config.activity is not None:
+        build.teach_noise(servo, build.listener(silent=True), np.random.default_rng(seed))
+    servo.set_desired(rho=1.0, energy=e_star)
+    world = build.world(build.listener(gated=True))
+    copy = np.random.SeedSequence(stream.entropy, spawn_key=stream.spawn_key,
+                                  pool_size=stream.pool_size)  # fmt: skip
+    run = drive(servo, world, seed=np.random.default_rng(copy))
+    traj = build.source.trajectory
+    pose = np.vstack([run.pose[1:], world.pose[None]])  # after each step
+    src = np.vstack([run.source[1:], np.asarray(traj.position(world.time))[None, :2]])
+    off = world.mics.offset
+    mid = pose[:, :2] + off * np.column_stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])])
+    rel = src - mid
+    dist = np.hypot(rel[:, 0], rel[:, 1])
+    b = np.arctan2(rel[-1, 1], rel[-1, 0]) - pose[-1, 2]
+    path = float(np.sum(np.hypot(*np.diff(np.vstack([run.pose[:1, :2], pose[:, :2]]),
+                                         axis=0).T)))  # fmt: skip
+    return (float(dist[-1]), float(np.arctan2(np.sin(b), np.cos(b))),
+            run.outcome.kind == "collision", path, float(np.mean(np.abs(dist - d_star))))
+
+
+def scalar_servo(sc, venv: AuralServoVectorEnv, episodes, seed: int, jobs: int
+                 ) -> dict[str, np.ndarray]:  # fmt: skip
+    """The servo of the scenario ``sc`` on ``episodes`` in the scalar world, each from the
+    acoustic stream and with the E* that :func:`cem.rollout` gives its robot. (With the
+    paper's law it gives the batched rollout's figures: the worlds are the same.)"""
+    venv.reset(seed=seed)
+    venv.world.reset_robots(np.arange(venv.num_envs), list(episodes))  # as rollout does
+    streams = list(venv.world.acoustic_seeds)
+    e_star = venv.world.desired_energy.tolist()
+    d_star = venv.desired_distance
+    out = Parallel(n_jobs=jobs)(
+        delayed(_servo_episode)(sc, ep, streams[i], e_star[i], d_star, seed + i)
+        for i, ep in enumerate(episodes)
+    )
+    d, b, wall, path, tracking = (np.array(v) for v in zip(*out))
+    return {"distance": d, "bearing": b, "wall": wall.astype(bool), "path": path,
+            "return": np.full(d.size, np.nan), "tracking": tracking}
 
 
 def source_behind(episodes, offset: float) -> np.ndarray:
@@ -125,7 +205,13 @@ def row(name: str, run: dict, d_star: float, behind: np.ndarray) -> str:
     return (f"| {name} | {k / n:.1%} ({slo:.1%}-{shi:.1%}) | {w / n:.1%} ({wlo:.1%}-{whi:.1%}) "
             f"| {run['wall'][behind].mean():.1%} / {run['wall'][~behind].mean():.1%} "
             f"| {np.median(d_err):.3f} | {np.median(b_err):.1f} | {run['path'].mean():.2f} "
-            f"| {np.mean(run['tracking']):.3f} | {run['return'].mean():.2f} |")
+            f"| {np.mean(run['tracking']):.3f} | {_mean_or_dash(run['return'])} |")
+
+
+def _mean_or_dash(values: np.ndarray) -> str:
+    """The mean to two decimals, or a dash where there is none (the scalar world's row
+    has no environment return)."""
+    return "-" if np.isnan(values).all() else f"{values.mean():.2f}"
 
 
 def main() -> None:
@@ -139,6 +225,8 @@ def main() -> None:
     ap.add_argument("--held-out", type=int, default=512, help="evaluation episodes")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1, help="numba threads")
+    ap.add_argument("--jobs", type=int, default=2,
+                    help="processes for the scalar world's row (the intermittent task)")
     ap.add_argument("--objective", choices=("success", "return"), default="success",
                     help="the search's score: the success criterion, or the environment's "
                          "return")  # fmt: skip
@@ -188,6 +276,10 @@ def main() -> None:
         ("paper's law (rho), full model", full, analytic(task, full, "ratio")),
         ("log-ILD law (ln rho), full model", full, analytic(task, full, "log")),
     ]
+    if task.servo_row:
+        rows.append(("the scenario's servo (activity detector, feed-forward), scalar world",
+                     full, lambda *_: scalar_servo(load_scenario(task.scenario), full, held,
+                                                   args.seed + 1000, args.jobs)))  # fmt: skip
     lines = [
         f"Held-out: {args.held_out} episodes (seed {args.seed + 1000}); the fit: "
         f"{args.fit_episodes} episodes (seed {args.seed + 500}); training: "
@@ -206,8 +298,11 @@ def main() -> None:
     ]
     for name, venv_eval, controller in rows:
         t = time.perf_counter()
-        lines.append(row(name, cem.rollout(venv_eval, controller, held, args.seed + 1000),
-                         d_star, behind))  # fmt: skip
+        if name.endswith("scalar world"):
+            run = controller()
+        else:
+            run = cem.rollout(venv_eval, controller, held, args.seed + 1000)
+        lines.append(row(name, run, d_star, behind))
         print(f"{name}: {time.perf_counter() - t:.0f} s")
     lines.append("")
     lines.append(f"load average {load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end")
