@@ -283,36 +283,38 @@ class BatchedWorld:
     def _seed_acoustics(self, i: int, ss: np.random.SeedSequence) -> None:
         """Robot ``i``'s acoustic streams from ``ss``, as the scalar world's listener takes
         them: the source's draws from ``default_rng(ss)``; for a gated source
-        (``GatedListener.reset``) from its first spawned child, the silences' from its
-        second. ``ss`` itself is left as it is (spawning from a copy)."""
-        rng = np.random.default_rng(np.random.SeedSequence(
-            ss.entropy, spawn_key=ss.spawn_key, pool_size=ss.pool_size,
-            n_children_spawned=ss.n_children_spawned))  # fmt: skip
+        (``GatedListener.reset``: ``default_rng(ss).spawn(2)``) from the first child of
+        ``ss``, the silences' from the second, made from their spawn keys so that ``ss``
+        itself is left as it is."""
         if self.gated:
-            rng, quiet = rng.spawn(2)
+            rng, quiet = (np.random.default_rng(np.random.SeedSequence(
+                ss.entropy, spawn_key=ss.spawn_key + (ss.n_children_spawned + k,),
+                pool_size=ss.pool_size)) for k in range(2))  # fmt: skip
             self._qrngs[i] = quiet
             self._qnormals[i] = quiet.standard_normal(BUFFER)
             self._qcursor[i] = 0
+        else:
+            rng = np.random.default_rng(ss)
         self._rngs[i] = rng
         self.normals[i] = rng.standard_normal(BUFFER)
 
     def _silences(self, which: np.ndarray) -> None:
         """The statistics of the robots ``which`` in a gated source's silences: the energy
-        engine's kernel on each robot's parameters at zero source power (its images and
-        tail scale with the power: the noise alone is left), at its start pose."""
-        if not self.gated:
+        engine's kernel (``zone_stats_into``) at zero source power, where its images and
+        tail vanish and the noise alone is left, whatever the pose: the kernel's last
+        lines with those terms zero, in its order of operations (the same numbers; the
+        test compares them with the kernel at zero power at poses across the room)."""
+        if not self.gated or which.size == 0:
             return
-        out = np.zeros(5)
-        for i in which.tolist():
-            par = self.engine_par(i)
-            par[ek.P_SIGNAL] = 0.0
-            par[ek.P_TAILSCALE] = 0.0
-            room = self._rooms[int(self.room[i])]
-            m = bk._mics(*self.pose[i].tolist(), *self._geom.tolist())
-            ek.zone_stats(*self.source[i].tolist(), *m, float(self._fxy[i, 0]),
-                          float(self._fxy[i, 1]), 0.0, par, room.img, room.g, room.wbv,
-                          self._kern, out)  # fmt: skip
-            self._quiet[i] = out
+        par = self.par[which]
+        amb = par[:, ek.P_NOISE]
+        noise = amb + par[:, ek.P_SELF]
+        c2 = 2.0 / par[:, ek.P_WINDOW]
+        g1 = par[:, ek.P_GAIN]
+        var = c2 * (noise * noise)
+        cov = c2 * (par[:, ek.P_NGBAR] * amb * amb)
+        self._quiet[which] = np.column_stack([noise, g1 * noise, var, g1 * cov,
+                                              g1 * g1 * var])  # fmt: skip
 
     # -- rooms ------------------------------------------------------------------------
     def _room_index(self, rt60: float) -> int:
