@@ -33,7 +33,8 @@ The tasks (``--task``):
   noise). A last row runs the scenario's own servo, with both, in the scalar world
   (``SimulatedWorld`` and ``Servo``, the gated source, ``--jobs`` processes) on the same
   episodes, from the same acoustic streams and with the same E*: what the project's
-  hand-made answer to the silences does.
+  hand-made answer to the silences does. After the table, how each batched controller
+  moves while the source sounds and in its silences.
 
 The table also gives each controller's mean tracking error: |distance - d*| averaged over
 each episode's steps, then over the episodes.
@@ -184,6 +185,35 @@ def scalar_servo(sc, venv: AuralServoVectorEnv, episodes, seed: int, jobs: int
             "return": np.full(d.size, np.nan), "tracking": tracking}
 
 
+def motion_by_gate(venv: AuralServoVectorEnv, controller, episodes, seed: int
+                   ) -> dict[bool, tuple[float, float, float]]:  # fmt: skip
+    """How a controller moves while a gated source sounds (True) and in its silences
+    (False): the mean |u| (m/s), the mean |omega| (rad/s) and the share of commands with
+    |u| above half the speed limit, over the robots still in their episodes, the same
+    episodes and streams as :func:`cem.rollout` (all robots start together, so step k's
+    window is the gate's k-th for every robot alive)."""
+    n = venv.num_envs
+    venv.reset(seed=seed)
+    venv.world.reset_robots(np.arange(n), list(episodes))
+    obs = venv.observe()
+    alive = np.ones(n, dtype=bool)
+    sounding = venv.world.source_sounding
+    u, w = {True: [], False: []}, {True: [], False: []}
+    k = 0
+    while alive.any():
+        cmd = controller(obs, alive)
+        on = bool(sounding[k])
+        u[on].append(np.abs(cmd[alive, 0]))
+        w[on].append(np.abs(cmd[alive, 1]))
+        obs, _, terminated, truncated, _ = venv.step(cmd)
+        alive &= ~(terminated | truncated)
+        k += 1
+    half = 0.5 * venv.limits[0]
+    return {on: (float(np.concatenate(u[on]).mean()), float(np.concatenate(w[on]).mean()),
+                 float(np.mean(np.concatenate(u[on]) > half)))
+            for on in (True, False) if u[on]}  # fmt: skip
+
+
 def source_behind(episodes, offset: float) -> np.ndarray:
     """Whether each episode starts with its source behind the robot: its bearing from the
     microphones' midpoint more than 90 degrees off the heading."""
@@ -304,6 +334,19 @@ def main() -> None:
             run = cem.rollout(venv_eval, controller, held, args.seed + 1000)
         lines.append(row(name, run, d_star, behind))
         print(f"{name}: {time.perf_counter() - t:.0f} s")
+    if full.world.gated:
+        lines.append("")
+        lines.append("How each batched controller moves while the source sounds and in its "
+                     "silences (the same episodes): mean |u|, mean |omega|, the share of "
+                     "commands with |u| above half the speed limit.")
+        lines.append("")
+        for name, venv_eval, controller in rows:
+            if name.endswith("scalar world"):
+                continue
+            m = motion_by_gate(venv_eval, controller, held, args.seed + 1000)
+            lines.append(f"- {name}: " + "; ".join(
+                f"{'sounding' if on else 'silent'} {v[0]:.3f} m/s, {v[1]:.3f} rad/s, "
+                f"{v[2]:.1%}" for on, v in sorted(m.items(), reverse=True)))
     lines.append("")
     lines.append(f"load average {load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end")
     table = "\n".join(lines)
