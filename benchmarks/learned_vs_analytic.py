@@ -139,15 +139,17 @@ def learned(venv: AuralServoVectorEnv, theta: np.ndarray):
 def _servo_episode(sc, ep, stream: np.random.SeedSequence, e_star: float, d_star: float,
                    seed: int) -> tuple[float, float, bool, float, float]:
     """One episode of the scenario's own servo in the scalar world: the noise floor
-    learned at the teaching pose with the source silent (as a run teaches it), E* given,
-    the run's listener (the gate) on the acoustic stream ``stream``. (final distance,
+    learned at the teaching pose with the source silent, then taught E* (the batched
+    world's) and rho* = 1 as a run teaches them (so that, as in a run, the run's first
+    silences replace the teaching's floor), the run's listener (the gate) on the acoustic
+    stream ``stream``. (final distance,
     bearing, wall hit, path length, tracking error), measured as :func:`cem.rollout` does:
     after each step, to the microphones' midpoint."""
     build = ScenarioBuild(scenario_for(sc, ep))
     servo = build.servo()
     if servo.config.activity is not None:
         build.teach_noise(servo, build.listener(silent=True), np.random.default_rng(seed))
-    servo.set_desired(rho=1.0, energy=e_star)
+    servo.teach(left=e_star, right=e_star, rho=1.0)
     world = build.world(build.listener(gated=True))
     copy = np.random.SeedSequence(stream.entropy, spawn_key=stream.spawn_key,
                                   pool_size=stream.pool_size)  # fmt: skip
