@@ -809,7 +809,6 @@ def main() -> None:
     print(f"a moving source ({FOLLOWING}, walking from t = 0), full, N = 4096, 1 thread: "
           f"{moving:,.0f} robot-steps/s ({moving / static:.2f} x the static source's rate "
           f"above)")  # fmt: skip
-    numba.set_num_threads(1)
     print("the vector environment's step (gymnasium.make_vec, one thread; a learner's "
           "loop without its policy):")
     for mode in ("full", "fast"):

@@ -56,7 +56,7 @@ import numba
 import numpy as np
 from joblib import Parallel, delayed
 
-from auralservo.batched import BatchedServo, BatchedWorld
+from auralservo.batched import PAPERS_LAW, BatchedServo, BatchedWorld
 from auralservo.batched.episodes import scenario_for
 from auralservo.experiments.build import ScenarioBuild
 from auralservo.experiments.schema import load_scenario
@@ -77,10 +77,6 @@ class Task(NamedTuple):
     overrides: dict | None = None  # the scenario as the batched law and the policy run it
     servo_row: bool = False  # also the scenario's own servo, in the scalar world
 
-
-#: The scalar servo's additions to the paper's law, off (the batched law has none).
-PAPERS_LAW = {"servo.activity.enabled": False, "servo.activity.subtract": False,
-              "servo.activity.start_silent": False, "servo.feedforward.enabled": False}
 
 
 TASKS = {
@@ -173,8 +169,7 @@ def scalar_servo(sc, venv: AuralServoVectorEnv, episodes, seed: int, jobs: int
     """The servo of the scenario ``sc`` on ``episodes`` in the scalar world, each from the
     acoustic stream and with the E* that :func:`cem.rollout` gives its robot. (With the
     paper's law it gives the batched rollout's figures: the worlds are the same.)"""
-    venv.reset(seed=seed)
-    venv.world.reset_robots(np.arange(venv.num_envs), list(episodes))  # as rollout does
+    cem.start_episodes(venv, episodes, seed)  # as rollout starts them
     streams = list(venv.world.acoustic_seeds)
     e_star = venv.world.desired_energy.tolist()
     d_star = venv.desired_distance
@@ -194,11 +189,8 @@ def motion_by_gate(venv: AuralServoVectorEnv, controller, episodes, seed: int
     |u| above half the speed limit, over the robots still in their episodes, the same
     episodes and streams as :func:`cem.rollout` (all robots start together, so step k's
     window is the gate's k-th for every robot alive)."""
-    n = venv.num_envs
-    venv.reset(seed=seed)
-    venv.world.reset_robots(np.arange(n), list(episodes))
-    obs = venv.observe()
-    alive = np.ones(n, dtype=bool)
+    obs = cem.start_episodes(venv, episodes, seed)
+    alive = np.ones(venv.num_envs, dtype=bool)
     sounding = venv.world.source_sounding
     u, w = {True: [], False: []}, {True: [], False: []}
     k = 0

@@ -32,7 +32,7 @@ import math
 import numpy as np
 
 from auralservo.acoustics import _energy_kernels as ek
-from auralservo.batched import RUNNING, BatchedServo, BatchedWorld
+from auralservo.batched import PAPERS_LAW, RUNNING, BatchedServo, BatchedWorld
 from auralservo.batched import _fast_step as fk
 from auralservo.batched import _kernels as bk
 from auralservo.experiments.build import ScenarioBuild
@@ -68,9 +68,7 @@ def room_scenario(name: str):
         changes["source.signal"] = {"kind": "white", "power": 1.0}
     # the room's acoustics and the paper's law: a source that always sounds, no extras
     changes["source.gate"] = {"onset": 0.0, "on": 0.0, "off": 0.0}
-    changes.update({"servo.activity.enabled": False, "servo.activity.subtract": False,
-                    "servo.activity.start_silent": False, "servo.feedforward.enabled": False,
-                    "servo.frontback.enabled": False})  # fmt: skip
+    changes.update(PAPERS_LAW)
     return sc.with_overrides(**changes)
 
 

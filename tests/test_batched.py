@@ -11,6 +11,7 @@ import pytest
 from auralservo.acoustics import _energy_kernels as ek
 from auralservo.batched import (
     COLLISION,
+    PAPERS_LAW,
     RUNNING,
     TIMEOUT,
     BatchedServo,
@@ -121,11 +122,6 @@ def test_each_robot_hears_the_moving_source_at_its_own_episodes_time():
     np.testing.assert_array_equal(world.source[1, :2], path[1, :2])
     assert world.source[0, 0] > world.source[1, 0] + 0.3  # 2.5 s at 0.15 m/s apart
     assert world.steps.tolist() == [151, 1, 151]
-
-
-#: The scalar servo's additions to the paper's law, off: the batched law refuses them.
-PAPERS_LAW = {"servo.activity.enabled": False, "servo.activity.subtract": False,
-              "servo.activity.start_silent": False, "servo.feedforward.enabled": False}
 
 
 @pytest.mark.parametrize("name", ["noisy-positioning", "intermittent-following"])

@@ -17,7 +17,7 @@ WORLD = r"""
 import json, sys
 import numpy as np
 import numba
-from auralservo.batched import BatchedServo, BatchedWorld
+from auralservo.batched import PAPERS_LAW, BatchedServo, BatchedWorld
 from auralservo.experiments.build import ScenarioBuild
 from auralservo.experiments.schema import load_scenario
 
@@ -28,8 +28,7 @@ if name == "paper-following":  # the source sets off at once, at 1 m/s
     scenario = scenario.with_overrides(**{"source.trajectory": {
         "kind": "line", "start": [1.5, 3.0], "end": [6.5, 3.0], "speed": 1.0}})
 if name == "intermittent-following":  # a gated source (silent before 1 s); the paper's law
-    scenario = scenario.with_overrides(**{
-        "servo.activity.enabled": False, "servo.feedforward.enabled": False})
+    scenario = scenario.with_overrides(**PAPERS_LAW)
 runs = {}
 for threads in (1, 2):
     numba.set_num_threads(threads)

@@ -42,12 +42,13 @@ def _one_thread_after_fork() -> None:
 os.register_at_fork(after_in_child=_one_thread_after_fork)
 
 from .episodes import Episode, EpisodeRanges  # noqa: E402
-from .law import BatchedServo  # noqa: E402
+from .law import PAPERS_LAW, BatchedServo  # noqa: E402
 from .world import COLLISION, MODES, RUNNING, TIMEOUT, BatchedWorld, BatchStatus  # noqa: E402
 
 __all__ = [
     "BatchedWorld",
     "BatchedServo",
+    "PAPERS_LAW",
     "BatchStatus",
     "Episode",
     "EpisodeRanges",

@@ -11,7 +11,15 @@ from ..core.gains import AdaptiveGain, ConstantGain
 from ..core.servo import GainNorm, InteractionAt, Servo
 from . import _law_kernel as lk
 
-__all__ = ["BatchedServo"]
+__all__ = ["BatchedServo", "PAPERS_LAW"]
+
+#: Scenario overrides that switch off what the scalar servo adds to the paper's law and
+#: :class:`BatchedServo` refuses (``scenario.with_overrides(**PAPERS_LAW)``): the activity
+#: detector (with its noise subtraction and known first silence), the feed-forward and
+#: the front-back probe.
+PAPERS_LAW = {"servo.activity.enabled": False, "servo.activity.subtract": False,
+              "servo.activity.start_silent": False, "servo.feedforward.enabled": False,
+              "servo.frontback.enabled": False}  # fmt: skip
 
 #: (feature kinds, inputs) of the tasks the batched law runs
 _TASKS = {
@@ -56,7 +64,8 @@ class BatchedServo:
         ):  # fmt: skip
             if on:
                 raise ValueError(f"the batched law has no {name}: it runs the paper's law on "
-                                 f"every window (set {key} = false)")
+                                 f"every window (set {key} = false; batched.PAPERS_LAW "
+                                 f"switches off all that it refuses)")
         if config.saturation != "scale":
             raise ValueError("the batched law saturates by scaling both commands (saturation "
                              f"= 'scale'), got {config.saturation!r}")  # fmt: skip

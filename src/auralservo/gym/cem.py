@@ -53,7 +53,7 @@ from ..simulation.results import BEARING_TOL_DEG, DISTANCE_TOL
 from .vector import AuralServoVectorEnv
 
 __all__ = ["MirrorPolicy", "CEMResult", "episode_score", "fit_to_law", "log_ild_law", "train",
-           "rollout", "N_PARAMS", "TREND_SCALE", "TREND_SMOOTHING"]  # fmt: skip
+           "rollout", "start_episodes", "N_PARAMS", "TREND_SCALE", "TREND_SMOOTHING"]  # fmt: skip
 
 #: Parameters: five for u, five for omega.
 N_PARAMS = 10
@@ -136,17 +136,12 @@ def episode_score(distance: np.ndarray, bearing: np.ndarray, wall: np.ndarray,
     return ok + 0.5 * np.exp(-0.5 * (e_d + e_b)) * ~wall - wall
 
 
-def rollout(env: AuralServoVectorEnv, controller: Callable[[np.ndarray, np.ndarray], np.ndarray],
-            episodes: list[Episode], seed: int, common: int | None = None
-            ) -> dict[str, np.ndarray]:  # fmt: skip
-    """Run ``controller(obs, alive) -> (n, 2)`` on the vector environment's robots, robot
-    ``i`` in ``episodes[i]``, until every episode has ended (``alive`` marks the robots
-    still in their episode; what follows an end is not counted). With ``common`` = k,
-    robots i and j with i = j (mod k) also share their acoustic stream (common random
-    numbers: the same policy on the same episode hears the same). Returns each robot's
-    final distance (m), bearing (rad), wall hit, path length (m), return (the sum of
-    the environment's rewards, :mod:`.spaces`) and tracking error (the mean of
-    |distance - d*| over its episode's steps, m: how well a moving source was followed)."""
+def start_episodes(env: AuralServoVectorEnv, episodes: list[Episode], seed: int,
+                   common: int | None = None) -> np.ndarray:  # fmt: skip
+    """Reset ``env`` with ``seed`` and start robot ``i`` in ``episodes[i]``, as
+    :func:`rollout` starts them (``common``: see there); their first observations. The
+    world's ``acoustic_seeds`` and ``desired_energy`` are then each robot's for its
+    episode."""
     n = env.num_envs
     if len(episodes) != n:
         raise ValueError(f"episodes: need {n}, got {len(episodes)}")
@@ -162,7 +157,22 @@ def rollout(env: AuralServoVectorEnv, controller: Callable[[np.ndarray, np.ndarr
                                           spawn_key=first[i % common].spawn_key)
                    for i in range(n)]  # fmt: skip
     env.world.reset_robots(np.arange(n), list(episodes), streams=streams)
-    obs = env.observe()
+    return env.observe()
+
+
+def rollout(env: AuralServoVectorEnv, controller: Callable[[np.ndarray, np.ndarray], np.ndarray],
+            episodes: list[Episode], seed: int, common: int | None = None
+            ) -> dict[str, np.ndarray]:  # fmt: skip
+    """Run ``controller(obs, alive) -> (n, 2)`` on the vector environment's robots, robot
+    ``i`` in ``episodes[i]``, until every episode has ended (``alive`` marks the robots
+    still in their episode; what follows an end is not counted). With ``common`` = k,
+    robots i and j with i = j (mod k) also share their acoustic stream (common random
+    numbers: the same policy on the same episode hears the same). Returns each robot's
+    final distance (m), bearing (rad), wall hit, path length (m), return (the sum of
+    the environment's rewards, :mod:`.spaces`) and tracking error (the mean of
+    |distance - d*| over its episode's steps, m: how well a moving source was followed)."""
+    n = env.num_envs
+    obs = start_episodes(env, episodes, seed, common)
     alive = np.ones(n, dtype=bool)
     final_d, final_b, path, ret = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
     off, count = np.zeros(n), np.zeros(n)
